@@ -14,6 +14,10 @@ import sys
 # Order is the order shown in ``jaxtrail --help``.
 COMMAND_MODULES = (
     "jaxtrail.commands.world",
+    "jaxtrail.commands.fuse",
+    "jaxtrail.commands.data",
+    "jaxtrail.commands.train",
+    "jaxtrail.commands.analyze",
 )
 
 

@@ -1,0 +1,144 @@
+"""``jaxtrail fuse``: train the fusion heads on extracted features, predict the test split.
+
+    jaxtrail fuse --features DIR --heads svm,softmax,dnn --inputs decision,feature --seeds 5 --out DIR
+
+Reads ``FEATURES_DIR/<split>.npz`` (docs/CONTRACTS.md), trains on the ``fusion``
+split (falls back to ``train`` when absent, and says so), predicts ``test`` and
+writes ``PRED_DIR/test.npz`` and ``PRED_DIR/manifest.json`` atomically. The work
+is :func:`jaxtrail.fusion.fit_predict_all`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+
+import jax
+import numpy as np
+
+from jaxtrail import fusion
+from jaxtrail.fusion import dnn
+
+# Arrays every features split carries (docs/CONTRACTS.md, extraction -> fusion).
+SPLIT_KEYS = (
+    "ground_probs", "aerial_probs", "ground_confidence", "ground_features",
+    "aerial_features", "label", "location", "limited_view", "index",
+)
+# Copied from the features' test split into PRED_DIR/test.npz.
+COPIED_KEYS = ("label", "location", "limited_view", "ground_probs", "aerial_probs", "ground_confidence", "index")
+
+
+def load_split(features_dir: str, split: str) -> dict:
+    """Loads ``features_dir/<split>.npz`` without pickles and checks its arrays.
+
+    Raises:
+      FileNotFoundError: the file is missing.
+      ValueError: a key is missing or the arrays' lengths disagree.
+    """
+    path = os.path.join(features_dir, f"{split}.npz")
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such features file")
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: np.asarray(data[k]) for k in data.files}
+    missing = [k for k in SPLIT_KEYS if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: missing key(s) {missing}")
+    n = arrays["label"].shape[0]
+    for k in SPLIT_KEYS:
+        if arrays[k].shape[:1] != (n,):
+            raise ValueError(f"{path}: '{k}' has {arrays[k].shape[:1]} rows, 'label' has {n}")
+    return arrays
+
+
+def _atomic_write(path: str, write) -> None:
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=os.path.basename(path))
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            write(handle)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -> None:
+    """Writes ``test.npz`` then ``manifest.json`` (each atomically) into ``out_dir``."""
+    os.makedirs(out_dir, exist_ok=True)
+    arrays = {k: test[k] for k in COPIED_KEYS}
+    for r in results:
+        arrays[f"scores__{r.name}"] = r.scores.astype(np.float32)
+        arrays[f"pred__{r.name}"] = r.pred.astype(np.int32)
+    _atomic_write(os.path.join(out_dir, "test.npz"), lambda f: np.savez(f, **arrays))
+    combos = []
+    for r in results:
+        seeds = int(r.scores.shape[0])
+        combos.append({
+            "name": r.name,
+            "head": r.head,
+            "input": r.input,
+            "seeds": seeds,
+            # One compiled call fits all seeds (vmapped); each seed is given its share.
+            "fit_seconds": [r.fit_seconds / seeds] * seeds,
+            "fit_seconds_total": r.fit_seconds,
+            "compile_seconds": r.compile_seconds,
+            "fit_mode": "shared" if r.shared_fit else "vmapped",
+        })
+    manifest = {"combos": combos, **manifest_extra}
+    text = json.dumps(manifest, indent=2).encode()
+    _atomic_write(os.path.join(out_dir, "manifest.json"), lambda f: f.write(text))
+
+
+def _names(text: str, allowed, what: str) -> list[str]:
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in names if t not in allowed]
+    if not names or bad:
+        raise ValueError(f"--{what}: {bad or text!r} not in {sorted(allowed)}")
+    return names
+
+
+def run(args: argparse.Namespace) -> int:
+    heads = _names(args.heads, fusion.HEADS, "heads")
+    kinds = _names(args.inputs, fusion.INPUT_KEYS, "inputs")
+    if args.seeds < 1:
+        raise ValueError(f"--seeds: must be >= 1, got {args.seeds}")
+    train_split = "fusion"
+    if not os.path.isfile(os.path.join(args.features, "fusion.npz")):
+        train_split = "train"
+        print(f"fuse: {args.features}/fusion.npz not found; training the heads on the 'train' split instead")
+    train = load_split(args.features, train_split)
+    test = load_split(args.features, "test")
+    config = dnn.DNNConfig(max_epochs=args.dnn_max_epochs, batch_size=args.dnn_batch_size)
+    results = fusion.fit_predict_all(
+        jax.random.key(args.seed), train, test, heads=heads, input_kinds=kinds,
+        num_seeds=args.seeds, dnn_config=config, log=lambda m: print(f"fuse: {m}"),
+    )
+    extra = {
+        "features_dir": os.path.abspath(args.features),
+        "train_split": train_split,
+        "test_split": "test",
+        "root_seed": args.seed,
+        "dnn_config": {"max_epochs": config.max_epochs, "batch_size": config.batch_size},
+    }
+    write_predictions(args.out, results, test, extra)
+    print(f"fuse: wrote {args.out}/test.npz and manifest.json ({len(results)} combos)")
+    return 0
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "fuse", help="train the fusion heads and predict the test split",
+        description=__doc__.split("\n\n")[0],
+    )
+    parser.add_argument("--features", required=True, help="FEATURES_DIR written by `jaxtrail extract`")
+    parser.add_argument("--out", required=True, help="PRED_DIR to write")
+    parser.add_argument("--heads", default="svm,softmax,dnn", help="comma list of svm,softmax,dnn")
+    parser.add_argument("--inputs", default="decision,feature", help="comma list of decision,feature")
+    parser.add_argument("--seeds", type=int, default=5, help="seeds per head (default 5)")
+    parser.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    parser.add_argument("--dnn-max-epochs", type=int, default=300, help="DNN epoch cap (paper: 300)")
+    parser.add_argument("--dnn-batch-size", type=int, default=128, help="DNN mini-batch size")
+    parser.set_defaults(func=run)

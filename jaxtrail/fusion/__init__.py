@@ -1,0 +1,231 @@
+"""Fusion heads (SPEC section 5) and the orchestration ``jaxtrail fuse`` runs.
+
+Heads, each a module of pure functions ``fit(key, inputs, labels, hparams)``,
+``predict(params, inputs) -> scores [n, 3]`` and ``default_hparams()``:
+
+* :mod:`jaxtrail.fusion.svm`      one-vs-rest RBF SVM (SMO), scores = decision values.
+* :mod:`jaxtrail.fusion.softmax`  multinomial logistic regression, scores = probabilities.
+* :mod:`jaxtrail.fusion.dnn`      the four-layer DNN, scores = probabilities.
+
+``inputs`` is a tuple of per-view arrays. :data:`INPUT_KEYS` names the arrays of a
+features split (docs/CONTRACTS.md) that form each input kind: "decision" = the
+two robots' probabilities (6 values joined), "feature" = their feature vectors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from collections.abc import Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxtrail.fusion import dnn, softmax, svm
+from jaxtrail.fusion._common import check_inputs, first_argmax, join_views
+
+HEADS = {"svm": svm, "softmax": softmax, "dnn": dnn}
+# Heads whose fit ignores the key: one fit serves every seed.
+DETERMINISTIC_HEADS = frozenset({"svm"})
+INPUT_KEYS = {
+    "decision": ("ground_probs", "aerial_probs"),
+    "feature": ("ground_features", "aerial_features"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class ComboResult:
+    """Test-split output of one (head, input) pair over all seeds.
+
+    Attributes:
+      name: ``"<head>_<input>"``, e.g. ``"svm_decision"``.
+      head: head name.
+      input: input kind.
+      scores: ``float32 [S, N, 3]`` scores of each seed.
+      pred: ``int32 [S, N]`` first argmax of ``scores``.
+      fit_seconds: wall seconds of the one compiled fit call that fitted all seeds
+        (compilation excluded).
+      compile_seconds: seconds spent compiling that call.
+      shared_fit: True when the head ignores the key and one fit serves every seed.
+    """
+
+    name: str
+    head: str
+    input: str
+    scores: np.ndarray
+    pred: np.ndarray
+    fit_seconds: float
+    compile_seconds: float
+    shared_fit: bool
+
+
+def select_inputs(split: Mapping[str, np.ndarray], kind: str, where: str = "split") -> tuple:
+    """The per-view arrays of one input kind.
+
+    Args:
+      split: a features split (``ground_probs``, ``aerial_features``, ...).
+      kind: ``"decision"`` or ``"feature"``.
+      where: name for error messages (e.g. the file).
+
+    Returns:
+      Tuple ``(ground, aerial)`` of float32 NumPy arrays.
+
+    Raises:
+      ValueError: unknown kind, or a missing array.
+    """
+    if kind not in INPUT_KEYS:
+        raise ValueError(f"input kind {kind!r} is not one of {sorted(INPUT_KEYS)}")
+    missing = [k for k in INPUT_KEYS[kind] if k not in split]
+    if missing:
+        raise ValueError(f"{where}: missing array(s) {missing} needed for {kind} fusion")
+    return tuple(np.asarray(split[k], np.float32) for k in INPUT_KEYS[kind])
+
+
+def _fit_fn(head: str, hparams, dnn_config):
+    module = HEADS[head]
+    if head == "dnn":
+        return functools.partial(module.fit, hparams=hparams, config=dnn_config)
+    return functools.partial(module.fit, hparams=hparams)
+
+
+def fit_predict(
+    key,
+    head: str,
+    train_inputs: tuple,
+    train_labels,
+    test_inputs: tuple,
+    *,
+    num_seeds: int,
+    hparams=None,
+    dnn_config: dnn.DNNConfig = dnn.DNNConfig(),
+    clock=time.perf_counter,
+):
+    """Fits one head for ``num_seeds`` seeds in one compiled call, predicts the test inputs.
+
+    The seeds' keys are ``jax.random.split(key, num_seeds)``; the fit is
+    ``jit(vmap(fit))`` over them (a deterministic head is fitted once and its
+    output repeated).
+
+    Args:
+      key: root PRNG key.
+      head: ``"svm"``, ``"softmax"`` or ``"dnn"``.
+      train_inputs: tuple of per-view ``[n, d_v]``.
+      train_labels: ``[n]`` class ids.
+      test_inputs: tuple of per-view ``[m, d_v]``.
+      num_seeds: S >= 1.
+      hparams: the head's hparams (``None``: its defaults).
+      dnn_config: static DNN choices.
+      clock: timer (seconds).
+
+    Returns:
+      ``(scores [S, m, 3] float32, fit_seconds, compile_seconds, shared_fit)``.
+
+    Raises:
+      ValueError: unknown head, ``num_seeds < 1``, bad inputs.
+    """
+    if head not in HEADS:
+        raise ValueError(f"head {head!r} is not one of {sorted(HEADS)}")
+    if int(num_seeds) < 1:
+        raise ValueError(f"num_seeds: must be >= 1, got {num_seeds}")
+    check_inputs(train_inputs, train_labels, where="train inputs")
+    check_inputs(test_inputs, where="test inputs")
+    train_widths = [np.shape(v)[1] for v in train_inputs]
+    test_widths = [np.shape(v)[1] for v in test_inputs]
+    if train_widths != test_widths:
+        raise ValueError(f"test inputs: view widths {test_widths} differ from the training ones {train_widths}")
+    module = HEADS[head]
+    fit = _fit_fn(head, hparams, dnn_config)
+    keys = jax.random.split(key, int(num_seeds))
+    labels = jnp.asarray(train_labels, jnp.int32)
+    shared = head in DETERMINISTIC_HEADS
+    if shared:
+        fit_call = jax.jit(fit)
+        args = (keys[0], train_inputs, labels)
+        predict_call = jax.jit(module.predict)
+    else:
+        fit_call = jax.jit(jax.vmap(fit, in_axes=(0, None, None)))
+        args = (keys, train_inputs, labels)
+        predict_call = jax.jit(jax.vmap(module.predict, in_axes=(0, None)))
+    start = clock()
+    compiled = fit_call.lower(*args).compile()
+    compile_seconds = clock() - start
+    start = clock()
+    params = jax.block_until_ready(compiled(*args))
+    fit_seconds = clock() - start
+    scores = np.asarray(predict_call(params, test_inputs), np.float32)
+    if shared:
+        scores = np.repeat(scores[None], int(num_seeds), axis=0)
+    return scores, fit_seconds, compile_seconds, shared
+
+
+def fit_predict_all(
+    key,
+    train: Mapping[str, np.ndarray],
+    test: Mapping[str, np.ndarray],
+    *,
+    heads: Sequence[str] = ("svm", "softmax", "dnn"),
+    input_kinds: Sequence[str] = ("decision", "feature"),
+    num_seeds: int = 5,
+    hparams: Mapping[str, object] | None = None,
+    dnn_config: dnn.DNNConfig = dnn.DNNConfig(),
+    clock=time.perf_counter,
+    log=None,
+) -> list[ComboResult]:
+    """Every (head, input kind) pair: fit on ``train`` for all seeds, score ``test``.
+
+    Args:
+      key: root PRNG key (each pair uses the same seed keys).
+      train: features split the heads train on (``label`` and the input arrays).
+      test: features split to predict.
+      heads: head names.
+      input_kinds: ``"decision"`` and/or ``"feature"``.
+      num_seeds: seeds per pair.
+      hparams: optional ``{head: hparams}`` overrides.
+      dnn_config: static DNN choices.
+      clock: timer.
+      log: optional ``str -> None`` progress callback.
+
+    Returns:
+      One :class:`ComboResult` per pair, heads outer, input kinds inner.
+
+    Raises:
+      ValueError: unknown head or kind, missing arrays, bad values.
+    """
+    hparams = dict(hparams or {})
+    unknown = [h for h in heads if h not in HEADS] + [h for h in hparams if h not in HEADS]
+    if unknown:
+        raise ValueError(f"unknown head(s) {unknown}; choose from {sorted(HEADS)}")
+    if "label" not in train:
+        raise ValueError("train split: missing array 'label'")
+    results = []
+    for head in heads:
+        for kind in input_kinds:
+            name = f"{head}_{kind}"
+            train_inputs = select_inputs(train, kind, "train split")
+            test_inputs = select_inputs(test, kind, "test split")
+            scores, fit_s, compile_s, shared = fit_predict(
+                key, head, train_inputs, train["label"], test_inputs,
+                num_seeds=num_seeds, hparams=hparams.get(head), dnn_config=dnn_config, clock=clock,
+            )
+            pred = np.asarray(first_argmax(jnp.asarray(scores)), np.int32)
+            if log is not None:
+                log(f"{name}: fit {fit_s:.2f} s for {num_seeds} seed(s) (compile {compile_s:.1f} s)")
+            results.append(ComboResult(name, head, kind, scores, pred, fit_s, compile_s, shared))
+    return results
+
+
+__all__ = [
+    "DETERMINISTIC_HEADS",
+    "HEADS",
+    "INPUT_KEYS",
+    "ComboResult",
+    "dnn",
+    "fit_predict",
+    "fit_predict_all",
+    "join_views",
+    "select_inputs",
+    "softmax",
+    "svm",
+]

@@ -1,0 +1,317 @@
+"""Four-layer DNN fusion head (SF-Cooper section 3.2, eq. 1-2; SPEC section 5).
+
+Layers: the input layer (one vector per view); a transformation layer of 256
+sigmoid units per view, ``Z_v = sigmoid(W_v x_v + b_v)``; a fusion layer of 256
+units, ``Z_F = sigmoid(sum_v W_F,v Z_v + b_F)`` (eq. 1 with views l = ground,
+h = aerial; any number of views); an output layer of 3 logits.
+
+Loss (eq. 2): mean cross-entropy + ``lambda/2 * sum`` of the squared Frobenius
+norms of every weight matrix (biases not penalised), ``lambda = 3e-5``.
+Training: SGD with learning rate 0.7 on shuffled mini-batches, at most 300
+epochs, stopping when the training error changed by less than 1e-5 over the
+last ten epochs (SF-Cooper section 4.1).
+
+Choices the papers leave open (documented here, used everywhere):
+
+* "Training error" is the training objective (the loss above on the whole
+  training set), recorded before training (epoch 0) and after every epoch:
+  ``E_0, E_1, ...``. After epoch ``e >= window`` training stops when
+  ``|E_e - E_{e - window}| < tol``. The classification error rate is not used: it
+  moves in steps of 1/n and would stop on a plateau.
+* The transformation layer uses the sigmoid too (the papers name only the
+  fusion layer's nonlinearity).
+* Each input feature is standardised with the training mean and standard
+  deviation (stored in the params), so the sigmoid units start unsaturated on
+  raw FC7 activations; ``DNNConfig(standardize=False)`` turns it off.
+* Glorot-uniform initial weights from the key, zero biases; mini-batches of 128,
+  a new permutation per epoch; the ``n mod 128`` samples left over change from
+  epoch to epoch (fixed shapes, no padding).
+
+The epoch loop is a ``lax.while_loop`` so that ``fit`` vmaps over keys and over
+the hyperparameters (``learning_rate``, ``l2``, ``tol``); a vmapped member that
+has stopped is frozen while the others train.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from jaxtrail.fusion._common import check_inputs, check_views, first_argmax, one_hot
+from jaxtrail.labels import NUM_CLASSES
+
+
+@dataclasses.dataclass(frozen=True)
+class DNNConfig:
+    """Static choices (shapes and loop lengths), hashable for ``jit``'s static args.
+
+    Attributes:
+      transform_units: units of each view's transformation layer (256).
+      fusion_units: units of the fusion layer (256).
+      max_epochs: epochs allowed (300).
+      window: epochs over which the change of the training error is measured (10).
+      batch_size: SGD mini-batch size; clipped to n.
+      standardize: standardise every input feature with the training statistics.
+    """
+
+    transform_units: int = 256
+    fusion_units: int = 256
+    max_epochs: int = 300
+    window: int = 10
+    batch_size: int = 128
+    standardize: bool = True
+
+    def __post_init__(self):
+        for name in ("transform_units", "fusion_units", "max_epochs", "window", "batch_size"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value <= 0:
+                raise ValueError(f"DNNConfig.{name}: expected a positive int, got {value!r}")
+
+
+class DNNHParams(NamedTuple):
+    """Swept hyperparameters; every field is an array leaf (vmappable).
+
+    Attributes:
+      learning_rate: SGD step size (0.7).
+      l2: ``lambda`` of the weight penalty (3e-5).
+      tol: early-stop threshold on the change of the training error (1e-5).
+    """
+
+    learning_rate: jax.Array
+    l2: jax.Array
+    tol: jax.Array
+
+
+class DNNParams(NamedTuple):
+    """Parameters; per-view entries are tuples in view order.
+
+    Attributes:
+      input_mean: per view ``Float[Array, "d_v"]`` standardisation offsets.
+      input_scale: per view ``Float[Array, "d_v"]`` standardisation divisors.
+      transform_w: per view ``Float[Array, "d_v T"]``.
+      transform_b: per view ``Float[Array, "T"]``.
+      fusion_w: per view ``Float[Array, "T F"]`` (eq. 1's ``W_E^l``, ``W_E^h``).
+      fusion_b: ``Float[Array, "F"]``.
+      output_w: ``Float[Array, "F 3"]``.
+      output_b: ``Float[Array, "3"]``.
+    """
+
+    input_mean: tuple
+    input_scale: tuple
+    transform_w: tuple
+    transform_b: tuple
+    fusion_w: tuple
+    fusion_b: jax.Array
+    output_w: jax.Array
+    output_b: jax.Array
+
+
+class DNNInfo(NamedTuple):
+    """Attributes:
+    epochs: ``Int[Array, ""]`` epochs trained.
+    loss_history: ``Float[Array, "max_epochs+1"]`` ``E_0..E_epochs``, NaN after.
+    stopped_early: ``Bool[Array, ""]`` the change rule fired (not the epoch cap).
+    """
+
+    epochs: jax.Array
+    loss_history: jax.Array
+    stopped_early: jax.Array
+
+
+def default_hparams() -> DNNHParams:
+    """SF-Cooper section 4.1: learning rate 0.7, lambda = 3e-5, change tolerance 1e-5."""
+    return DNNHParams(
+        learning_rate=jnp.asarray(0.7, jnp.float32),
+        l2=jnp.asarray(3e-5, jnp.float32),
+        tol=jnp.asarray(1e-5, jnp.float32),
+    )
+
+
+def _as_arrays(hp: DNNHParams) -> DNNHParams:
+    return DNNHParams(*(jnp.asarray(v, jnp.float32) for v in hp))
+
+
+def init(key, input_dims, hparams: DNNHParams | None = None, *, config: DNNConfig = DNNConfig()):
+    """Random initial parameters (Glorot uniform weights, zero biases, identity scaling).
+
+    Args:
+      key: PRNG key.
+      input_dims: per-view widths ``(d_ground, d_aerial, ...)``.
+      hparams: unused (kept for the heads' common signature).
+      config: layer sizes.
+
+    Returns:
+      :class:`DNNParams`.
+    """
+    del hparams
+    dims = tuple(int(d) for d in input_dims)
+    if not dims or min(dims) <= 0:
+        raise ValueError(f"input_dims: expected positive per-view widths, got {input_dims!r}")
+    glorot = jax.nn.initializers.glorot_uniform()
+    keys = jax.random.split(key, 2 * len(dims) + 1)
+    t_units, f_units = config.transform_units, config.fusion_units
+    return DNNParams(
+        input_mean=tuple(jnp.zeros((d,), jnp.float32) for d in dims),
+        input_scale=tuple(jnp.ones((d,), jnp.float32) for d in dims),
+        transform_w=tuple(glorot(keys[v], (d, t_units), jnp.float32) for v, d in enumerate(dims)),
+        transform_b=tuple(jnp.zeros((t_units,), jnp.float32) for _ in dims),
+        fusion_w=tuple(glorot(keys[len(dims) + v], (t_units, f_units), jnp.float32) for v in range(len(dims))),
+        fusion_b=jnp.zeros((f_units,), jnp.float32),
+        output_w=glorot(keys[-1], (f_units, NUM_CLASSES), jnp.float32),
+        output_b=jnp.zeros((NUM_CLASSES,), jnp.float32),
+    )
+
+
+def _logits(params: DNNParams, views) -> jax.Array:
+    fused = params.fusion_b[None, :]
+    for v, x in enumerate(views):
+        x = (x - params.input_mean[v][None, :]) / params.input_scale[v][None, :]
+        # Transformation layer of view v.
+        z_v = jax.nn.sigmoid(x @ params.transform_w[v] + params.transform_b[v][None, :])
+        fused = fused + z_v @ params.fusion_w[v]
+    # Fusion layer, eq. 1: Z_F = sigmoid(W_l Z_l + W_h Z_h + b).
+    z_f = jax.nn.sigmoid(fused)
+    return z_f @ params.output_w + params.output_b[None, :]
+
+
+def penalty(params: DNNParams, l2) -> jax.Array:
+    """``l2/2 * sum`` of the squared Frobenius norms of every weight matrix (eq. 2)."""
+    matrices = list(params.transform_w) + list(params.fusion_w) + [params.output_w]
+    return 0.5 * l2 * sum(jnp.sum(jnp.square(w)) for w in matrices)
+
+
+def _objective(params: DNNParams, views, targets, l2) -> jax.Array:
+    cross_entropy = optax.softmax_cross_entropy(_logits(params, views), targets)
+    return jnp.mean(cross_entropy) + penalty(params, l2)
+
+
+def loss(params: DNNParams, inputs, labels, l2) -> jax.Array:
+    """The training objective of eq. 2: mean cross-entropy + :func:`penalty`.
+
+    Args:
+      params: the network.
+      inputs: tuple of per-view ``Float[Array, "n d_v"]``.
+      labels: ``Int[Array, "n"]``.
+      l2: ``lambda``.
+
+    Returns:
+      ``Float[Array, ""]``.
+    """
+    views, labels = check_inputs(inputs, labels)
+    views = tuple(jnp.asarray(v, jnp.float32) for v in views)
+    return _objective(params, views, one_hot(jnp.asarray(labels)), l2)
+
+
+class _TrainState(NamedTuple):
+    params: DNNParams
+    epoch: jax.Array
+    history: jax.Array
+    stopped: jax.Array
+
+
+def fit_with_info(key, inputs, labels, hparams: DNNHParams | None = None, *, config: DNNConfig = DNNConfig()):
+    """Trains the network; see :func:`fit`. Also returns :class:`DNNInfo`."""
+    views, labels = check_inputs(inputs, labels)
+    views = tuple(jnp.asarray(v, jnp.float32) for v in views)
+    hp = _as_arrays(default_hparams() if hparams is None else hparams)
+    n = views[0].shape[0]
+    batch = min(config.batch_size, n)
+    steps_per_epoch = n // batch
+    targets = one_hot(jnp.asarray(labels))
+    init_key, shuffle_key = jax.random.split(key)
+    params = init(init_key, tuple(v.shape[1] for v in views), config=config)
+    if config.standardize:
+        params = params._replace(
+            input_mean=tuple(jnp.mean(v, axis=0) for v in views),
+            # The floor keeps constant features (std 0) finite: they become 0.
+            input_scale=tuple(jnp.maximum(jnp.std(v, axis=0), 1e-6) for v in views),
+        )
+
+    grad_fn = jax.grad(_objective)
+
+    def sgd_step(p, batch_index):
+        batch_views = tuple(v[batch_index] for v in views)
+        g = grad_fn(p, batch_views, targets[batch_index], hp.l2)
+        updated = jax.tree.map(lambda w, dw: w - hp.learning_rate * dw, p, g)
+        # The standardisation statistics are data, not trained weights.
+        return updated._replace(input_mean=p.input_mean, input_scale=p.input_scale), None
+
+    def train_epoch(state: _TrainState) -> _TrainState:
+        order = jax.random.permutation(jax.random.fold_in(shuffle_key, state.epoch), n)
+        batches = order[: steps_per_epoch * batch].reshape(steps_per_epoch, batch)
+        p, _ = jax.lax.scan(sgd_step, state.params, batches)
+        epoch = state.epoch + 1
+        error = _objective(p, views, targets, hp.l2)
+        history = state.history.at[epoch].set(error)
+        # SF-Cooper 4.1: stop when the training error changed by < tol over `window` epochs.
+        previous = history[jnp.maximum(epoch - config.window, 0)]
+        stopped = (epoch >= config.window) & (jnp.abs(error - previous) < hp.tol)
+        return _TrainState(p, epoch, history, stopped)
+
+    def keep_going(state: _TrainState):
+        return (~state.stopped) & (state.epoch < config.max_epochs)
+
+    history = jnp.full((config.max_epochs + 1,), jnp.nan, jnp.float32)
+    history = history.at[0].set(_objective(params, views, targets, hp.l2))
+    start = _TrainState(params, jnp.zeros((), jnp.int32), history, jnp.zeros((), bool))
+    final = jax.lax.while_loop(keep_going, train_epoch, start)
+    info = DNNInfo(epochs=final.epoch, loss_history=final.history, stopped_early=final.stopped)
+    return final.params, info
+
+
+def fit(key, inputs, labels, hparams: DNNHParams | None = None, *, config: DNNConfig = DNNConfig()) -> DNNParams:
+    """Trains the four-layer DNN by SGD with the early-stop rule in ``lax.while_loop``.
+
+    Pure and jittable (``config`` static); vmaps over ``key`` and ``hparams`` leaves.
+
+    Args:
+      key: PRNG key (initial weights and the per-epoch shuffles).
+      inputs: tuple of per-view ``Float[Array, "n d_v"]`` (any number of views).
+      labels: ``Int[Array, "n"]`` class ids 0..2.
+      hparams: :class:`DNNHParams`; :func:`default_hparams` when ``None``.
+      config: :class:`DNNConfig` (sizes, epochs, batch size).
+
+    Returns:
+      :class:`DNNParams`.
+
+    Raises:
+      ValueError: bad views or labels.
+    """
+    return fit_with_info(key, inputs, labels, hparams, config=config)[0]
+
+
+def predict(params: DNNParams, inputs) -> jax.Array:
+    """Class probabilities ``Float[Array, "m 3"]`` for per-view inputs ``[m, d_v]``."""
+    views = check_views(inputs)
+    if len(views) != len(params.transform_w):
+        raise ValueError(f"inputs: {len(views)} views, the network was fitted on {len(params.transform_w)}")
+    for v, (x, w) in enumerate(zip(views, params.transform_w)):
+        if x.shape[1] != w.shape[-2]:
+            raise ValueError(f"inputs[{v}]: width {x.shape[1]} differs from the fitted {w.shape[-2]}")
+    views = tuple(jnp.asarray(v, jnp.float32) for v in views)
+    return jax.nn.softmax(_logits(params, views), axis=-1)
+
+
+def predict_labels(params: DNNParams, inputs) -> jax.Array:
+    """``Int[Array, "m"]`` class ids: the first argmax of :func:`predict`."""
+    return first_argmax(predict(params, inputs))
+
+
+__all__ = [
+    "DNNConfig",
+    "DNNHParams",
+    "DNNInfo",
+    "DNNParams",
+    "default_hparams",
+    "fit",
+    "fit_with_info",
+    "init",
+    "loss",
+    "penalty",
+    "predict",
+    "predict_labels",
+]

@@ -1,0 +1,529 @@
+"""One-vs-rest RBF SVM fusion head, dual solved by SMO in JAX (SPEC section 5).
+
+SF-Cooper section 3 (and DL-Cooper) fuse with an SVM: the per-view inputs are
+joined in view order, three binary problems "class c against the rest" are
+trained with an RBF kernel ``K(x, z) = exp(-gamma * |x - z|^2)``, C = 5e3 and
+gamma = 0.005 (the papers' grid-search values), and the class with the largest
+decision value wins, as scikit-learn's ``OneVsRestClassifier(SVC(kernel="rbf"))``.
+
+Solver: sequential minimal optimisation with libsvm's second-order working-set
+selection (Fan, Chen and Lin, JMLR 2005, "WSS 2") and libsvm's clipped two-variable
+update and bias rule, for the dual
+
+    min_a  1/2 a^T Q a - e^T a,  0 <= a_i <= C,  y^T a = 0,  Q_ij = y_i y_j K_ij,
+
+stopping when the maximal KKT violation ``m(a) - M(a)`` drops below ``tol``
+(libsvm's ``eps``, 1e-3).
+
+Float32 care: at C = 5e3 the gradient ``G = Q a - e`` is a sum of terms of size
+``a_j ~ C`` that cancel to values of order 10, beyond float32's resolution. Because
+``y^T a = 0``, ``Q a = Q' a`` for the shifted kernel ``K' = K - 1 = expm1(-gamma d^2)``
+(computed without cancellation), whose entries are small where the RBF is nearly
+flat (gamma = 0.005 on probabilities: ``|K'| <= 0.02``). The solver and the
+decision function both use ``K'``; the intercept absorbs the constant. After the
+loop the gradient is recomputed exactly from ``a``; if the exact gap is still
+above ``tol`` the loop resumes, at most ``refreshes`` times.
+
+Performance choices (PERF-NOTES, RBF SVM section, measured on this CPU):
+
+* Kernel columns: for low-dimensional inputs (the 6-value decision fusion) the two
+  columns an SMO step needs are computed elementwise from the inputs,
+  ``exp(-gamma * sum_d (x_d - x_i,d)^2)``; nothing of size n^2 is stored. For wide
+  inputs (the 8,192-value feature fusion) the squared-distance matrix is computed
+  once with a matrix product and the columns are read from it. The matrix holds
+  squared distances, not kernel values, so it does not depend on gamma and a
+  gamma grid shares it.
+* "Max, then the first index equal to it" replaces ``argmax``.
+* The three binary problems run one after another (``lax.map``) in one compiled
+  call, which beat ``vmap`` of the working-set loop.
+
+``fit`` takes a key for a uniform head interface; the SVM is deterministic and
+ignores it. Under ``jax.vmap`` over keys the solver is therefore not batched at
+all (its inputs are unbatched) and costs one fit. Under ``vmap`` over
+hyperparameters (C, gamma) the working-set loop is batched: correct, but every
+member runs until the slowest converges, and each step pays for all members, so
+a small grid is usually faster as a Python loop of jitted fits.
+
+Scores are the three decision values ``f_c(x) = sum_i a_i y_i K'(x_i, x) - rho_c``
+(equal to the usual ``sum_i a_i y_i K(x_i, x) - rho_c`` since ``y^T a = 0``; not
+probabilities); the prediction is their first argmax, as scikit-learn.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtrail.fusion._common import (
+    check_inputs,
+    check_views,
+    first_argmax,
+    first_argmin,
+    join_views,
+)
+from jaxtrail.labels import NUM_CLASSES
+
+# libsvm's TAU: floor for the curvature a_ij of a working pair.
+_TAU = 1e-12
+# Wider inputs than this get the precomputed squared-distance matrix ("auto").
+_PRECOMPUTE_MIN_DIM = 32
+# ... as long as that matrix stays below this many bytes.
+_PRECOMPUTE_MAX_BYTES = 2 << 30
+# Test rows per block in predict (bounds the [block, n_train] kernel in memory).
+_PREDICT_BLOCK = 1024
+# Kernel-column cache of the "columns" mode (scikit-learn's SVC default: 200 MB).
+_DEFAULT_CACHE_BYTES = 256 << 20
+
+
+class SVMHParams(NamedTuple):
+    """Hyperparameters; every field is an array leaf, so a grid can be vmapped.
+
+    Attributes:
+      C: box constraint, ``Float[Array, ""]`` (papers: 5e3).
+      gamma: RBF width, ``Float[Array, ""]`` (papers: 0.005).
+      tol: stopping tolerance on the maximal KKT violation (libsvm eps, 1e-3).
+      max_iter: SMO steps allowed per binary problem and refresh round.
+      refreshes: exact-gradient restarts allowed after the first SMO run.
+    """
+
+    C: jax.Array
+    gamma: jax.Array
+    tol: jax.Array
+    max_iter: jax.Array
+    refreshes: jax.Array
+
+
+class SVMParams(NamedTuple):
+    """A fitted one-vs-rest SVM.
+
+    Attributes:
+      support_inputs: ``Float[Array, "n D"]`` the joined training inputs (all of
+        them, so the shape is fixed; rows with zero coefficient are not support
+        vectors).
+      dual_coef: ``Float[Array, "3 n"]`` ``a_i * y_i`` of each binary problem.
+      intercept: ``Float[Array, "3"]`` ``-rho_c``.
+      gamma: ``Float[Array, ""]`` the kernel width used.
+    """
+
+    support_inputs: jax.Array
+    dual_coef: jax.Array
+    intercept: jax.Array
+    gamma: jax.Array
+
+
+class SVMInfo(NamedTuple):
+    """Solver diagnostics per binary problem (class c against the rest).
+
+    Attributes:
+      iterations: ``Int[Array, "3"]`` SMO steps taken in all rounds.
+      gap: ``Float[Array, "3"]`` final maximal KKT violation (exact gradient).
+      dual_objective: ``Float[Array, "3"]`` ``1/2 a^T Q a - e^T a`` at the end
+        (with ``K'``; equal to the ``K`` value while ``y^T a = 0``).
+      num_support: ``Int[Array, "3"]`` number of nonzero ``a_i``.
+    """
+
+    iterations: jax.Array
+    gap: jax.Array
+    dual_objective: jax.Array
+    num_support: jax.Array
+
+
+def default_hparams() -> SVMHParams:
+    """The papers' values: C = 5e3, gamma = 0.005 (SF-Cooper section 4), libsvm's tol."""
+    return SVMHParams(
+        C=jnp.asarray(5e3, jnp.float32),
+        gamma=jnp.asarray(0.005, jnp.float32),
+        tol=jnp.asarray(1e-3, jnp.float32),
+        max_iter=jnp.asarray(1_000_000, jnp.int32),
+        refreshes=jnp.asarray(3, jnp.int32),
+    )
+
+
+def _as_arrays(hp: SVMHParams) -> SVMHParams:
+    return SVMHParams(
+        C=jnp.asarray(hp.C, jnp.float32),
+        gamma=jnp.asarray(hp.gamma, jnp.float32),
+        tol=jnp.asarray(hp.tol, jnp.float32),
+        max_iter=jnp.asarray(hp.max_iter, jnp.int32),
+        refreshes=jnp.asarray(hp.refreshes, jnp.int32),
+    )
+
+
+def _squared_distances(a: jax.Array, b: jax.Array) -> jax.Array:
+    """``Float[Array, "m D"], Float[Array, "n D"] -> Float[Array, "m n"]`` via one matmul."""
+    a_sq = jnp.sum(a * a, axis=1)
+    b_sq = jnp.sum(b * b, axis=1)
+    cross = jnp.matmul(a, b.T, precision=jax.lax.Precision.HIGHEST)
+    return jnp.maximum(a_sq[:, None] + b_sq[None, :] - 2.0 * cross, 0.0)
+
+
+def _use_precomputed(n: int, dim: int, kernel: str) -> bool:
+    if kernel == "precomputed":
+        return True
+    if kernel == "columns":
+        return False
+    if kernel != "auto":
+        raise ValueError(f"kernel: expected 'auto', 'precomputed' or 'columns', got {kernel!r}")
+    return dim >= _PRECOMPUTE_MIN_DIM and n * n * 4 <= _PRECOMPUTE_MAX_BYTES
+
+
+class _ColumnCache(NamedTuple):
+    """LRU cache of shifted-kernel columns K'_:i, shared by the three problems.
+
+    ``slot_of[i]`` is the row of ``columns`` holding column i (-1 if absent), so a
+    lookup is O(1); only a miss pays for the LRU scan over the slots.
+    """
+
+    columns: jax.Array  # [m, n] K' columns
+    tags: jax.Array  # [m] sample held by each slot, -1 = empty
+    slot_of: jax.Array  # [n] slot of each sample, -1 = not cached
+    last_used: jax.Array  # [m] clock of the last use, -1 = never
+    clock: jax.Array  # []
+
+
+def _empty_cache(num_slots: int, n: int) -> _ColumnCache:
+    return _ColumnCache(
+        columns=jnp.zeros((num_slots, n), jnp.float32),
+        tags=jnp.full((num_slots,), -1, jnp.int32),
+        slot_of=jnp.full((n,), -1, jnp.int32),
+        last_used=jnp.full((num_slots,), -1, jnp.int32),
+        clock=jnp.zeros((), jnp.int32),
+    )
+
+
+def _make_column_source(x: jax.Array, gamma: jax.Array, precomputed: bool, cache_bytes: int):
+    """Builds the kernel-column source of the solver.
+
+    Returns ``(init_cache, column)``: ``column(cache, i) -> (K'_:i [n], cache)``.
+    Precomputed: the [n, n] matrix ``K'`` is built once with a matrix product and
+    ``cache`` is unused. Otherwise columns are computed elementwise from the inputs
+    (laid out [D, n], the feature sum unrolled for narrow inputs; PERF-NOTES:
+    elementwise beat a mat-vec) and kept in an LRU cache of ``cache_bytes``, as
+    libsvm's kernel cache: SMO revisits the same free support vectors, and the
+    exponentials dominate a step's cost on CPU.
+    """
+    n, dim = x.shape
+    if precomputed:
+        sq_dist = _squared_distances(x, x) * (1.0 - jnp.eye(n, dtype=jnp.float32))
+        shifted_kernel = jnp.expm1(-gamma * sq_dist)  # K' = K - 1, module doc
+        return (), lambda cache, i: (shifted_kernel[i], cache)
+
+    if dim < _PRECOMPUTE_MIN_DIM:
+        features = x.T  # [D, n]
+
+        def sq_dist_column(i):
+            point = jax.lax.dynamic_index_in_dim(features, i, axis=1, keepdims=False)  # [D]
+            total = jnp.zeros((n,), jnp.float32)
+            for d in range(dim):
+                total = total + jnp.square(features[d] - point[d])
+            return total
+
+    else:
+        sq_norms = jnp.sum(x * x, axis=1)
+
+        def sq_dist_column(i):
+            cross = jnp.matmul(x, x[i], precision=jax.lax.Precision.HIGHEST)
+            return jnp.maximum(sq_norms + sq_norms[i] - 2.0 * cross, 0.0).at[i].set(0.0)
+
+    if cache_bytes == 0:
+        return (), lambda cache, i: (jnp.expm1(-gamma * sq_dist_column(i)), cache)
+    num_slots = int(max(2, min(n, cache_bytes // (4 * n))))
+
+    def column(cache: _ColumnCache, i):
+        cached_slot = cache.slot_of[i]
+
+        def hit(_):
+            return cached_slot, jax.lax.dynamic_index_in_dim(cache.columns, cached_slot, 0, False)
+
+        def miss(_):
+            victim = first_argmin(cache.last_used)
+            return victim, jnp.expm1(-gamma * sq_dist_column(i))
+
+        slot, values = jax.lax.cond(cached_slot >= 0, hit, miss, None)
+        evicted = cache.tags[slot]
+        slot_of = cache.slot_of.at[jnp.where(evicted >= 0, evicted, n)].set(-1, mode="drop")
+        cache = _ColumnCache(
+            columns=jax.lax.dynamic_update_index_in_dim(cache.columns, values, slot, 0),
+            tags=cache.tags.at[slot].set(i),
+            slot_of=slot_of.at[i].set(slot),
+            last_used=cache.last_used.at[slot].set(cache.clock),
+            clock=cache.clock + 1,
+        )
+        return values, cache
+
+    return _empty_cache(num_slots, n), column
+
+
+class _SMOState(NamedTuple):
+    alpha: jax.Array  # [n]
+    grad: jax.Array  # [n]  G = Q a - e
+    grad_carry: jax.Array  # [n]  Kahan compensation of grad's running sum
+    cache: object  # _ColumnCache or ()
+    iteration: jax.Array  # [] steps taken in this round
+    gap: jax.Array  # [] m(a) - M(a) seen at the last selection
+
+
+def _kkt_gap(alpha, grad, y, C):
+    """Maximal KKT violation m(a) - M(a) (Fan et al. 2005, eq. 9)."""
+    minus_yg = -y * grad
+    up = jnp.where(y > 0, alpha < C, alpha > 0)
+    low = jnp.where(y > 0, alpha > 0, alpha < C)
+    gmax = jnp.max(jnp.where(up, minus_yg, -jnp.inf))
+    gmin = jnp.min(jnp.where(low, minus_yg, jnp.inf))
+    return gmax - gmin
+
+
+def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
+    """One SMO step: select the pair by WSS 2, move along it, update the gradient."""
+    alpha, grad = state.alpha, state.grad
+    C = hp.C
+    minus_yg = -y * grad
+    up = jnp.where(y > 0, alpha < C, alpha > 0)
+    low = jnp.where(y > 0, alpha > 0, alpha < C)
+    # WSS 2, first index: the maximal violator in I_up (Fan et al. 2005, section 3).
+    up_vals = jnp.where(up, minus_yg, -jnp.inf)
+    i = first_argmax(up_vals)
+    gmax = up_vals[i]
+    gmin = jnp.min(jnp.where(low, minus_yg, jnp.inf))
+    gap = gmax - gmin
+    # Shifted kernel column K' = K - 1 (module doc, "Float32 care").
+    k_i, cache = column(state.cache, i)
+    # a_it = K_ii + K_tt - 2 K_it = -2 K'_it for the RBF, exact for near-duplicates.
+    curvature = jnp.maximum(-2.0 * k_i, _TAU)
+    b = gmax - minus_yg
+    candidate = low & (minus_yg < gmax)
+    # Second index: the largest guaranteed decrease b^2 / a (Fan et al., Theorem 3).
+    j = first_argmin(jnp.where(candidate, -(b * b) / curvature, jnp.inf))
+    k_j, cache = column(cache, j)
+    # Move a_i += y_i t, a_j -= y_j t (keeps y^T a): the 1-D optimum t = b_ij / a_ij,
+    # clipped so both stay in [0, C] (the same point as libsvm's clipped update).
+    y_i, y_j, a_i, a_j = y[i], y[j], alpha[i], alpha[j]
+    room_i = jnp.where(y_i > 0, C - a_i, a_i)
+    room_j = jnp.where(y_j > 0, a_j, C - a_j)
+    active = gap >= hp.tol
+    step = jnp.minimum(jnp.minimum(b[j] / curvature[j], room_i), room_j)
+    step = jnp.where(active, step, 0.0)
+    # Land exactly on a bound when the clip binds, so the bound sets stay exact.
+    new_ai = jnp.where(active & (step >= room_i), jnp.where(y_i > 0, C, 0.0), a_i + y_i * step)
+    new_aj = jnp.where(active & (step >= room_j), jnp.where(y_j > 0, 0.0, C), a_j - y_j * step)
+    d_i, d_j = new_ai - a_i, new_aj - a_j
+    # G += Q_:i d_i + Q_:j d_j, Q_ti = y_t y_i K'_ti, summed with Kahan compensation
+    # so tens of thousands of float32 updates do not drift past tol.
+    increment = y * (k_i * (y_i * d_i) + k_j * (y_j * d_j)) - state.grad_carry
+    new_grad = grad + increment
+    grad_carry = (new_grad - grad) - increment
+    # Elementwise, not a scatter: it fuses into the gradient pass (a scatter in the
+    # loop body cost ~35% of the step on this CPU).
+    index = jnp.arange(alpha.shape[0], dtype=jnp.int32)
+    alpha = jnp.where(index == i, new_ai, jnp.where(index == j, new_aj, alpha))
+    iteration = state.iteration + active.astype(jnp.int32)
+    return _SMOState(alpha, new_grad, grad_carry, cache, iteration, gap)
+
+
+def _solve_binary(y, cache, column, exact_grad, hp: SVMHParams):
+    """SMO for one binary problem, with exact-gradient refresh rounds.
+
+    Args:
+      y: ``Float[Array, "n"]`` +1 (the class) / -1 (the rest).
+      cache: the column cache (carried across the three problems).
+      column: ``(cache, i) -> (K'_:i, cache)``.
+      exact_grad: ``alpha -> Float[Array, "n"]`` the gradient ``Q a - e`` recomputed.
+      hp: hyperparameters.
+
+    Returns:
+      ``(alpha, grad, cache, iterations, gap)`` with ``grad`` exact.
+    """
+    n = y.shape[0]
+
+    def smo_continue(state: _SMOState):
+        return (state.gap >= hp.tol) & (state.iteration < hp.max_iter)
+
+    def smo_round(carry):
+        alpha, grad, cache, total_iter, rounds, _ = carry
+        start = _SMOState(
+            alpha, grad, jnp.zeros_like(grad), cache,
+            jnp.zeros((), jnp.int32), jnp.asarray(jnp.inf, jnp.float32),
+        )
+        state = jax.lax.while_loop(smo_continue, lambda st: _smo_step(st, y, column, hp), start)
+        grad = exact_grad(state.alpha)
+        gap = _kkt_gap(state.alpha, grad, y, hp.C)
+        return state.alpha, grad, state.cache, total_iter + state.iteration, rounds + 1, gap
+
+    def round_continue(carry):
+        rounds, gap = carry[4], carry[5]
+        return (gap >= hp.tol) & (rounds <= hp.refreshes)
+
+    init = (
+        jnp.zeros((n,), jnp.float32),
+        -jnp.ones((n,), jnp.float32),
+        cache,
+        jnp.zeros((), jnp.int32),
+        jnp.zeros((), jnp.int32),
+        jnp.asarray(jnp.inf, jnp.float32),
+    )
+    alpha, grad, cache, iterations, _, gap = jax.lax.while_loop(round_continue, smo_round, init)
+    return alpha, grad, cache, iterations, gap
+
+
+def _rho(alpha, grad, y, C):
+    """libsvm's bias: mean of y_i G_i over free a_i, else the middle of the bounds."""
+    yg = y * grad
+    at_upper = alpha >= C
+    at_lower = alpha <= 0
+    free = ~(at_upper | at_lower)
+    # Bound a_i give one-sided limits on rho (libsvm Solver::calculate_rho).
+    gives_ub = (at_upper & (y < 0)) | (at_lower & (y > 0))
+    gives_lb = (at_upper & (y > 0)) | (at_lower & (y < 0))
+    ub = jnp.min(jnp.where(gives_ub, yg, jnp.inf))
+    lb = jnp.max(jnp.where(gives_lb, yg, -jnp.inf))
+    num_free = jnp.sum(free)
+    mean_free = jnp.sum(jnp.where(free, yg, 0.0)) / jnp.maximum(num_free, 1)
+    return jnp.where(num_free > 0, mean_free, 0.5 * (ub + lb))
+
+
+def fit_with_info(
+    key,
+    inputs,
+    labels,
+    hparams: SVMHParams | None = None,
+    *,
+    kernel: str = "auto",
+    cache_bytes: int = _DEFAULT_CACHE_BYTES,
+):
+    """Fits the one-vs-rest RBF SVM; see :func:`fit`. Also returns solver diagnostics.
+
+    Returns:
+      ``(SVMParams, SVMInfo)``.
+    """
+    del key  # deterministic solver; the argument keeps the heads' interface uniform
+    views, labels = check_inputs(inputs, labels)
+    if cache_bytes < 0:
+        raise ValueError(f"cache_bytes: must be >= 0 (0 = no cache), got {cache_bytes}")
+    hp = _as_arrays(default_hparams() if hparams is None else hparams)
+    x = join_views(views)
+    n, dim = x.shape
+    labels = jnp.asarray(labels, jnp.int32)
+    # One-vs-rest targets (SPEC section 5): +1 for class c, -1 for the rest. [3, n]
+    targets = jnp.where(labels[None, :] == jnp.arange(NUM_CLASSES)[:, None], 1.0, -1.0)
+    cache, column = _make_column_source(x, hp.gamma, _use_precomputed(n, dim, kernel), cache_bytes)
+
+    def exact_grad_fn(y):
+        def exact_grad(alpha):
+            # Q a - e with Q_ts = y_t y_s K'_ts, blocked over rows to bound memory.
+            coef = y * alpha
+            padded, _ = _pad_rows(x, _PREDICT_BLOCK)
+            rows = jax.lax.map(
+                lambda block: jnp.matmul(
+                    jnp.expm1(-hp.gamma * _squared_distances(block, x)),
+                    coef,
+                    precision=jax.lax.Precision.HIGHEST,
+                ),
+                padded.reshape(-1, _PREDICT_BLOCK, dim),
+            )
+            return y * rows.reshape(-1)[:n] - 1.0
+
+        return exact_grad
+
+    def solve_one(cache, y):
+        alpha, grad, cache, iterations, gap = _solve_binary(y, cache, column, exact_grad_fn(y), hp)
+        rho = _rho(alpha, grad, y, hp.C)
+        # 1/2 a^T Q a - e^T a = 1/2 a^T (G + e) - e^T a = 1/2 a^T (G - e).
+        objective = 0.5 * jnp.dot(alpha, grad - 1.0)
+        num_sv = jnp.sum(alpha > 0).astype(jnp.int32)
+        return cache, (alpha * y, -rho, iterations, gap, objective, num_sv)
+
+    # The three binary problems one after another in one compiled call (PERF-NOTES:
+    # this beat vmap of the working-set loop), sharing the kernel-column cache.
+    _, (dual_coef, intercept, iterations, gap, objective, num_sv) = jax.lax.scan(
+        solve_one, cache, targets
+    )
+    params = SVMParams(support_inputs=x, dual_coef=dual_coef, intercept=intercept, gamma=hp.gamma)
+    info = SVMInfo(iterations=iterations, gap=gap, dual_objective=objective, num_support=num_sv)
+    return params, info
+
+
+def fit(
+    key,
+    inputs,
+    labels,
+    hparams: SVMHParams | None = None,
+    *,
+    kernel: str = "auto",
+    cache_bytes: int = _DEFAULT_CACHE_BYTES,
+) -> SVMParams:
+    """Fits the one-vs-rest RBF SVM (SPEC section 5) by SMO.
+
+    Pure and jittable (``kernel`` and ``cache_bytes`` are static). Works under
+    ``jax.vmap`` over keys (the key is unused, so the solver is not batched) and
+    over ``hparams`` leaves (batched, see the module doc).
+
+    Args:
+      key: a PRNG key (unused: the solver is deterministic).
+      inputs: tuple of per-view ``Float[Array, "n d_v"]`` (any number of views).
+      labels: ``Int[Array, "n"]`` class ids 0..2.
+      hparams: :class:`SVMHParams`; :func:`default_hparams` when ``None``.
+      kernel: ``"auto"`` (precompute the kernel for wide inputs), ``"precomputed"``
+        or ``"columns"`` (compute kernel columns elementwise, with a cache).
+      cache_bytes: size of the kernel-column cache in ``"columns"`` mode.
+
+    Returns:
+      :class:`SVMParams`.
+
+    Raises:
+      ValueError: bad views or labels (see ``jaxtrail.fusion._common``).
+    """
+    return fit_with_info(key, inputs, labels, hparams, kernel=kernel, cache_bytes=cache_bytes)[0]
+
+
+def _pad_rows(x: jax.Array, block: int):
+    pad = (-x.shape[0]) % block
+    return jnp.pad(x, ((0, pad), (0, 0))), pad
+
+
+def predict(params: SVMParams, inputs) -> jax.Array:
+    """One-vs-rest decision values.
+
+    Args:
+      params: from :func:`fit`.
+      inputs: tuple of per-view ``Float[Array, "m d_v"]``, same widths as in fit.
+
+    Returns:
+      ``Float[Array, "m 3"]`` decision values ``f_c(x)``; predict with their argmax.
+
+    Raises:
+      ValueError: bad views, or a joined width different from the training one.
+    """
+    views = check_views(inputs)
+    x = join_views(views)
+    train_dim = params.support_inputs.shape[-1]
+    if x.shape[1] != train_dim:
+        raise ValueError(f"inputs: joined width {x.shape[1]} differs from the fitted {train_dim}")
+    m = x.shape[0]
+    block = min(_PREDICT_BLOCK, m)
+    padded, pad = _pad_rows(x, block)
+
+    def block_scores(rows):
+        # Shifted kernel K' = K - 1, as in the solver (module doc).
+        k = jnp.expm1(-params.gamma * _squared_distances(rows, params.support_inputs))
+        return jnp.matmul(k, params.dual_coef.T, precision=jax.lax.Precision.HIGHEST) + params.intercept[None, :]
+
+    scores = jax.lax.map(block_scores, padded.reshape(-1, block, x.shape[1]))
+    return scores.reshape(-1, NUM_CLASSES)[:m]
+
+
+def predict_labels(params: SVMParams, inputs) -> jax.Array:
+    """``Int[Array, "m"]`` class ids: the first argmax of :func:`predict`."""
+    return first_argmax(predict(params, inputs))
+
+
+__all__ = [
+    "SVMHParams",
+    "SVMInfo",
+    "SVMParams",
+    "default_hparams",
+    "fit",
+    "fit_with_info",
+    "predict",
+    "predict_labels",
+]

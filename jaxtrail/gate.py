@@ -1,0 +1,159 @@
+"""The "threshold" gate: fuse only when the ground robot is unsure (SPEC section 4).
+
+SF-Cooper section 3.1 / Algorithm 1: ``psi`` is the largest of the ground
+classifier's three softmax probabilities. Rule used everywhere in jaxtrail
+(docs/CONTRACTS.md): fuse where ``psi < threshold``, strictly; a tie
+``psi == threshold`` keeps the ground decision (DL-Cooper writes "<=", we do
+not). So threshold 1 fuses every sample whose ``psi < 1`` and a sample with
+``psi == 1.0`` exactly is never fused; threshold 0 never fuses.
+
+Final decision = the fused decision where fused, else the ground decision
+(the ground classifier's first argmax).
+
+Everything is vectorised over a whole threshold grid at once, and over any
+leading axes of the fused predictions (heads, seeds). :func:`accuracy_curve`
+uses the sort-and-cumulative-sum algorithm (PERF-NOTES, accuracy surface): sort
+``psi`` once, then the accuracy at every threshold is a prefix sum read at
+``searchsorted(psi_sorted, t, side="left")`` = the number of samples with
+``psi < t``; its cost is O(n log n + T log n) instead of O(T n).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxtrail.fusion._common import first_argmax
+
+
+def confidence(ground_probs: jax.Array) -> jax.Array:
+    """``psi`` = the maximum ground probability.
+
+    Args:
+      ground_probs: ``Float[Array, "... n 3"]``.
+
+    Returns:
+      ``Float[Array, "... n"]``.
+    """
+    return jnp.max(jnp.asarray(ground_probs), axis=-1)
+
+
+def fuse_mask(psi: jax.Array, thresholds: jax.Array) -> jax.Array:
+    """Where to fuse: ``psi < threshold`` (strict), for every threshold.
+
+    Args:
+      psi: ``Float[Array, "n"]`` ground confidences.
+      thresholds: ``Float[Array, "T"]`` (or a scalar).
+
+    Returns:
+      ``Bool[Array, "T n"]`` (``[n]`` for a scalar threshold).
+    """
+    psi = jnp.asarray(psi)
+    thresholds = jnp.asarray(thresholds, psi.dtype)
+    if thresholds.ndim == 0:
+        return psi < thresholds
+    return psi[None, :] < thresholds[:, None]
+
+
+def gated_predictions(ground_probs: jax.Array, fused_pred: jax.Array, thresholds: jax.Array) -> jax.Array:
+    """Final decisions for every threshold: fused where ``psi < t``, else ground.
+
+    Args:
+      ground_probs: ``Float[Array, "n 3"]``.
+      fused_pred: ``Int[Array, "... n"]`` fused class ids; leading axes are kept
+        (heads, seeds).
+      thresholds: ``Float[Array, "T"]``.
+
+    Returns:
+      ``Int[Array, "... T n"]``.
+    """
+    ground_probs = jnp.asarray(ground_probs)
+    fused_pred = jnp.asarray(fused_pred)
+    if ground_probs.ndim != 2 or ground_probs.shape[-1] != 3:
+        raise ValueError(f"ground_probs: expected shape [n, 3], got {ground_probs.shape}")
+    if fused_pred.shape[-1:] != ground_probs.shape[:1]:
+        raise ValueError(
+            f"fused_pred: last axis {fused_pred.shape[-1:]} must match ground_probs' n = {ground_probs.shape[0]}"
+        )
+    thresholds = jnp.atleast_1d(jnp.asarray(thresholds, ground_probs.dtype))
+    ground_pred = first_argmax(ground_probs)
+    mask = fuse_mask(confidence(ground_probs), thresholds)  # [T, n]
+    out_shape = fused_pred.shape[:-1] + mask.shape
+    fused = jnp.broadcast_to(fused_pred[..., None, :], out_shape)
+    ground = jnp.broadcast_to(ground_pred, out_shape)
+    return jnp.where(jnp.broadcast_to(mask, out_shape), fused, ground).astype(jnp.int32)
+
+
+def accuracy_curve(
+    ground_probs: jax.Array,
+    fused_pred: jax.Array,
+    labels: jax.Array,
+    thresholds: jax.Array,
+    sample_mask: jax.Array | None = None,
+):
+    """Gated accuracy and fusion rate over a threshold grid, by sort + cumulative sums.
+
+    Args:
+      ground_probs: ``Float[Array, "n 3"]``.
+      fused_pred: ``Int[Array, "... n"]`` fused class ids (leading axes: heads, seeds).
+      labels: ``Int[Array, "n"]``.
+      thresholds: ``Float[Array, "T"]``.
+      sample_mask: optional ``Bool[Array, "n"]``; only True samples count (e.g.
+        the basic test set, or a number of limited-view locations).
+
+    Returns:
+      ``(accuracy, fused_fraction)``: ``Float[Array, "... T"]`` and
+      ``Float[Array, "T"]`` (the fraction of counted samples sent to fusion,
+      the papers' mu).
+    """
+    ground_probs = jnp.asarray(ground_probs)
+    fused_pred = jnp.asarray(fused_pred)
+    labels = jnp.asarray(labels)
+    n = ground_probs.shape[0]
+    if ground_probs.shape != (n, 3) or labels.shape != (n,) or fused_pred.shape[-1:] != (n,):
+        raise ValueError(
+            f"shapes: ground_probs {ground_probs.shape}, fused_pred {fused_pred.shape}, labels {labels.shape} "
+            "must be [n, 3], [..., n], [n]"
+        )
+    weight = jnp.ones((n,), jnp.float32) if sample_mask is None else jnp.asarray(sample_mask, jnp.float32)
+    if weight.shape != (n,):
+        raise ValueError(f"sample_mask: expected shape ({n},), got {weight.shape}")
+    thresholds = jnp.atleast_1d(jnp.asarray(thresholds, ground_probs.dtype))
+    psi = confidence(ground_probs)
+    ground_correct = (first_argmax(ground_probs) == labels).astype(jnp.float32) * weight  # [n]
+    fused_correct = (fused_pred == jnp.broadcast_to(labels, fused_pred.shape)).astype(jnp.float32)
+    fused_correct = fused_correct * jnp.broadcast_to(weight, fused_pred.shape)  # [..., n]
+    order = jnp.argsort(psi)
+    psi_sorted = psi[order]
+    # Gain of fusing each sample instead of keeping the ground decision, in psi order.
+    gain = jnp.take(fused_correct - jnp.broadcast_to(ground_correct, fused_correct.shape), order, axis=-1)
+    zero = jnp.zeros(gain.shape[:-1] + (1,), gain.dtype)
+    gain_prefix = jnp.concatenate([zero, jnp.cumsum(gain, axis=-1)], axis=-1)  # [..., n+1]
+    weight_prefix = jnp.concatenate([jnp.zeros((1,), jnp.float32), jnp.cumsum(weight[order])])
+    # Number of samples with psi < t: strict, so a tie is not fused.
+    num_fused = jnp.searchsorted(psi_sorted, thresholds, side="left")  # [T]
+    total = jnp.maximum(jnp.sum(weight), 1.0)
+    correct = jnp.sum(ground_correct) + jnp.take(gain_prefix, num_fused, axis=-1)
+    return correct / total, weight_prefix[num_fused] / total
+
+
+def accuracy_curve_dense(ground_probs, fused_pred, labels, thresholds, sample_mask=None):
+    """Reference for :func:`accuracy_curve` by the direct [T, n] rule (tests, small n)."""
+    labels = jnp.asarray(labels)
+    n = labels.shape[0]
+    weight = jnp.ones((n,), jnp.float32) if sample_mask is None else jnp.asarray(sample_mask, jnp.float32)
+    final = gated_predictions(ground_probs, fused_pred, thresholds)  # [..., T, n]
+    total = jnp.maximum(jnp.sum(weight), 1.0)
+    hits = (final == jnp.broadcast_to(labels, final.shape)).astype(jnp.float32)
+    accuracy = jnp.sum(hits * jnp.broadcast_to(weight, final.shape), axis=-1) / total
+    mask = fuse_mask(confidence(ground_probs), jnp.atleast_1d(jnp.asarray(thresholds, jnp.float32)))
+    return accuracy, jnp.sum(mask.astype(jnp.float32) * weight[None, :], axis=-1) / total
+
+
+__all__ = [
+    "accuracy_curve",
+    "accuracy_curve_dense",
+    "confidence",
+    "fuse_mask",
+    "gated_predictions",
+]

@@ -1,0 +1,350 @@
+"""The per-robot classifiers as pure ``init`` / ``apply`` functions (SPEC section 3).
+
+``create(name, num_classes=3, image_size=(H, W))`` returns a :class:`Model` with
+
+* ``init(key) -> params`` and
+* ``apply(params, images, *, train=False, key=None) -> (logits, aux)``,
+
+where ``images`` is ``Float[Array, "B H W 3"]`` in ``[0, 1]``, ``logits`` is
+``Float[Array, "B num_classes"]``, ``aux["probs"]`` the softmax ("decision") and
+``aux["features"]`` ``Float[Array, "B D"]`` the vector the fusion heads consume
+(FC7 with D = 4,096 for AlexNet, the penultimate layer for the small models).
+Both are plain functions of arrays: they work under ``jit``, ``vmap`` and ``grad``.
+The modules are Flax Linen; users never touch them.
+
+Architectures:
+
+* ``"alexnet"``: the Caffe reference model the papers used (SPEC section 3):
+  conv1 96@11x11/4, LRN, max-pool 3/2; conv2 256@5x5 pad 2 in 2 groups, LRN,
+  pool; conv3 384@3x3; conv4 384@3x3 in 2 groups; conv5 256@3x3 in 2 groups;
+  pool; fc6 4096 + dropout 0.5; fc7 4096 + dropout 0.5; fc8 with ``num_classes``
+  outputs. Pooling rounds up as Caffe does, so 224x224 and 227x227 inputs both
+  reach 6x6x256 before fc6 and have the same parameter count. Initialisation
+  follows the reference prototxt (Gaussian std 0.01, 0.005 for fc6/fc7; bias 1
+  on conv2/4/5 and fc6/fc7, 0 elsewhere).
+* ``"small"``: conv 32-64-128-256 (3x3, ReLU, 2x2 max-pool each), fc 256, fc out.
+* ``"tiny"``: conv 16-32-64, fc 128, fc out. The CPU "quick" profile uses it.
+
+Grouped convolutions are two convolutions on the channel halves, concatenated
+(the same maths as Caffe's ``group: 2``; on XLA:CPU it is much faster than
+``feature_group_count``, see PERF-NOTES.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from jaxtrail import labels
+
+MODEL_NAMES = ("alexnet", "small", "tiny")
+
+# Caffe's AlexNet LRN (SPEC section 3): local_size 5, alpha 1e-4, beta 0.75, k 1.
+LRN_SIZE, LRN_ALPHA, LRN_BETA, LRN_K = 5, 1e-4, 0.75, 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    """Everything needed to rebuild a model (recorded in each training run).
+
+    Attributes:
+      name: one of :data:`MODEL_NAMES`.
+      num_classes: outputs of the last layer (3: ML, GS, MR).
+      image_size: ``(H, W)`` of the input images.
+      dtype: compute dtype name ("float32" or "bfloat16"); parameters stay float32.
+      lrn: AlexNet only; apply local response normalisation (Caffe: True).
+    """
+
+    name: str = "tiny"
+    num_classes: int = labels.NUM_CLASSES
+    image_size: tuple[int, int] = (48, 48)
+    dtype: str = "float32"
+    lrn: bool = True
+
+    def __post_init__(self):
+        if self.name not in MODEL_NAMES:
+            raise ValueError(f"model name {self.name!r} is not one of {MODEL_NAMES}")
+        if self.num_classes < 2:
+            raise ValueError(f"num_classes must be >= 2, got {self.num_classes}")
+        size = tuple(int(s) for s in self.image_size)
+        if len(size) != 2 or min(size) < 1:
+            raise ValueError(f"image_size must be (H, W) with positive ints, got {self.image_size}")
+        object.__setattr__(self, "image_size", size)
+        if self.dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"dtype must be 'float32' or 'bfloat16', got {self.dtype!r}")
+        minimum = 67 if self.name == "alexnet" else 2 ** (len(_SMALL_FAMILY[self.name][0]))
+        if min(size) < minimum:
+            raise ValueError(f"image_size {size} is too small for {self.name!r} (minimum side {minimum})")
+
+    def to_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "image_size": list(self.image_size)}
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "ModelConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ValueError(f"model config has unknown fields {sorted(unknown)}")
+        values = dict(values)
+        if "image_size" in values:
+            values["image_size"] = tuple(values["image_size"])
+        return cls(**values)
+
+
+# name -> (conv widths, hidden width)
+_SMALL_FAMILY = {"small": ((32, 64, 128, 256), 256), "tiny": ((16, 32, 64), 128)}
+
+
+def local_response_norm(x: jax.Array) -> jax.Array:
+    """Caffe's across-channel LRN: ``x / (k + alpha/n * sum_window x^2) ** beta``.
+
+    Args:
+      x: ``Float[Array, "B H W C"]``.
+
+    Returns:
+      Same shape; the window of ``LRN_SIZE`` channels is centred and zero-padded.
+    """
+    half = LRN_SIZE // 2
+    squared = jnp.square(x.astype(jnp.float32))
+    padded = jnp.pad(squared, ((0, 0), (0, 0), (0, 0), (half, half)))
+    channels = x.shape[-1]
+    window = sum(padded[..., i : i + channels] for i in range(LRN_SIZE))
+    scale = LRN_K + (LRN_ALPHA / LRN_SIZE) * window
+    # scale ** -0.75 = rsqrt(scale) * sqrt(rsqrt(scale)); cheaper than a general power.
+    inv = jax.lax.rsqrt(scale)
+    return (x * (inv * jnp.sqrt(inv)).astype(x.dtype)).astype(x.dtype)
+
+
+def caffe_max_pool(x: jax.Array, window: int = 3, stride: int = 2) -> jax.Array:
+    """Max pooling with Caffe's ceil rounding: ``out = ceil((n - window) / stride) + 1``.
+
+    Args:
+      x: ``Float[Array, "B H W C"]``.
+
+    Returns:
+      ``Float[Array, "B H' W' C"]``.
+    """
+    pads = []
+    for n in x.shape[1:3]:
+        out = -(-(n - window) // stride) + 1
+        pads.append((0, max(0, (out - 1) * stride + window - n)))
+    # reduce_window pads with the init value (-inf) so the extra row/column never wins.
+    return nn.max_pool(x, (window, window), strides=(stride, stride), padding=pads)
+
+
+def _gauss(std: float):
+    return nn.initializers.normal(stddev=std)
+
+
+class _GroupedConv(nn.Module):
+    """Caffe ``group: 2``: two convolutions on the channel halves, concatenated."""
+
+    features: int
+    kernel: int
+    padding: int
+    bias: float
+    dtype: Any
+
+    @nn.compact
+    def __call__(self, x):
+        half = x.shape[-1] // 2
+        outs = []
+        for g, part in enumerate((x[..., :half], x[..., half:])):
+            outs.append(
+                nn.Conv(
+                    self.features // 2,
+                    (self.kernel, self.kernel),
+                    padding=self.padding,
+                    kernel_init=_gauss(0.01),
+                    bias_init=nn.initializers.constant(self.bias),
+                    dtype=self.dtype,
+                    name=f"g{g}",
+                )(part)
+            )
+        return jnp.concatenate(outs, axis=-1)
+
+
+class AlexNet(nn.Module):
+    """Caffe reference AlexNet with a ``num_classes``-way fc8 (SPEC section 3)."""
+
+    num_classes: int = 3
+    lrn: bool = True
+    dtype: Any = jnp.float32
+
+    @nn.compact
+    def __call__(self, x, train: bool = False):
+        # Caffe subtracts the mean image; centring [0, 1] inputs at 0.5 and scaling
+        # back to the 0..255 range keeps the reference initialisation's scales.
+        x = ((x - 0.5) * 255.0).astype(self.dtype)
+        norm = local_response_norm if self.lrn else (lambda v: v)
+        x = nn.Conv(96, (11, 11), strides=(4, 4), padding="VALID", kernel_init=_gauss(0.01),
+                    dtype=self.dtype, name="conv1")(x)
+        x = caffe_max_pool(norm(nn.relu(x)))
+        x = _GroupedConv(256, 5, 2, 1.0, self.dtype, name="conv2")(x)
+        x = caffe_max_pool(norm(nn.relu(x)))
+        x = nn.relu(nn.Conv(384, (3, 3), padding=1, kernel_init=_gauss(0.01), dtype=self.dtype,
+                            name="conv3")(x))
+        x = nn.relu(_GroupedConv(384, 3, 1, 1.0, self.dtype, name="conv4")(x))
+        x = nn.relu(_GroupedConv(256, 3, 1, 1.0, self.dtype, name="conv5")(x))
+        x = caffe_max_pool(x)
+        x = x.reshape((x.shape[0], -1))
+        x = nn.relu(nn.Dense(4096, kernel_init=_gauss(0.005), bias_init=nn.initializers.ones,
+                             dtype=self.dtype, name="fc6")(x))
+        x = nn.Dropout(0.5, deterministic=not train)(x)
+        fc7 = nn.relu(nn.Dense(4096, kernel_init=_gauss(0.005), bias_init=nn.initializers.ones,
+                               dtype=self.dtype, name="fc7")(x))
+        x = nn.Dropout(0.5, deterministic=not train)(fc7)
+        logits = nn.Dense(self.num_classes, kernel_init=_gauss(0.01), dtype=self.dtype, name="fc8")(x)
+        # FC7 as the papers' "feature": the ReLU output (Caffe's relu7 is in place).
+        return logits.astype(jnp.float32), fc7.astype(jnp.float32)
+
+
+class SmallCNN(nn.Module):
+    """A VGG-like CPU-sized CNN: ``[conv3x3-ReLU-pool2] * len(widths)``, fc, fc."""
+
+    widths: tuple[int, ...]
+    hidden: int
+    num_classes: int = 3
+    dtype: Any = jnp.float32
+
+    @nn.compact
+    def __call__(self, x, train: bool = False):
+        del train  # no dropout: the small models are trained for few epochs.
+        x = (x - 0.5).astype(self.dtype)
+        for i, width in enumerate(self.widths):
+            x = nn.relu(nn.Conv(width, (3, 3), padding="SAME", dtype=self.dtype, name=f"conv{i + 1}")(x))
+            x = nn.max_pool(x, (2, 2), strides=(2, 2))
+        x = x.reshape((x.shape[0], -1))
+        features = nn.relu(nn.Dense(self.hidden, dtype=self.dtype, name="fc1")(x))
+        logits = nn.Dense(self.num_classes, dtype=self.dtype, name="fc2")(features)
+        return logits.astype(jnp.float32), features.astype(jnp.float32)
+
+
+@dataclasses.dataclass(frozen=True)
+class Model:
+    """A classifier as two pure functions plus the config that rebuilds it.
+
+    Attributes:
+      config: the :class:`ModelConfig`.
+      module: the Flax Linen module (an implementation detail).
+      uses_dropout: whether ``apply(..., train=True)`` needs a ``key``.
+    """
+
+    config: ModelConfig
+    module: nn.Module
+    uses_dropout: bool
+
+    @property
+    def name(self) -> str:
+        return self.config.name
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return self.config.image_size
+
+    def init(self, key: jax.Array):
+        """Returns the parameter pytree for ``key`` (float32 leaves)."""
+        dummy = jnp.zeros((1, *self.config.image_size, 3), jnp.float32)
+        return self.module.init({"params": key}, dummy, train=False)["params"]
+
+    def apply(self, params, images: jax.Array, *, train: bool = False, key: jax.Array | None = None):
+        """Runs the classifier.
+
+        Args:
+          params: from :meth:`init`.
+          images: ``Float[Array, "B H W 3"]`` in [0, 1], ``(H, W) == image_size``.
+          train: dropout on (needs ``key`` for AlexNet).
+          key: PRNG key for dropout.
+
+        Returns:
+          ``(logits, aux)``: ``Float[Array, "B C"]`` and a dict with ``probs``
+          ``Float[Array, "B C"]`` and ``features`` ``Float[Array, "B D"]``.
+        """
+        if images.ndim != 4 or tuple(images.shape[1:]) != (*self.config.image_size, 3):
+            raise ValueError(
+                f"{self.name}: images must be [B, {self.config.image_size[0]}, "
+                f"{self.config.image_size[1]}, 3], got {tuple(images.shape)}"
+            )
+        rngs = None
+        if train and self.uses_dropout:
+            if key is None:
+                raise ValueError(f"{self.name}: apply(train=True) needs a dropout key")
+            rngs = {"dropout": key}
+        logits, features = self.module.apply({"params": params}, images, train=train, rngs=rngs)
+        return logits, {"probs": jax.nn.softmax(logits, axis=-1), "features": features}
+
+    @property
+    def feature_dim(self) -> int:
+        if self.name == "alexnet":
+            return 4096
+        return _SMALL_FAMILY[self.name][1]
+
+
+def create(name: str = "tiny", num_classes: int = labels.NUM_CLASSES, image_size=(48, 48), *,
+           dtype: str = "float32", lrn: bool = True) -> Model:
+    """Builds a classifier by name (see the module docstring).
+
+    Args:
+      name: ``"alexnet"``, ``"small"`` or ``"tiny"``.
+      num_classes: number of outputs (3).
+      image_size: ``(H, W)``; AlexNet runs at the papers' 224x224 or Caffe's 227x227.
+      dtype: compute dtype, "float32" or "bfloat16".
+      lrn: AlexNet only; keep the local response normalisation (Caffe does).
+
+    Returns:
+      A :class:`Model`.
+    """
+    return from_config(ModelConfig(name, num_classes, tuple(image_size), dtype, lrn))
+
+
+def from_config(config: ModelConfig) -> Model:
+    """Builds the :class:`Model` a :class:`ModelConfig` describes."""
+    dtype = jnp.dtype(config.dtype)
+    if config.name == "alexnet":
+        module = AlexNet(num_classes=config.num_classes, lrn=config.lrn, dtype=dtype)
+        return Model(config, module, uses_dropout=True)
+    widths, hidden = _SMALL_FAMILY[config.name]
+    module = SmallCNN(widths=widths, hidden=hidden, num_classes=config.num_classes, dtype=dtype)
+    return Model(config, module, uses_dropout=False)
+
+
+def prepare_images(images: jax.Array, image_size) -> jax.Array:
+    """Turns stored images into model input: float32 in [0, 1] at ``image_size``.
+
+    Args:
+      images: ``UInt8[Array, "B H W 3"]`` (0..255) or float in [0, 1].
+      image_size: static ``(H', W')`` the model expects.
+
+    Returns:
+      ``Float[Array, "B H' W' 3"]``, bilinearly resized when the sizes differ
+      (e.g. the papers rescale their frames to 224x224).
+    """
+    if images.ndim != 4 or images.shape[-1] != 3:
+        raise ValueError(f"images must be [B, H, W, 3], got {tuple(images.shape)}")
+    if jnp.issubdtype(images.dtype, jnp.integer):
+        images = images.astype(jnp.float32) / 255.0
+    else:
+        images = images.astype(jnp.float32)
+    size = tuple(image_size)
+    if tuple(images.shape[1:3]) != size:
+        images = jax.image.resize(images, (images.shape[0], *size, 3), "bilinear", antialias=False)
+        images = jnp.clip(images, 0.0, 1.0)
+    return images
+
+
+def count_params(params) -> int:
+    """Total number of scalar parameters in a pytree."""
+    return int(sum(math.prod(leaf.shape) for leaf in jax.tree_util.tree_leaves(params)))
+
+
+def weight_decay_mask(params) -> Any:
+    """True for weight matrices/kernels, False for biases (Caffe's decay_mult 0 on biases)."""
+    return jax.tree_util.tree_map_with_path(
+        lambda path, leaf: getattr(path[-1], "key", "") != "bias", params
+    )
+

@@ -1,0 +1,628 @@
+"""The accuracy/threshold surface over limited-view splits, in one jitted pass.
+
+What is measured (SPEC sections 4, 6, 7; SF-Cooper Figs. 5, 6, 7): the gated system
+takes the ground decision where the ground confidence ``psi >= threshold`` and the
+fusion head's decision where ``psi < threshold`` (strict: a tie is not fused,
+docs/CONTRACTS.md). Its accuracy is measured on growing test subsets: column ``k``
+holds the basic test set plus the limited-view samples of locations ``0..k-1``
+(SF-Cooper Fig. 5 adds the 15 limited-view test locations one by one).
+
+How (the cost is ``O(N log N + B (N + T L))``, never ``T x N x L``): every sample
+falls in one bin of (limited-view group, ground correct?, number of thresholds
+<= psi). The bins are shared by every head and seed, so the samples are sorted
+by bin once; per head, one cumulative sum of "fused decision is right" along that
+order, read at the bin boundaries, gives every count for every threshold; a short
+cumulative sum over the groups then gives the nested subsets. The gate-only counts
+(how many samples, how many fused) are the bin boundaries themselves.
+
+Besides the accuracy ``H`` the same pass gives, per threshold and subset, the
+quantities of Theorem 1 (DL-Cooper section IV.C): the fraction fused ``mu``, ``G``,
+the single false-positive rate ``p``, the exact two-rate decomposition and both
+predictions of ``H``. See ``Surface`` for the definitions.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+from typing import Any, Mapping, NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from jaxtrail import theory
+
+__all__ = [
+    "Surface",
+    "accuracy_surface",
+    "analyze_predictions",
+    "gated_surface",
+    "limited_location_index",
+]
+
+_BATCH_AXIS = "batch"
+
+
+class Surface(NamedTuple):
+    """Every quantity of one surface pass. ``...`` = the leading axes of ``fused_pred``.
+
+    Column ``k`` of the last axis is the subset "basic + limited-view locations
+    ``0..k-1``"; axis ``T`` follows the thresholds in the order given. A ratio whose
+    denominator is 0 (an empty subset) is 0; each field says which counts it divides.
+
+    Attributes:
+      thresholds: ``Float[Array, "T"]`` the thresholds, as given.
+      n_samples: ``Int[Array, "L+1"]`` size of each subset.
+      ground_accuracy: ``Float[Array, "L+1"]`` G, the ground classifier's accuracy.
+      fusion_rate: ``Float[Array, "T L+1"]`` mu, fraction sent to fusion (Theorem 2).
+      false_positive_rate: ``Float[Array, "T L+1"]`` the papers' single p: the gate's
+        error rate, (correct ground samples sent + wrong ones not sent) / n. It is the
+        one rate that, used for both events as Theorem 1 does, counts every gate
+        mistake once.
+      correct_sent_rate: ``Float[Array, "T L+1"]`` p_c, correct ground samples sent to
+        fusion / correct ground samples.
+      wrong_kept_rate: ``Float[Array, "T L+1"]`` p_w, wrong ground samples not sent /
+        wrong ground samples (DL-Cooper's definition of its p).
+      min_fusion_accuracy: ``Float[Array, "T L+1"]`` Theorem 1's bound: H >= G iff
+        F >= this, for the measured G and single p.
+      accuracy: ``Float[Array, "... T L+1"]`` H, measured accuracy of the gated system.
+      fusion_accuracy: ``Float[Array, "... L+1"]`` F, the fusion head's accuracy on the
+        whole subset (every sample fused: the theorem's F).
+      fusion_accuracy_correct_sent: ``Float[Array, "... T L+1"]`` F_c, fusion accuracy
+        on the correct ground samples sent to fusion (0 where none is sent).
+      fusion_accuracy_wrong_sent: ``Float[Array, "... T L+1"]`` F_w, fusion accuracy on
+        the wrong ground samples sent (0 where none is sent).
+      theorem1_single_rate: ``Float[Array, "... T L+1"]`` H predicted by Theorem 1 from
+        G, the single p and F.
+      theorem1_two_rate: ``Float[Array, "... T L+1"]`` the exact decomposition
+        G (1 - p_c) + G p_c F_c + (1 - G)(1 - p_w) F_w; equals ``accuracy`` to rounding.
+      max_false_positive_rate: ``Float[Array, "... L+1"]`` Theorem 1's bound: H >= G
+        iff p <= this, for the measured G and F.
+    """
+
+    thresholds: jax.Array
+    n_samples: jax.Array
+    ground_accuracy: jax.Array
+    fusion_rate: jax.Array
+    false_positive_rate: jax.Array
+    correct_sent_rate: jax.Array
+    wrong_kept_rate: jax.Array
+    min_fusion_accuracy: jax.Array
+    accuracy: jax.Array
+    fusion_accuracy: jax.Array
+    fusion_accuracy_correct_sent: jax.Array
+    fusion_accuracy_wrong_sent: jax.Array
+    theorem1_single_rate: jax.Array
+    theorem1_two_rate: jax.Array
+    max_false_positive_rate: jax.Array
+
+
+# Fields with the leading (head/seed) axes; the others describe the gate only.
+_BATCHED_FIELDS = (
+    "accuracy",
+    "fusion_accuracy",
+    "fusion_accuracy_correct_sent",
+    "fusion_accuracy_wrong_sent",
+    "theorem1_single_rate",
+    "theorem1_two_rate",
+    "max_false_positive_rate",
+)
+
+
+def limited_location_index(location, limited_view) -> tuple[np.ndarray, int]:
+    """The ``limited_location`` argument of the surface for a test split.
+
+    Args:
+      location: ``Int[Array, "N"]`` location id of each sample (docs/CONTRACTS.md).
+      limited_view: ``Bool[Array, "N"]`` True for a limited-view sample.
+
+    Returns:
+      ``(limited_location, n_locations)``: ``Int[Array, "N"]`` int32, -1 for a basic
+      sample and otherwise the rank of the sample's location among the sorted distinct
+      limited-view locations; and the number of those locations.
+
+    Raises:
+      ValueError: if the shapes differ or the dtypes are not integer / boolean.
+    """
+    location = np.asarray(location)
+    limited_view = np.asarray(limited_view)
+    if location.ndim != 1 or limited_view.shape != location.shape:
+        raise ValueError(
+            f"location and limited_view must be vectors of one length, got shapes "
+            f"{location.shape} and {limited_view.shape}"
+        )
+    if not np.issubdtype(location.dtype, np.integer):
+        raise ValueError(f"location must be integer ids, got dtype {location.dtype}")
+    if limited_view.dtype != np.bool_:
+        if not np.issubdtype(limited_view.dtype, np.integer) or np.any((limited_view != 0) & (limited_view != 1)):
+            raise ValueError(f"limited_view must be boolean, got dtype {limited_view.dtype}")
+        limited_view = limited_view.astype(bool)
+    distinct = np.unique(location[limited_view])
+    rank = np.searchsorted(distinct, location).astype(np.int32)
+    return np.where(limited_view, rank, -1).astype(np.int32), int(distinct.size)
+
+
+def _cumsum_groups(x: jax.Array) -> jax.Array:
+    """Cumulative sum over the last (short) axis as one matmul: fast on XLA:CPU,
+    where ``jnp.cumsum`` is several times slower. Exact for float32 counts < 2**24."""
+    n = x.shape[-1]
+    upper = jnp.triu(jnp.ones((n, n), x.dtype))  # upper[g, k] = 1 for g <= k
+    return x @ upper
+
+
+def _prefix_sum(x: jax.Array, axis: int) -> jax.Array:
+    """Inclusive cumulative sum; the parallel scan beats ``jnp.cumsum`` on XLA:CPU."""
+    return jax.lax.associative_scan(jnp.add, x, axis=axis)
+
+
+def _ratio(numerator, denominator):
+    """Float32 ``numerator / denominator`` and 0 where ``denominator == 0``."""
+    numerator = numerator.astype(jnp.float32)
+    denominator = denominator.astype(jnp.float32)
+    zero = denominator == 0
+    return jnp.where(zero, 0.0, numerator / jnp.where(zero, 1.0, denominator))
+
+
+def _surface_fields(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations):
+    """The pass itself (traced by the jitted wrappers below).
+
+    Args: as ``gated_surface``, with ``fused_pred`` flattened to ``Int[Array, "B N"]``.
+    """
+    n = confidence.shape[0]
+    n_thresholds = thresholds.shape[0]
+    n_groups = n_locations + 1
+    stride = n_thresholds + 1  # bins per (group, correct) segment: j in 0..T
+    ground_correct = ground_pred == label
+    fused_correct = fused_pred == label[None]
+    group = limited_location + 1  # 0 = basic, k = limited-view location k-1
+
+    # j = number of thresholds <= psi; with the thresholds sorted, a sample is fused at
+    # the m-th threshold iff psi < t_m iff j <= m (SPEC section 4: strict gate).
+    threshold_order = jnp.argsort(thresholds)
+    j = jnp.searchsorted(thresholds[threshold_order], confidence, side="right").astype(jnp.int32)
+    key = (2 * group + ground_correct.astype(jnp.int32)) * stride + j
+    n_bins = 2 * n_groups * stride
+
+    # Sort the samples by bin once. Packing (key, index) into one integer makes a plain
+    # sort, which XLA:CPU does several times faster than an argsort.
+    if n_bins * n < 2**31:
+        order = jnp.sort(key * n + jnp.arange(n, dtype=jnp.int32)) % n
+    else:
+        order = jnp.argsort(key, stable=True)
+    # below[b] = number of samples with key < b, for b in 0..n_bins.
+    below = jnp.concatenate(
+        [jnp.zeros((1,), jnp.int32), _prefix_sum(jnp.bincount(key, length=n_bins).astype(jnp.int32), axis=0)]
+    )
+
+    # Positions in the sorted order, per (group, correct) segment c = 0 (wrong), 1
+    # (correct): its start, its end, and the end of its fused part at each threshold,
+    # laid out [T, group] with the thresholds back in the caller's order.
+    segment_start = (2 * jnp.arange(n_groups, dtype=jnp.int32)[:, None] + jnp.arange(2)[None]) * stride  # [G, 2]
+    rank_of_threshold = jnp.argsort(threshold_order).astype(jnp.int32)  # inverse permutation
+    start_index = below[segment_start]  # [G, 2]
+    total_end_index = below[segment_start + stride]  # [G, 2]
+    fused_end_index = [below[segment_start[None, :, c] + rank_of_threshold[:, None] + 1] for c in (0, 1)]  # [T, G]
+
+    # Gate-only counts, cumulated over the groups: column k = groups 0..k.
+    segment_size = _cumsum_groups((total_end_index - start_index).astype(jnp.float32).T)  # [2, G]
+    n_wrong, n_correct = segment_size[0], segment_size[1]
+    n_samples = n_wrong + n_correct
+    wrong_sent, correct_sent = (
+        _cumsum_groups((fused_end_index[c] - start_index[None, :, c]).astype(jnp.float32)) for c in (0, 1)
+    )  # [T, G] each
+
+    # Per head: one cumulative sum of "fused decision right" along the shared order,
+    # read at the segment boundaries (float32 counts are exact below 2**24 samples).
+    hits = jnp.concatenate(
+        [
+            jnp.zeros(fused_correct.shape[:1] + (1,), jnp.float32),
+            _prefix_sum(fused_correct[:, order].astype(jnp.float32), axis=1),
+        ],
+        axis=1,
+    )  # [B, N+1]
+    hits_start = hits[:, start_index]  # [B, G, 2]
+    wrong_sent_hits, correct_sent_hits = (
+        _cumsum_groups(jnp.take(hits, fused_end_index[c], axis=1) - hits_start[:, None, :, c]) for c in (0, 1)
+    )  # [B, T, G] each
+    fusion_hits = _cumsum_groups((hits[:, total_end_index] - hits_start).sum(-1))  # [B, G]
+
+    ground_accuracy = _ratio(n_correct, n_samples)
+    fusion_rate = _ratio(correct_sent + wrong_sent, n_samples[None])
+    correct_sent_rate = _ratio(correct_sent, n_correct[None])
+    wrong_kept_rate = _ratio(n_wrong[None] - wrong_sent, n_wrong[None])
+    false_positive_rate = _ratio(correct_sent + n_wrong[None] - wrong_sent, n_samples[None])
+    accuracy = _ratio(
+        (n_correct[None] - correct_sent)[None] + correct_sent_hits + wrong_sent_hits, n_samples[None, None]
+    )
+    fusion_accuracy = _ratio(fusion_hits, n_samples[None])
+    fusion_accuracy_correct_sent = _ratio(correct_sent_hits, correct_sent[None])
+    fusion_accuracy_wrong_sent = _ratio(wrong_sent_hits, wrong_sent[None])
+
+    g_t = jnp.broadcast_to(ground_accuracy[None], fusion_rate.shape)  # [T, G]
+    # Theorem 1 with one p for both gate errors, and the exact split into p_c and p_w.
+    theorem1_single_rate = theory.theorem1_accuracy(g_t[None], false_positive_rate[None], fusion_accuracy[:, None])
+    theorem1_two_rate = (
+        g_t[None] * (1 - correct_sent_rate[None])
+        + (g_t * correct_sent_rate)[None] * fusion_accuracy_correct_sent
+        + ((1 - g_t) * (1 - wrong_kept_rate))[None] * fusion_accuracy_wrong_sent
+    )
+    return Surface(
+        thresholds=thresholds,
+        n_samples=n_samples.astype(jnp.int32),
+        ground_accuracy=ground_accuracy,
+        fusion_rate=fusion_rate,
+        false_positive_rate=false_positive_rate,
+        correct_sent_rate=correct_sent_rate,
+        wrong_kept_rate=wrong_kept_rate,
+        min_fusion_accuracy=theory.theorem1_min_fusion_accuracy(g_t, false_positive_rate),
+        accuracy=accuracy,
+        fusion_accuracy=fusion_accuracy,
+        fusion_accuracy_correct_sent=fusion_accuracy_correct_sent,
+        fusion_accuracy_wrong_sent=fusion_accuracy_wrong_sent,
+        theorem1_single_rate=theorem1_single_rate,
+        theorem1_two_rate=theorem1_two_rate,
+        max_false_positive_rate=theory.theorem1_max_false_positive(ground_accuracy[None], fusion_accuracy),
+    )
+
+
+def _unflatten(result: Surface, lead: tuple[int, ...]) -> Surface:
+    return result._replace(
+        **{name: getattr(result, name).reshape(lead + getattr(result, name).shape[1:]) for name in _BATCHED_FIELDS}
+    )
+
+
+@partial(jax.jit, static_argnames=("n_locations", "lead"))
+def _surface_pass(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations, lead):
+    """Jitted full pass; ``fused_pred`` is ``[B, N]`` and ``lead`` the shape of B's axes."""
+    result = _surface_fields(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations)
+    return _unflatten(result, lead) if lead is not None else result
+
+
+@partial(jax.jit, static_argnames=("n_locations", "lead"))
+def _accuracy_pass(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations, lead):
+    """Jitted accuracy only: XLA drops the work the other fields need."""
+    accuracy = _surface_fields(
+        confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations
+    ).accuracy
+    return accuracy.reshape(lead + accuracy.shape[1:]) if lead is not None else accuracy
+
+
+def _check_int_vector(name: str, value, n: int | None) -> np.ndarray:
+    arr = np.asarray(value)
+    if not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"{name} must hold integer ids, got dtype {arr.dtype}")
+    if arr.ndim != 1 or (n is not None and arr.shape[0] != n):
+        raise ValueError(f"{name} must have shape [{n if n is not None else 'N'}], got {arr.shape}")
+    return arr
+
+
+def _validate(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations):
+    """Checks concrete inputs; returns the NumPy arrays the pass needs."""
+    if isinstance(n_locations, bool) or not isinstance(n_locations, (int, np.integer)) or n_locations < 0:
+        raise ValueError(f"n_locations must be an int >= 0, got {n_locations!r}")
+    confidence = np.asarray(confidence)
+    if confidence.ndim != 1 or confidence.shape[0] == 0:
+        raise ValueError(f"confidence must have shape [N] with N > 0, got {confidence.shape}")
+    if not np.issubdtype(confidence.dtype, np.floating) or not np.all(np.isfinite(confidence)):
+        raise ValueError(f"confidence must be finite floats, got dtype {confidence.dtype} (or a NaN/inf value)")
+    n = confidence.shape[0]
+    label = _check_int_vector("label", label, n)
+    ground_pred = _check_int_vector("ground_pred", ground_pred, n)
+    limited_location = _check_int_vector("limited_location", limited_location, n)
+    bad = (limited_location < -1) | (limited_location >= n_locations)
+    if np.any(bad):
+        raise ValueError(
+            f"limited_location must be -1 (basic) or 0..{n_locations - 1}, got {limited_location[bad][0]!r}"
+        )
+    fused_pred = np.asarray(fused_pred) if not isinstance(fused_pred, jax.Array) else fused_pred
+    if not jnp.issubdtype(fused_pred.dtype, jnp.integer):
+        raise ValueError(f"fused_pred must hold integer class ids, got dtype {fused_pred.dtype}")
+    if fused_pred.ndim < 1 or fused_pred.shape[-1] != n:
+        raise ValueError(f"fused_pred must have shape [..., {n}], got {fused_pred.shape}")
+    thresholds = np.asarray(thresholds)
+    if thresholds.ndim != 1 or thresholds.shape[0] == 0:
+        raise ValueError(f"thresholds must be a non-empty vector [T], got shape {thresholds.shape}")
+    if not np.issubdtype(thresholds.dtype, np.number) or np.any(np.isnan(thresholds)):
+        raise ValueError("thresholds must be numbers without NaN")
+    return confidence, ground_pred, fused_pred, label, limited_location, thresholds
+
+
+def _mesh() -> Mesh:
+    return Mesh(np.asarray(jax.devices()), (_BATCH_AXIS,))
+
+
+def _prepare(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations, shard):
+    """Validates, flattens the leading axes and (optionally) shards them over devices."""
+    confidence, ground_pred, fused_pred, label, limited_location, thresholds = _validate(
+        confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations
+    )
+    n = confidence.shape[0]
+    lead = tuple(int(d) for d in fused_pred.shape[:-1])
+    batch = math.prod(lead)
+    if isinstance(fused_pred, jax.Array):
+        fused = fused_pred.astype(jnp.int32).reshape(batch, n)
+    else:
+        fused = jax.device_put(np.asarray(fused_pred, np.int32).reshape(batch, n))
+    # One transfer for the shared vectors (each call to the device costs dispatch time).
+    shared = jax.device_put(
+        (
+            np.asarray(confidence, np.float32),
+            np.asarray(ground_pred, np.int32),
+            np.asarray(label, np.int32),
+            np.asarray(limited_location, np.int32),
+            np.asarray(thresholds, np.float32),
+        )
+    )
+    n_devices = jax.device_count()
+    if shard is None:
+        shard = n_devices > 1
+    if shard and batch > 0:
+        padded = -(-batch // n_devices) * n_devices
+        # Pad with copies of the first row so every device gets the same share; the
+        # padding is cut off after the pass.
+        fused = jnp.concatenate([fused, jnp.broadcast_to(fused[:1], (padded - batch, n))], axis=0)
+        mesh = _mesh()
+        replicated = NamedSharding(mesh, PartitionSpec())
+        shared = tuple(jax.device_put(a, replicated) for a in shared)
+        fused = jax.device_put(fused, NamedSharding(mesh, PartitionSpec(_BATCH_AXIS, None)))
+    else:
+        shard = False
+    confidence, ground_pred, label, limited_location, thresholds = shared
+    args = (confidence, ground_pred, fused, label, limited_location, thresholds)
+    return args, lead, batch, shard
+
+
+def gated_surface(
+    confidence,
+    ground_pred,
+    fused_pred,
+    label,
+    limited_location,
+    thresholds,
+    n_locations: int,
+    *,
+    shard: bool | None = None,
+) -> Surface:
+    """The accuracy surface and Theorem 1's quantities for every head and seed at once.
+
+    Args:
+      confidence: ``Float[Array, "N"]`` ground confidence psi (max ground softmax).
+      ground_pred: ``Int[Array, "N"]`` ground classifier's decision.
+      fused_pred: ``Int[Array, "... N"]`` fusion heads' decisions; the leading axes
+        (heads, seeds, anything) are kept in every per-head output.
+      label: ``Int[Array, "N"]`` true class.
+      limited_location: ``Int[Array, "N"]`` -1 for a basic sample, 0..L-1 for the
+        limited-view test location (see ``limited_location_index``).
+      thresholds: ``Float[Array, "T"]`` gate thresholds, any order; fuse where
+        ``psi < threshold`` (a tie is not fused).
+      n_locations: L, a Python int (static: a new value compiles anew; new data of the
+        same shapes does not).
+      shard: split the leading axes over a 1-D mesh of all devices (``jax.sharding``).
+        None: when more than one device exists. Results equal the unsharded ones.
+
+    Returns:
+      A ``Surface``; see its fields for shapes and definitions.
+
+    Raises:
+      ValueError: on a shape, dtype or value that does not fit, naming the argument.
+    """
+    args, lead, batch, sharded = _prepare(
+        confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations, shard
+    )
+    if not sharded:
+        return _surface_pass(*args, n_locations=int(n_locations), lead=lead)
+    result = _surface_pass(*args, n_locations=int(n_locations), lead=None)
+    return _unflatten(result._replace(**{k: getattr(result, k)[:batch] for k in _BATCHED_FIELDS}), lead)
+
+
+def accuracy_surface(
+    confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations: int, *, shard=None
+) -> jax.Array:
+    """Accuracy of the gated system over thresholds and limited-view subsets.
+
+    Computes only what the accuracy needs (``gated_surface`` gives every field).
+
+    Args: as ``gated_surface``.
+
+    Returns:
+      ``Float[Array, "... T L+1"]``: entry ``[..., i, k]`` is the accuracy at
+      ``thresholds[i]`` on the basic set plus limited-view locations ``0..k-1``.
+    """
+    args, lead, batch, sharded = _prepare(
+        confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations, shard
+    )
+    if not sharded:
+        return _accuracy_pass(*args, n_locations=int(n_locations), lead=lead)
+    accuracy = _accuracy_pass(*args, n_locations=int(n_locations), lead=None)
+    return accuracy[:batch].reshape(lead + accuracy.shape[1:])
+
+
+# ---------------------------------------------------------------------------------
+# The analysis of a fusion stage's predictions (``jaxtrail analyze``).
+
+# SPEC section 6: the papers' latencies, used until jaxtrail.latency measures ours.
+PAPER_GROUND_LATENCY_S = 0.18
+PAPER_FUSION_LATENCY_S = 1.92
+DEFAULT_THRESHOLDS = np.round(np.linspace(0.0, 1.0, 101), 6)
+
+_REQUIRED_KEYS = ("label", "location", "limited_view", "ground_probs", "ground_confidence")
+
+
+def _first_argmax(probs: np.ndarray) -> np.ndarray:
+    return np.argmax(probs, axis=-1).astype(np.int32)
+
+
+def _tolist(x) -> Any:
+    """JSON-ready nested lists; non-finite floats become None (JSON has no inf)."""
+    arr = np.asarray(x)
+    if np.issubdtype(arr.dtype, np.floating):
+        out = np.round(arr.astype(np.float64), 7).astype(object)
+        out[~np.isfinite(arr)] = None
+        return out.tolist()
+    return arr.tolist()
+
+
+def _combos(arrays: Mapping[str, np.ndarray], manifest: Mapping[str, Any] | None) -> list[dict]:
+    if manifest is not None and "combos" in manifest:
+        combos = [dict(c) for c in manifest["combos"]]
+    else:
+        combos = [{"name": k[len("pred__"):]} for k in sorted(arrays) if k.startswith("pred__")]
+    if not combos:
+        raise ValueError("predictions: no combo found (no 'pred__<name>' array and no manifest combos)")
+    for combo in combos:
+        key = f"pred__{combo.get('name')}"
+        if key not in arrays:
+            raise ValueError(f"predictions: manifest names combo {combo.get('name')!r} but test.npz has no {key!r}")
+        pred = np.asarray(arrays[key])
+        if pred.ndim == 1:
+            pred = pred[None]
+        if pred.ndim != 2:
+            raise ValueError(f"predictions: {key} must have shape [S, N], got {pred.shape}")
+        if "seeds" in combo and int(combo["seeds"]) != pred.shape[0]:
+            raise ValueError(f"predictions: manifest says {combo['seeds']} seeds for {key}, array has {pred.shape[0]}")
+        combo["pred"] = pred
+    return combos
+
+
+def analyze_predictions(
+    arrays: Mapping[str, np.ndarray],
+    manifest: Mapping[str, Any] | None = None,
+    *,
+    thresholds: Sequence[float] | np.ndarray | None = None,
+    ground_latency_s: float = PAPER_GROUND_LATENCY_S,
+    fusion_latency_s: float = PAPER_FUSION_LATENCY_S,
+) -> dict[str, dict]:
+    """The surface, the theorem tables and the eq. 7 curve of a fusion stage's output.
+
+    One surface pass covers every combo and seed (their rows are stacked).
+
+    Args:
+      arrays: the arrays of ``PRED_DIR/test.npz`` (docs/CONTRACTS.md): ``pred__<name>``
+        ``Int[Array, "S N"]``, ``label``, ``location``, ``limited_view``,
+        ``ground_probs`` ``[N, 3]``, ``ground_confidence`` ``[N]``.
+      manifest: ``PRED_DIR/manifest.json`` as a dict, or None (combos found from keys).
+      thresholds: the gate thresholds; default 0.00, 0.01, ..., 1.00.
+      ground_latency_s: l_g for the Theorem 2 table (default: the paper's 0.18 s).
+      fusion_latency_s: l_f for the Theorem 2 table (default: the paper's 1.92 s).
+
+    Returns:
+      ``{"surface": ..., "theorems": ..., "threshold": ...}``, each a JSON-ready dict
+      (lists of numbers; infinities as None).
+
+    Raises:
+      ValueError: a missing key or a shape that does not fit, naming it.
+    """
+    for key in _REQUIRED_KEYS:
+        if key not in arrays:
+            raise ValueError(f"predictions: test.npz lacks the array {key!r}")
+    label = np.asarray(arrays["label"])
+    n = label.shape[0] if label.ndim == 1 else -1
+    ground_probs = np.asarray(arrays["ground_probs"])
+    if ground_probs.shape != (n, 3):
+        raise ValueError(f"predictions: ground_probs must have shape [{n}, 3], got {ground_probs.shape}")
+    confidence = np.asarray(arrays["ground_confidence"], np.float32)
+    if confidence.shape != (n,):
+        raise ValueError(f"predictions: ground_confidence must have shape [{n}], got {confidence.shape}")
+    thresholds = DEFAULT_THRESHOLDS if thresholds is None else np.asarray(thresholds, np.float64)
+    limited_location, n_locations = limited_location_index(arrays["location"], arrays["limited_view"])
+    location_ids = np.unique(np.asarray(arrays["location"])[np.asarray(arrays["limited_view"], bool)])
+    ground_pred = _first_argmax(ground_probs)
+    combos = _combos(arrays, manifest)
+    rows = np.concatenate([c["pred"] for c in combos], axis=0).astype(np.int32)
+
+    surface = jax.device_get(
+        gated_surface(confidence, ground_pred, rows, label, limited_location, thresholds, n_locations)
+    )
+    ground_correct = ground_pred == label
+
+    gate = {
+        "n_samples": _tolist(surface.n_samples),
+        "ground_accuracy": _tolist(surface.ground_accuracy),
+        "fusion_rate": _tolist(surface.fusion_rate),
+        "false_positive_rate": _tolist(surface.false_positive_rate),
+        "correct_sent_rate": _tolist(surface.correct_sent_rate),
+        "wrong_kept_rate": _tolist(surface.wrong_kept_rate),
+        "min_fusion_accuracy": _tolist(surface.min_fusion_accuracy),
+    }
+    per_head = ("accuracy",) + _BATCHED_FIELDS[1:]
+    surface_combos, theorem1_rows = [], []
+    start = 0
+    for combo in combos:
+        stop = start + combo["pred"].shape[0]
+        entry = {k: v for k, v in combo.items() if k != "pred"}
+        entry["seeds"] = int(stop - start)
+        for name in per_head:
+            values = np.asarray(getattr(surface, name))[start:stop]
+            entry[name] = _tolist(values)
+        accuracy = np.asarray(surface.accuracy)[start:stop]
+        entry["accuracy_mean"] = _tolist(accuracy.mean(0))
+        entry["accuracy_std"] = _tolist(accuracy.std(0))
+        surface_combos.append(entry)
+        # Theorem 1 table, mean over seeds, on the basic set (k = 0) and on all (k = L).
+        for k in sorted({0, n_locations}):
+            theorem1_rows.append(
+                {
+                    "combo": combo["name"],
+                    "locations": int(k),
+                    "threshold": _tolist(thresholds),
+                    "G": float(surface.ground_accuracy[k]),
+                    "mu": _tolist(surface.fusion_rate[:, k]),
+                    "p": _tolist(surface.false_positive_rate[:, k]),
+                    "p_c": _tolist(surface.correct_sent_rate[:, k]),
+                    "p_w": _tolist(surface.wrong_kept_rate[:, k]),
+                    "F": float(np.asarray(surface.fusion_accuracy)[start:stop, k].mean()),
+                    "F_c": _tolist(np.asarray(surface.fusion_accuracy_correct_sent)[start:stop, :, k].mean(0)),
+                    "F_w": _tolist(np.asarray(surface.fusion_accuracy_wrong_sent)[start:stop, :, k].mean(0)),
+                    "H_measured": _tolist(accuracy[:, :, k].mean(0)),
+                    "H_single_rate": _tolist(np.asarray(surface.theorem1_single_rate)[start:stop, :, k].mean(0)),
+                    "H_two_rate": _tolist(np.asarray(surface.theorem1_two_rate)[start:stop, :, k].mean(0)),
+                    "min_fusion_accuracy": _tolist(surface.min_fusion_accuracy[:, k]),
+                    "max_false_positive_rate": float(
+                        np.asarray(surface.max_false_positive_rate)[start:stop, k].mean()
+                    ),
+                }
+            )
+        start = stop
+
+    mu = np.asarray(surface.fusion_rate)
+    theorem2 = {
+        "ground_latency_s": float(ground_latency_s),
+        "fusion_latency_s": float(fusion_latency_s),
+        "latency_source": "arguments (default: the paper's l_g = 0.18 s, l_f = 1.92 s)",
+        "max_fusion_rate": float(theory.theorem2_max_fusion_rate(ground_latency_s, fusion_latency_s)),
+        "threshold": _tolist(thresholds),
+        "mu": _tolist(mu),
+        "latency_s": _tolist(theory.theorem2_latency(ground_latency_s, mu, fusion_latency_s)),
+    }
+
+    eq7 = {"threshold": _tolist(thresholds), "rule": "f(t) = (1-CL)WL / (CL(1-WL)), psi < t; inf as null"}
+    for subset, mask in (("basic", limited_location < 0), ("all", np.ones_like(ground_correct))):
+        _, f_curve = theory.select_threshold(confidence, ground_correct, thresholds, mask=mask)
+        f_curve = np.asarray(f_curve)
+        # The first maximum, as select_threshold picks it, reported in the caller's precision.
+        best = thresholds[int(np.flatnonzero(f_curve == f_curve.max())[0])]
+        eq7[subset] = {"best_threshold": float(best), "f": _tolist(f_curve)}
+
+    return {
+        "surface": {
+            "thresholds": _tolist(thresholds),
+            "n_locations": int(n_locations),
+            "location_ids": _tolist(location_ids),
+            "columns": "k = basic set + limited-view locations 0..k-1",
+            "gate_rule": "fuse where psi < threshold",
+            "gate": gate,
+            "combos": surface_combos,
+        },
+        "theorems": {
+            "theorem1": theorem1_rows,
+            "theorem1_paper_check": {
+                "G": 0.775,
+                "F": 0.952,
+                "max_false_positive_rate": float(theory.theorem1_max_false_positive(0.775, 0.952)),
+            },
+            "theorem2": theorem2,
+        },
+        "threshold": eq7,
+    }

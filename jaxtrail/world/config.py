@@ -1,0 +1,198 @@
+"""Configuration of the synthetic world: difficulty knobs, cameras, split presets.
+
+Every knob is a plain field of the frozen ``WorldConfig`` (hashable, so it can be a
+static argument of ``jax.jit``). ``validate`` raises ``ValueError`` naming the field.
+
+Difficulty knobs (what each makes harder):
+
+* ``trail_contrast``: colour difference between trail and surroundings (1 = natural
+  dirt-on-grass, 0 = invisible trail). Lower hurts both views.
+* ``shadow_density``: fraction of the ground under dappled canopy shadow, on top of the
+  trees' own shadows. Shadows draw dark bands across the trail that look like edges;
+  they hurt the low ground view most, which sees them large and close.
+* ``tree_density``: trees per metre of trail (both sides together). Trunks occlude the
+  ground view; canopies shadow the ground.
+* ``trail_width_range``: metres, narrow path (0.6) to forest road (3.0).
+* ``branch_probability``: chance that a side branch splits off the trail; the label always
+  follows the main trail, so a branch is a distractor for both views.
+* ``brightness_range``, ``fog_range``: lighting (time of day and weather, sampled per scene).
+* ``sensor_noise``: standard deviation of per-pixel Gaussian noise on [0, 1] images.
+* ``lookahead_m``: how far along the centreline the hiker's target lies; ``alpha`` points
+  there. The aerial view sees well past it, so bends beyond it mislead the aerial view.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """The synthetic world's knobs. All angles in degrees, distances in metres."""
+
+    image_size: tuple[int, int] = (48, 48)
+    # Difficulty knobs (module docstring).
+    trail_contrast: float = 1.0
+    shadow_density: float = 0.3
+    tree_density: float = 0.8
+    trail_width_range: tuple[float, float] = (0.6, 3.0)
+    branch_probability: float = 0.3
+    brightness_range: tuple[float, float] = (0.55, 1.15)
+    fog_range: tuple[float, float] = (0.0, 0.04)
+    sensor_noise: float = 0.02
+    lookahead_m: float = 5.0
+    beta_deg: float = 15.0
+    # Cameras (SPEC section 2).
+    ground_height: float = 1.7
+    ground_pitch_deg: float = 8.0
+    ground_hfov_deg: float = 60.0
+    aerial_height_range: tuple[float, float] = (3.2, 4.7)
+    aerial_back_range: tuple[float, float] = (0.0, 2.5)
+    aerial_hfov_deg: float = 75.0
+    # Row (fraction of the image height from the top) where the ground robot appears in
+    # the aerial image, at its horizontal centre.
+    aerial_robot_row: float = 0.92
+    # Poses: the papers point the robot 30 deg left, straight and 30 deg right; a fraction
+    # of poses come from a continuum instead.
+    yaw_offsets_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
+    yaw_jitter_deg: float = 6.0
+    yaw_continuum_fraction: float = 0.4
+    yaw_continuum_deg: float = 45.0
+    lateral_offset_fraction: float = 0.6
+    # Limited view: the ground robot turned this far from the trail direction.
+    limited_view_yaw_deg: tuple[float, float] = (62.0, 100.0)
+    limited_view_max_trail_fraction: float = 0.002
+    # Scene geometry (static sizes).
+    trail_segments: int = 64
+    branch_segments: int = 24
+    max_trees: int = 128
+    trees_per_camera: int = 32
+
+
+def validate(config: WorldConfig) -> WorldConfig:
+    """Checks every field; raises ``ValueError`` naming the first bad one."""
+
+    def bad(name, why):
+        raise ValueError(f"WorldConfig.{name}: {why} (got {getattr(config, name)!r})")
+
+    h, w = config.image_size
+    if int(h) != h or int(w) != w or h < 1 or w < 1:
+        bad("image_size", "height and width must be positive integers")
+    lo, hi = config.trail_width_range
+    if not 0 < lo <= hi:
+        bad("trail_width_range", "widths must be positive with min <= max")
+    for name in ("trail_contrast", "shadow_density", "branch_probability", "yaw_continuum_fraction"):
+        if not 0.0 <= getattr(config, name) <= (1.0 if name != "trail_contrast" else 10.0):
+            bad(name, "out of range")
+    for name in ("tree_density", "sensor_noise", "yaw_jitter_deg", "lateral_offset_fraction"):
+        if getattr(config, name) < 0:
+            bad(name, "must be >= 0")
+    for name in ("brightness_range", "fog_range", "aerial_height_range", "aerial_back_range",
+                 "limited_view_yaw_deg"):
+        lo, hi = getattr(config, name)
+        if not 0 <= lo <= hi:
+            bad(name, "must be a non-negative (min, max) with min <= max")
+    if not 0 < config.lookahead_m < config.trail_segments / 2:
+        bad("lookahead_m", f"must be in (0, {config.trail_segments / 2})")
+    if not 0 <= config.beta_deg < 90:
+        bad("beta_deg", "must be in [0, 90)")
+    if config.aerial_height_range[0] <= 0 or config.ground_height <= 0:
+        bad("ground_height" if config.ground_height <= 0 else "aerial_height_range",
+            "camera heights must be positive")
+    for name in ("ground_hfov_deg", "aerial_hfov_deg"):
+        if not 1 <= getattr(config, name) < 170:
+            bad(name, "must be in [1, 170)")
+    if not 0.5 <= config.aerial_robot_row < 1:
+        bad("aerial_robot_row", "must be in [0.5, 1)")
+    if config.limited_view_yaw_deg[0] <= config.ground_hfov_deg / 2:
+        bad("limited_view_yaw_deg", "must start outside the ground camera's half field of view")
+    if config.trail_segments < 32 or config.branch_segments < 2:
+        bad("trail_segments", "need at least 32 trail and 2 branch segments")
+    if not 1 <= config.trees_per_camera <= config.max_trees:
+        bad("trees_per_camera", "must be in [1, max_trees]")
+    if not config.yaw_offsets_deg:
+        bad("yaw_offsets_deg", "needs at least one offset")
+    return config
+
+
+@dataclass(frozen=True)
+class SplitSpec:
+    """One split: basic locations and limited-view locations, disjoint from other splits."""
+
+    basic_locations: int
+    basic_pairs_per_location: int
+    limited_locations: int = 0
+    limited_pairs_per_location: int = 80
+
+    @property
+    def size(self) -> int:
+        return (self.basic_locations * self.basic_pairs_per_location
+                + self.limited_locations * self.limited_pairs_per_location)
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A world and its splits. Split order fixes the location ids (unique across splits)."""
+
+    name: str
+    world: WorldConfig
+    splits: dict = field(default_factory=dict)  # split name -> SplitSpec, ordered
+
+    def __hash__(self):  # dict field: hash by name and world
+        return hash((self.name, self.world, tuple(self.splits.items())))
+
+    def location_offset(self, split: str) -> int:
+        """First location id of ``split``; ids run basic locations then limited ones."""
+        offset = 0
+        for name, spec in self.splits.items():
+            if name == split:
+                return offset
+            offset += spec.basic_locations + spec.limited_locations
+        raise ValueError(f"preset {self.name!r} has no split {split!r}; it has {list(self.splits)}")
+
+
+SPLITS = ("train", "fusion", "test")
+
+PRESETS: dict[str, Preset] = {
+    # SF-Cooper's sizes: train 15,120 pairs (12,320 basic + 35 limited-view locations x 80),
+    # test 4,808 (3,608 basic + 15 x 80). The fusion split is held out from the classifiers
+    # for the fusion heads, about 6:4 against the test split as DL-Cooper's fusion ratio.
+    "paper": Preset(
+        name="paper",
+        world=WorldConfig(image_size=(224, 224)),
+        splits={
+            "train": SplitSpec(280, 44, 35, 80),
+            "fusion": SplitSpec(123, 44, 22, 80),
+            "test": SplitSpec(82, 44, 15, 80),
+        },
+    ),
+    # Small enough to render in seconds and to train on 2 CPU cores in minutes.
+    "quick": Preset(
+        name="quick",
+        world=WorldConfig(image_size=(48, 48)),
+        splits={
+            "train": SplitSpec(80, 30, 12, 40),
+            "fusion": SplitSpec(30, 30, 6, 40),
+            "test": SplitSpec(30, 30, 8, 40),
+        },
+    ),
+}
+
+
+def get_preset(preset: str | Preset, **world_overrides) -> Preset:
+    """Looks up a preset by name (or passes one through), optionally overriding knobs."""
+    if isinstance(preset, str):
+        if preset not in PRESETS:
+            raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
+        preset = PRESETS[preset]
+    if world_overrides:
+        preset = dataclasses.replace(preset, world=dataclasses.replace(preset.world, **world_overrides))
+    validate(preset.world)
+    for name, spec in preset.splits.items():
+        if spec.size <= 0:
+            raise ValueError(f"preset {preset.name!r}: split {name!r} is empty")
+        if min(spec.basic_locations, spec.limited_locations, spec.basic_pairs_per_location,
+               spec.limited_pairs_per_location) < 0:
+            raise ValueError(f"preset {preset.name!r}: split {name!r} has a negative count")
+    return preset

@@ -1,0 +1,331 @@
+"""Paired ground/aerial samples: poses, the exact label geometry, and split generation.
+
+A pose puts the ground robot at arclength ``s`` along the trail, ``lateral`` metres off
+the centreline, facing the local trail direction turned by ``yaw_offset``. ``alpha`` is
+the signed angle from its optical axis to the centreline point ``lookahead_m`` further on
+(the point a hiker would head for), positive to the right; the label follows from
+``alpha`` by ``jaxtrail.labels.label_from_angle``. Both robots face the same way, so the
+aerial image carries the same label.
+
+Limited view (SPEC section 1): the robot turned ``limited_view_yaw_deg`` away from the
+trail. A limited-view pair is accepted only if its rendered ground image shows at most
+``limited_view_max_trail_fraction`` trail pixels; otherwise it is re-drawn.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Iterator, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxtrail.labels import NUM_CLASSES, label_from_angle
+from jaxtrail.world.config import Preset, WorldConfig, get_preset, validate
+from jaxtrail.world.geometry import interpolate_polyline
+from jaxtrail.world.render import pair_cameras, render_view, to_uint8
+from jaxtrail.world.scene import Scene, sample_scene
+
+_S_MIN = 8.0  # metres of trail kept behind the robot
+_S_AHEAD = 24.0  # metres of trail kept ahead of the robot (the aerial view reaches far)
+_MAX_REDRAWS = 30
+# Locations whose scenes and poses are drawn together. Chunks are padded to this size so
+# that every chunk reuses one compiled program.
+_LOCATIONS_PER_CHUNK = 8
+
+
+class Pose(NamedTuple):
+    """Where a pair is taken. All fields are arrays of the same leading shape."""
+
+    s: jax.Array  # arclength along the trail (m)
+    lateral: jax.Array  # offset from the centreline, left positive (m)
+    yaw_offset: jax.Array  # heading minus local trail direction (radians, CCW)
+    aerial_height: jax.Array  # m
+    aerial_back: jax.Array  # m behind the ground robot
+    limited: jax.Array  # bool: sampled as a limited-view (sideways) pose
+
+
+def sample_pose(key, scene: Scene, config: WorldConfig, limited, side) -> Pose:
+    """One pose. ``limited`` (bool) and ``side`` (+1 left / -1 right turn) may be traced."""
+    # One uniform and one normal draw (see scene._Draws on compile time).
+    k_u, k_n = jax.random.split(key)
+    u = jax.random.uniform(k_u, (8,))
+    jitter = jax.random.normal(k_n, ())
+    s = config.trail_segments - _S_AHEAD
+    s = _S_MIN + (s - _S_MIN) * u[0]
+    lateral = (2.0 * u[1] - 1.0) * config.lateral_offset_fraction * scene.half_width
+    offsets = jnp.asarray(config.yaw_offsets_deg, dtype=jnp.float32)
+    choice = jnp.minimum(jnp.floor(u[2] * offsets.shape[0]).astype(jnp.int32), offsets.shape[0] - 1)
+    discrete = offsets[choice] + config.yaw_jitter_deg * jitter
+    continuum = config.yaw_continuum_deg * (2.0 * u[3] - 1.0)
+    basic = jnp.where(u[4] < config.yaw_continuum_fraction, continuum, discrete)
+    lv_lo, lv_hi = config.limited_view_yaw_deg
+    sideways = side * (lv_lo + (lv_hi - lv_lo) * u[5])
+    yaw_offset = jnp.deg2rad(jnp.where(limited, sideways, basic))
+    h_lo, h_hi = config.aerial_height_range
+    b_lo, b_hi = config.aerial_back_range
+    u_h, u_b = u[6], u[7]
+    return Pose(s, lateral, yaw_offset, h_lo + (h_hi - h_lo) * u_h, b_lo + (b_hi - b_lo) * u_b,
+                jnp.asarray(limited, dtype=bool))
+
+
+def pose_geometry(scene: Scene, pose: Pose, config: WorldConfig):
+    """Ground robot position [2], camera yaw, and ``alpha`` in degrees (exact, SPEC section 1)."""
+    i = jnp.clip(jnp.floor(pose.s).astype(jnp.int32), 0, config.trail_segments - 1)
+    trail_dir = scene.heading[i]
+    normal = jnp.stack([-jnp.sin(trail_dir), jnp.cos(trail_dir)])
+    position = interpolate_polyline(jnp, scene.centreline, pose.s) + pose.lateral * normal
+    yaw = trail_dir + pose.yaw_offset
+    target = interpolate_polyline(jnp, scene.centreline, pose.s + config.lookahead_m)
+    bearing = jnp.arctan2(target[1] - position[1], target[0] - position[0])
+    alpha = jnp.rad2deg(yaw - bearing)  # CCW yaw minus bearing: positive = target to the right
+    alpha = jnp.mod(alpha + 180.0, 360.0) - 180.0
+    return position, yaw, alpha
+
+
+def render_pair(scene: Scene, pose: Pose, noise_key, config: WorldConfig):
+    """Renders one pair; returns a dict of single-sample arrays (see ``sample_pairs``)."""
+    height, width = config.image_size
+    position, yaw, alpha = pose_geometry(scene, pose, config)
+    ground_cam, aerial_cam = pair_cameras(jnp, position, yaw, pose.aerial_height, pose.aerial_back, config)
+    # Both views through one traced renderer (half the program to compile).
+    cameras = jax.tree.map(lambda g, a: jnp.stack([g, a]), ground_cam, aerial_cam)
+    noise = jax.random.normal(noise_key, (2, height, width, 3))
+    rgb, trail_fraction = jax.vmap(render_view, in_axes=(None, None, 0, 0, None))(jnp, scene, cameras, noise, config)
+    return {
+        "ground": to_uint8(jnp, rgb[0]),
+        "aerial": to_uint8(jnp, rgb[1]),
+        "alpha_deg": alpha.astype(jnp.float32),
+        "label": label_from_angle(alpha, config.beta_deg),
+        "ground_trail_fraction": trail_fraction[0],
+    }
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def render_pairs(scenes: Scene, poses: Pose, noise_keys, config: WorldConfig):
+    """Renders a batch of pairs: every leaf of ``scenes`` and ``poses`` has a leading [n]."""
+    return jax.vmap(render_pair, in_axes=(0, 0, 0, None))(scenes, poses, noise_keys, config)
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _sample_scenes(keys, config: WorldConfig) -> Scene:
+    return jax.vmap(sample_scene, in_axes=(0, None))(keys, config)
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _sample_poses(keys, scenes: Scene, limited, side, config: WorldConfig):
+    limited = jnp.broadcast_to(jnp.asarray(limited, dtype=bool), side.shape)
+    poses = jax.vmap(sample_pose, in_axes=(0, 0, None, 0, 0))(keys, scenes, config, limited, side)
+    _, _, alpha = jax.vmap(pose_geometry, in_axes=(0, 0, None))(scenes, poses, config)
+    return poses, label_from_angle(alpha, config.beta_deg)
+
+
+def _take(tree, index):
+    return jax.tree.map(lambda leaf: leaf[index], tree)
+
+
+@functools.partial(jax.jit, static_argnames=("n", "config", "pairs_per_location"))
+def _sample_pairs(key, n: int, config: WorldConfig, pairs_per_location: int, limited_view_fraction):
+    k_scene, k_pose, k_lv, k_side, k_noise = jax.random.split(key, 5)
+    n_locations = -(-n // pairs_per_location)
+    scenes = jax.vmap(sample_scene, in_axes=(0, None))(jax.random.split(k_scene, n_locations), config)
+    location = jnp.arange(n, dtype=jnp.int32) // pairs_per_location
+    pair_scenes = _take(scenes, location)
+    limited = jax.random.uniform(k_lv, (n,)) < limited_view_fraction
+    side = jnp.where(jax.random.bernoulli(k_side, 0.5, (n,)), 1.0, -1.0)
+    poses = jax.vmap(sample_pose, in_axes=(0, 0, None, 0, 0))(jax.random.split(k_pose, n), pair_scenes, config, limited, side)
+    out = jax.vmap(render_pair, in_axes=(0, 0, 0, None))(pair_scenes, poses, jax.random.split(k_noise, n), config)
+    out["limited_view"] = limited & (out["ground_trail_fraction"] <= config.limited_view_max_trail_fraction)
+    out["location"] = location
+    out["pose"] = poses
+    return out
+
+
+def sample_pairs(key, n: int, config: WorldConfig | None = None, *, pairs_per_location: int = 8,
+                 limited_view_fraction: float = 0.0) -> dict:
+    """Samples and renders ``n`` pairs from fresh scenes (jitted; the same key gives the same bytes).
+
+    Args:
+      key: a JAX PRNG key.
+      n: number of pairs.
+      config: the world (``None`` = ``default_config()``).
+      pairs_per_location: consecutive pairs share one scene (location).
+      limited_view_fraction: probability that a pair is drawn as a limited-view pose. Such a
+        pair is flagged ``limited_view`` only if its render shows no trail (at most
+        ``config.limited_view_max_trail_fraction``); use ``iter_split`` for guaranteed sets.
+
+    Returns:
+      A dict: ``ground`` and ``aerial`` ``UInt8[Array, "n h w 3"]``, ``label`` int32 [n],
+      ``alpha_deg`` float32 [n], ``location`` int32 [n], ``limited_view`` bool [n],
+      ``ground_trail_fraction`` float32 [n], and ``pose`` (a ``Pose`` of [n] arrays). The
+      scene of location ``j`` is ``sample_scene(jax.random.split(k_scene, n_locations)[j])``,
+      so ``(key, n, config)`` re-renders everything.
+    """
+    config = validate(config or default_config())
+    if n < 1:
+        raise ValueError(f"sample_pairs: n must be >= 1, got {n}")
+    if pairs_per_location < 1:
+        raise ValueError(f"sample_pairs: pairs_per_location must be >= 1, got {pairs_per_location}")
+    if not 0.0 <= limited_view_fraction <= 1.0:
+        raise ValueError(f"sample_pairs: limited_view_fraction must be in [0, 1], got {limited_view_fraction}")
+    return _sample_pairs(key, n, config, pairs_per_location, jnp.float32(limited_view_fraction))
+
+
+def default_config() -> WorldConfig:
+    """The default world (the ``quick`` preset's, 48x48 images)."""
+    return WorldConfig()
+
+
+# ----------------------------------------------------------------------------- splits
+
+OUTPUT_KEYS = ("ground", "aerial", "label", "alpha_deg", "location", "limited_view")
+
+
+def _balanced_choice(labels: np.ndarray, n: int, rotate: int) -> np.ndarray:
+    """Indices of ``n`` candidates with classes as equal as the candidates allow, in order."""
+    quota = np.full(NUM_CLASSES, n // NUM_CLASSES)
+    quota[(np.arange(n % NUM_CLASSES) + rotate) % NUM_CLASSES] += 1
+    chosen = []
+    for cls in range(NUM_CLASSES):
+        chosen.extend(np.flatnonzero(labels == cls)[: quota[cls]].tolist())
+    if len(chosen) < n:  # a class ran short: fill with the earliest unused candidates
+        rest = np.setdiff1d(np.arange(labels.size), chosen)
+        chosen.extend(rest[: n - len(chosen)].tolist())
+    return np.sort(np.asarray(chosen, dtype=np.int64))
+
+
+class _Renderer:
+    """Renders host-side (scene, pose, key) batches in fixed-size chunks: one compile per size."""
+
+    def __init__(self, config: WorldConfig, batch_size: int):
+        self.config = config
+        self.batch_size = batch_size
+
+    def __call__(self, scenes: Scene, poses: Pose, noise_keys: np.ndarray) -> dict:
+        n = noise_keys.shape[0]
+        pad = (-n) % self.batch_size
+        if pad:
+            pad_leaf = lambda leaf: np.concatenate([leaf, np.repeat(leaf[-1:], pad, axis=0)], axis=0)
+            scenes, poses, noise_keys = jax.tree.map(pad_leaf, (scenes, poses, noise_keys))
+        chunks = []
+        for start in range(0, n + pad, self.batch_size):
+            window = slice(start, start + self.batch_size)
+            out = render_pairs(_take(scenes, window), _take(poses, window), noise_keys[window], self.config)
+            chunks.append(jax.device_get(out))
+        return {k: np.concatenate([c[k] for c in chunks])[:n] for k in chunks[0]}
+
+
+@functools.partial(jax.jit, static_argnames=("n",))
+def _slot_keys(location_keys, salt, n: int):
+    """Keys [C, n]: ``fold_in(fold_in(location_key, salt), slot)``."""
+    per_location = lambda k: jax.vmap(lambda i: jax.random.fold_in(jax.random.fold_in(k, salt), i))(jnp.arange(n))
+    return jax.vmap(per_location)(location_keys)
+
+
+def _host(tree):
+    return jax.tree.map(np.asarray, jax.device_get(tree))
+
+
+def _chunk_pairs(root_key, locations: np.ndarray, limited: bool, n_pairs: int, config: WorldConfig,
+                 render: _Renderer) -> dict:
+    """All pairs of a chunk of same-kind locations, as NumPy arrays in location order.
+
+    Every pair depends only on (root key, location, slot), never on how locations are chunked.
+    """
+    n_real = locations.size
+    locations = np.concatenate([locations, np.repeat(locations[-1:], _LOCATIONS_PER_CHUNK - n_real)])
+    n_loc = locations.size
+    location_keys = jax.vmap(lambda loc: jax.random.fold_in(root_key, loc))(jnp.asarray(locations))
+    scenes = _host(_sample_scenes(_slot_keys(location_keys, 0, 1)[:, 0], config))
+    pair_scene = np.repeat(np.arange(n_loc), n_pairs)
+    pair_scenes = _take(scenes, pair_scene)
+    noise_keys = np.asarray(_slot_keys(location_keys, 100_000, n_pairs)).reshape(n_loc * n_pairs, -1)
+    n_keep = n_real * n_pairs  # pairs of the real (not padding) locations, rendered below
+    if not limited:
+        n_cand = 4 * n_pairs
+        keys = _slot_keys(location_keys, 1, n_cand).reshape(n_loc * n_cand, -1)
+        poses, labels = _host(_sample_poses(keys, _take(scenes, np.repeat(np.arange(n_loc), n_cand)),
+                                            False, jnp.ones(n_loc * n_cand), config))
+        labels = labels.reshape(n_loc, n_cand)
+        chosen = np.concatenate([j * n_cand + _balanced_choice(labels[j], n_pairs, rotate=int(loc))
+                                 for j, loc in enumerate(locations[:n_real])])
+        out = render(_take(pair_scenes, slice(0, n_keep)), _take(poses, chosen), noise_keys[:n_keep])
+    else:
+        # Half the robots turned left (the trail is to their right: MR), half right (ML).
+        side = np.tile(np.where(np.arange(n_pairs) % 2 == 0, 1.0, -1.0), n_loc).astype(np.float32)
+        out = None
+        pending = np.arange(n_keep)
+        for attempt in range(_MAX_REDRAWS):
+            keys = _slot_keys(location_keys, 1 + attempt, n_pairs).reshape(n_loc * n_pairs, -1)
+            poses, _ = _host(_sample_poses(keys, pair_scenes, True, jnp.asarray(side), config))
+            drawn = render(_take(pair_scenes, pending), _take(poses, pending), noise_keys[pending])
+            if out is None:
+                out = drawn
+            else:
+                for k in out:
+                    out[k][pending] = drawn[k]
+            pending = pending[drawn["ground_trail_fraction"] > config.limited_view_max_trail_fraction]
+            if pending.size == 0:
+                break
+        else:
+            bad = sorted(set(locations[pending // n_pairs].tolist()))
+            raise RuntimeError(
+                f"locations {bad}: {pending.size} limited-view pairs still show the trail after "
+                f"{_MAX_REDRAWS} redraws; widen WorldConfig.limited_view_yaw_deg")
+    out["location"] = np.repeat(locations[:n_real], n_pairs).astype(np.int32)
+    out["limited_view"] = np.full(n_keep, limited, bool)
+    return {k: out[k] for k in OUTPUT_KEYS}
+
+
+def split_size(preset: str | Preset, split: str) -> int:
+    """Number of pairs in ``split`` of ``preset``."""
+    preset = get_preset(preset)
+    if split not in preset.splits:
+        raise ValueError(f"preset {preset.name!r} has no split {split!r}; it has {list(preset.splits)}")
+    return preset.splits[split].size
+
+
+def iter_split(preset: str | Preset, split: str, seed: int = 0, batch_size: int = 64) -> Iterator[dict]:
+    """Yields a split of a preset in batches of NumPy arrays (the last may be shorter).
+
+    Locations come in order: the split's basic locations, then its limited-view ones.
+    Location ids are unique across the preset's splits, so splits are disjoint by scene.
+    Every pair depends only on ``(preset, seed, location, index in location)``, never on
+    ``batch_size``. Classes are balanced within each basic location; limited-view locations
+    are half ML, half MR.
+
+    Yields:
+      dicts with ``OUTPUT_KEYS``: ``ground``/``aerial`` uint8 [b,h,w,3], ``label`` int32,
+      ``alpha_deg`` float32, ``location`` int32, ``limited_view`` bool, all [b].
+    """
+    preset = get_preset(preset)
+    if split not in preset.splits:
+        raise ValueError(f"preset {preset.name!r} has no split {split!r}; it has {list(preset.splits)}")
+    if batch_size < 1:
+        raise ValueError(f"iter_split: batch_size must be >= 1, got {batch_size}")
+    spec = preset.splits[split]
+    config = preset.world
+    root = jax.random.PRNGKey(seed)
+    render = _Renderer(config, min(batch_size, 64))
+    first = preset.location_offset(split)
+    groups = [(np.arange(first, first + spec.basic_locations), False, spec.basic_pairs_per_location),
+              (np.arange(first + spec.basic_locations, first + spec.basic_locations + spec.limited_locations),
+               True, spec.limited_pairs_per_location)]
+    buffer: list[dict] = []
+    buffered = 0
+    for locations, limited, n_pairs in groups:
+        if locations.size == 0 or n_pairs == 0:
+            continue
+        for start in range(0, locations.size, _LOCATIONS_PER_CHUNK):
+            chunk = _chunk_pairs(root, locations[start:start + _LOCATIONS_PER_CHUNK], limited, n_pairs,
+                                 config, render)
+            buffer.append(chunk)
+            buffered += chunk["label"].shape[0]
+            while buffered >= batch_size:
+                merged = {k: np.concatenate([b[k] for b in buffer]) for k in OUTPUT_KEYS}
+                yield {k: v[:batch_size] for k, v in merged.items()}
+                buffer = [{k: v[batch_size:] for k, v in merged.items()}]
+                buffered -= batch_size
+    if buffered:
+        yield {k: np.concatenate([b[k] for b in buffer]) for k in OUTPUT_KEYS}

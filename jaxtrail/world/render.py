@@ -1,0 +1,217 @@
+"""The ray-cast renderer: one camera view of a scene, for jax.numpy and NumPy alike.
+
+Per pixel: the nearest of the ground plane, the trees' trunks (vertical cylinders) and
+canopies (spheres), or the sky. Ground colour comes from the trail's distance field and
+world-space noise; the trees' canopies cast shadows along the sun direction, and
+dappled shadow (``shadow_density``) covers part of the rest. Lighting, haze and sensor
+noise are applied last. The jitted renderer (``jaxtrail.world.pairs``) calls these with
+``xp = jax.numpy`` under ``vmap``; ``experiments/bench_world.py`` calls them with NumPy
+one pair at a time as the baseline.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from jaxtrail.world.config import WorldConfig
+from jaxtrail.world.geometry import Camera, make_camera, polyline_distance, ray_directions
+from jaxtrail.world.noise import fbm, smoothstep, value_noise
+
+_INF = 1e9
+_SOFT_EDGE_M = 0.12
+
+
+def _nearest_trees(xp, scene, camera: Camera, k: int):
+    """Indices of the ``k`` active trees nearest to a point 8 m in front of the camera."""
+    focus = camera.origin[:2] + 8.0 * camera.forward[:2]
+    d2 = xp.sum((scene.tree_xy - focus[None, :]) ** 2, axis=-1) + xp.where(scene.tree_on, 0.0, _INF)
+    if xp is np:
+        return np.argsort(d2, kind="stable")[:k]
+    import jax
+
+    return jax.lax.top_k(-d2, k)[1]
+
+
+def _first_hit_weights(xp, t, t_min):
+    """One-hot (over the last axis) of the first index where ``t`` equals its minimum."""
+    hit = (t <= t_min[:, None]) & (t_min[:, None] < _INF)
+    first = xp.cumsum(hit.astype(xp.int32), axis=-1) == 1
+    return (hit & first).astype(xp.float32)
+
+
+def ground_colour(xp, scene, gx, gy, config: WorldConfig, trees=None):
+    """Lit ground colour at world points ``gx``, ``gy`` [P] and the trail weight [P].
+
+    ``trees`` optionally restricts the canopy shadows to those tree indices (the
+    renderer passes the trees nearest the camera's view, which cast the visible shadows).
+    """
+    seed = scene.seed
+    points = xp.stack([gx, gy], axis=-1)
+    edge_jitter = (fbm(xp, seed + np.uint32(3), gx * 1.3, gy * 1.3, octaves=2) - 0.5) * 0.7
+    d_main = polyline_distance(xp, points, scene.centreline)
+    trail = xp.clip((scene.half_width * (1.0 + edge_jitter) - d_main) / _SOFT_EDGE_M + 0.5, 0.0, 1.0)
+    d_branch = polyline_distance(xp, points, scene.branch)
+    branch = xp.clip((scene.branch_half_width * (1.0 + edge_jitter) - d_branch) / _SOFT_EDGE_M + 0.5, 0.0, 1.0)
+    trail = xp.maximum(trail, xp.where(scene.branch_on, branch, 0.0))
+
+    patches = fbm(xp, seed + np.uint32(5), gx * 0.4, gy * 0.4)
+    speckle = value_noise(xp, seed + np.uint32(6), gx * 6.0, gy * 6.0)
+    dryness = smoothstep(xp, 0.45, 0.7, patches)[:, None]
+    grass = (scene.grass_rgb[None, :] + (scene.dry_rgb - scene.grass_rgb)[None, :] * dryness) * (0.8 + 0.35 * speckle)[:, None]
+    grain = fbm(xp, seed + np.uint32(7), gx * 2.5, gy * 2.5)
+    dirt = scene.dirt_rgb[None, :] * (0.85 + 0.3 * grain)[:, None]
+    litter = smoothstep(xp, 0.78, 0.9, value_noise(xp, seed + np.uint32(8), gx * 4.0, gy * 4.0))
+    dirt = dirt + (grass - dirt) * (0.6 * litter)[:, None]
+    albedo = grass + (dirt - grass) * trail[:, None]
+
+    # Canopy shadows: each canopy centre projected to the ground away from the sun.
+    tree_xy, canopy_radius, tree_on = scene.tree_xy, scene.canopy_radius, scene.tree_on
+    canopy_z = scene.trunk_height + 0.6 * canopy_radius
+    if trees is not None:
+        tree_xy, canopy_radius, tree_on, canopy_z = (v[trees] for v in (tree_xy, canopy_radius, tree_on, canopy_z))
+    sun_z = xp.maximum(scene.sun_dir[2], 0.15)
+    shadow_xy = tree_xy - canopy_z[:, None] * scene.sun_dir[None, :2] / sun_z
+    ragged = 0.8 + 0.4 * value_noise(xp, seed + np.uint32(9), gx * 1.7, gy * 1.7)
+    dx = gx[:, None] - shadow_xy[None, :, 0]
+    dy = gy[:, None] - shadow_xy[None, :, 1]
+    radius = canopy_radius[None, :] * ragged[:, None]
+    in_tree_shadow = (dx * dx + dy * dy < radius * radius) & tree_on[None, :]
+    tree_shadow = xp.max(in_tree_shadow.astype(xp.float32), axis=-1)
+    # Dappled light: about ``shadow_density`` of the ground under a noise threshold.
+    cut = 0.5 + 0.5 * (0.5 - config.shadow_density)
+    dapple = smoothstep(xp, cut - 0.03, cut + 0.03, fbm(xp, seed + np.uint32(10), gx * 0.35, gy * 0.35))
+    shadow = xp.maximum(tree_shadow, dapple)
+    light = (0.55 + 0.45 * scene.sun_dir[2]) * (1.0 - scene.shadow_strength * shadow)
+    return albedo * light[:, None], trail
+
+
+def render_view(xp, scene, camera: Camera, noise, config: WorldConfig):
+    """Renders one camera view.
+
+    Args:
+      xp: ``jax.numpy`` or ``numpy``.
+      scene: a ``Scene`` (arrays of the same library).
+      camera: the ``Camera``.
+      noise: ``Float[Array, "h w 3"]`` standard normal sensor noise.
+      config: the world config (static).
+
+    Returns:
+      ``(rgb, trail_fraction)``: ``Float[Array, "h w 3"]`` in [0, 1], and the fraction
+      of pixels that show trail (main trail or branch) ground.
+    """
+    height, width = config.image_size
+    dirs = ray_directions(xp, camera, height, width)  # [P, 3]
+    o = camera.origin
+    dz = dirs[:, 2]
+    t_ground = xp.where(dz < -1e-4, -o[2] / xp.minimum(dz, -1e-4), _INF)
+
+    # Trees: trunks as vertical cylinders, canopies as spheres, the nearest k only.
+    idx = _nearest_trees(xp, scene, camera, config.trees_per_camera)
+    c = scene.tree_xy[idx]
+    r = scene.trunk_radius[idx]
+    top = scene.trunk_height[idx]
+    big_r = scene.canopy_radius[idx]
+    on = scene.tree_on[idx]
+    ocx, ocy = o[0] - c[:, 0], o[1] - c[:, 1]
+    a = dirs[:, 0:1] ** 2 + dirs[:, 1:2] ** 2 + 1e-12
+    b = 2.0 * (dirs[:, 0:1] * ocx[None, :] + dirs[:, 1:2] * ocy[None, :])
+    cc = ocx * ocx + ocy * ocy - r * r
+    disc = b * b - 4.0 * a * cc[None, :]
+    t_trunk = (-b - xp.sqrt(xp.maximum(disc, 0.0))) / (2.0 * a)
+    z_trunk = o[2] + t_trunk * dirs[:, 2:3]
+    trunk_hit = on[None, :] & (disc > 0) & (t_trunk > 0.05) & (z_trunk >= 0) & (z_trunk <= top[None, :] + 0.5 * big_r[None, :])
+    t_trunk = xp.where(trunk_hit, t_trunk, _INF)
+
+    centre = xp.stack([c[:, 0], c[:, 1], top + 0.6 * big_r], axis=-1)  # [K, 3]
+    oc = o[None, :] - centre
+    bb = dirs @ oc.T  # [P, K]
+    c2 = xp.sum(oc * oc, axis=-1) - big_r * big_r
+    disc2 = bb * bb - c2[None, :]
+    t_canopy = -bb - xp.sqrt(xp.maximum(disc2, 0.0))
+    canopy_hit = on[None, :] & (disc2 > 0) & (t_canopy > 0.05) & (c2[None, :] > 0)
+    t_canopy = xp.where(canopy_hit, t_canopy, _INF)
+
+    t_trunk_min = xp.min(t_trunk, axis=-1)
+    t_canopy_min = xp.min(t_canopy, axis=-1)
+    t_tree = xp.minimum(t_trunk_min, t_canopy_min)
+    is_ground = t_ground < t_tree
+    is_trunk = ~is_ground & (t_trunk_min <= t_canopy_min) & (t_tree < _INF)
+    is_canopy = ~is_ground & ~is_trunk & (t_tree < _INF)
+    is_sky = ~is_ground & ~is_trunk & ~is_canopy
+
+    seed = scene.seed
+    sun = scene.sun_dir
+    # Trunk shading: Lambert on the cylinder's normal, bark noise.
+    w_trunk = _first_hit_weights(xp, t_trunk, t_trunk_min)
+    t_tr = xp.minimum(t_trunk_min, 1e3)
+    hx = o[0] + t_tr * dirs[:, 0]
+    hy = o[1] + t_tr * dirs[:, 1]
+    hz = o[2] + t_tr * dirs[:, 2]
+    nx = (hx[:, None] - c[None, :, 0]) / r[None, :]
+    ny = (hy[:, None] - c[None, :, 1]) / r[None, :]
+    facing = xp.sum(w_trunk * (nx * sun[0] + ny * sun[1]), axis=-1)
+    bark = value_noise(xp, seed + np.uint32(11), (hx + hy) * 7.0, hz * 2.0)
+    trunk_rgb = scene.trunk_rgb[None, :] * ((0.45 + 0.4 * xp.maximum(facing, 0.0)) * (0.75 + 0.5 * bark))[:, None]
+
+    # Canopy shading: Lambert on the sphere's normal, leafy noise.
+    w_canopy = _first_hit_weights(xp, t_canopy, t_canopy_min)
+    t_ca = xp.minimum(t_canopy_min, 1e3)
+    px_ = o[None, :] + t_ca[:, None] * dirs  # [P, 3]
+    centre_hit = w_canopy @ centre  # [P, 3]
+    radius_hit = xp.maximum(w_canopy @ big_r, 1e-3)
+    normal = (px_ - centre_hit) / radius_hit[:, None]
+    lambert = xp.maximum(xp.sum(normal * sun[None, :], axis=-1), 0.0)
+    leaves = value_noise(xp, seed + np.uint32(12), px_[:, 0] * 3.0 + px_[:, 2], px_[:, 1] * 3.0 - px_[:, 2])
+    canopy_rgb = scene.leaf_rgb[None, :] * ((0.4 + 0.6 * lambert) * (0.55 + 0.9 * leaves))[:, None]
+
+    # Ground.
+    t_gr = xp.minimum(t_ground, 1e3)
+    gx = o[0] + t_gr * dirs[:, 0]
+    gy = o[1] + t_gr * dirs[:, 1]
+    ground_rgb, trail = ground_colour(xp, scene, gx, gy, config, trees=idx)
+
+    # Sky: a gradient from the horizon up, with soft clouds.
+    up = xp.clip(dz, 0.0, 1.0)
+    sky = scene.horizon_rgb[None, :] + (scene.zenith_rgb - scene.horizon_rgb)[None, :] * xp.sqrt(up)[:, None]
+    cloud_u = dirs[:, 0] / (dz + 0.15)
+    cloud_v = dirs[:, 1] / (dz + 0.15)
+    clouds = smoothstep(xp, 0.5, 0.8, fbm(xp, seed + np.uint32(13), cloud_u * 1.5, cloud_v * 1.5, octaves=2))
+    sky = sky + (0.95 - sky) * (0.7 * clouds)[:, None]
+
+    t_hit = xp.where(is_ground, t_gr, xp.where(is_trunk, t_tr, t_ca))
+    surface = (is_ground[:, None] * ground_rgb + is_trunk[:, None] * trunk_rgb
+               + is_canopy[:, None] * canopy_rgb)
+    haze = (1.0 - xp.exp(-scene.fog * t_hit))[:, None]
+    surface = surface + (scene.horizon_rgb[None, :] - surface) * haze
+    rgb = xp.where(is_sky[:, None], sky, surface)
+    rgb = rgb * scene.brightness * scene.tint[None, :]
+    rgb = rgb.reshape(height, width, 3) + config.sensor_noise * noise
+    trail_fraction = xp.mean((is_ground & (trail > 0.5)).astype(xp.float32))
+    return xp.clip(rgb, 0.0, 1.0), trail_fraction
+
+
+def to_uint8(xp, rgb):
+    """[0, 1] floats to uint8 by rounding."""
+    return xp.floor(rgb * 255.0 + 0.5).astype(xp.uint8)
+
+
+def pair_cameras(xp, ground_xy, yaw, aerial_height, aerial_back, config: WorldConfig):
+    """The ground and aerial cameras of one pair (SPEC section 2).
+
+    The ground camera sits at ``ground_height`` over the robot, pitched down
+    ``ground_pitch_deg``. The aerial camera flies ``aerial_back`` metres behind the robot
+    at ``aerial_height``, facing the same way, pitched so that the robot's ground point
+    projects to the horizontal centre of the row ``aerial_robot_row``.
+    """
+    height, width = config.image_size
+    ground_origin = xp.stack([ground_xy[0], ground_xy[1], xp.asarray(config.ground_height, dtype=xp.float32)])
+    ground = make_camera(xp, ground_origin, yaw, np.deg2rad(config.ground_pitch_deg),
+                         np.deg2rad(config.ground_hfov_deg), height, width)
+    back = xp.stack([xp.cos(yaw), xp.sin(yaw)]) * aerial_back
+    aerial_origin = xp.stack([ground_xy[0] - back[0], ground_xy[1] - back[1], aerial_height])
+    tan_half_h = np.tan(np.deg2rad(config.aerial_hfov_deg) / 2.0) * height / width
+    row_ndc = 2.0 * config.aerial_robot_row - 1.0  # distance below the centre, in NDC
+    below_axis = np.arctan(row_ndc * tan_half_h)
+    pitch = xp.arctan2(aerial_height, aerial_back) - below_axis
+    aerial = make_camera(xp, aerial_origin, yaw, pitch, np.deg2rad(config.aerial_hfov_deg), height, width)
+    return ground, aerial

@@ -1,0 +1,116 @@
+"""Shared helpers for the jaxtrail.data tests: a fake world and tiny image trees on disk.
+
+The fake world follows the ``jaxtrail.world`` contract (docs/CONTRACTS.md): ``PRESETS``
+with ``.world.image_size`` and ``.splits``, ``iter_split(preset, split, seed,
+batch_size)`` yielding dicts of NumPy arrays, and ``split_size``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import sys
+import types
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from jaxtrail.labels import GS, ML, MR
+
+FAKE_SPLITS = {"train": 10, "fusion": 5, "test": 7}
+FAKE_SIZE = (6, 8)
+
+
+def fake_split_arrays(split: str, seed: int, splits=None, image_size=FAKE_SIZE,
+                      location_offsets=None) -> dict[str, np.ndarray]:
+    """The whole split the fake world yields, as arrays (the build's expected content)."""
+    splits = splits or FAKE_SPLITS
+    names = list(splits)
+    n = splits[split]
+    rng = np.random.default_rng([seed, names.index(split)])
+    offsets = location_offsets or {s: 100 * i for i, s in enumerate(names)}
+    limited = np.arange(n) % 4 == 3
+    label = rng.integers(0, 3, n).astype(np.int32)
+    label = np.where(limited & (label == GS), MR, label).astype(np.int32)
+    return {
+        "ground": rng.integers(0, 256, (n, *image_size, 3), dtype=np.uint8),
+        "aerial": rng.integers(0, 256, (n, *image_size, 3), dtype=np.uint8),
+        "label": label,
+        "alpha_deg": rng.uniform(-80, 80, n).astype(np.float32),
+        "location": (offsets[split] + np.arange(n) // 3).astype(np.int32),
+        "limited_view": limited,
+    }
+
+
+def make_fake_world(splits=None, image_size=FAKE_SIZE, fail_after_batches=None,
+                    location_offsets=None, name="tiny") -> types.ModuleType:
+    """A module standing in for ``jaxtrail.world`` with one preset, ``name``."""
+    splits = splits or FAKE_SPLITS
+    module = types.ModuleType("jaxtrail.world")
+    module.PRESETS = {
+        name: types.SimpleNamespace(
+            name=name, world=types.SimpleNamespace(image_size=image_size),
+            splits={s: types.SimpleNamespace(size=n) for s, n in splits.items()})
+    }
+    calls = {"batches": 0}
+
+    def iter_split(preset, split, seed=0, batch_size=64):
+        arrays = fake_split_arrays(split, seed, splits, image_size, location_offsets)
+        for start in range(0, splits[split], batch_size):
+            if fail_after_batches is not None and calls["batches"] >= fail_after_batches:
+                raise RuntimeError("fake world failed midway")
+            calls["batches"] += 1
+            yield {k: v[start:start + batch_size] for k, v in arrays.items()}
+
+    module.iter_split = iter_split
+    module.split_size = lambda preset, split: splits[split]
+    return module
+
+
+def install_fake_world(monkeypatch, **kwargs) -> types.ModuleType:
+    world = make_fake_world(**kwargs)
+    monkeypatch.setitem(sys.modules, "jaxtrail.world", world)
+    return world
+
+
+def tree_digest(root: Path) -> dict[str, str]:
+    """``{relative path: sha256}`` of every file under ``root`` (and its mtimes unchanged)."""
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() + f"@{p.stat().st_mtime_ns}"
+        for p in sorted(root.rglob("*")) if p.is_file()
+    }
+
+
+def write_image(path: Path, value: int, size=(20, 30), ext=".jpg") -> Path:
+    """Writes an image (H, W = size) of grey ``value`` with a coloured top row."""
+    path = path.with_suffix(ext)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    image = np.full((*size, 3), value, np.uint8)
+    image[0, :] = (value, 255 - value, 7)  # a coloured top row: not a flat grey
+    assert cv2.imwrite(str(path), image)
+    return path
+
+
+def make_folder_tree(root: Path, layout=None) -> Path:
+    """A paired folder layout; ``layout[split][location] = [(name, label, limited), ...]``."""
+    layout = layout or {
+        "train": {"park": [("a1", "ML", 0), ("a2", "GS", 0), ("a3", "MR", 1)],
+                  "hill": [("b1", "move right", 0), ("b10", "0", 0), ("b2", "gs", 0)]},
+        "test": {"lake": [("c1", "MR", 0), ("c2", "ML", "yes")]},
+        "fusion": {"wood": [("d1", "GS", 0)]},
+    }
+    value = 10
+    for split, locations in layout.items():
+        for location, rows in locations.items():
+            base = root / split / location
+            lines = ["name,label,limited_view"]
+            for i, (name, label, limited) in enumerate(rows):
+                # Mixed sizes and formats: the build resizes them all.
+                size = (20 + 4 * i, 30 + 2 * i)
+                ext = ".png" if i % 2 else ".jpg"
+                write_image(base / "ground" / name, value, size, ext)
+                write_image(base / "aerial" / name, value + 1, (size[1], size[0]), ".jpg")
+                lines.append(f"{name}.jpg,{label},{limited}" if i == 0 else f"{name},{label},{limited}")
+                value += 7
+            (base / "labels.csv").write_text("\n".join(lines) + "\n")
+    return root

@@ -1,0 +1,177 @@
+"""The one-vs-rest RBF SVM head against scikit-learn, and its interface guarantees."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from sklearn.multiclass import OneVsRestClassifier
+from sklearn.svm import SVC
+
+from jaxtrail.fusion import svm
+
+
+def decision_data(seed, n, noise=1.6, views=2):
+    """Per-view probability triples of a noisy classifier (~80% accurate each)."""
+    rng = np.random.default_rng(seed)
+    labels = rng.integers(0, 3, n).astype(np.int32)
+    out = []
+    for _ in range(views):
+        logits = 2.0 * np.eye(3)[labels] + noise * rng.standard_normal((n, 3))
+        probs = np.exp(logits)
+        out.append((probs / probs.sum(1, keepdims=True)).astype(np.float32))
+    return tuple(out), labels
+
+
+def feature_data(seed, n, dim=48):
+    """Two wide ReLU-like feature views whose class means differ."""
+    rng = np.random.default_rng(seed)
+    labels = rng.integers(0, 3, n).astype(np.int32)
+    centres = rng.standard_normal((2, 3, dim)) * 1.2
+    views = tuple(
+        np.maximum(centres[v][labels] + 2.0 * rng.standard_normal((n, dim)), 0.0).astype(np.float32)
+        for v in range(2)
+    )
+    return views, labels
+
+
+def sklearn_ovr(train_views, labels, C=5e3, gamma=0.005):
+    x = np.concatenate(train_views, axis=1).astype(np.float64)
+    return OneVsRestClassifier(SVC(kernel="rbf", C=C, gamma=gamma)).fit(x, labels)
+
+
+def sklearn_dual_objective(estimator, gamma):
+    coef = estimator.dual_coef_[0]
+    sv = estimator.support_vectors_
+    sq = ((sv[:, None, :] - sv[None, :, :]) ** 2).sum(-1)
+    return 0.5 * coef @ np.exp(-gamma * sq) @ coef - np.abs(coef).sum()
+
+
+fit = jax.jit(svm.fit_with_info, static_argnames=("kernel", "cache_bytes"))
+predict_labels = jax.jit(svm.predict_labels)
+
+
+@pytest.fixture(scope="module")
+def decision_case():
+    train, labels = decision_data(0, 300)
+    test, test_labels = decision_data(1, 300)
+    params, info = fit(jax.random.key(0), train, labels)
+    return train, labels, test, test_labels, params, info
+
+
+def test_shapes_and_convergence(decision_case):
+    train, _, test, _, params, info = decision_case
+    scores = svm.predict(params, test)
+    assert scores.shape == (300, 3) and scores.dtype == jnp.float32
+    assert params.dual_coef.shape == (3, 300) and params.intercept.shape == (3,)
+    # Float32 floor (module doc): within a few tol of libsvm's stopping rule.
+    assert np.all(np.asarray(info.gap) < 3e-3)
+    # Box and equality constraints of the dual.
+    coef = np.asarray(params.dual_coef)
+    assert np.all(np.abs(coef) <= 5e3 * (1 + 1e-6))
+    np.testing.assert_allclose(coef.sum(axis=1), 0.0, atol=0.05)
+
+
+def test_agrees_with_sklearn_ovr_decision(decision_case):
+    train, labels, test, test_labels, params, info = decision_case
+    reference = sklearn_ovr(train, labels)
+    ours = np.asarray(predict_labels(params, test))
+    theirs = reference.predict(np.concatenate(test, axis=1))
+    assert np.mean(ours == theirs) >= 0.99
+    assert abs(np.mean(ours == test_labels) - np.mean(theirs == test_labels)) <= 0.005
+    for c, estimator in enumerate(reference.estimators_):
+        expected = sklearn_dual_objective(estimator, 0.005)
+        np.testing.assert_allclose(float(info.dual_objective[c]), expected, rtol=1e-3)
+
+
+def test_agrees_with_sklearn_wide_inputs_precomputed():
+    train, labels = feature_data(2, 240)
+    test, test_labels = feature_data(3, 240)
+    params, _ = fit(jax.random.key(0), train, labels)  # dim 96 -> precomputed kernel
+    ours = np.asarray(predict_labels(params, test))
+    theirs = sklearn_ovr(train, labels).predict(np.concatenate(test, axis=1))
+    assert np.mean(ours == theirs) >= 0.99
+    assert abs(np.mean(ours == test_labels) - np.mean(theirs == test_labels)) <= 0.005
+
+
+def test_kernel_modes_and_cache_sizes_agree():
+    train, labels = decision_data(4, 200)
+    test, _ = decision_data(5, 200)
+    reference = np.asarray(predict_labels(fit(jax.random.key(0), train, labels, kernel="precomputed")[0], test))
+    for kwargs in ({"kernel": "columns"}, {"kernel": "columns", "cache_bytes": 0},
+                   {"kernel": "columns", "cache_bytes": 4 * 200 * 7}):
+        params, _ = fit(jax.random.key(0), train, labels, **kwargs)
+        assert np.mean(np.asarray(predict_labels(params, test)) == reference) >= 0.99, kwargs
+
+
+def test_deterministic_and_vmapped_keys_equal_single_fit(decision_case):
+    train, labels, test, _, params, _ = decision_case
+    again, _ = fit(jax.random.key(7), train, labels)
+    chex.assert_trees_all_equal(params, again)
+    keys = jax.random.split(jax.random.key(0), 3)
+    batched = jax.jit(jax.vmap(svm.fit, in_axes=(0, None, None)))(keys, train, labels)
+    for s in range(3):
+        chex.assert_trees_all_close(jax.tree.map(lambda x: x[s], batched), params, atol=1e-5)
+
+
+def test_vmapped_hyperparameter_grid_equals_separate_fits():
+    train, labels = decision_data(6, 150)
+    test, _ = decision_data(7, 150)
+    grid = svm.default_hparams()._replace(C=jnp.asarray([10.0, 5e3]))
+    axes = svm.SVMHParams(C=0, gamma=None, tol=None, max_iter=None, refreshes=None)
+    batched = jax.jit(jax.vmap(svm.fit, in_axes=(None, None, None, axes)))(
+        jax.random.key(0), train, labels, grid
+    )
+    for g, C in enumerate([10.0, 5e3]):
+        single = svm.fit(jax.random.key(0), train, labels, svm.default_hparams()._replace(C=C))
+        member = jax.tree.map(lambda x: x[g], batched)
+        np.testing.assert_array_equal(
+            np.asarray(svm.predict_labels(member, test)), np.asarray(svm.predict_labels(single, test))
+        )
+
+
+def test_three_views_equal_joined_single_view():
+    views, labels = decision_data(8, 150, views=3)
+    test, _ = decision_data(9, 150, views=3)
+    three, _ = fit(jax.random.key(0), views, labels)
+    joined, _ = fit(jax.random.key(0), (np.concatenate(views, axis=1),), labels)
+    np.testing.assert_array_equal(
+        np.asarray(predict_labels(three, test)),
+        np.asarray(predict_labels(joined, (np.concatenate(test, axis=1),))),
+    )
+
+
+def test_no_recompile_for_new_data_of_the_same_shape():
+    counted = jax.jit(chex.assert_max_traces(svm.fit, n=1))
+    first, labels = decision_data(10, 64)
+    second, labels2 = decision_data(11, 64)
+    jax.block_until_ready(counted(jax.random.key(0), first, labels))
+    jax.block_until_ready(counted(jax.random.key(1), second, labels2))
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda v, y: ((_with_nan(v[0]), v[1]), y), "non-finite"),
+        (lambda v, y: (v, _with_bad_label(y)), "outside 0..2"),
+        (lambda v, y: ((v[0][:-1], v[1]), y), "different sample counts"),
+        (lambda v, y: (np.concatenate(v, axis=1), y), "tuple of per-view arrays"),
+    ],
+)
+def test_bad_inputs_raise_clear_errors(mutate, message):
+    views, labels = decision_data(12, 30)
+    bad_views, bad_labels = mutate(views, labels)
+    with pytest.raises(ValueError, match=message):
+        svm.fit(jax.random.key(0), bad_views, bad_labels)
+
+
+def _with_nan(view):
+    view = view.copy()
+    view[3, 1] = np.nan
+    return view
+
+
+def _with_bad_label(labels):
+    labels = labels.copy()
+    labels[5] = 3
+    return labels

@@ -1,0 +1,130 @@
+"""The per-robot classifiers: Caffe parameter counts, shapes, pure-function behaviour."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxtrail import models
+
+jax.config.update("jax_disable_most_optimizations", True)
+
+# The Caffe reference AlexNet (SPEC section 3), fc8 = 3, as (kernel elements, outputs):
+# weights = k*k*in/groups*out, plus one bias per output.
+CAFFE_ALEXNET_LAYERS = [
+    ("conv1", 11 * 11 * 3, 96),
+    ("conv2", 5 * 5 * 96 // 2, 256),
+    ("conv3", 3 * 3 * 256, 384),
+    ("conv4", 3 * 3 * 384 // 2, 384),
+    ("conv5", 3 * 3 * 384 // 2, 256),
+    ("fc6", 6 * 6 * 256, 4096),
+    ("fc7", 4096, 4096),
+    ("fc8", 4096, 3),
+]
+CAFFE_ALEXNET_PARAMS = sum(fan_in * out + out for _, fan_in, out in CAFFE_ALEXNET_LAYERS)
+
+
+def test_reference_count_is_the_known_alexnet_total():
+    # With the original 1000-way fc8 this is the well-known 60,965,224.
+    assert CAFFE_ALEXNET_PARAMS + 4096 * 997 + 997 == 60_965_224
+
+
+@pytest.mark.parametrize("size", [227, 224])
+def test_alexnet_parameter_count_and_shapes(size):
+    model = models.create("alexnet", image_size=(size, size))
+    params = jax.eval_shape(model.init, jax.random.key(0))
+    assert models.count_params(params) == CAFFE_ALEXNET_PARAMS == 56_880_515
+    per_layer = {name: models.count_params(params[name]) for name, _, _ in CAFFE_ALEXNET_LAYERS}
+    assert per_layer == {name: fan_in * out + out for name, fan_in, out in CAFFE_ALEXNET_LAYERS}
+    logits, aux = jax.eval_shape(
+        lambda p, x, k: model.apply(p, x, train=True, key=k), params,
+        jax.ShapeDtypeStruct((2, size, size, 3), jnp.float32), jax.random.key(1))
+    assert logits.shape == (2, 3) and aux["probs"].shape == (2, 3)
+    assert aux["features"].shape == (2, 4096) and model.feature_dim == 4096
+
+
+def test_caffe_pooling_rounds_up():
+    for n, expect in [(55, 27), (54, 27), (27, 13), (26, 13), (13, 6)]:
+        out = models.caffe_max_pool(jnp.zeros((1, n, n, 1)))
+        assert out.shape[1:3] == (expect, expect), n
+    x = jnp.arange(16.0).reshape((1, 4, 4, 1))
+    np.testing.assert_array_equal(models.caffe_max_pool(x)[0, :, :, 0], [[10, 11], [14, 15]])
+
+
+def test_lrn_matches_the_caffe_formula():
+    x = np.random.default_rng(0).normal(size=(1, 2, 3, 7)).astype(np.float32) * 30
+    out = np.asarray(models.local_response_norm(jnp.asarray(x)))
+    expect = np.empty_like(x)
+    for c in range(7):
+        window = x[..., max(0, c - 2): c + 3]
+        expect[..., c] = x[..., c] / (1 + 1e-4 / 5 * (window ** 2).sum(-1)) ** 0.75
+    np.testing.assert_allclose(out, expect, rtol=1e-5)
+
+
+@pytest.mark.parametrize("name,dim", [("tiny", 128), ("small", 256)])
+def test_small_models_shapes(name, dim):
+    model = models.create(name, image_size=(16, 16))
+    params = jax.eval_shape(model.init, jax.random.key(0))
+    logits, aux = jax.eval_shape(model.apply, params, jax.ShapeDtypeStruct((3, 16, 16, 3), jnp.float32))
+    assert logits.shape == (3, 3) and aux["probs"].shape == (3, 3)
+    assert aux["features"].shape == (3, dim) and model.feature_dim == dim
+
+
+def test_pure_under_jit_vmap_and_grad():
+    model = models.create("tiny", image_size=(16, 16))
+    images = jnp.asarray(np.random.default_rng(1).random((3, 16, 16, 3)), jnp.float32)
+
+    @jax.jit
+    def run(keys):
+        stacked = jax.vmap(model.init)(keys)
+        logits, aux = jax.vmap(lambda p: model.apply(p, images))(stacked)
+        grads = jax.grad(lambda p: model.apply(p, images)[0].sum())(jax.tree_util.tree_map(lambda x: x[0], stacked))
+        return stacked, logits, aux, grads
+
+    stacked, logits, aux, grads = run(jax.random.split(jax.random.key(2), 2))
+    assert logits.shape == (2, 3, 3) and aux["features"].shape == (2, 3, 128)
+    np.testing.assert_allclose(aux["probs"].sum(-1), 1.0, rtol=1e-5)
+    np.testing.assert_allclose(aux["probs"], jax.nn.softmax(logits), rtol=1e-5)
+    assert jax.tree_util.tree_structure(grads) == jax.tree_util.tree_structure(stacked)
+    again, _, _, _ = run(jax.random.split(jax.random.key(2), 2))
+    np.testing.assert_array_equal(again["fc2"]["kernel"], stacked["fc2"]["kernel"])
+    assert not np.array_equal(stacked["fc2"]["kernel"][0], stacked["fc2"]["kernel"][1])
+
+
+def test_alexnet_dropout_needs_a_key():
+    model = models.create("alexnet", image_size=(67, 67))
+    params = jax.eval_shape(model.init, jax.random.key(0))
+    with pytest.raises(ValueError, match="dropout key"):
+        jax.eval_shape(lambda p, x: model.apply(p, x, train=True), params,
+                       jax.ShapeDtypeStruct((1, 67, 67, 3), jnp.float32))
+
+
+def test_weight_decay_mask_skips_biases():
+    params = jax.eval_shape(models.create("tiny", image_size=(16, 16)).init, jax.random.key(0))
+    mask = models.weight_decay_mask(params)
+    assert mask["conv1"]["kernel"] and not mask["conv1"]["bias"]
+
+
+def test_prepare_images_scales_and_resizes():
+    images = jnp.full((2, 20, 30, 3), 255, jnp.uint8)
+    out = models.prepare_images(images, (16, 16))
+    assert out.shape == (2, 16, 16, 3) and out.dtype == jnp.float32
+    np.testing.assert_allclose(out, 1.0, rtol=1e-6)
+
+
+def test_bad_inputs_raise():
+    with pytest.raises(ValueError, match="resnet"):
+        models.create("resnet")
+    with pytest.raises(ValueError, match="too small"):
+        models.create("alexnet", image_size=(32, 32))
+    model = models.create("tiny", image_size=(16, 16))
+    params = jax.eval_shape(model.init, jax.random.key(0))
+    with pytest.raises(ValueError, match="images must be"):
+        jax.eval_shape(model.apply, params, jax.ShapeDtypeStruct((1, 8, 8, 3), jnp.float32))
+
+
+def test_config_round_trip():
+    cfg = models.ModelConfig("small", image_size=(32, 40))
+    assert models.ModelConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="unknown fields"):
+        models.ModelConfig.from_dict({**cfg.to_dict(), "depth": 3})

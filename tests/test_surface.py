@@ -1,0 +1,310 @@
+"""The accuracy/threshold surface (jaxtrail.surface) and `jaxtrail analyze`."""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import chex
+import jax
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from jaxtrail import surface
+from jaxtrail.commands import analyze
+from jaxtrail.labels import GS, ML, MR
+
+jax.config.update("jax_disable_most_optimizations", True)
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def brute_force(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations):
+    """Every cell by its definition, one (head, threshold, subset) at a time."""
+    B, T, K = fused_pred.shape[0], thresholds.shape[0], n_locations + 1
+    out = {name: np.zeros((B, T, K)) for name in ("accuracy", "mu", "p", "p_c", "p_w", "F_c", "F_w", "F")}
+    gc = ground_pred == label
+    for b in range(B):
+        fc = fused_pred[b] == label
+        for i, t in enumerate(thresholds):
+            sent = confidence < t  # strict: a tie is not fused
+            for k in range(K):
+                m = limited_location < k
+                final = np.where(sent, fused_pred[b], ground_pred)
+                n, nc, nw = m.sum(), (m & gc).sum(), (m & ~gc).sum()
+                div = lambda a, c: a / c if c else 0.0  # noqa: E731
+                out["accuracy"][b, i, k] = div((final[m] == label[m]).sum(), n)
+                out["mu"][b, i, k] = div((sent & m).sum(), n)
+                out["p"][b, i, k] = div((m & gc & sent).sum() + (m & ~gc & ~sent).sum(), n)
+                out["p_c"][b, i, k] = div((m & gc & sent).sum(), nc)
+                out["p_w"][b, i, k] = div((m & ~gc & ~sent).sum(), nw)
+                out["F_c"][b, i, k] = div((m & gc & sent & fc).sum(), (m & gc & sent).sum())
+                out["F_w"][b, i, k] = div((m & ~gc & sent & fc).sum(), (m & ~gc & sent).sum())
+                out["F"][b, i, k] = div((m & fc).sum(), n)
+    return out
+
+
+N, T, L, B = 30, 5, 3, 2
+GRID = np.array([0.4, 0.55, 0.7, 0.85, 1.0], np.float32)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    data=st.data(),
+    order=st.permutations(list(range(T))),
+)
+def test_matches_brute_force_with_ties(data, order):
+    ints = lambda lo, hi, n: np.asarray(data.draw(st.lists(st.integers(lo, hi), min_size=n, max_size=n)))  # noqa
+    # Confidences sit on the threshold grid (ties) or between its points.
+    confidence = (np.concatenate([GRID, GRID - 0.07])[ints(0, 2 * T - 1, N)]).astype(np.float32)
+    label = ints(0, 2, N).astype(np.int32)
+    ground_pred = ints(0, 2, N).astype(np.int32)
+    fused_pred = ints(0, 2, B * N).reshape(B, N).astype(np.int32)
+    limited_location = ints(-1, L - 1, N).astype(np.int32)
+    thresholds = GRID[np.asarray(order)]  # any order
+    got = surface.gated_surface(confidence, ground_pred, fused_pred, label, limited_location, thresholds, L)
+    ref = brute_force(confidence, ground_pred, fused_pred, label, limited_location, thresholds, L)
+    close = lambda a, b: np.testing.assert_allclose(np.asarray(a), b, atol=1e-6)  # noqa
+    close(got.accuracy, ref["accuracy"])
+    close(got.fusion_rate, ref["mu"][0])
+    close(got.false_positive_rate, ref["p"][0])
+    close(got.correct_sent_rate, ref["p_c"][0])
+    close(got.wrong_kept_rate, ref["p_w"][0])
+    close(got.fusion_accuracy_correct_sent, ref["F_c"])
+    close(got.fusion_accuracy_wrong_sent, ref["F_w"])
+    close(got.fusion_accuracy, ref["F"][:, 0])
+    n_k = np.array([(limited_location < k).sum() for k in range(L + 1)])
+    np.testing.assert_array_equal(np.asarray(got.n_samples), n_k)
+    # The exact two-rate decomposition is the measured H, to rounding.
+    close(got.theorem1_two_rate, ref["accuracy"])
+
+
+def _random_case(seed, n=200, n_locations=4, lead=(3,)):
+    rng = np.random.default_rng(seed)
+    label = rng.integers(0, 3, n).astype(np.int32)
+    ground_pred = np.where(rng.random(n) < 0.7, label, rng.integers(0, 3, n)).astype(np.int32)
+    fused_pred = np.where(rng.random(lead + (n,)) < 0.9, label, rng.integers(0, 3, lead + (n,))).astype(np.int32)
+    confidence = rng.uniform(1 / 3, 1.0, n).astype(np.float32)
+    limited_location = rng.integers(-1, n_locations, n).astype(np.int32)
+    return confidence, ground_pred, fused_pred, label, limited_location
+
+
+def test_threshold_extremes_and_theorem_fields():
+    confidence, ground_pred, fused_pred, label, limited_location = _random_case(0, lead=(2, 3))
+    thresholds = np.array([0.0, 0.8, 1.01], np.float32)
+    s = surface.gated_surface(confidence, ground_pred, fused_pred, label, limited_location, thresholds, 4)
+    chex.assert_shape([s.accuracy, s.theorem1_single_rate], (2, 3, 3, 5))
+    chex.assert_shape([s.fusion_accuracy, s.max_false_positive_rate], (2, 3, 5))
+    chex.assert_shape([s.fusion_rate, s.min_fusion_accuracy], (3, 5))
+    ground = np.asarray(s.ground_accuracy)
+    np.testing.assert_allclose(np.asarray(s.accuracy)[..., 0, :], np.broadcast_to(ground, (2, 3, 5)), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(s.accuracy)[..., 2, :], np.asarray(s.fusion_accuracy), atol=1e-6)
+    # Threshold 0 fuses nothing: p is the ground error rate; above 1 it is G.
+    np.testing.assert_allclose(np.asarray(s.false_positive_rate)[0], 1 - ground, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(s.false_positive_rate)[2], ground, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(s.fusion_rate)[[0, 2]], [np.zeros(5), np.ones(5)])
+    # Theorem 1 with the single p, by its formula (SPEC section 6).
+    p, F = np.asarray(s.false_positive_rate), np.asarray(s.fusion_accuracy)[:, :, None, :]
+    expected = ground * (1 - p) + ground * p * F + (1 - ground) * (1 - p) * F
+    np.testing.assert_allclose(np.asarray(s.theorem1_single_rate), expected, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(s.theorem1_two_rate), np.asarray(s.accuracy), atol=1e-6)
+    # k = 0 is the basic set alone: the same pass on the basic samples only.
+    basic = limited_location < 0
+    alone = surface.accuracy_surface(confidence[basic], ground_pred[basic], fused_pred[..., basic], label[basic],
+                                     limited_location[basic], thresholds, 0)
+    np.testing.assert_allclose(np.asarray(alone)[..., 0], np.asarray(s.accuracy)[..., 0], atol=1e-6)
+
+
+def _confusion_samples(rows):
+    """(label, pred) arrays from confusion rows {true: [n_ML, n_MR, n_GS]} (SPEC section 7)."""
+    label, pred = [], []
+    for true, counts in rows.items():
+        for predicted, count in zip((ML, MR, GS), counts):
+            label += [true] * count
+            pred += [predicted] * count
+    return np.asarray(label, np.int32), np.asarray(pred, np.int32)
+
+
+PAPER_TABLES = {
+    # name: (basic Table, limited-view Table, accuracy with all 15 locations)
+    "svm_decision": ({ML: [1114, 21, 63], MR: [10, 1086, 92], GS: [45, 38, 1139]},
+                     {ML: [555, 37, 8], MR: [20, 569, 11]}, 0.928),
+    "dnn_feature": ({ML: [1179, 13, 6], MR: [22, 1113, 53], GS: [43, 36, 1143]},
+                    {ML: [457, 58, 85], MR: [78, 471, 51]}, 0.907),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PAPER_TABLES))
+def test_paper_confusion_matrices(name):
+    basic_rows, limited_rows, combined = PAPER_TABLES[name]
+    basic_label, basic_pred = _confusion_samples(basic_rows)
+    lim_label, lim_pred = _confusion_samples(limited_rows)
+    assert basic_label.size == 3608 and lim_label.size == 1200
+    # 15 test locations of 80 pairs (40 ML + 40 MR each, SPEC section 2).
+    rng = np.random.default_rng(0)
+    order = rng.permutation(lim_label.size)
+    lim_label, lim_pred = lim_label[order], lim_pred[order]
+    lim_location = np.argsort(np.argsort(lim_label, kind="stable"), kind="stable") % 15
+    label = np.concatenate([basic_label, lim_label])
+    fused_pred = np.concatenate([basic_pred, lim_pred])
+    location = np.concatenate([np.full(basic_label.size, 1000), 2000 + 7 * lim_location]).astype(np.int32)
+    limited_view = np.arange(label.size) >= basic_label.size
+    limited_location, n_locations = surface.limited_location_index(location, limited_view)
+    assert n_locations == 15
+    confidence = np.full(label.size, 0.5, np.float32)
+    ground_pred = np.full(label.size, GS, np.int32)
+    acc = np.asarray(
+        surface.accuracy_surface(confidence, ground_pred, fused_pred[None], label, limited_location,
+                                 np.array([1.0], np.float32), n_locations)
+    )[0, 0]
+    basic_correct = sum(basic_rows[c][i] for c, i in ((ML, 0), (MR, 1), (GS, 2)))
+    assert acc[0] == pytest.approx(basic_correct / 3608, abs=1e-6)
+    assert round(float(acc[15]), 3) == combined
+    hits = lim_pred == lim_label
+    for k in range(16):
+        in_k = lim_location < k
+        assert acc[k] == pytest.approx((basic_correct + hits[in_k].sum()) / (3608 + in_k.sum()), abs=1e-6)
+    # The ground robot alone (always GS) gets the GS row only; limited views pull it down.
+    ground = np.asarray(surface.accuracy_surface(confidence, ground_pred, fused_pred[None], label,
+                                                 limited_location, np.array([0.0], np.float32), 15))[0, 0]
+    assert ground[0] == pytest.approx(1222 / 3608, abs=1e-6)
+    assert ground[15] == pytest.approx(1222 / 4808, abs=1e-6)
+
+
+def test_limited_location_index():
+    location = np.array([7, 3, 3, 9, 5, 7], np.int32)
+    limited = np.array([True, True, False, True, False, True])
+    index, count = surface.limited_location_index(location, limited)
+    np.testing.assert_array_equal(index, [1, 0, -1, 2, -1, 1])
+    assert count == 3
+    with pytest.raises(ValueError, match="location"):
+        surface.limited_location_index(location.astype(np.float32), limited)
+
+
+def test_no_recompile_on_new_data(monkeypatch):
+    counted = chex.assert_max_traces(surface._surface_fields, n=1)
+    monkeypatch.setattr(surface, "_surface_fields", counted)
+    thresholds = np.linspace(0.3, 1.0, 9).astype(np.float32)
+    for seed in (11, 12, 13):  # a shape no other test uses
+        case = _random_case(seed, n=77, n_locations=2, lead=(5,))
+        surface.gated_surface(*case, thresholds, 2)
+    chex.clear_trace_counter()
+
+
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        (dict(limited_location=np.full(200, 4, np.int32)), "limited_location"),
+        (dict(label=np.zeros(200, np.float32)), "label"),
+        (dict(fused_pred=np.zeros((3, 199), np.int32)), "fused_pred"),
+        (dict(confidence=np.full(200, np.nan, np.float32)), "confidence"),
+        (dict(thresholds=np.zeros((2, 2), np.float32)), "thresholds"),
+        (dict(n_locations=-1), "n_locations"),
+    ],
+)
+def test_bad_input_raises(change, field):
+    confidence, ground_pred, fused_pred, label, limited_location = _random_case(0)
+    args = dict(confidence=confidence, ground_pred=ground_pred, fused_pred=fused_pred, label=label,
+                limited_location=limited_location, thresholds=np.array([0.5], np.float32), n_locations=4)
+    args.update(change)
+    with pytest.raises(ValueError, match=field):
+        surface.gated_surface(**args)
+
+
+SHARDED_SCRIPT = textwrap.dedent(
+    """
+    import jax, numpy as np
+    jax.config.update("jax_numpy_rank_promotion", "raise")
+    jax.config.update("jax_disable_most_optimizations", True)
+    from jaxtrail import surface
+    assert jax.device_count() == 4, jax.devices()
+    rng = np.random.default_rng(3)
+    n = 120
+    label = rng.integers(0, 3, n).astype(np.int32)
+    ground = np.where(rng.random(n) < 0.7, label, rng.integers(0, 3, n)).astype(np.int32)
+    fused = np.where(rng.random((2, 3, n)) < 0.9, label, rng.integers(0, 3, (2, 3, n))).astype(np.int32)
+    conf = np.round(rng.uniform(0.3, 1.0, n), 1).astype(np.float32)
+    loc = rng.integers(-1, 3, n).astype(np.int32)
+    thr = np.linspace(0.0, 1.1, 12).astype(np.float32)
+    sharded = surface.gated_surface(conf, ground, fused, label, loc, thr, 3, shard=True)
+    plain = surface.gated_surface(conf, ground, fused, label, loc, thr, 3, shard=False)
+    for name in surface.Surface._fields:
+        a, b = np.asarray(getattr(sharded, name)), np.asarray(getattr(plain, name))
+        assert a.shape == b.shape, (name, a.shape, b.shape)
+        if name in ("n_samples", "accuracy", "thresholds"):
+            np.testing.assert_array_equal(a, b, err_msg=name)
+        else:  # the partitioned program may round a division differently (1 ulp)
+            np.testing.assert_allclose(a, b, rtol=1e-6, atol=0, err_msg=name)
+    acc = surface.accuracy_surface(conf, ground, fused, label, loc, thr, 3)
+    np.testing.assert_array_equal(np.asarray(acc), np.asarray(plain.accuracy))
+    print("SHARDED_OK", len(sharded.accuracy.sharding.device_set) if hasattr(sharded.accuracy, "sharding") else 0)
+    """
+)
+
+
+def test_sharded_equals_unsharded():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    done = subprocess.run([sys.executable, "-c", SHARDED_SCRIPT], env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "SHARDED_OK" in done.stdout
+
+
+def _write_predictions(folder: Path):
+    rng = np.random.default_rng(5)
+    n = 90
+    label = rng.integers(0, 3, n).astype(np.int32)
+    limited_view = np.arange(n) >= 60
+    location = np.where(limited_view, 100 + (np.arange(n) % 3), 7).astype(np.int32)
+    ground_probs = rng.dirichlet(np.ones(3), n).astype(np.float32)
+    arrays = dict(
+        label=label, location=location, limited_view=limited_view, ground_probs=ground_probs,
+        aerial_probs=rng.dirichlet(np.ones(3), n).astype(np.float32),
+        ground_confidence=ground_probs.max(1), index=np.arange(n, dtype=np.int32),
+        pred__svm_decision=np.where(rng.random((2, n)) < 0.9, label, 0).astype(np.int32),
+        scores__svm_decision=rng.random((2, n, 3)).astype(np.float32),
+        pred__dnn_feature=np.where(rng.random((3, n)) < 0.8, label, 1).astype(np.int32),
+        scores__dnn_feature=rng.random((3, n, 3)).astype(np.float32),
+    )
+    folder.mkdir(parents=True, exist_ok=True)
+    np.savez(folder / "test.npz", **arrays)
+    manifest = {"combos": [{"name": "svm_decision", "head": "svm", "input": "decision", "seeds": 2},
+                           {"name": "dnn_feature", "head": "dnn", "input": "feature", "seeds": 3}],
+                "features_dir": "unused"}
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    return arrays
+
+
+def test_analyze_command(tmp_path):
+    arrays = _write_predictions(tmp_path / "pred")
+    parser = argparse.ArgumentParser()
+    analyze.register(parser.add_subparsers())
+    args = parser.parse_args(["analyze", "--predictions", str(tmp_path / "pred"), "--out", str(tmp_path / "out"),
+                              "--thresholds", "0.3:1.0:0.1"])
+    assert args.func(args) == 0
+    out = {name: json.loads((tmp_path / "out" / name).read_text()) for name in analyze.OUTPUT_FILES}
+    surf = out["surface.json"]
+    assert surf["n_locations"] == 3 and len(surf["thresholds"]) == 8
+    svm = surf["combos"][0]
+    assert svm["name"] == "svm_decision" and np.asarray(svm["accuracy"]).shape == (2, 8, 4)
+    # The library result equals a direct surface call for the same seed.
+    limited_location, _ = surface.limited_location_index(arrays["location"], arrays["limited_view"])
+    direct = surface.accuracy_surface(arrays["ground_confidence"], arrays["ground_probs"].argmax(1).astype(np.int32),
+                                      arrays["pred__dnn_feature"], arrays["label"], limited_location,
+                                      np.asarray(surf["thresholds"], np.float32), 3)
+    np.testing.assert_allclose(np.asarray(surf["combos"][1]["accuracy"]), np.asarray(direct), atol=1e-6)
+    theorems = out["theorems.json"]
+    assert round(theorems["theorem1_paper_check"]["max_false_positive_rate"], 3) == 0.852
+    assert {row["locations"] for row in theorems["theorem1"]} == {0, 3}
+    assert theorems["theorem2"]["max_fusion_rate"] == pytest.approx(1 - 0.18 / 1.92)
+    assert out["threshold.json"]["basic"]["best_threshold"] in surf["thresholds"]
+    with pytest.raises(FileNotFoundError, match="test.npz"):
+        analyze.run(parser.parse_args(["analyze", "--predictions", str(tmp_path), "--out", str(tmp_path / "o")]))
+    with pytest.raises(ValueError, match="thresholds"):
+        analyze.parse_thresholds("1:0:0.1")
