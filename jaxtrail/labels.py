@@ -79,7 +79,7 @@ def check_labels(label, where: str = "labels"):
     arr = np.asarray(label)
     bad = (arr < 0) | (arr >= NUM_CLASSES) | (arr != np.round(arr))
     if np.any(bad):
-        first = arr[bad].ravel()[0]
+        first = arr[bad].ravel()[0].item()
         raise ValueError(
             f"{where}: label {first!r} is outside 0..{NUM_CLASSES - 1} "
             f"({int(bad.sum())} bad of {arr.size}); ids are ML=0, GS=1, MR=2"

@@ -24,6 +24,7 @@ seed fixes every number and a resumed run matches an uninterrupted one.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import tempfile
@@ -203,8 +204,12 @@ def _check_data(data: dict) -> int:
     return int(image.shape[0])
 
 
+@functools.lru_cache(maxsize=16)
 def make_trainer(cfg: TrainConfig, num_examples: int) -> Trainer:
-    """Builds the resumable training functions for a dataset of ``num_examples``."""
+    """Builds the resumable training functions for a dataset of ``num_examples``.
+
+    Cached on ``(cfg, num_examples)`` so repeated runs reuse one set of functions.
+    """
     model = models.from_config(cfg.model)
     steps_per_epoch = num_examples // cfg.batch_size
     if steps_per_epoch < 1:
@@ -283,6 +288,13 @@ def make_trainer(cfg: TrainConfig, num_examples: int) -> Trainer:
     return Trainer(init, run_chunk, run_epoch, train, steps_per_epoch, chunk_steps)
 
 
+@functools.lru_cache(maxsize=16)
+def _jitted(cfg: TrainConfig, num_examples: int):
+    """Jitted ``init`` and ``run_chunk``, kept so later runs skip compilation."""
+    trainer = make_trainer(cfg, num_examples)
+    return jax.jit(trainer.init), jax.jit(trainer.run_chunk, donate_argnums=0)
+
+
 def epoch_summary(step_metrics: dict, epoch, hparams: HParams, batch_size: int) -> dict:
     """Per-epoch means from per-step metrics (``loss``, ``correct``: ``[steps]``)."""
     steps = step_metrics["loss"].shape[-1]
@@ -305,7 +317,7 @@ def make_train(cfg: TrainConfig) -> Callable:
     """
 
     def train(key, data, hparams):
-        return make_trainer(cfg, int(data["label"].shape[0])).train(key, data, hparams)
+        return make_trainer(cfg, _check_data(data)).train(key, data, hparams)
 
     return train
 
@@ -404,8 +416,8 @@ def fit(cfg: TrainConfig, data: dict, out_dir: str, *, seed: int = 0, hparams: H
         write_json(run_path, run)
 
     device_data = {"image": jnp.asarray(data["image"]), "label": jnp.asarray(data["label"], jnp.int32)}
-    run_chunk = jax.jit(trainer.run_chunk, donate_argnums=0)
-    state = jax.jit(trainer.init)(jax.random.key(seed), hparams)
+    init, run_chunk = _jitted(cfg, num_examples)
+    state = init(jax.random.key(seed), hparams)
     metrics: list[dict] = []
     done = 0
     with checkpoint.CheckpointDir(os.path.join(out_dir, CHECKPOINT_DIR)) as ckpt:

@@ -6,7 +6,6 @@ import dataclasses
 import importlib
 from pathlib import Path
 
-import jax
 import numpy as np
 import pytest
 
@@ -157,19 +156,8 @@ def _real_world():
     return world
 
 
-@pytest.fixture
-def fast_compile():
-    """Compile time dominates a few rendered pairs: skip XLA's optimisations here only."""
-    previous = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", True)
-    try:
-        yield
-    finally:
-        jax.config.update("jax_disable_most_optimizations", previous)
-
-
 @pytest.mark.slow
-def test_real_world_small_quick_preset(tmp_path, monkeypatch, fast_compile):
+def test_real_world_small_quick_preset(tmp_path, monkeypatch):
     """The real renderer, through the builder: the quick world with a few pairs per split.
 
     (The full quick preset renders 5,240 pairs; that is a job for the command line.)

@@ -52,3 +52,10 @@ def test_build_folder_from_the_command_line(tmp_path, capsys):
     assert "folder" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         _run(["data", "build", "--source", "idsia", "--test-runs", ",", "--data-dir", "x"])
+
+
+def test_cli_errors_are_reported_not_raised(tmp_path, capsys):
+    from jaxtrail import cli
+
+    assert cli.main(["data", "info", "--data-dir", str(tmp_path)]) == 2
+    assert "no complete paired_trails dataset" in capsys.readouterr().err

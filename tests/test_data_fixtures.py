@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from jaxtrail.labels import GS, ML, MR
+from jaxtrail.labels import GS, MR
 
 FAKE_SPLITS = {"train": 10, "fusion": 5, "test": 7}
 FAKE_SIZE = (6, 8)

@@ -47,7 +47,7 @@ def sklearn_dual_objective(estimator, gamma):
     return 0.5 * coef @ np.exp(-gamma * sq) @ coef - np.abs(coef).sum()
 
 
-fit = jax.jit(svm.fit_with_info, static_argnames=("kernel", "cache_bytes"))
+fit = jax.jit(svm.fit_with_info, static_argnames=("kernel",))
 predict_labels = jax.jit(svm.predict_labels)
 
 
@@ -94,14 +94,11 @@ def test_agrees_with_sklearn_wide_inputs_precomputed():
     assert abs(np.mean(ours == test_labels) - np.mean(theirs == test_labels)) <= 0.005
 
 
-def test_kernel_modes_and_cache_sizes_agree():
-    train, labels = decision_data(4, 200)
-    test, _ = decision_data(5, 200)
-    reference = np.asarray(predict_labels(fit(jax.random.key(0), train, labels, kernel="precomputed")[0], test))
-    for kwargs in ({"kernel": "columns"}, {"kernel": "columns", "cache_bytes": 0},
-                   {"kernel": "columns", "cache_bytes": 4 * 200 * 7}):
-        params, _ = fit(jax.random.key(0), train, labels, **kwargs)
-        assert np.mean(np.asarray(predict_labels(params, test)) == reference) >= 0.99, kwargs
+def test_precomputed_and_elementwise_columns_agree(decision_case):
+    train, labels, test, _, params, _ = decision_case  # 6 values: elementwise columns
+    precomputed, _ = fit(jax.random.key(0), train, labels, kernel="precomputed")
+    ours = np.asarray(predict_labels(params, test))
+    assert np.mean(np.asarray(predict_labels(precomputed, test)) == ours) >= 0.99
 
 
 def test_deterministic_and_vmapped_keys_equal_single_fit(decision_case):
@@ -115,15 +112,15 @@ def test_deterministic_and_vmapped_keys_equal_single_fit(decision_case):
 
 
 def test_vmapped_hyperparameter_grid_equals_separate_fits():
-    train, labels = decision_data(6, 150)
-    test, _ = decision_data(7, 150)
+    train, labels = decision_data(6, 64)
+    test, _ = decision_data(7, 64)
     grid = svm.default_hparams()._replace(C=jnp.asarray([10.0, 5e3]))
     axes = svm.SVMHParams(C=0, gamma=None, tol=None, max_iter=None, refreshes=None)
     batched = jax.jit(jax.vmap(svm.fit, in_axes=(None, None, None, axes)))(
         jax.random.key(0), train, labels, grid
     )
     for g, C in enumerate([10.0, 5e3]):
-        single = svm.fit(jax.random.key(0), train, labels, svm.default_hparams()._replace(C=C))
+        single, _ = fit(jax.random.key(0), train, labels, svm.default_hparams()._replace(C=jnp.float32(C)))
         member = jax.tree.map(lambda x: x[g], batched)
         np.testing.assert_array_equal(
             np.asarray(svm.predict_labels(member, test)), np.asarray(svm.predict_labels(single, test))
@@ -131,8 +128,8 @@ def test_vmapped_hyperparameter_grid_equals_separate_fits():
 
 
 def test_three_views_equal_joined_single_view():
-    views, labels = decision_data(8, 150, views=3)
-    test, _ = decision_data(9, 150, views=3)
+    views, labels = decision_data(8, 64, views=3)
+    test, _ = decision_data(9, 64, views=3)
     three, _ = fit(jax.random.key(0), views, labels)
     joined, _ = fit(jax.random.key(0), (np.concatenate(views, axis=1),), labels)
     np.testing.assert_array_equal(

@@ -99,9 +99,9 @@ def test_vmapped_seeds_equal_separate_runs(two_seed_run, data):
 
 
 def test_chunks_do_not_recompile_and_are_deterministic(data):
-    cfg = config(chunk_steps=2)
+    cfg = config(chunk_steps=4)
     trainer = train.make_trainer(cfg, 96)
-    assert (trainer.steps_per_epoch, trainer.chunk_steps) == (6, 2)
+    assert (trainer.steps_per_epoch, trainer.chunk_steps) == (4, 4)  # whole chunks only
     init = jax.jit(trainer.init)
 
     @jax.jit
@@ -113,11 +113,11 @@ def test_chunks_do_not_recompile_and_are_deterministic(data):
     for _ in range(2):
         state = init(jax.random.key(3), HP)
         losses = []
-        for _ in range(4):  # crosses an epoch boundary with the same compiled function
+        for _ in range(3):  # crosses an epoch boundary with the same compiled function
             state, m = run_chunk(state, data, HP)
             losses.append(np.asarray(m["loss"]))
         results.append((state, np.concatenate(losses)))
-    assert int(results[0][0].step) == 8
+    assert int(results[0][0].step) == 12
     chex.assert_trees_all_equal(results[0][0].params, results[1][0].params)
     np.testing.assert_array_equal(results[0][1], results[1][1])
 

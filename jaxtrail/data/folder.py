@@ -31,8 +31,7 @@ import dataclasses
 import re
 from pathlib import Path
 
-from jaxtrail.labels import CLASS_LONG_NAMES, CLASS_NAMES
-from jaxtrail.labels import GS
+from jaxtrail.labels import CLASS_LONG_NAMES, CLASS_NAMES, GS
 from jaxtrail.data.images import is_image_file
 
 REQUIRED_SPLITS = ("train", "test")

@@ -7,8 +7,8 @@ gamma = 0.005 (the papers' grid-search values), and the class with the largest
 decision value wins, as scikit-learn's ``OneVsRestClassifier(SVC(kernel="rbf"))``.
 
 Solver: sequential minimal optimisation with libsvm's second-order working-set
-selection (Fan, Chen and Lin, JMLR 2005, "WSS 2") and libsvm's clipped two-variable
-update and bias rule, for the dual
+selection (Fan, Chen and Lin, JMLR 2005, "WSS 2"), the clipped two-variable step
+and libsvm's bias rule, for the dual
 
     min_a  1/2 a^T Q a - e^T a,  0 <= a_i <= C,  y^T a = 0,  Q_ij = y_i y_j K_ij,
 
@@ -22,17 +22,20 @@ Float32 care: at C = 5e3 the gradient ``G = Q a - e`` is a sum of terms of size
 flat (gamma = 0.005 on probabilities: ``|K'| <= 0.02``). The solver and the
 decision function both use ``K'``; the intercept absorbs the constant. After the
 loop the gradient is recomputed exactly from ``a``; if the exact gap is still
-above ``tol`` the loop resumes, at most ``refreshes`` times.
+above ``tol`` the loop resumes, at most ``refreshes`` times. The running gradient
+is Kahan-summed. Even so float32 leaves a floor near 1e-3 on the gap at C = 5e3
+(the "exact" gradient itself carries ~5e-4 of rounding), so ``SVMInfo.gap`` can
+end slightly above ``tol``; predictions still match scikit-learn (tests).
 
 Performance choices (PERF-NOTES, RBF SVM section, measured on this CPU):
 
 * Kernel columns: for low-dimensional inputs (the 6-value decision fusion) the two
   columns an SMO step needs are computed elementwise from the inputs,
-  ``exp(-gamma * sum_d (x_d - x_i,d)^2)``; nothing of size n^2 is stored. For wide
-  inputs (the 8,192-value feature fusion) the squared-distance matrix is computed
-  once with a matrix product and the columns are read from it. The matrix holds
-  squared distances, not kernel values, so it does not depend on gamma and a
-  gamma grid shares it.
+  ``expm1(-gamma * sum_d (x_d - x_i,d)^2)``; nothing of size n^2 is stored. For wide
+  inputs (the 8,192-value feature fusion) the kernel matrix is computed once
+  with a matrix product and the columns are read from it.
+* The alpha update is elementwise (``where(index == i, ...)``), fused into the
+  gradient pass; a scatter there cost about 35% of a step.
 * "Max, then the first index equal to it" replaces ``argmax``.
 * The three binary problems run one after another (``lax.map``) in one compiled
   call, which beat ``vmap`` of the working-set loop.
@@ -55,6 +58,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+
 from jaxtrail.fusion._common import (
     check_inputs,
     check_views,
@@ -66,14 +70,12 @@ from jaxtrail.labels import NUM_CLASSES
 
 # libsvm's TAU: floor for the curvature a_ij of a working pair.
 _TAU = 1e-12
-# Wider inputs than this get the precomputed squared-distance matrix ("auto").
+# Inputs at least this wide get the precomputed kernel matrix ("auto").
 _PRECOMPUTE_MIN_DIM = 32
 # ... as long as that matrix stays below this many bytes.
 _PRECOMPUTE_MAX_BYTES = 2 << 30
 # Test rows per block in predict (bounds the [block, n_train] kernel in memory).
 _PREDICT_BLOCK = 1024
-# Kernel-column cache of the "columns" mode (scikit-learn's SVC default: 200 MB).
-_DEFAULT_CACHE_BYTES = 256 << 20
 
 
 class SVMHParams(NamedTuple):
@@ -168,47 +170,19 @@ def _use_precomputed(n: int, dim: int, kernel: str) -> bool:
     return dim >= _PRECOMPUTE_MIN_DIM and n * n * 4 <= _PRECOMPUTE_MAX_BYTES
 
 
-class _ColumnCache(NamedTuple):
-    """LRU cache of shifted-kernel columns K'_:i, shared by the three problems.
+def _make_column_source(x: jax.Array, gamma: jax.Array, precomputed: bool):
+    """Builds ``column(i) -> K'_:i`` (``Float[Array, "n"]``), the solver's kernel columns.
 
-    ``slot_of[i]`` is the row of ``columns`` holding column i (-1 if absent), so a
-    lookup is O(1); only a miss pays for the LRU scan over the slots.
-    """
-
-    columns: jax.Array  # [m, n] K' columns
-    tags: jax.Array  # [m] sample held by each slot, -1 = empty
-    slot_of: jax.Array  # [n] slot of each sample, -1 = not cached
-    last_used: jax.Array  # [m] clock of the last use, -1 = never
-    clock: jax.Array  # []
-
-
-def _empty_cache(num_slots: int, n: int) -> _ColumnCache:
-    return _ColumnCache(
-        columns=jnp.zeros((num_slots, n), jnp.float32),
-        tags=jnp.full((num_slots,), -1, jnp.int32),
-        slot_of=jnp.full((n,), -1, jnp.int32),
-        last_used=jnp.full((num_slots,), -1, jnp.int32),
-        clock=jnp.zeros((), jnp.int32),
-    )
-
-
-def _make_column_source(x: jax.Array, gamma: jax.Array, precomputed: bool, cache_bytes: int):
-    """Builds the kernel-column source of the solver.
-
-    Returns ``(init_cache, column)``: ``column(cache, i) -> (K'_:i [n], cache)``.
-    Precomputed: the [n, n] matrix ``K'`` is built once with a matrix product and
-    ``cache`` is unused. Otherwise columns are computed elementwise from the inputs
-    (laid out [D, n], the feature sum unrolled for narrow inputs; PERF-NOTES:
-    elementwise beat a mat-vec) and kept in an LRU cache of ``cache_bytes``, as
-    libsvm's kernel cache: SMO revisits the same free support vectors, and the
-    exponentials dominate a step's cost on CPU.
+    Precomputed: the [n, n] matrix ``K'`` is built once with a matrix product.
+    Otherwise each column is computed elementwise from the inputs, laid out [D, n]
+    with the feature sum unrolled for narrow inputs (PERF-NOTES: elementwise beat
+    a mat-vec); nothing of size n^2 is stored.
     """
     n, dim = x.shape
     if precomputed:
         sq_dist = _squared_distances(x, x) * (1.0 - jnp.eye(n, dtype=jnp.float32))
         shifted_kernel = jnp.expm1(-gamma * sq_dist)  # K' = K - 1, module doc
-        return (), lambda cache, i: (shifted_kernel[i], cache)
-
+        return lambda i: shifted_kernel[i]
     if dim < _PRECOMPUTE_MIN_DIM:
         features = x.T  # [D, n]
 
@@ -226,40 +200,13 @@ def _make_column_source(x: jax.Array, gamma: jax.Array, precomputed: bool, cache
             cross = jnp.matmul(x, x[i], precision=jax.lax.Precision.HIGHEST)
             return jnp.maximum(sq_norms + sq_norms[i] - 2.0 * cross, 0.0).at[i].set(0.0)
 
-    if cache_bytes == 0:
-        return (), lambda cache, i: (jnp.expm1(-gamma * sq_dist_column(i)), cache)
-    num_slots = int(max(2, min(n, cache_bytes // (4 * n))))
-
-    def column(cache: _ColumnCache, i):
-        cached_slot = cache.slot_of[i]
-
-        def hit(_):
-            return cached_slot, jax.lax.dynamic_index_in_dim(cache.columns, cached_slot, 0, False)
-
-        def miss(_):
-            victim = first_argmin(cache.last_used)
-            return victim, jnp.expm1(-gamma * sq_dist_column(i))
-
-        slot, values = jax.lax.cond(cached_slot >= 0, hit, miss, None)
-        evicted = cache.tags[slot]
-        slot_of = cache.slot_of.at[jnp.where(evicted >= 0, evicted, n)].set(-1, mode="drop")
-        cache = _ColumnCache(
-            columns=jax.lax.dynamic_update_index_in_dim(cache.columns, values, slot, 0),
-            tags=cache.tags.at[slot].set(i),
-            slot_of=slot_of.at[i].set(slot),
-            last_used=cache.last_used.at[slot].set(cache.clock),
-            clock=cache.clock + 1,
-        )
-        return values, cache
-
-    return _empty_cache(num_slots, n), column
+    return lambda i: jnp.expm1(-gamma * sq_dist_column(i))
 
 
 class _SMOState(NamedTuple):
     alpha: jax.Array  # [n]
     grad: jax.Array  # [n]  G = Q a - e
     grad_carry: jax.Array  # [n]  Kahan compensation of grad's running sum
-    cache: object  # _ColumnCache or ()
     iteration: jax.Array  # [] steps taken in this round
     gap: jax.Array  # [] m(a) - M(a) seen at the last selection
 
@@ -288,14 +235,14 @@ def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
     gmin = jnp.min(jnp.where(low, minus_yg, jnp.inf))
     gap = gmax - gmin
     # Shifted kernel column K' = K - 1 (module doc, "Float32 care").
-    k_i, cache = column(state.cache, i)
+    k_i = column(i)
     # a_it = K_ii + K_tt - 2 K_it = -2 K'_it for the RBF, exact for near-duplicates.
     curvature = jnp.maximum(-2.0 * k_i, _TAU)
     b = gmax - minus_yg
     candidate = low & (minus_yg < gmax)
     # Second index: the largest guaranteed decrease b^2 / a (Fan et al., Theorem 3).
     j = first_argmin(jnp.where(candidate, -(b * b) / curvature, jnp.inf))
-    k_j, cache = column(cache, j)
+    k_j = column(j)
     # Move a_i += y_i t, a_j -= y_j t (keeps y^T a): the 1-D optimum t = b_ij / a_ij,
     # clipped so both stay in [0, C] (the same point as libsvm's clipped update).
     y_i, y_j, a_i, a_j = y[i], y[j], alpha[i], alpha[j]
@@ -318,21 +265,20 @@ def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
     index = jnp.arange(alpha.shape[0], dtype=jnp.int32)
     alpha = jnp.where(index == i, new_ai, jnp.where(index == j, new_aj, alpha))
     iteration = state.iteration + active.astype(jnp.int32)
-    return _SMOState(alpha, new_grad, grad_carry, cache, iteration, gap)
+    return _SMOState(alpha, new_grad, grad_carry, iteration, gap)
 
 
-def _solve_binary(y, cache, column, exact_grad, hp: SVMHParams):
+def _solve_binary(y, column, exact_grad, hp: SVMHParams):
     """SMO for one binary problem, with exact-gradient refresh rounds.
 
     Args:
       y: ``Float[Array, "n"]`` +1 (the class) / -1 (the rest).
-      cache: the column cache (carried across the three problems).
-      column: ``(cache, i) -> (K'_:i, cache)``.
+      column: ``i -> K'_:i``, the shifted-kernel column.
       exact_grad: ``alpha -> Float[Array, "n"]`` the gradient ``Q a - e`` recomputed.
       hp: hyperparameters.
 
     Returns:
-      ``(alpha, grad, cache, iterations, gap)`` with ``grad`` exact.
+      ``(alpha, grad, iterations, gap)`` with ``grad`` exact.
     """
     n = y.shape[0]
 
@@ -340,30 +286,28 @@ def _solve_binary(y, cache, column, exact_grad, hp: SVMHParams):
         return (state.gap >= hp.tol) & (state.iteration < hp.max_iter)
 
     def smo_round(carry):
-        alpha, grad, cache, total_iter, rounds, _ = carry
+        alpha, grad, total_iter, rounds, _ = carry
         start = _SMOState(
-            alpha, grad, jnp.zeros_like(grad), cache,
-            jnp.zeros((), jnp.int32), jnp.asarray(jnp.inf, jnp.float32),
+            alpha, grad, jnp.zeros_like(grad), jnp.zeros((), jnp.int32), jnp.asarray(jnp.inf, jnp.float32)
         )
         state = jax.lax.while_loop(smo_continue, lambda st: _smo_step(st, y, column, hp), start)
         grad = exact_grad(state.alpha)
         gap = _kkt_gap(state.alpha, grad, y, hp.C)
-        return state.alpha, grad, state.cache, total_iter + state.iteration, rounds + 1, gap
+        return state.alpha, grad, total_iter + state.iteration, rounds + 1, gap
 
     def round_continue(carry):
-        rounds, gap = carry[4], carry[5]
+        rounds, gap = carry[3], carry[4]
         return (gap >= hp.tol) & (rounds <= hp.refreshes)
 
     init = (
         jnp.zeros((n,), jnp.float32),
         -jnp.ones((n,), jnp.float32),
-        cache,
         jnp.zeros((), jnp.int32),
         jnp.zeros((), jnp.int32),
         jnp.asarray(jnp.inf, jnp.float32),
     )
-    alpha, grad, cache, iterations, _, gap = jax.lax.while_loop(round_continue, smo_round, init)
-    return alpha, grad, cache, iterations, gap
+    alpha, grad, iterations, _, gap = jax.lax.while_loop(round_continue, smo_round, init)
+    return alpha, grad, iterations, gap
 
 
 def _rho(alpha, grad, y, C):
@@ -389,7 +333,6 @@ def fit_with_info(
     hparams: SVMHParams | None = None,
     *,
     kernel: str = "auto",
-    cache_bytes: int = _DEFAULT_CACHE_BYTES,
 ):
     """Fits the one-vs-rest RBF SVM; see :func:`fit`. Also returns solver diagnostics.
 
@@ -398,15 +341,13 @@ def fit_with_info(
     """
     del key  # deterministic solver; the argument keeps the heads' interface uniform
     views, labels = check_inputs(inputs, labels)
-    if cache_bytes < 0:
-        raise ValueError(f"cache_bytes: must be >= 0 (0 = no cache), got {cache_bytes}")
     hp = _as_arrays(default_hparams() if hparams is None else hparams)
     x = join_views(views)
     n, dim = x.shape
     labels = jnp.asarray(labels, jnp.int32)
     # One-vs-rest targets (SPEC section 5): +1 for class c, -1 for the rest. [3, n]
     targets = jnp.where(labels[None, :] == jnp.arange(NUM_CLASSES)[:, None], 1.0, -1.0)
-    cache, column = _make_column_source(x, hp.gamma, _use_precomputed(n, dim, kernel), cache_bytes)
+    column = _make_column_source(x, hp.gamma, _use_precomputed(n, dim, kernel))
 
     def exact_grad_fn(y):
         def exact_grad(alpha):
@@ -425,19 +366,17 @@ def fit_with_info(
 
         return exact_grad
 
-    def solve_one(cache, y):
-        alpha, grad, cache, iterations, gap = _solve_binary(y, cache, column, exact_grad_fn(y), hp)
+    def solve_one(y):
+        alpha, grad, iterations, gap = _solve_binary(y, column, exact_grad_fn(y), hp)
         rho = _rho(alpha, grad, y, hp.C)
         # 1/2 a^T Q a - e^T a = 1/2 a^T (G + e) - e^T a = 1/2 a^T (G - e).
         objective = 0.5 * jnp.dot(alpha, grad - 1.0)
         num_sv = jnp.sum(alpha > 0).astype(jnp.int32)
-        return cache, (alpha * y, -rho, iterations, gap, objective, num_sv)
+        return alpha * y, -rho, iterations, gap, objective, num_sv
 
     # The three binary problems one after another in one compiled call (PERF-NOTES:
-    # this beat vmap of the working-set loop), sharing the kernel-column cache.
-    _, (dual_coef, intercept, iterations, gap, objective, num_sv) = jax.lax.scan(
-        solve_one, cache, targets
-    )
+    # this beat vmap of the working-set loop; measured again here).
+    dual_coef, intercept, iterations, gap, objective, num_sv = jax.lax.map(solve_one, targets)
     params = SVMParams(support_inputs=x, dual_coef=dual_coef, intercept=intercept, gamma=hp.gamma)
     info = SVMInfo(iterations=iterations, gap=gap, dual_objective=objective, num_support=num_sv)
     return params, info
@@ -450,11 +389,10 @@ def fit(
     hparams: SVMHParams | None = None,
     *,
     kernel: str = "auto",
-    cache_bytes: int = _DEFAULT_CACHE_BYTES,
 ) -> SVMParams:
     """Fits the one-vs-rest RBF SVM (SPEC section 5) by SMO.
 
-    Pure and jittable (``kernel`` and ``cache_bytes`` are static). Works under
+    Pure and jittable (``kernel`` is static). Works under
     ``jax.vmap`` over keys (the key is unused, so the solver is not batched) and
     over ``hparams`` leaves (batched, see the module doc).
 
@@ -464,8 +402,7 @@ def fit(
       labels: ``Int[Array, "n"]`` class ids 0..2.
       hparams: :class:`SVMHParams`; :func:`default_hparams` when ``None``.
       kernel: ``"auto"`` (precompute the kernel for wide inputs), ``"precomputed"``
-        or ``"columns"`` (compute kernel columns elementwise, with a cache).
-      cache_bytes: size of the kernel-column cache in ``"columns"`` mode.
+        or ``"columns"`` (compute the two kernel columns of each step elementwise).
 
     Returns:
       :class:`SVMParams`.
@@ -473,7 +410,7 @@ def fit(
     Raises:
       ValueError: bad views or labels (see ``jaxtrail.fusion._common``).
     """
-    return fit_with_info(key, inputs, labels, hparams, kernel=kernel, cache_bytes=cache_bytes)[0]
+    return fit_with_info(key, inputs, labels, hparams, kernel=kernel)[0]
 
 
 def _pad_rows(x: jax.Array, block: int):

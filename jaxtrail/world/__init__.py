@@ -12,6 +12,7 @@ from jaxtrail.world.pairs import (
     Pose,
     default_config,
     iter_split,
+    labels_from_alpha,
     pose_geometry,
     render_pair,
     render_pairs,
@@ -24,7 +25,7 @@ from jaxtrail.world.scene import Scene, sample_scene
 
 __all__ = [
     "Camera", "OUTPUT_KEYS", "PRESETS", "Pose", "Preset", "SPLITS", "Scene", "SplitSpec",
-    "WorldConfig", "default_config", "get_preset", "iter_split", "make_camera", "pair_cameras",
+    "WorldConfig", "default_config", "get_preset", "iter_split", "labels_from_alpha", "make_camera", "pair_cameras",
     "pose_geometry", "project", "ray_directions", "render_pair", "render_pairs", "render_view",
     "sample_pairs", "sample_pose", "sample_scene", "split_size", "validate",
 ]

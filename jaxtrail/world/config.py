@@ -48,7 +48,7 @@ class WorldConfig:
     ground_pitch_deg: float = 8.0
     ground_hfov_deg: float = 60.0
     aerial_height_range: tuple[float, float] = (3.2, 4.7)
-    aerial_back_range: tuple[float, float] = (0.0, 2.5)
+    aerial_back_range: tuple[float, float] = (0.0, 1.5)
     aerial_hfov_deg: float = 75.0
     # Row (fraction of the image height from the top) where the ground robot appears in
     # the aerial image, at its horizontal centre.

@@ -17,12 +17,13 @@ _A1, _A2 = 0x2C1B3C6D, 0x297A2D39
 def hash2(xp, ix, iy, seed):
     """A uint32 lattice hash of integer coordinates, mapped to floats in [0, 1)."""
     u32 = xp.uint32
-    h = (ix.astype(u32) * u32(_M1)) ^ (iy.astype(u32) * u32(_M2)) ^ (seed.astype(u32) * u32(_M3))
-    h = h ^ (h >> u32(15))
-    h = h * u32(_A1)
-    h = h ^ (h >> u32(12))
-    h = h * u32(_A2)
-    h = h ^ (h >> u32(15))
+    with np.errstate(over="ignore"):  # uint32 arithmetic wraps on purpose
+        h = (ix.astype(u32) * u32(_M1)) ^ (iy.astype(u32) * u32(_M2)) ^ (seed.astype(u32) * u32(_M3))
+        h = h ^ (h >> u32(15))
+        h = h * u32(_A1)
+        h = h ^ (h >> u32(12))
+        h = h * u32(_A2)
+        h = h ^ (h >> u32(15))
     return (h >> u32(8)).astype(xp.float32) * xp.float32(1.0 / (1 << 24))
 
 

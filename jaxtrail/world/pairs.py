@@ -172,6 +172,11 @@ def sample_pairs(key, n: int, config: WorldConfig | None = None, *, pairs_per_lo
     return _sample_pairs(key, n, config, pairs_per_location, jnp.float32(limited_view_fraction))
 
 
+def labels_from_alpha(alpha_deg, config: WorldConfig | None = None):
+    """Labels of trail angles under the world's ``beta_deg`` (NumPy or JAX)."""
+    return label_from_angle(alpha_deg, (config or default_config()).beta_deg)
+
+
 def default_config() -> WorldConfig:
     """The default world (the ``quick`` preset's, 48x48 images)."""
     return WorldConfig()

@@ -33,10 +33,10 @@ def _nearest_trees(xp, scene, camera: Camera, k: int):
 
 
 def _first_hit_weights(xp, t, t_min):
-    """One-hot (over the last axis) of the first index where ``t`` equals its minimum."""
-    hit = (t <= t_min[:, None]) & (t_min[:, None] < _INF)
-    first = xp.cumsum(hit.astype(xp.int32), axis=-1) == 1
-    return (hit & first).astype(xp.float32)
+    """One-hot (over the last axis) of the index where ``t`` equals its minimum."""
+    # Exact ties between two trees have probability zero; average them if they happen.
+    hit = ((t <= t_min[:, None]) & (t_min[:, None] < _INF)).astype(xp.float32)
+    return hit / xp.maximum(xp.sum(hit, axis=-1, keepdims=True), 1.0)
 
 
 def ground_colour(xp, scene, gx, gy, config: WorldConfig, trees=None):

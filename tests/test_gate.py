@@ -1,0 +1,60 @@
+"""The threshold gate: strict ``psi < threshold``, grid-vectorised, sort-based curve."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxtrail import gate
+
+
+def test_tie_is_not_fused_and_threshold_one():
+    # psi = 0.75 exactly (representable), and psi = 1.0 exactly.
+    ground_probs = jnp.asarray([[0.75, 0.125, 0.125], [1.0, 0.0, 0.0], [0.5, 0.25, 0.25]], jnp.float32)
+    psi = gate.confidence(ground_probs)
+    np.testing.assert_array_equal(psi, [0.75, 1.0, 0.5])
+    mask = gate.fuse_mask(psi, jnp.asarray([0.75, 1.0, 0.0]))
+    np.testing.assert_array_equal(mask, [[False, False, True], [True, False, True], [False, False, False]])
+    fused = jnp.asarray([2, 2, 2])
+    final = gate.gated_predictions(ground_probs, fused, jnp.asarray([0.75, 1.0]))
+    np.testing.assert_array_equal(final, [[0, 0, 2], [2, 0, 2]])
+    assert gate.fuse_mask(psi, 0.75).shape == (3,)
+
+
+def test_leading_axes_heads_and_seeds():
+    rng = np.random.default_rng(0)
+    probs = rng.dirichlet(np.ones(3), size=20).astype(np.float32)
+    fused = rng.integers(0, 3, (4, 5, 20))  # heads x seeds x n
+    final = gate.gated_predictions(probs, fused, jnp.linspace(0, 1, 7))
+    assert final.shape == (4, 5, 7, 20)
+    np.testing.assert_array_equal(final[:, :, 0], np.broadcast_to(probs.argmax(1), (4, 5, 20)))
+
+
+@pytest.mark.parametrize("with_mask", [False, True])
+def test_sorted_curve_equals_dense_rule_with_ties(with_mask):
+    rng = np.random.default_rng(1)
+    n = 200
+    # Confidences on a coarse grid so many samples tie with the thresholds.
+    top = rng.integers(4, 9, n) / 8.0
+    rest = (1.0 - top)[:, None] * np.array([0.5, 0.5])
+    probs = np.concatenate([top[:, None], rest], axis=1)
+    probs = np.take_along_axis(probs, rng.permuted(np.tile(np.arange(3), (n, 1)), axis=1), axis=1)
+    probs = probs.astype(np.float32)
+    labels = rng.integers(0, 3, n)
+    fused = rng.integers(0, 3, (3, n))
+    thresholds = jnp.asarray(np.arange(0, 9) / 8.0, jnp.float32)
+    mask = rng.random(n) < 0.6 if with_mask else None
+    accuracy, mu = gate.accuracy_curve(probs, fused, labels, thresholds, mask)
+    dense_accuracy, dense_mu = gate.accuracy_curve_dense(probs, fused, labels, thresholds, mask)
+    np.testing.assert_allclose(accuracy, dense_accuracy, atol=1e-6)
+    np.testing.assert_allclose(mu, dense_mu, atol=1e-6)
+    psi = probs.max(1)
+    weight = np.ones(n) if mask is None else mask.astype(float)
+    np.testing.assert_allclose(mu[8], (weight * (psi < 1.0)).sum() / weight.sum(), atol=1e-6)
+    np.testing.assert_allclose(mu[0], 0.0)
+
+
+def test_bad_shapes_raise():
+    with pytest.raises(ValueError, match="ground_probs"):
+        gate.gated_predictions(jnp.ones((4, 2)), jnp.zeros(4, jnp.int32), 0.5)
+    with pytest.raises(ValueError, match="fused_pred"):
+        gate.gated_predictions(jnp.ones((4, 3)) / 3, jnp.zeros(5, jnp.int32), 0.5)
