@@ -40,10 +40,14 @@ def decision_data(rng, n):
 
 
 def wide_data(rng, n, centres):
-    """Two 4,096-value ReLU-like views whose class means differ slightly."""
+    """Two 4,096-value ReLU-like views whose class means differ slightly.
+
+    Scaled by 0.1 so squared distances are O(100) and gamma = 0.005 gives a
+    non-degenerate kernel (at unit scale exp(-gamma d^2) ~ exp(-40): identity).
+    """
     labels = rng.integers(0, 3, n).astype(np.int32)
     views = tuple(
-        np.maximum(centres[v][labels] + rng.standard_normal((n, centres.shape[-1])), 0.0).astype(np.float32)
+        0.1 * np.maximum(centres[v][labels] + rng.standard_normal((n, centres.shape[-1])), 0.0).astype(np.float32)
         for v in range(2)
     )
     return views, labels

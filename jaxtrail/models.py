@@ -33,6 +33,7 @@ Grouped convolutions are two convolutions on the channel halves, concatenated
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
@@ -123,18 +124,127 @@ def local_response_norm(x: jax.Array) -> jax.Array:
 def caffe_max_pool(x: jax.Array, window: int = 3, stride: int = 2) -> jax.Array:
     """Max pooling with Caffe's ceil rounding: ``out = ceil((n - window) / stride) + 1``.
 
+    Written as the maximum of ``window**2`` strided slices of the (-inf padded)
+    input: its gradient is elementwise selects, several times cheaper on
+    XLA:CPU than ``reduce_window``'s ``select_and_scatter``.
+
     Args:
       x: ``Float[Array, "B H W C"]``.
 
     Returns:
       ``Float[Array, "B H' W' C"]``.
     """
-    pads = []
+    outs, pads = [], []
     for n in x.shape[1:3]:
         out = -(-(n - window) // stride) + 1
+        outs.append(out)
         pads.append((0, max(0, (out - 1) * stride + window - n)))
-    # reduce_window pads with the init value (-inf) so the extra row/column never wins.
-    return nn.max_pool(x, (window, window), strides=(stride, stride), padding=pads)
+    # The extra row/column Caffe's rounding reads is -inf, so it never wins.
+    padded = jnp.pad(x, ((0, 0), pads[0], pads[1], (0, 0)), constant_values=-jnp.inf)
+    result = None
+    for dy in range(window):
+        for dx in range(window):
+            view = jax.lax.slice(
+                padded, (0, dy, dx, 0),
+                (x.shape[0], dy + (outs[0] - 1) * stride + 1, dx + (outs[1] - 1) * stride + 1, x.shape[3]),
+                (1, stride, stride, 1))
+            result = view if result is None else jnp.maximum(result, view)
+    return result
+
+
+def max_pool_2x2(x: jax.Array) -> jax.Array:
+    """2x2 max pooling, stride 2 (odd trailing rows/columns dropped), via a reshape."""
+    batch, height, width, channels = x.shape
+    x = x[:, : height // 2 * 2, : width // 2 * 2]
+    return x.reshape((batch, height // 2, 2, width // 2, 2, channels)).max(axis=(2, 4))
+
+_CONV_DIMS = ("NHWC", "HWIO", "NHWC")
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3))
+def conv2d(x: jax.Array, kernel: jax.Array, stride: tuple[int, int], padding) -> jax.Array:
+    """NHWC x HWIO convolution whose gradients stay fast inside ``lax.scan`` on CPU.
+
+    Same maths as ``lax.conv_general_dilated`` (tests check the gradients agree).
+    JAX's own transpose rules emit convolutions with swapped kernel dimensions;
+    outside a loop XLA:CPU canonicalises them, but inside a while loop (our
+    ``lax.scan`` over an epoch) it fell back to a generic emitter 40-70x slower
+    (jax-ml/jax#12868). Here the backward pass is written as two canonical
+    NHWC/HWIO convolutions with the operands transposed explicitly behind an
+    ``optimization_barrier``, so XLA cannot fold the transposes back in.
+
+    Args:
+      x: ``Float[Array, "B H W I"]``.
+      kernel: ``Float[Array, "KH KW I O"]``.
+      stride: static ``(sh, sw)``.
+      padding: static ``((lo_h, hi_h), (lo_w, hi_w))``.
+
+    Returns:
+      ``Float[Array, "B P Q O"]``.
+    """
+    return jax.lax.conv_general_dilated(x, kernel, stride, padding, dimension_numbers=_CONV_DIMS)
+
+
+def _conv2d_fwd(x, kernel, stride, padding):
+    return conv2d(x, kernel, stride, padding), (x, kernel)
+
+
+def _conv2d_bwd(stride, padding, residuals, grad_out):
+    x, kernel = residuals
+    kh, kw = kernel.shape[:2]
+    height, width = x.shape[1:3]
+    out_h, out_w = grad_out.shape[1:3]
+    (lo_h, hi_h), (lo_w, hi_w) = padding
+    # d/dx: the output gradient, dilated by the stride, convolved with the
+    # spatially flipped kernel with input/output channels swapped.
+    flipped = jax.lax.optimization_barrier(jnp.flip(kernel, (0, 1)).transpose(0, 1, 3, 2))
+    grad_x = jax.lax.conv_general_dilated(
+        grad_out, flipped, (1, 1),
+        ((kh - 1 - lo_h, height - 1 - (out_h - 1) * stride[0] + lo_h),
+         (kw - 1 - lo_w, width - 1 - (out_w - 1) * stride[1] + lo_w)),
+        lhs_dilation=stride, dimension_numbers=_CONV_DIMS)
+    # d/dkernel: input channels as the batch, examples as the features, the
+    # output gradient as a kernel dilated by the stride.
+    x_t = jax.lax.optimization_barrier(x.transpose(3, 1, 2, 0))
+    grad_t = jax.lax.optimization_barrier(grad_out.transpose(1, 2, 0, 3))
+    grad_kernel = jax.lax.conv_general_dilated(
+        x_t, grad_t, (1, 1), ((lo_h, hi_h), (lo_w, hi_w)), rhs_dilation=stride, dimension_numbers=_CONV_DIMS)
+    return grad_x, grad_kernel[:, :kh, :kw, :].transpose(1, 2, 0, 3)
+
+
+conv2d.defvjp(_conv2d_fwd, _conv2d_bwd)
+
+
+def _same_padding(size: int, kernel: int, stride: int) -> tuple[int, int]:
+    out = -(-size // stride)
+    total = max((out - 1) * stride + kernel - size, 0)
+    return (total // 2, total - total // 2)
+
+
+class Conv(nn.Module):
+    """A 2-D convolution layer (params ``kernel`` HWIO and ``bias``) on :func:`conv2d`."""
+
+    features: int
+    kernel_size: tuple[int, int]
+    strides: tuple[int, int] = (1, 1)
+    padding: Any = "SAME"  # "SAME", "VALID" or an int (symmetric)
+    kernel_init: Any = nn.initializers.lecun_normal()
+    bias_init: Any = nn.initializers.zeros
+    dtype: Any = jnp.float32
+
+    @nn.compact
+    def __call__(self, x):
+        kh, kw = self.kernel_size
+        kernel = self.param("kernel", self.kernel_init, (kh, kw, x.shape[-1], self.features), jnp.float32)
+        bias = self.param("bias", self.bias_init, (self.features,), jnp.float32)
+        if self.padding == "SAME":
+            pads = (_same_padding(x.shape[1], kh, self.strides[0]), _same_padding(x.shape[2], kw, self.strides[1]))
+        elif self.padding == "VALID":
+            pads = ((0, 0), (0, 0))
+        else:
+            pads = ((int(self.padding),) * 2, (int(self.padding),) * 2)
+        y = conv2d(x.astype(self.dtype), kernel.astype(self.dtype), tuple(self.strides), pads)
+        return y + bias.astype(self.dtype).reshape((1, 1, 1, -1))
 
 
 def _gauss(std: float):
@@ -156,7 +266,7 @@ class _GroupedConv(nn.Module):
         outs = []
         for g, part in enumerate((x[..., :half], x[..., half:])):
             outs.append(
-                nn.Conv(
+                Conv(
                     self.features // 2,
                     (self.kernel, self.kernel),
                     padding=self.padding,
@@ -182,12 +292,12 @@ class AlexNet(nn.Module):
         # back to the 0..255 range keeps the reference initialisation's scales.
         x = ((x - 0.5) * 255.0).astype(self.dtype)
         norm = local_response_norm if self.lrn else (lambda v: v)
-        x = nn.Conv(96, (11, 11), strides=(4, 4), padding="VALID", kernel_init=_gauss(0.01),
+        x = Conv(96, (11, 11), strides=(4, 4), padding="VALID", kernel_init=_gauss(0.01),
                     dtype=self.dtype, name="conv1")(x)
         x = caffe_max_pool(norm(nn.relu(x)))
         x = _GroupedConv(256, 5, 2, 1.0, self.dtype, name="conv2")(x)
         x = caffe_max_pool(norm(nn.relu(x)))
-        x = nn.relu(nn.Conv(384, (3, 3), padding=1, kernel_init=_gauss(0.01), dtype=self.dtype,
+        x = nn.relu(Conv(384, (3, 3), padding=1, kernel_init=_gauss(0.01), dtype=self.dtype,
                             name="conv3")(x))
         x = nn.relu(_GroupedConv(384, 3, 1, 1.0, self.dtype, name="conv4")(x))
         x = nn.relu(_GroupedConv(256, 3, 1, 1.0, self.dtype, name="conv5")(x))
@@ -217,8 +327,8 @@ class SmallCNN(nn.Module):
         del train  # no dropout: the small models are trained for few epochs.
         x = (x - 0.5).astype(self.dtype)
         for i, width in enumerate(self.widths):
-            x = nn.relu(nn.Conv(width, (3, 3), padding="SAME", dtype=self.dtype, name=f"conv{i + 1}")(x))
-            x = nn.max_pool(x, (2, 2), strides=(2, 2))
+            x = nn.relu(Conv(width, (3, 3), padding="SAME", dtype=self.dtype, name=f"conv{i + 1}")(x))
+            x = max_pool_2x2(x)
         x = x.reshape((x.shape[0], -1))
         features = nn.relu(nn.Dense(self.hidden, dtype=self.dtype, name="fc1")(x))
         logits = nn.Dense(self.num_classes, dtype=self.dtype, name="fc2")(features)

@@ -65,9 +65,9 @@ class WorldConfig:
     limited_view_max_trail_fraction: float = 0.002
     # Scene geometry (static sizes).
     trail_segments: int = 64
-    branch_segments: int = 24
+    branch_segments: int = 16
     max_trees: int = 128
-    trees_per_camera: int = 32
+    trees_per_camera: int = 20
 
 
 def validate(config: WorldConfig) -> WorldConfig:
@@ -107,8 +107,8 @@ def validate(config: WorldConfig) -> WorldConfig:
         bad("aerial_robot_row", "must be in [0.5, 1)")
     if config.limited_view_yaw_deg[0] <= config.ground_hfov_deg / 2:
         bad("limited_view_yaw_deg", "must start outside the ground camera's half field of view")
-    if config.trail_segments < 32 or config.branch_segments < 2:
-        bad("trail_segments", "need at least 32 trail and 2 branch segments")
+    if config.trail_segments < 48 or config.branch_segments < 2:
+        bad("trail_segments", "need at least 48 trail and 2 branch segments")
     if not 1 <= config.trees_per_camera <= config.max_trees:
         bad("trees_per_camera", "must be in [1, max_trees]")
     if not config.yaw_offsets_deg:

@@ -30,6 +30,8 @@ from jaxtrail.world.scene import Scene, sample_scene
 _S_MIN = 8.0  # metres of trail kept behind the robot
 _S_AHEAD = 24.0  # metres of trail kept ahead of the robot (the aerial view reaches far)
 _MAX_REDRAWS = 30
+_WINDOW_BEHIND = 10  # trail metres drawn behind the robot's arclength
+_WINDOW_SEGMENTS = 40  # trail metres drawn in all
 # Locations whose scenes and poses are drawn together. Chunks are padded to this size so
 # that every chunk reuses one compiled program.
 _LOCATIONS_PER_CHUNK = 8
@@ -84,10 +86,25 @@ def pose_geometry(scene: Scene, pose: Pose, config: WorldConfig):
     return position, yaw, alpha
 
 
+def trail_window_start(s, config: WorldConfig):
+    """First trail vertex drawn for a robot at arclength ``s`` (NumPy or JAX)."""
+    start = jnp.floor(s).astype(jnp.int32) - _WINDOW_BEHIND
+    return jnp.clip(start, 0, config.trail_segments - _WINDOW_SEGMENTS)
+
+
+def windowed_scene(scene: Scene, pose: Pose, config: WorldConfig) -> Scene:
+    """The scene with only the trail segments around the robot (the renderer's hot loop
+    runs over trail segments; the cameras see about 10 m behind to 30 m ahead)."""
+    start = trail_window_start(pose.s, config)
+    centreline = jax.lax.dynamic_slice_in_dim(scene.centreline, start, _WINDOW_SEGMENTS + 1)
+    return scene._replace(centreline=centreline)
+
+
 def render_pair(scene: Scene, pose: Pose, noise_key, config: WorldConfig):
     """Renders one pair; returns a dict of single-sample arrays (see ``sample_pairs``)."""
     height, width = config.image_size
     position, yaw, alpha = pose_geometry(scene, pose, config)
+    scene = windowed_scene(scene, pose, config)
     ground_cam, aerial_cam = pair_cameras(jnp, position, yaw, pose.aerial_height, pose.aerial_back, config)
     # Both views through one traced renderer (half the program to compile).
     cameras = jax.tree.map(lambda g, a: jnp.stack([g, a]), ground_cam, aerial_cam)

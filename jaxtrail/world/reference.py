@@ -12,6 +12,7 @@ import numpy as np
 from jaxtrail.labels import label_from_angle
 from jaxtrail.world.config import WorldConfig
 from jaxtrail.world.geometry import interpolate_polyline
+from jaxtrail.world.pairs import _WINDOW_SEGMENTS, trail_window_start
 from jaxtrail.world.render import pair_cameras, render_view, to_uint8
 
 
@@ -42,6 +43,8 @@ def render_pair_numpy(scene, pose, noise: np.ndarray, config: WorldConfig) -> di
       ``ground_trail_fraction``.
     """
     position, yaw, alpha = pose_geometry_numpy(scene, pose, config)
+    start = int(np.asarray(trail_window_start(np.float32(pose.s), config)))
+    scene = scene._replace(centreline=scene.centreline[start:start + _WINDOW_SEGMENTS + 1])
     ground_cam, aerial_cam = pair_cameras(np, position, yaw, np.float32(pose.aerial_height),
                                           np.float32(pose.aerial_back), config)
     ground, fraction = render_view(np, scene, ground_cam, noise[0], config)
