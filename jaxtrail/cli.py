@@ -13,10 +13,11 @@ import sys
 
 # Order is the order shown in ``jaxtrail --help``.
 COMMAND_MODULES = (
+    "jaxtrail.commands.reproduce",
     "jaxtrail.commands.world",
-    "jaxtrail.commands.fuse",
     "jaxtrail.commands.data",
     "jaxtrail.commands.train",
+    "jaxtrail.commands.fuse",
     "jaxtrail.commands.analyze",
 )
 

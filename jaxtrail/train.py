@@ -120,7 +120,7 @@ class TrainConfig:
 #: paper: AlexNet at 224x224, 90 epochs, the papers' solver (batch size is not
 #: given in the papers; 64 here).
 PROFILES: dict[str, tuple[TrainConfig, dict]] = {
-    "quick": (TrainConfig(models.ModelConfig("tiny", image_size=(48, 48)), epochs=10, batch_size=64),
+    "quick": (TrainConfig(models.ModelConfig("tiny", image_size=(48, 48)), epochs=5, batch_size=64),
               {"learning_rate": 0.02}),
     "paper": (TrainConfig(models.ModelConfig("alexnet", image_size=(224, 224)), epochs=90, batch_size=64,
                           chunk_steps=16),

@@ -128,3 +128,33 @@ def test_config_round_trip():
     assert models.ModelConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ValueError, match="unknown fields"):
         models.ModelConfig.from_dict({**cfg.to_dict(), "depth": 3})
+
+
+@pytest.mark.parametrize("size,k,stride,pad", [(9, 3, 1, 1), (23, 11, 4, 0), (10, 3, 2, 1)])
+def test_conv2d_gradients_match_lax(size, k, stride, pad):
+    x = jax.random.normal(jax.random.key(0), (2, size, size, 3))
+    w = jax.random.normal(jax.random.key(1), (k, k, 3, 4))
+    pads = ((pad, pad), (pad, pad))
+
+    def loss(conv):
+        return jax.jit(jax.grad(lambda x, w: jnp.sum(conv(x, w) ** 2), argnums=(0, 1)))(x, w)
+
+    ours = loss(lambda x, w: models.conv2d(x, w, (stride, stride), pads))
+    ref = loss(lambda x, w: jax.lax.conv_general_dilated(x, w, (stride, stride), pads,
+                                                         dimension_numbers=("NHWC", "HWIO", "NHWC")))
+    for a, b in zip(ours, ref):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-3)
+
+
+def test_pooling_gradients_match_reduce_window():
+    x = jax.random.normal(jax.random.key(2), (1, 7, 7, 2))
+    ours = jax.grad(lambda x: jnp.sum(models.caffe_max_pool(x) ** 2))(x)
+    ref = jax.grad(lambda x: jnp.sum(jax.lax.reduce_window(
+        jnp.pad(x, ((0, 0), (0, 0), (0, 0), (0, 0))), -jnp.inf, jax.lax.max, (1, 3, 3, 1), (1, 2, 2, 1),
+        "VALID") ** 2))(x)
+    np.testing.assert_allclose(ours, ref, rtol=1e-6)
+    y = jax.random.normal(jax.random.key(3), (1, 6, 6, 2))
+    np.testing.assert_allclose(
+        jax.grad(lambda y: jnp.sum(models.max_pool_2x2(y) ** 2))(y),
+        jax.grad(lambda y: jnp.sum(jax.lax.reduce_window(y, -jnp.inf, jax.lax.max, (1, 2, 2, 1), (1, 2, 2, 1),
+                                                         "VALID") ** 2))(y), rtol=1e-6)

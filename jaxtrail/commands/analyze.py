@@ -82,30 +82,38 @@ def write_json_atomic(path: Path, payload) -> None:
         raise
 
 
-def run(args: argparse.Namespace) -> int:
+def analyze_dir(pred_dir, out_dir, *, thresholds=None, ground_latency_s: float = 0.18,
+                fusion_latency_s: float = 1.92, log=print) -> dict:
+    """Analyses ``pred_dir`` and writes the three JSON files into ``out_dir``; returns them."""
     from jaxtrail import surface  # imported here so `jaxtrail --help` stays fast
 
-    arrays, manifest = load_predictions(args.predictions)
-    thresholds = parse_thresholds(args.thresholds) if args.thresholds else None
+    arrays, manifest = load_predictions(pred_dir)
     result = surface.analyze_predictions(
         arrays,
         manifest,
         thresholds=thresholds,
-        ground_latency_s=args.ground_latency,
-        fusion_latency_s=args.fusion_latency,
+        ground_latency_s=ground_latency_s,
+        fusion_latency_s=fusion_latency_s,
     )
-    out = Path(args.out)
+    out = Path(out_dir)
     for name, key in zip(OUTPUT_FILES, ("surface", "theorems", "threshold")):
         write_json_atomic(out / name, result[key])
     combos = result["surface"]["combos"]
     n_locations = result["surface"]["n_locations"]
-    print(f"analyze: {len(combos)} combos, {len(result['surface']['thresholds'])} thresholds, "
-          f"{n_locations} limited-view locations -> {out}")
+    log(f"analyze: {len(combos)} combos, {len(result['surface']['thresholds'])} thresholds, "
+        f"{n_locations} limited-view locations -> {out}")
     for combo in combos:
         mean = np.asarray(combo["accuracy_mean"], dtype=float)
-        print(f"  {combo['name']}: accuracy at the largest threshold {mean[-1, 0]:.4f} (basic), "
-              f"{mean[-1, -1]:.4f} (basic + {n_locations} locations)")
-    print(f"  eq. 7 threshold (basic set): {result['threshold']['basic']['best_threshold']:.4f}")
+        log(f"  {combo['name']}: accuracy at the largest threshold {mean[-1, 0]:.4f} (basic), "
+            f"{mean[-1, -1]:.4f} (basic + {n_locations} locations)")
+    log(f"  eq. 7 threshold (basic set): {result['threshold']['basic']['best_threshold']:.4f}")
+    return result
+
+
+def run(args: argparse.Namespace) -> int:
+    thresholds = parse_thresholds(args.thresholds) if args.thresholds else None
+    analyze_dir(args.predictions, args.out, thresholds=thresholds, ground_latency_s=args.ground_latency,
+                fusion_latency_s=args.fusion_latency)
     return 0
 
 

@@ -100,31 +100,40 @@ def _names(text: str, allowed, what: str) -> list[str]:
     return names
 
 
+def fuse_features(features_dir: str, out_dir: str, *, heads, kinds, seeds: int = 5, seed: int = 0,
+                  dnn_config: dnn.DNNConfig = dnn.DNNConfig(), log=print) -> dict:
+    """Trains the heads on ``features_dir``'s fusion split, predicts its test split, writes
+    ``out_dir`` (the predictions contract) and returns the manifest's extra fields."""
+    train_split = "fusion"
+    if not os.path.isfile(os.path.join(features_dir, "fusion.npz")):
+        train_split = "train"
+        log(f"fuse: {features_dir}/fusion.npz not found; training the heads on the 'train' split instead")
+    train = load_split(features_dir, train_split)
+    test = load_split(features_dir, "test")
+    results = fusion.fit_predict_all(
+        jax.random.key(seed), train, test, heads=heads, input_kinds=kinds,
+        num_seeds=seeds, dnn_config=dnn_config, log=lambda m: log(f"fuse: {m}"),
+    )
+    extra = {
+        "features_dir": os.path.abspath(features_dir),
+        "train_split": train_split,
+        "test_split": "test",
+        "root_seed": seed,
+        "dnn_config": {"max_epochs": dnn_config.max_epochs, "batch_size": dnn_config.batch_size},
+    }
+    write_predictions(out_dir, results, test, extra)
+    log(f"fuse: wrote {out_dir}/test.npz and manifest.json ({len(results)} combos)")
+    return extra
+
+
 def run(args: argparse.Namespace) -> int:
     heads = _names(args.heads, fusion.HEADS, "heads")
     kinds = _names(args.inputs, fusion.INPUT_KEYS, "inputs")
     if args.seeds < 1:
         raise ValueError(f"--seeds: must be >= 1, got {args.seeds}")
-    train_split = "fusion"
-    if not os.path.isfile(os.path.join(args.features, "fusion.npz")):
-        train_split = "train"
-        print(f"fuse: {args.features}/fusion.npz not found; training the heads on the 'train' split instead")
-    train = load_split(args.features, train_split)
-    test = load_split(args.features, "test")
     config = dnn.DNNConfig(max_epochs=args.dnn_max_epochs, batch_size=args.dnn_batch_size)
-    results = fusion.fit_predict_all(
-        jax.random.key(args.seed), train, test, heads=heads, input_kinds=kinds,
-        num_seeds=args.seeds, dnn_config=config, log=lambda m: print(f"fuse: {m}"),
-    )
-    extra = {
-        "features_dir": os.path.abspath(args.features),
-        "train_split": train_split,
-        "test_split": "test",
-        "root_seed": args.seed,
-        "dnn_config": {"max_epochs": config.max_epochs, "batch_size": config.batch_size},
-    }
-    write_predictions(args.out, results, test, extra)
-    print(f"fuse: wrote {args.out}/test.npz and manifest.json ({len(results)} combos)")
+    fuse_features(args.features, args.out, heads=heads, kinds=kinds, seeds=args.seeds, seed=args.seed,
+                  dnn_config=config)
     return 0
 
 

@@ -12,6 +12,8 @@ Difficulty knobs (what each makes harder):
   they hurt the low ground view most, which sees them large and close.
 * ``tree_density``: trees per metre of trail (both sides together). Trunks occlude the
   ground view; canopies shadow the ground.
+* ``canopy_base_range``, ``canopy_radius_range``: canopies that hang at the aerial
+  camera's altitude hide the trail ahead from it (the ground camera looks under them).
 * ``trail_width_range``: metres, narrow path (0.6) to forest road (3.0).
 * ``branch_probability``: chance that a side branch splits off the trail; the label always
   follows the main trail, so a branch is a distractor for both views.
@@ -33,15 +35,19 @@ class WorldConfig:
 
     image_size: tuple[int, int] = (48, 48)
     # Difficulty knobs (module docstring).
-    trail_contrast: float = 1.0
-    shadow_density: float = 0.3
-    tree_density: float = 0.8
+    trail_contrast: float = 0.85
+    shadow_density: float = 0.4
+    tree_density: float = 1.1
     trail_width_range: tuple[float, float] = (0.6, 3.0)
     branch_probability: float = 0.3
     brightness_range: tuple[float, float] = (0.55, 1.15)
     fog_range: tuple[float, float] = (0.0, 0.04)
-    sensor_noise: float = 0.02
+    sensor_noise: float = 0.04
     lookahead_m: float = 5.0
+    # Trees: height of the canopy base and canopy radius. Canopies at the aerial camera's
+    # altitude hide the trail ahead from it; the low ground camera looks under them.
+    canopy_base_range: tuple[float, float] = (2.6, 5.5)
+    canopy_radius_range: tuple[float, float] = (1.4, 3.2)
     beta_deg: float = 15.0
     # Cameras (SPEC section 2).
     ground_height: float = 1.7
@@ -57,7 +63,7 @@ class WorldConfig:
     # of poses come from a continuum instead.
     yaw_offsets_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
     yaw_jitter_deg: float = 6.0
-    yaw_continuum_fraction: float = 0.4
+    yaw_continuum_fraction: float = 0.5
     yaw_continuum_deg: float = 45.0
     lateral_offset_fraction: float = 0.6
     # Limited view: the ground robot turned this far from the trail direction.
@@ -89,7 +95,7 @@ def validate(config: WorldConfig) -> WorldConfig:
         if getattr(config, name) < 0:
             bad(name, "must be >= 0")
     for name in ("brightness_range", "fog_range", "aerial_height_range", "aerial_back_range",
-                 "limited_view_yaw_deg"):
+                 "limited_view_yaw_deg", "canopy_base_range", "canopy_radius_range"):
         lo, hi = getattr(config, name)
         if not 0 <= lo <= hi:
             bad(name, "must be a non-negative (min, max) with min <= max")

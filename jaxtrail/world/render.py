@@ -66,7 +66,7 @@ def ground_colour(xp, scene, gx, gy, config: WorldConfig, trees=None):
 
     # Canopy shadows: each canopy centre projected to the ground away from the sun.
     tree_xy, canopy_radius, tree_on = scene.tree_xy, scene.canopy_radius, scene.tree_on
-    canopy_z = scene.trunk_height + 0.6 * canopy_radius
+    canopy_z = scene.trunk_height + canopy_radius
     if trees is not None:
         tree_xy, canopy_radius, tree_on, canopy_z = (v[trees] for v in (tree_xy, canopy_radius, tree_on, canopy_z))
     sun_z = xp.maximum(scene.sun_dir[2], 0.15)
@@ -122,7 +122,7 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig):
     trunk_hit = on[None, :] & (disc > 0) & (t_trunk > 0.05) & (z_trunk >= 0) & (z_trunk <= top[None, :] + 0.5 * big_r[None, :])
     t_trunk = xp.where(trunk_hit, t_trunk, _INF)
 
-    centre = xp.stack([c[:, 0], c[:, 1], top + 0.6 * big_r], axis=-1)  # [K, 3]
+    centre = xp.stack([c[:, 0], c[:, 1], top + big_r], axis=-1)  # [K, 3]; canopy base at ``top``
     oc = o[None, :] - centre
     bb = dirs @ oc.T  # [P, K]
     c2 = xp.sum(oc * oc, axis=-1) - big_r * big_r

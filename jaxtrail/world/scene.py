@@ -140,11 +140,11 @@ def sample_scene(key, config: WorldConfig) -> Scene:
     h_tree = heading[jnp.clip(jnp.floor(s_tree).astype(jnp.int32), 0, n_seg - 1)]
     normal = jnp.stack([-jnp.sin(h_tree), jnp.cos(h_tree)], axis=-1)
     tree_side = draws.sign((n_trees,))
-    lateral = jnp.minimum(half_width + 1.2 + 3.5 * -jnp.log1p(-uniform((n_trees,))), 14.0)
+    lateral = jnp.minimum(half_width + 0.9 + 3.5 * -jnp.log1p(-uniform((n_trees,))), 14.0)
     tree_xy = base + (tree_side * lateral)[:, None] * normal
     trunk_radius = uniform((n_trees,), 0.12, 0.35)
-    trunk_height = uniform((n_trees,), 3.5, 7.0)
-    canopy_radius = uniform((n_trees,), 1.2, 3.0)
+    trunk_height = uniform((n_trees,), *config.canopy_base_range)
+    canopy_radius = uniform((n_trees,), *config.canopy_radius_range)
     clear_main = polyline_distance(jnp, tree_xy, centreline) > half_width + trunk_radius + 0.3
     clear_branch = polyline_distance(jnp, tree_xy, branch) > branch_half_width + trunk_radius + 0.3
     n_active = min(n_trees, int(round(config.tree_density * n_seg)))

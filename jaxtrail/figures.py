@@ -1,0 +1,310 @@
+"""The report's figures, drawn from a :func:`jaxtrail.report.build_results` dict.
+
+Every figure reads only ``results`` (and, for the mosaic, the pairs' images), so a
+figure shows exactly the numbers ``results.json`` holds. Matplotlib is used through
+its object API on the Agg canvas (no pyplot, no global backend switch); every PNG
+is written to a temporary file and renamed into place.
+
+Figures (:data:`FIGURES`):
+
+* ``fig5``: accuracy against limited-view locations added, single robots and decision
+  fusion (SF-Cooper Fig. 5);
+* ``fig6``: the same for decision against feature fusion (SF-Cooper Fig. 6);
+* ``fig7``: the SVM's accuracy over thresholds x locations, heat map and line family
+  (SF-Cooper Fig. 7);
+* ``threshold``: DL-Cooper's eq. 7 curve f(t) with the chosen threshold;
+* ``latency``: latency per decision over a run (SF-Cooper Fig. 12), when measured;
+* ``samples``: a mosaic of pairs with true and predicted labels, by category,
+  including pairs where fusion corrected the ground robot (the papers' Figs. 8 to 10).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from typing import Any, Callable, Mapping, NamedTuple
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+
+__all__ = [
+    "FIGURES",
+    "FigureSpec",
+    "plot_latency",
+    "plot_limited_view",
+    "plot_samples",
+    "plot_threshold_choice",
+    "plot_threshold_surface",
+    "write_figures",
+]
+
+_INPUT_STYLE = {"decision": "-", "feature": "--", None: ":"}
+_HEAD_COLOUR = {"svm": "tab:blue", "softmax": "tab:orange", "dnn": "tab:green"}
+_SINGLE_COLOUR = {"ground": "tab:gray", "aerial": "tab:brown"}
+
+
+def _save(figure: Figure, path: str) -> str:
+    """Renders ``figure`` to a PNG at ``path`` atomically."""
+    FigureCanvasAgg(figure)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            figure.savefig(handle, format="png", dpi=100)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _colour(method: Mapping[str, Any]) -> str:
+    if method["kind"] == "single":
+        return _SINGLE_COLOUR.get(method["name"], "black")
+    return _HEAD_COLOUR.get(method["name"].split("_")[0], "tab:purple")
+
+
+def _percent(values) -> np.ndarray:
+    return 100.0 * np.asarray([np.nan if v is None else v for v in values], np.float64)
+
+
+def plot_limited_view(results: Mapping[str, Any], path: str, which: str = "fig5") -> str:
+    """Accuracy against the number of limited-view locations added, one line per method.
+
+    Args:
+      results: a ``build_results`` dict (uses ``limited_view``).
+      path: the PNG to write.
+      which: ``"fig5"`` (single robots + decision fusion) or ``"fig6"`` (every head,
+        decision against feature).
+
+    Returns:
+      ``path``.
+    """
+    lv = results["limited_view"]
+    names = lv["figures"][which]
+    methods = [m for m in lv["methods"] if m["name"] in names]
+    if which == "fig6":  # the single robots as reference lines in Fig. 6 too
+        methods = [m for m in lv["methods"] if m["kind"] == "single"] + methods
+    x = np.asarray(lv["locations"])
+    figure = Figure(figsize=(7.5, 4.8))
+    ax = figure.add_subplot()
+    for m in methods:
+        mean = _percent(m["mean"])
+        ax.plot(x, mean, _INPUT_STYLE[m["input"]], color=_colour(m), marker="o", markersize=3, label=m["label"])
+        if m["std"] is not None:
+            std = _percent(m["std"])
+            ax.fill_between(x, mean - std, mean + std, color=_colour(m), alpha=0.15, linewidth=0)
+        if m["paper_start"] is not None:
+            ax.plot([x[0], x[-1]], [100 * m["paper_start"], 100 * m["paper_end"]], linestyle="none",
+                    marker="*", markersize=11, color=_colour(m), markeredgecolor="black",
+                    label=f"{m['label']}: paper, 0 and {m['paper_locations']} locations")
+    title = ("Fig. 5 in kind: accuracy as limited-view locations are added" if which == "fig5"
+             else "Fig. 6 in kind: decision vs feature fusion with limited-view locations")
+    ax.set_title(title)
+    ax.set_xlabel("limited-view test locations added to the basic test set")
+    ax.set_ylabel("accuracy (%), fusion at threshold 1 (every pair fused)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_threshold_surface(results: Mapping[str, Any], path: str) -> str:
+    """Heat map of accuracy over thresholds x locations, with a line family beside it."""
+    ts = results["threshold_surface"]
+    thresholds = np.asarray(ts["thresholds"], np.float64)
+    accuracy = _percent(np.asarray(ts["accuracy_mean"], dtype=object).ravel()).reshape(len(thresholds), -1)
+    locations = np.asarray(ts["locations"])
+    figure = Figure(figsize=(11, 4.6))
+    heat, lines = figure.add_subplot(1, 2, 1), figure.add_subplot(1, 2, 2)
+    step_t = (thresholds[-1] - thresholds[0]) / max(len(thresholds) - 1, 1)
+    image = heat.imshow(accuracy, origin="lower", aspect="auto", cmap="viridis",
+                        extent=(locations[0] - 0.5, locations[-1] + 0.5,
+                                thresholds[0] - step_t / 2, thresholds[-1] + step_t / 2))
+    colourbar = figure.colorbar(image, ax=heat)
+    colourbar.set_label("accuracy (%)")
+    heat.set_xlabel("limited-view test locations added")
+    heat.set_ylabel("threshold t (fuse where psi < t)")
+    heat.set_title(f"{ts['label']}: accuracy (%)")
+    picks = sorted({int(locations[0]), int(locations[len(locations) // 2]), int(locations[-1])})
+    for k in picks:
+        lines.plot(thresholds, accuracy[:, k], marker=".", label=f"basic + {k} locations")
+    lines.set_xlabel("threshold t")
+    lines.set_ylabel("accuracy (%)")
+    lines.set_title("the same, one line per subset")
+    lines.grid(alpha=0.3)
+    lines.legend(fontsize=8)
+    figure.suptitle("Fig. 7 in kind: accuracy over thresholds and limited-view locations")
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_threshold_choice(results: Mapping[str, Any], path: str) -> str:
+    """DL-Cooper's eq. 7 curve f(t) on the basic test pairs, the chosen and the paper's t."""
+    c = results["threshold_choice"]
+    t = np.asarray(c["thresholds"], np.float64)
+    f = np.asarray([np.nan if v is None else v for v in c["f"]], np.float64)
+    figure = Figure(figsize=(7.5, 4.6))
+    ax = figure.add_subplot()
+    positive = np.isfinite(f) & (f > 0)
+    if positive.any():
+        ax.semilogy(t[positive], f[positive], marker=".", color="tab:blue", label="f(t), eq. 7 (finite values)")
+    else:
+        ax.plot(t[np.isfinite(f)], f[np.isfinite(f)], marker=".", color="tab:blue", label="f(t), eq. 7")
+    ax.axvline(c["chosen"], color="tab:red", label=f"chosen t = {c['chosen']:.2f}")
+    ax.axvline(c["paper_threshold"], color="black", linestyle="--",
+               label=f"DL-Cooper's t = {c['paper_threshold']:.2f} (paper)")
+    low, high = c["paper_recommended"]
+    ax.axvspan(low, high, color="tab:green", alpha=0.12, label="SF-Cooper's recommended range (paper)")
+    ax.set_title("DL-Cooper eq. 7: f(t) = (1-CL)WL / (CL(1-WL)) and the threshold it picks")
+    ax.set_xlabel("threshold t (fuse where psi < t)")
+    ax.set_ylabel("f(t)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_latency(results: Mapping[str, Any], path: str) -> str:
+    """Latency per decision over a run, one line per run (SF-Cooper Fig. 12).
+
+    Raises:
+      ValueError: the results hold no latency measurement.
+    """
+    lat = results["latency"]
+    if not lat["available"] or not lat["series"]:
+        raise ValueError("results: no latency runs to plot (the latency JSON was absent)")
+    figure = Figure(figsize=(8, 4.6))
+    ax = figure.add_subplot()
+    for s in lat["series"]:
+        values = 1000.0 * np.asarray(s["latency_s"], np.float64)
+        ax.plot(np.arange(1, values.size + 1), values, "-" if s["gated"] else "--", linewidth=1,
+                color="tab:green" if s["input"] == "feature" else "tab:blue", alpha=0.9 if s["gated"] else 0.6,
+                label=s["label"])
+    ax.set_title("Fig. 12 in kind: latency per decision over a run")
+    ax.set_xlabel("decision (one per metre of trail in the papers)")
+    ax.set_ylabel("latency (ms)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_samples(results: Mapping[str, Any], images: Mapping[str, np.ndarray], path: str) -> str:
+    """A mosaic of sample pairs, one row per category, with true and predicted labels.
+
+    Args:
+      results: a ``build_results`` dict (uses ``samples``).
+      images: ``{"ground", "aerial": UInt8[Array, "n H W 3"], "alpha_deg": [n]}`` for
+        ``results["samples"]["rows"]`` in order (``jaxtrail.report.load_sample_images``).
+      path: the PNG to write.
+
+    Raises:
+      ValueError: the images do not match the sample rows.
+    """
+    from jaxtrail.report import SAMPLES_PER_CATEGORY
+    from jaxtrail.world import preview
+
+    s = results["samples"]
+    rows = s["rows"]
+    if not rows or images["ground"].shape[0] != len(rows) or images["aerial"].shape[0] != len(rows):
+        raise ValueError(f"samples: {len(rows)} rows but {images['ground'].shape[0]} ground / "
+                         f"{images['aerial'].shape[0]} aerial images")
+    short = s["combo"]
+    bands, centres, names, top = [], [], [], 0
+    for category in s["categories"]:
+        picked = [i for i, r in enumerate(rows) if r["category"] == category["key"]]
+        if not picked:
+            continue
+        band = preview.mosaic(
+            images["ground"][picked], images["aerial"][picked],
+            np.asarray([rows[i]["label"] for i in picked]), images["alpha_deg"][picked],
+            np.asarray([rows[i]["limited_view"] for i in picked]), columns=SAMPLES_PER_CATEGORY, cell=160,
+            predicted={
+                "ground": np.asarray([rows[i]["ground_pred"] for i in picked]),
+                "aerial": np.asarray([rows[i]["aerial_pred"] for i in picked]),
+                short: np.asarray([rows[i]["fused_pred"] for i in picked]),
+            },
+        )
+        bands.append(band)
+        centres.append(top + band.shape[0] / 2)
+        names.append(f"{category['title']}\n({category['count']} test pairs)")
+        top += band.shape[0]
+    canvas = np.concatenate(bands, axis=0)
+    height, width = canvas.shape[:2]
+    figure = Figure(figsize=(width / 100 + 3.2, height / 100 + 1.4))
+    ax = figure.add_subplot()
+    ax.imshow(canvas, interpolation="nearest")
+    ax.set_yticks(centres)
+    ax.set_yticklabels(names, fontsize=8)
+    ax.set_xticks([])
+    ax.set_xlabel("each tile: ground image (top), aerial image (bottom), true label, then predictions")
+    ax.set_ylabel("category")
+    ax.set_title(f"Sample pairs: true labels and predictions ({s['label']}, seed {s['seed']})")
+    ax.legend(handles=[Patch(color=(0, 120 / 255, 0), label="prediction right"),
+                       Patch(color=(200 / 255, 0, 0), label="prediction wrong / limited-view pair")],
+              loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+class FigureSpec(NamedTuple):
+    """One figure: its file name, title and caption (for the report), and how to draw it."""
+
+    filename: str
+    title: str
+    caption: str
+    draw: Callable[..., str]
+    needs: str | None = None  # "latency" or "images": drawn only when that input exists
+
+
+FIGURES: dict[str, FigureSpec] = {
+    "fig5": FigureSpec(
+        "fig5_limited_view.png", "Fig. 5 in kind: accuracy as limited-view locations are added",
+        "Single robots and decision fusion; bands are ± one std over seeds, stars the paper's end points.",
+        lambda r, i, p: plot_limited_view(r, p, "fig5")),
+    "fig6": FigureSpec(
+        "fig6_decision_vs_feature.png", "Fig. 6 in kind: decision vs feature fusion",
+        "Solid lines decision fusion, dashed feature fusion; stars the paper's end points.",
+        lambda r, i, p: plot_limited_view(r, p, "fig6")),
+    "fig7": FigureSpec(
+        "fig7_threshold_surface.png", "Fig. 7 in kind: accuracy over thresholds and locations",
+        "Mean over seeds of the gated system's accuracy.", lambda r, i, p: plot_threshold_surface(r, p)),
+    "threshold": FigureSpec(
+        "eq7_threshold_choice.png", "DL-Cooper's eq. 7 curve and the chosen threshold",
+        "Infinite values of f(t) are left out.", lambda r, i, p: plot_threshold_choice(r, p)),
+    "latency": FigureSpec(
+        "fig12_latency.png", "Fig. 12 in kind: latency per decision over a run",
+        "Solid lines with the gate, dashed without.", lambda r, i, p: plot_latency(r, p), needs="latency"),
+    "samples": FigureSpec(
+        "samples_mosaic.png", "Sample pairs with true and predicted labels",
+        "Green: right, red: wrong; limited-view pairs are captioned in red.",
+        lambda r, i, p: plot_samples(r, i, p), needs="images"),
+}
+
+
+def write_figures(results: Mapping[str, Any], images: Mapping[str, np.ndarray] | None, out_dir: str) -> dict:
+    """Draws every figure the results (and images) allow.
+
+    Args:
+      results: a ``build_results`` dict.
+      images: the mosaic's images (``jaxtrail.report.load_sample_images``) or None
+        (no mosaic).
+      out_dir: folder for the PNGs.
+
+    Returns:
+      ``{figure key: path}`` of the PNGs written, in :data:`FIGURES` order; the latency
+      figure is left out without a latency measurement, the mosaic without images.
+    """
+    written = {}
+    for key, spec in FIGURES.items():
+        if spec.needs == "latency" and not results["latency"]["available"]:
+            continue
+        if spec.needs == "images" and (images is None or not results["samples"]["rows"]):
+            continue
+        written[key] = spec.draw(results, images, os.path.join(out_dir, spec.filename))
+    return written

@@ -1,0 +1,554 @@
+"""Per-decision latency of the ground classifier, the fusion path and the gated pipeline.
+
+What the papers measure (SPEC section 6, Theorem 2; SF-Cooper section 3.4 and
+Fig. 12; DL-Cooper section IV.C and Fig. 7):
+
+* ``l_g``: the ground classifier alone, one frame (batch 1).
+* ``l_f``: the fusion path a decision adds on top of the ground classifier when the
+  gate sends it to fusion: the aerial classifier on the partner frame, the transfer
+  of its output to the fusing side, and the fusion head (SF-Cooper: "the latency of
+  the feature fusion modules"). The ground output is reused, not recomputed, so a
+  fused decision costs ``l_g + l_f`` and a confident one ``l_g``; the mean over a
+  run is Theorem 2's ``l_s = l_g + mu l_f`` by construction, which is what the
+  measured run is compared with. The ungated pipeline ("without threshold" in
+  Fig. 12) fuses every decision and costs ``l_g + l_f`` each.
+* The gated run: one decision per frame pair (the papers' "one metre = one
+  decision"); a decision is fused where ``psi < threshold`` (strict, the rule of
+  :mod:`jaxtrail.gate`).
+
+Timing. Each stage is a jitted function of fixed shapes (a ``[1, H, W, 3]`` frame;
+one trace per model, cached across calls), called ``n_warmup`` times first so
+compilation is excluded, then timed call by call with ``block_until_ready``:
+
+* ground stage: frame -> probabilities and features, plus the read-back of
+  ``psi`` to the host, because the gate decides there;
+* aerial stage: frame -> the payload, copied to the host (it leaves the aerial
+  robot);
+* head stage: ``head_predict(head_params, (ground_payload, aerial_payload))`` ->
+  the fused class, read back.
+
+``l_g`` and the stage times in ``l_f`` are medians over ``n_repeats`` interleaved
+calls (ground, aerial, head, cycling over the frames). Then the run times every
+stage of every decision once more and composes from the same calls both Fig. 12
+sequences: the gated one (the fusion path counted where ``psi < threshold``) and
+the ungated one (always counted), so the two differ by the gate alone. The timed
+loops are Python loops on purpose: a decision's latency is the wall time of
+separate device calls, which a ``lax.scan`` would fuse into one program.
+
+The link is not simulated in real time; its cost is modelled (:class:`WifiLink`):
+``round_trip_s + 8 * payload_bytes / bandwidth_bps``, the request from the fusing
+side plus the reply that carries the payload: 3 float32 values for decision fusion,
+the feature vector (4,096 float32 for AlexNet) for feature fusion (SPEC section 6:
+feature fusion is slower because 4,096 values cross the link instead of 3).
+The payload size is configurable.
+
+Everything but the timing is pure: :func:`transfer_seconds`, :func:`gated_latency`
+and :func:`latency_curve` are array functions (jittable, vmappable), and a
+:class:`LatencyReport` can recompose its run at any other threshold.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxtrail import gate, models, theory
+from jaxtrail.fusion._common import first_argmax
+
+__all__ = [
+    "DEFAULT_LINK",
+    "INPUT_KINDS",
+    "LatencyReport",
+    "WifiLink",
+    "gated_latency",
+    "latency_curve",
+    "load_report",
+    "measure_latency",
+    "save_report",
+    "transfer_seconds",
+]
+
+# Which classifier output crosses the link for each kind of fusion (SPEC section 5).
+INPUT_KINDS = {"decision": "probs", "feature": "features"}
+REPORT_FORMAT = "jaxtrail.latency/1"
+
+
+def transfer_seconds(payload_bytes, bandwidth_bps, round_trip_s):
+    """Modelled time to fetch a payload over the link: ``bytes / bandwidth + RTT``.
+
+    Args:
+      payload_bytes: ``Float[Array, "..."]`` bytes of the reply.
+      bandwidth_bps: ``Float[Array, "..."]`` effective throughput, bits per second.
+      round_trip_s: ``Float[Array, "..."]`` request + reply round trip, seconds.
+
+    Returns:
+      ``Float[Array, "..."]`` seconds (NumPy or JAX, as the inputs; elementwise).
+    """
+    return 8.0 * payload_bytes / bandwidth_bps + round_trip_s
+
+
+@dataclasses.dataclass(frozen=True)
+class WifiLink:
+    """The ground <-> aerial (or cloud) link, as throughput plus round trip.
+
+    The defaults are an assumption, not a paper number (the papers give none): an
+    802.11n link at a few tens of metres (SF-Cooper's Bebops reach 250 m over
+    Wi-Fi) delivers about 20 Mbit/s of effective application throughput, with
+    about 5 ms for the request to reach the aerial robot and the reply to start.
+
+    Attributes:
+      bandwidth_bps: effective throughput, bits per second (> 0).
+      round_trip_s: request + reply round-trip time, seconds (>= 0).
+      value_bytes: bytes per transmitted value (4: float32; 2 models float16).
+    """
+
+    bandwidth_bps: float = 20e6
+    round_trip_s: float = 5e-3
+    value_bytes: int = 4
+
+    def __post_init__(self):
+        if not (math.isfinite(self.bandwidth_bps) and self.bandwidth_bps > 0):
+            raise ValueError(f"WifiLink.bandwidth_bps must be a finite number > 0, got {self.bandwidth_bps!r}")
+        if not (math.isfinite(self.round_trip_s) and self.round_trip_s >= 0):
+            raise ValueError(f"WifiLink.round_trip_s must be a finite number >= 0, got {self.round_trip_s!r}")
+        if int(self.value_bytes) != self.value_bytes or self.value_bytes < 1:
+            raise ValueError(f"WifiLink.value_bytes must be a positive integer, got {self.value_bytes!r}")
+
+    def payload_bytes(self, n_values: int) -> int:
+        """Bytes of a reply carrying ``n_values`` values."""
+        return int(n_values) * int(self.value_bytes)
+
+    def transfer_seconds(self, n_values: int) -> float:
+        """Modelled seconds to fetch ``n_values`` values (see :func:`transfer_seconds`)."""
+        return float(transfer_seconds(self.payload_bytes(n_values), float(self.bandwidth_bps),
+                                      float(self.round_trip_s)))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+DEFAULT_LINK = WifiLink()
+
+
+def gated_latency(ground_seconds, fusion_seconds, confidence, thresholds):
+    """Per-decision latency of the gated pipeline at one or many thresholds (Theorem 2).
+
+    A decision always pays the ground classifier; it also pays the fusion path
+    where ``psi < threshold`` (:func:`jaxtrail.gate.fuse_mask`, strict).
+
+    Args:
+      ground_seconds: ``Float[Array, "M"]`` ground stage time of each decision.
+      fusion_seconds: ``Float[Array, "M"]`` aerial + transfer + head time of each.
+      confidence: ``Float[Array, "M"]`` ground confidence psi of each decision.
+      thresholds: a scalar or ``Float[Array, "T"]``.
+
+    Returns:
+      ``(latency, fused)``: ``Float[Array, "M"]`` and ``Bool[Array, "M"]`` for a
+      scalar threshold, ``[T, M]`` for a vector.
+    """
+    ground_seconds = jnp.asarray(ground_seconds, jnp.float32)
+    fusion_seconds = jnp.asarray(fusion_seconds, jnp.float32)
+    confidence = jnp.asarray(confidence, jnp.float32)
+    if ground_seconds.ndim != 1 or fusion_seconds.shape != ground_seconds.shape \
+            or confidence.shape != ground_seconds.shape:
+        raise ValueError(
+            f"ground_seconds, fusion_seconds and confidence must all be [M]; got {ground_seconds.shape}, "
+            f"{fusion_seconds.shape} and {confidence.shape}"
+        )
+    fused = gate.fuse_mask(confidence, thresholds)
+    if fused.ndim == 2:
+        ground_seconds, fusion_seconds = ground_seconds[None, :], fusion_seconds[None, :]
+    return ground_seconds + jnp.where(fused, fusion_seconds, 0.0), fused
+
+
+def latency_curve(ground_seconds, fusion_seconds, confidence, thresholds):
+    """Mean gated latency and fusion rate over a threshold grid, measured vs Theorem 2.
+
+    Args:
+      ground_seconds: ``Float[Array, "M"]`` per-decision ground stage times.
+      fusion_seconds: ``Float[Array, "M"]`` per-decision fusion path times.
+      confidence: ``Float[Array, "M"]`` per-decision psi.
+      thresholds: ``Float[Array, "T"]``.
+
+    Returns:
+      dict of ``Float[Array, "T"]``: ``mean_latency`` (the run's mean at each
+      threshold), ``mu`` (fraction fused) and ``theorem2`` (``l_g + mu l_f`` with
+      ``l_g`` / ``l_f`` the means of the stage times over all M decisions). The two
+      differ only by how much the fused decisions' fusion times differ from the
+      average one, which is the noise Theorem 2 ignores.
+    """
+    thresholds = jnp.atleast_1d(jnp.asarray(thresholds, jnp.float32))
+    latency, fused = gated_latency(ground_seconds, fusion_seconds, confidence, thresholds)
+    mu = jnp.mean(fused.astype(jnp.float32), axis=-1)
+    l_g = jnp.mean(jnp.asarray(ground_seconds, jnp.float32))
+    l_f = jnp.mean(jnp.asarray(fusion_seconds, jnp.float32))
+    return {
+        "mean_latency": jnp.mean(latency, axis=-1),
+        "mu": mu,
+        "theorem2": theory.theorem2_latency(jnp.broadcast_to(l_g, mu.shape), mu, jnp.broadcast_to(l_f, mu.shape)),
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class LatencyReport:
+    """Latencies of one input kind (decision or feature fusion), in seconds.
+
+    Per-decision sequences are tuples of length M (one entry per frame pair, the
+    papers' one decision per metre), so reports compare with ``==`` and survive a
+    JSON round trip exactly.
+
+    Attributes:
+      input_kind: ``"decision"`` or ``"feature"``.
+      threshold: the gate's threshold (fuse where ``psi < threshold``).
+      link: the :class:`WifiLink` fields.
+      payload_values: values the aerial robot sends per fused decision.
+      payload_bytes: their size on the link.
+      n_warmup: untimed calls of each stage before timing (compilation excluded).
+      n_repeats: timed calls of each stage behind the medians.
+      l_g: median ground stage time (Theorem 2's ``l_g``).
+      aerial_s: median aerial stage time.
+      transfer_s: modelled transfer time of one payload.
+      head_s: median fusion head time.
+      l_f: ``aerial_s + transfer_s + head_s`` (Theorem 2's ``l_f``).
+      mu: fraction of the run's decisions sent to fusion.
+      gated_mean: measured mean latency per decision of the gated run.
+      ungated_mean: measured mean of the same run fusing every decision.
+      theorem2_gated: ``l_g + mu l_f`` (:func:`jaxtrail.theory.theorem2_latency`).
+      theorem2_ungated: ``l_g + l_f`` (Theorem 2 with ``mu = 1``).
+      max_fusion_rate: Theorem 2's bound ``1 - l_g / l_f`` on ``mu`` for ``l_s < l_f``.
+      confidence: per-decision ground confidence psi.
+      fused: per-decision gate outcome (``psi < threshold``).
+      ground_decision: per-decision ground class id (first argmax).
+      fused_decision: per-decision fused class id (computed for every decision).
+      decision: the gated pipeline's final class id.
+      ground_seconds: per-decision measured ground stage time.
+      aerial_seconds: per-decision measured aerial stage time.
+      head_seconds: per-decision measured head stage time.
+      gated_latency: per-decision latency with the gate (Fig. 12, "with threshold").
+      ungated_latency: per-decision latency fusing always (Fig. 12, "without").
+    """
+
+    input_kind: str
+    threshold: float
+    link: dict
+    payload_values: int
+    payload_bytes: int
+    n_warmup: int
+    n_repeats: int
+    l_g: float
+    aerial_s: float
+    transfer_s: float
+    head_s: float
+    l_f: float
+    mu: float
+    gated_mean: float
+    ungated_mean: float
+    theorem2_gated: float
+    theorem2_ungated: float
+    max_fusion_rate: float
+    confidence: tuple[float, ...]
+    fused: tuple[bool, ...]
+    ground_decision: tuple[int, ...]
+    fused_decision: tuple[int, ...]
+    decision: tuple[int, ...]
+    ground_seconds: tuple[float, ...]
+    aerial_seconds: tuple[float, ...]
+    head_seconds: tuple[float, ...]
+    gated_latency: tuple[float, ...]
+    ungated_latency: tuple[float, ...]
+
+    @property
+    def fusion_seconds(self) -> np.ndarray:
+        """``float64 [M]``: the fusion path of each decision (aerial + transfer + head)."""
+        return np.asarray(self.aerial_seconds) + self.transfer_s + np.asarray(self.head_seconds)
+
+    def curve(self, thresholds) -> dict:
+        """:func:`latency_curve` of this run's stage times at other thresholds."""
+        return latency_curve(np.asarray(self.ground_seconds), self.fusion_seconds,
+                             np.asarray(self.confidence), thresholds)
+
+    def to_dict(self) -> dict:
+        out = {"format": REPORT_FORMAT}
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            out[field.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    def to_json(self, indent: int | None = None) -> str:
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    @classmethod
+    def from_dict(cls, values: dict, where: str = "latency report") -> "LatencyReport":
+        """Rebuilds a report from :meth:`to_dict` output (checks every field)."""
+        if not isinstance(values, dict):
+            raise ValueError(f"{where}: expected a JSON object, got {type(values).__name__}")
+        if values.get("format") != REPORT_FORMAT:
+            raise ValueError(f"{where}: format {values.get('format')!r} is not {REPORT_FORMAT!r}")
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        given = set(values) - {"format"}
+        if given != set(fields):
+            missing, unknown = sorted(set(fields) - given), sorted(given - set(fields))
+            raise ValueError(f"{where}: missing fields {missing}, unknown fields {unknown}")
+        kwargs = {}
+        for name, field in fields.items():
+            value = values[name]
+            if str(field.type).startswith("tuple"):
+                if not isinstance(value, list):
+                    raise ValueError(f"{where}: field {name!r} must be a list, got {type(value).__name__}")
+                value = tuple(value)
+            kwargs[name] = value
+        lengths = {name: len(kwargs[name]) for name, f in fields.items() if str(f.type).startswith("tuple")}
+        if len(set(lengths.values())) != 1:
+            raise ValueError(f"{where}: per-decision sequences differ in length: {lengths}")
+        return cls(**kwargs)
+
+    @classmethod
+    def from_json(cls, text: str, where: str = "latency report") -> "LatencyReport":
+        try:
+            values = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{where}: not valid JSON ({err})") from err
+        return cls.from_dict(values, where)
+
+
+def save_report(report: LatencyReport, path: str | os.PathLike) -> None:
+    """Writes ``report.to_json()`` atomically (temporary file, then ``os.replace``)."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            handle.write(report.to_json(indent=2))
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_report(path: str | os.PathLike) -> LatencyReport:
+    """Reads a report :func:`save_report` wrote."""
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"latency report {path} not found")
+    with open(path) as handle:
+        return LatencyReport.from_json(handle.read(), where=path)
+
+
+def _cached(builder):
+    """``lru_cache`` for hashable keys; builds afresh for unhashable (duck-typed) ones."""
+    cached = functools.lru_cache(maxsize=32)(builder)
+
+    @functools.wraps(builder)
+    def get(*keys):
+        try:
+            return cached(*keys)
+        except TypeError:  # unhashable model or head: no cache, still one trace per call
+            return builder(*keys)
+
+    return get
+
+
+@_cached
+def _extractor(model) -> Callable:
+    """Jitted ``(params, frame [1,H,W,3]) -> (probs [1,3], features [1,D], psi [], class [])``."""
+
+    def extract(params, frame):
+        _, aux = model.apply(params, models.prepare_images(frame, model.image_size), train=False)
+        probs = aux["probs"]
+        # psi (SPEC section 3) and the ground class (first argmax, as jaxtrail.gate).
+        return probs, aux["features"], gate.confidence(probs)[0], first_argmax(probs)[0]
+
+    return jax.jit(extract)
+
+
+@_cached
+def _fuser(head_predict) -> Callable:
+    """Jitted ``(head_params, ground [1,d], aerial [1,d]) -> (scores [1,3], class [])``."""
+
+    def fuse(head_params, ground_payload, aerial_payload):
+        scores = head_predict(head_params, (ground_payload, aerial_payload))
+        return scores, first_argmax(scores)[0]
+
+    return jax.jit(fuse)
+
+
+def _check_frames(images, name: str) -> np.ndarray:
+    images = np.asarray(images)
+    if images.ndim != 4 or images.shape[-1] != 3 or images.shape[0] == 0:
+        raise ValueError(f"{name}: expected frames [M >= 1, H, W, 3], got shape {images.shape}")
+    if not (images.dtype == np.uint8 or np.issubdtype(images.dtype, np.floating)):
+        raise ValueError(f"{name}: expected uint8 or float frames, got dtype {images.dtype}")
+    return images
+
+
+def _check_count(name: str, value, minimum: int) -> int:
+    if isinstance(value, bool) or int(value) != value or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def measure_latency(
+    ground_model,
+    ground_params,
+    aerial_model,
+    aerial_params,
+    head_predict: Callable,
+    head_params,
+    ground_images,
+    aerial_images,
+    *,
+    input_kind: str,
+    threshold: float,
+    link: WifiLink = DEFAULT_LINK,
+    payload_values: int | None = None,
+    n_warmup: int = 5,
+    n_repeats: int = 50,
+    clock: Callable[[], float] = time.perf_counter,
+) -> LatencyReport:
+    """Times ``l_g``, ``l_f`` and a gated run of one decision per frame pair.
+
+    Args:
+      ground_model: the ground classifier (:func:`jaxtrail.models.create`; anything
+        with ``image_size`` and ``apply(params, images, train=False)``).
+      ground_params: its parameters.
+      aerial_model: the aerial classifier.
+      aerial_params: its parameters.
+      head_predict: a fusion head's ``predict(params, inputs) -> scores [n, 3]``
+        (``jaxtrail.fusion.svm.predict``, ``softmax.predict``, ``dnn.predict``).
+      head_params: the fitted head.
+      ground_images: ``UInt8[Array, "M H W 3"]`` (or float in [0, 1]) ground frames,
+        resized to the model's size inside the timed call.
+      aerial_images: ``[M, H', W', 3]`` aerial partner frames.
+      input_kind: ``"decision"`` (probabilities cross the link) or ``"feature"``.
+      threshold: gate threshold, fuse where ``psi < threshold``; >= 0.
+      link: the transfer model.
+      payload_values: values per reply; default the aerial output's width (3 for a
+        decision, the feature size, 4,096 for AlexNet, for a feature).
+      n_warmup: untimed calls of every stage first (>= 1: compilation excluded).
+      n_repeats: timed calls of every stage behind the medians (>= 1).
+      clock: seconds as a float (``time.perf_counter``; tests inject a fake).
+
+    Returns:
+      A :class:`LatencyReport`.
+
+    Raises:
+      ValueError: unknown ``input_kind``, bad threshold, counts or frames, or a
+        head that does not return ``[1, 3]`` scores.
+    """
+    if input_kind not in INPUT_KINDS:
+        raise ValueError(f"input_kind {input_kind!r} is not one of {sorted(INPUT_KINDS)}")
+    try:
+        threshold_value = float(threshold)
+    except (TypeError, ValueError):
+        threshold_value = math.nan
+    if isinstance(threshold, bool) or not math.isfinite(threshold_value) or threshold_value < 0:
+        raise ValueError(f"threshold must be a finite number >= 0, got {threshold!r}")
+    threshold = threshold_value
+    if not isinstance(link, WifiLink):
+        raise ValueError(f"link must be a WifiLink, got {type(link).__name__}")
+    n_warmup = _check_count("n_warmup", n_warmup, 1)
+    n_repeats = _check_count("n_repeats", n_repeats, 1)
+    ground_images = _check_frames(ground_images, "ground_images")
+    aerial_images = _check_frames(aerial_images, "aerial_images")
+    n_decisions = ground_images.shape[0]
+    if aerial_images.shape[0] != n_decisions:
+        raise ValueError(
+            f"ground_images and aerial_images must pair up: {n_decisions} ground frames, "
+            f"{aerial_images.shape[0]} aerial frames"
+        )
+    payload_index = 0 if input_kind == "decision" else 1
+    extract_ground, extract_aerial = _extractor(ground_model), _extractor(aerial_model)
+    fuse = _fuser(head_predict)
+
+    def ground_stage(i):
+        start = clock()
+        out = jax.block_until_ready(extract_ground(ground_params, ground_images[i : i + 1]))
+        psi = float(out[2])  # the gate decides on the host
+        return clock() - start, out, psi
+
+    def aerial_stage(i):
+        start = clock()
+        out = extract_aerial(aerial_params, aerial_images[i : i + 1])
+        payload = np.asarray(out[payload_index])  # leaves the aerial robot
+        return clock() - start, payload
+
+    def head_stage(ground_payload, aerial_payload):
+        start = clock()
+        scores, fused_class = jax.block_until_ready(fuse(head_params, ground_payload, aerial_payload))
+        fused_class = int(fused_class)
+        return clock() - start, scores, fused_class
+
+    def decide(i):
+        ground_s, ground_out, psi = ground_stage(i)
+        aerial_s, aerial_payload = aerial_stage(i)
+        head_s, scores, fused_class = head_stage(ground_out[payload_index], aerial_payload)
+        return ground_s, aerial_s, head_s, psi, int(ground_out[3]), fused_class, scores, aerial_payload
+
+    first = decide(0)  # the first call compiles
+    if tuple(first[6].shape) != (1, 3):
+        raise ValueError(f"head_predict must return scores [1, 3] for one decision, got {tuple(first[6].shape)}")
+    n_values = int(first[7].shape[-1]) if payload_values is None else _check_count("payload_values",
+                                                                                  payload_values, 1)
+    for i in range(1, n_warmup):
+        decide(i % n_decisions)
+    # Medians over interleaved repeats (the machine is shared; see PERF-NOTES.md).
+    repeats = np.asarray([decide(r % n_decisions)[:3] for r in range(n_repeats)], np.float64)
+    l_g, aerial_s, head_s = (float(v) for v in np.median(repeats, axis=0))
+    transfer_s = link.transfer_seconds(n_values)
+    l_f = aerial_s + transfer_s + head_s
+
+    # The run: one decision per frame pair (SF-Cooper Fig. 12, one per metre).
+    run = [decide(i) for i in range(n_decisions)]
+    ground_seconds = np.asarray([r[0] for r in run], np.float64)
+    aerial_seconds = np.asarray([r[1] for r in run], np.float64)
+    head_seconds = np.asarray([r[2] for r in run], np.float64)
+    confidence = np.asarray([r[3] for r in run], np.float32)
+    ground_decision = [r[4] for r in run]
+    fused_decision = [r[5] for r in run]
+    fused = confidence < np.float32(threshold)  # the strict rule of jaxtrail.gate
+    fusion_seconds = aerial_seconds + transfer_s + head_seconds
+    gated = ground_seconds + np.where(fused, fusion_seconds, 0.0)
+    ungated = ground_seconds + fusion_seconds
+    mu = float(np.mean(fused))
+    return LatencyReport(
+        input_kind=input_kind,
+        threshold=float(threshold),
+        link=link.to_dict(),
+        payload_values=n_values,
+        payload_bytes=link.payload_bytes(n_values),
+        n_warmup=n_warmup,
+        n_repeats=n_repeats,
+        l_g=l_g,
+        aerial_s=aerial_s,
+        transfer_s=transfer_s,
+        head_s=head_s,
+        l_f=l_f,
+        mu=mu,
+        gated_mean=float(np.mean(gated)),
+        ungated_mean=float(np.mean(ungated)),
+        theorem2_gated=float(theory.theorem2_latency(np.float64(l_g), np.float64(mu), np.float64(l_f))),
+        theorem2_ungated=l_g + l_f,
+        max_fusion_rate=float(theory.theorem2_max_fusion_rate(np.float64(l_g), np.float64(l_f))),
+        confidence=tuple(float(c) for c in confidence),
+        fused=tuple(bool(f) for f in fused),
+        ground_decision=tuple(ground_decision),
+        fused_decision=tuple(fused_decision),
+        decision=tuple(f if s else g for g, f, s in zip(ground_decision, fused_decision, fused)),
+        ground_seconds=tuple(float(s) for s in ground_seconds),
+        aerial_seconds=tuple(float(s) for s in aerial_seconds),
+        head_seconds=tuple(float(s) for s in head_seconds),
+        gated_latency=tuple(float(s) for s in gated),
+        ungated_latency=tuple(float(s) for s in ungated),
+    )

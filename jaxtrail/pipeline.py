@@ -1,0 +1,322 @@
+"""``jaxtrail reproduce``: every stage of the papers' experiments, cached and resumable.
+
+dataset -> ground and aerial classifiers -> extraction -> fusion heads (SVM, SOFTMAX,
+DNN x decision, feature x seeds) -> latency -> surface and theorems -> report.
+
+Each stage writes into ``<out>/<stage>-<key>/`` where ``key`` hashes the stage's config
+and the keys of the stages it reads, and marks completion with ``DONE.json`` (written
+last, atomically). A completed stage is skipped; a stage interrupted midway is rerun in
+its folder (training resumes from its last orbax checkpoint), so an interrupted
+reproduction, rerun, continues where it stopped and gives the same numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+DONE = "DONE.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class ReproduceConfig:
+    """What ``jaxtrail reproduce`` runs. Profiles set the defaults (``profile_config``)."""
+
+    profile: str = "quick"
+    out: str = "runs/quick"
+    data_dir: str | None = None  # an existing dataset (any source); skips the data stage
+    manual_dir: str | None = None  # real pairs in the paired folder layout, built here
+    preset: str = "quick"  # synthetic world preset when neither of the above is given
+    world_seed: int = 0
+    seed: int = 0  # classifiers' and heads' root seed
+    fusion_seeds: int = 5
+    heads: tuple[str, ...] = ("svm", "softmax", "dnn")
+    inputs: tuple[str, ...] = ("decision", "feature")
+    dnn_max_epochs: int = 300
+    dnn_batch_size: int = 128
+    train_epochs: int | None = None  # None: the training profile's
+    latency_threshold: float | None = None  # None: the eq. 7 threshold of the basic set
+    latency_decisions: int = 300  # decisions in the Fig. 12 run (one per metre)
+    image_size: tuple[int, int] | None = None  # real data only; None: the profile's
+    progress: bool = True
+
+
+PROFILE_DEFAULTS = {
+    "quick": {"preset": "quick"},
+    "paper": {"preset": "paper"},
+}
+
+
+def profile_config(profile: str = "quick", **overrides) -> ReproduceConfig:
+    """The config of a profile, with overrides (``None`` values are ignored)."""
+    if profile not in PROFILE_DEFAULTS:
+        raise ValueError(f"unknown profile {profile!r}; choose one of {sorted(PROFILE_DEFAULTS)}")
+    values = {"profile": profile, "out": f"runs/{profile}", **PROFILE_DEFAULTS[profile]}
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    if values.get("data_dir") and values.get("manual_dir"):
+        raise ValueError("give --data-dir or --manual-dir, not both")
+    return ReproduceConfig(**values)
+
+
+def _key(payload: dict) -> str:
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def _write_json(path: Path, payload: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(payload, indent=2, sort_keys=True, default=str))
+    os.replace(tmp, path)
+
+
+class Stages:
+    """Runs named stages under ``root``, each cached by a key of its config and inputs."""
+
+    def __init__(self, root: Path, log: Callable[[str], None] = print):
+        self.root = root
+        self.log = log
+        self.ran: list[str] = []
+        self.skipped: list[str] = []
+
+    def run(self, name: str, config: dict, inputs: list[Path], fn: Callable[[Path], None]) -> Path:
+        key = _key({"stage": name, "config": config, "inputs": [p.name for p in inputs]})
+        folder = self.root / f"{name}-{key}"
+        if (folder / DONE).is_file():
+            self.log(f"[{name}] cached: {folder}")
+            self.skipped.append(name)
+            return folder
+        folder.mkdir(parents=True, exist_ok=True)
+        self.log(f"[{name}] running -> {folder}")
+        start = time.perf_counter()
+        fn(folder)
+        seconds = time.perf_counter() - start
+        _write_json(folder / DONE, {"stage": name, "config": config, "inputs": [str(p) for p in inputs],
+                                    "seconds": seconds})
+        self.log(f"[{name}] done in {seconds:.1f} s")
+        self.ran.append(name)
+        return folder
+
+
+def _data_stage(stages: Stages, cfg: ReproduceConfig) -> tuple[Path, Path]:
+    """Returns (data_dir, key_path): an existing dataset, or one built here."""
+    from jaxtrail import data
+
+    if cfg.data_dir:
+        summary = data.info(cfg.data_dir)  # raises a clear error for a bad or unfinished dataset
+        key_path = Path(f"data-{_key(summary)}")
+        stages.log(f"[data] using {cfg.data_dir}")
+        return Path(cfg.data_dir), key_path
+    if cfg.manual_dir:
+        conf = {"source": "folder", "manual_dir": os.path.abspath(cfg.manual_dir),
+                "image_size": list(cfg.image_size or _train_image_size(cfg))}
+        build = lambda d: data.build("folder", d, manual_dir=cfg.manual_dir, image_size=tuple(conf["image_size"]))
+    else:
+        conf = {"source": "synthetic", "preset": cfg.preset, "seed": cfg.world_seed}
+        build = lambda d: data.build("synthetic", d, preset=cfg.preset, seed=cfg.world_seed)
+
+    def fn(folder: Path):
+        target = folder / "data"
+        if target.exists():  # an earlier attempt may have finished the build but not the stage
+            try:
+                data.info(target)
+                return
+            except (ValueError, FileNotFoundError):
+                pass
+        build(target)
+
+    folder = stages.run("data", conf, [], fn)
+    return folder / "data", folder
+
+
+def _train_image_size(cfg: ReproduceConfig) -> tuple[int, int]:
+    from jaxtrail import train
+
+    return tuple(train.profile(cfg.profile)[0].model.image_size)
+
+
+def _train_stage(stages: Stages, cfg: ReproduceConfig, data_dir: Path, data_key: Path, view: str,
+                 arrays_cache: dict) -> Path:
+    from jaxtrail import data, train
+
+    train_cfg, hparams = train.profile(cfg.profile)
+    if cfg.train_epochs is not None:
+        train_cfg = dataclasses.replace(train_cfg, epochs=cfg.train_epochs)
+    conf = {"view": view, "train": train_cfg.to_dict(), "seed": cfg.seed,
+            "hparams": {k: float(v) for k, v in hparams._asdict().items()}}
+
+    def fn(folder: Path):
+        if "train" not in arrays_cache:
+            arrays_cache["train"] = data.load_arrays(str(data_dir), "train")
+        train.fit(train_cfg, train.view_data(arrays_cache["train"], view), str(folder), seed=cfg.seed,
+                  hparams=hparams, view=view, progress=cfg.progress)
+
+    return stages.run(f"train_{view}", conf, [data_key], fn)
+
+
+def _extract_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run) -> Path:
+    from jaxtrail import data, extract
+
+    def fn(folder: Path):
+        sources = {}
+        for split in extract.SPLITS:
+            try:
+                sources[split] = data.load(str(data_dir), split)
+            except ValueError:
+                continue  # optional split (fusion) absent
+        extract.extract(str(ground_run), str(aerial_run), sources, str(folder), data_dir=str(data_dir),
+                        progress=cfg.progress)
+
+    return stages.run("extract", {}, [data_key, ground_run, aerial_run], fn)
+
+
+def _fuse_stage(stages, cfg, features) -> Path:
+    from jaxtrail.commands.fuse import fuse_features
+    from jaxtrail.fusion import dnn
+
+    dnn_config = dnn.DNNConfig(max_epochs=cfg.dnn_max_epochs, batch_size=cfg.dnn_batch_size)
+    conf = {"heads": list(cfg.heads), "inputs": list(cfg.inputs), "seeds": cfg.fusion_seeds, "seed": cfg.seed,
+            "dnn": [cfg.dnn_max_epochs, cfg.dnn_batch_size]}
+    fn = lambda folder: fuse_features(str(features), str(folder), heads=list(cfg.heads), kinds=list(cfg.inputs),
+                                      seeds=cfg.fusion_seeds, seed=cfg.seed, dnn_config=dnn_config,
+                                      log=stages.log)
+    return stages.run("fuse", conf, [features], fn)
+
+
+def _analyze_stage(stages, cfg, predictions, latency) -> Path:
+    from jaxtrail.commands.analyze import analyze_dir
+
+    def fn(folder: Path):
+        measured = json.loads((latency / "summary.json").read_text())
+        analyze_dir(str(predictions), str(folder), ground_latency_s=measured["theorem2"]["l_g"],
+                    fusion_latency_s=measured["theorem2"]["l_f"], log=stages.log)
+
+    return stages.run("analyze", {}, [predictions, latency], fn)
+
+
+LATENCY_HEADS = {"decision": "svm", "feature": "dnn"}  # the papers' best head per input (Table 3)
+
+
+def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, features) -> Path:
+    """Times l_g, l_f and a gated run (Fig. 12) with the trained classifiers and heads.
+
+    The heads are fitted here (one seed) on the features the fuse stage trains on; the
+    gate threshold is DL-Cooper's eq. 7 choice on that split (never the test split),
+    unless ``latency_threshold`` is given.
+    """
+    conf = {"threshold": cfg.latency_threshold, "decisions": cfg.latency_decisions, "seed": cfg.seed,
+            "heads": LATENCY_HEADS, "dnn": [cfg.dnn_max_epochs, cfg.dnn_batch_size]}
+
+    def fn(folder: Path):
+        import jax
+
+        from jaxtrail import data, fusion, latency, theory, train
+        from jaxtrail.commands.fuse import load_split
+        from jaxtrail.fusion import dnn
+
+        ground_model, ground_params = train.load_params(str(ground_run))
+        aerial_model, aerial_params = train.load_params(str(aerial_run))
+        split = "fusion" if (features / "fusion.npz").is_file() else "train"
+        fit_split = load_split(str(features), split)
+        threshold = cfg.latency_threshold
+        if threshold is None:
+            correct = np.argmax(fit_split["ground_probs"], axis=-1) == fit_split["label"]
+            grid = np.linspace(0.0, 1.0, 101, dtype=np.float32)
+            best, _ = theory.select_threshold(fit_split["ground_confidence"], correct, grid)
+            threshold = float(best)
+        test = data.load(str(data_dir), "test")
+        n = min(cfg.latency_decisions, len(test))
+        frames = [test[i] for i in range(n)]
+        ground_frames = np.stack([f["ground"] for f in frames])
+        aerial_frames = np.stack([f["aerial"] for f in frames])
+        summary = {"threshold": threshold, "threshold_split": split, "decisions": n, "kinds": {}}
+        for kind, head_name in LATENCY_HEADS.items():
+            head = getattr(fusion, head_name)  # the head's module: fit / predict
+            inputs = fusion.select_inputs(fit_split, kind)
+            key = jax.random.key(cfg.seed)
+            if head_name == "dnn":
+                dnn_config = dnn.DNNConfig(max_epochs=cfg.dnn_max_epochs, batch_size=cfg.dnn_batch_size)
+                params = head.fit(key, inputs, fit_split["label"], config=dnn_config)
+            else:
+                params = head.fit(key, inputs, fit_split["label"])
+            report = latency.measure_latency(ground_model, ground_params, aerial_model, aerial_params,
+                                             head.predict, params, ground_frames, aerial_frames,
+                                             input_kind=kind, threshold=threshold)
+            latency.save_report(report, folder / f"latency_{kind}.json")
+            summary["kinds"][kind] = {"head": head_name, "l_g": report.l_g, "l_f": report.l_f, "mu": report.mu,
+                                      "gated_mean": report.gated_mean, "theorem2_gated": report.theorem2_gated}
+            stages.log(f"[latency] {kind} fusion ({head_name}): l_g {report.l_g * 1e3:.2f} ms, "
+                       f"l_f {report.l_f * 1e3:.2f} ms, mu {report.mu:.2f}, gated mean "
+                       f"{report.gated_mean * 1e3:.2f} ms vs Theorem 2 {report.theorem2_gated * 1e3:.2f} ms")
+        # Theorem 2 in the analysis uses feature fusion (SF-Cooper's setting).
+        chosen = summary["kinds"].get("feature") or next(iter(summary["kinds"].values()))
+        summary["theorem2"] = {"l_g": chosen["l_g"], "l_f": chosen["l_f"]}
+        _write_json(folder / "summary.json", summary)
+
+    return stages.run("latency", conf, [data_key, ground_run, aerial_run, features], fn)
+
+
+def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analysis, latency) -> Path:
+    from jaxtrail import report
+
+    outputs = [out / "REPORT.md", out / "results.json"]
+
+    def fn(folder: Path):
+        paths = report.RunPaths(predictions_dir=str(predictions), analysis_dir=str(analysis),
+                                features_dir=str(features), latency_file=str(latency / "latency_feature.json"),
+                                data_dir=str(data_dir))
+        written = report.write_report(paths, str(out))
+        _write_json(folder / "written.json", written)
+
+    if not all(p.is_file() for p in outputs):  # the report was deleted: write it again
+        done = next(iter(sorted(out.glob("report-*/" + DONE))), None)
+        if done is not None:
+            done.unlink()
+    return stages.run("report", {}, [features, predictions, analysis, latency], fn)
+
+
+def reproduce(cfg: ReproduceConfig, log: Callable[[str], None] = print) -> dict:
+    """Runs (or reuses) every stage; returns the stage folders and what ran.
+
+    Returns:
+      ``{"out": ..., "stages": {name: folder}, "ran": [...], "skipped": [...]}``.
+    """
+    from tqdm.auto import tqdm
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stages = Stages(out, log=log)
+    names = ["data", "train_ground", "train_aerial", "extract", "fuse", "latency", "analyze", "report"]
+    bar = tqdm(total=len(names), desc="reproduce", unit="stage", disable=not cfg.progress, position=0)
+    folders: dict[str, Path] = {}
+
+    def step(name, value):
+        folders[name] = value
+        bar.set_postfix_str(name)
+        bar.update(1)
+        return value
+
+    try:
+        data_dir, data_key = _data_stage(stages, cfg)
+        step("data", data_key)
+        arrays_cache: dict = {}
+        ground = step("train_ground", _train_stage(stages, cfg, data_dir, data_key, "ground", arrays_cache))
+        aerial = step("train_aerial", _train_stage(stages, cfg, data_dir, data_key, "aerial", arrays_cache))
+        arrays_cache.clear()
+        features = step("extract", _extract_stage(stages, cfg, data_dir, data_key, ground, aerial))
+        predictions = step("fuse", _fuse_stage(stages, cfg, features))
+        latency = step("latency", _latency_stage(stages, cfg, data_dir, data_key, ground, aerial, features))
+        analysis = step("analyze", _analyze_stage(stages, cfg, predictions, latency))
+        step("report", _report_stage(stages, cfg, out, data_dir, features, predictions, analysis, latency))
+    finally:
+        bar.close()
+    summary = {"out": str(out), "stages": {k: str(v) for k, v in folders.items()},
+               "ran": stages.ran, "skipped": stages.skipped, "config": dataclasses.asdict(cfg)}
+    _write_json(out / "stages.json", summary)
+    log(f"reproduce: {len(stages.ran)} stage(s) ran, {len(stages.skipped)} cached; report: {out / 'REPORT.md'}")
+    return summary

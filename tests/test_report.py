@@ -1,0 +1,318 @@
+"""The report layer (jaxtrail.report, jaxtrail.figures, jaxtrail.paper) on a tiny synthetic run."""
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from jaxtrail import figures, paper, report, surface
+from jaxtrail.commands import analyze
+from jaxtrail.labels import GS, ML, MR
+
+jax.config.update("jax_disable_most_optimizations", True)
+
+REPO = Path(__file__).resolve().parents[1]
+HEADS, INPUTS, SEEDS = ("svm", "softmax", "dnn"), ("decision", "feature"), 3
+N_BASIC, N_LOCATIONS, PER_LOCATION = 48, 4, 6
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _noisy_pred(rng, label, accuracy):
+    wrong = (label + rng.integers(1, 3, size=label.shape)) % 3
+    return np.where(rng.random(label.shape) < accuracy, label, wrong).astype(np.int32)
+
+
+def _probs_for(rng, pred):
+    """Softmax-like rows whose argmax is ``pred`` and whose max spans (0.34, 1)."""
+    n = pred.shape[0]
+    raw = rng.dirichlet(np.ones(3), size=n).astype(np.float32)
+    top = raw.max(axis=1, keepdims=True)
+    raw[np.arange(n), pred] = top[:, 0] + 1e-3
+    return (raw / raw.sum(axis=1, keepdims=True)).astype(np.float32)
+
+
+def make_run(root: Path, seed: int = 0, *, latency: bool = True) -> dict:
+    """Writes a features dir, a predictions dir, an analysis dir (and a latency JSON)."""
+    rng = np.random.default_rng(seed)
+    basic_label = rng.permutation(np.resize(np.array([ML, GS, MR], np.int32), N_BASIC))
+    limited_label = np.resize(np.array([ML, MR], np.int32), N_LOCATIONS * PER_LOCATION)
+    label = np.concatenate([basic_label, limited_label]).astype(np.int32)
+    n = label.size
+    limited_view = np.arange(n) >= N_BASIC
+    location = np.where(limited_view, 100 + (np.arange(n) - N_BASIC) // PER_LOCATION, np.arange(n) % 5)
+    location = location.astype(np.int32)
+    ground_pred = np.where(limited_view, _noisy_pred(rng, label, 0.3), _noisy_pred(rng, label, 0.75))
+    ground_probs = _probs_for(rng, ground_pred)
+    aerial_probs = _probs_for(rng, _noisy_pred(rng, label, 0.8))
+    common = {
+        "label": label, "location": location, "limited_view": limited_view, "ground_probs": ground_probs,
+        "aerial_probs": aerial_probs, "ground_confidence": ground_probs.max(axis=1),
+        "index": np.arange(n, dtype=np.int32),
+    }
+    features_dir = root / "features"
+    features_dir.mkdir(parents=True)
+    np.savez(features_dir / "test.npz", **common, ground_features=rng.normal(size=(n, 4)).astype(np.float32),
+             aerial_features=rng.normal(size=(n, 4)).astype(np.float32))
+    (features_dir / "meta.json").write_text(json.dumps({
+        "models": {"ground": {"model": {"name": "small_cnn"}, "feature_dim": 4},
+                   "aerial": {"model": {"name": "small_cnn"}, "feature_dim": 4}},
+        "data_dir": "", "accuracies": {"test": {"ground_accuracy": 0.6}},
+    }))
+    arrays, combos = dict(common), []
+    for h, head in enumerate(HEADS):
+        for kind in INPUTS:
+            name = f"{head}_{kind}"
+            pred = np.stack([_noisy_pred(rng, label, 0.8 + 0.03 * h) for _ in range(SEEDS)])
+            if head == "svm":
+                pred = np.repeat(pred[:1], SEEDS, axis=0)
+            arrays[f"pred__{name}"] = pred
+            arrays[f"scores__{name}"] = np.eye(3, dtype=np.float32)[pred]
+            combos.append({"name": name, "head": head, "input": kind, "seeds": SEEDS,
+                           "fit_seconds": [0.1] * SEEDS, "fit_mode": "shared" if head == "svm" else "vmapped"})
+    pred_dir = root / "predictions"
+    pred_dir.mkdir()
+    np.savez(pred_dir / "test.npz", **arrays)
+    manifest = {"combos": combos, "features_dir": str(features_dir)}
+    (pred_dir / "manifest.json").write_text(json.dumps(manifest))
+    analysis = surface.analyze_predictions(arrays, manifest, thresholds=np.round(np.linspace(0.3, 1.0, 15), 6))
+    analysis_dir = root / "analysis"
+    for file_name, key in zip(analyze.OUTPUT_FILES, ("surface", "theorems", "threshold")):
+        analyze.write_json_atomic(analysis_dir / file_name, analysis[key])
+    if latency:
+        runs = [{"name": f"{kind}_{'gated' if gated else 'always'}", "input": kind, "gated": gated,
+                 "latency_s": (rng.random(30) * 0.002 + (0.004 if kind == "feature" else 0.002)).tolist()}
+                for kind in INPUTS for gated in (True, False)]
+        (root / "latency.json").write_text(json.dumps({
+            "ground_latency_s": 0.0012, "fusion_latency_s": {"decision": 0.003, "feature": 0.005}, "runs": runs}))
+    return {"arrays": arrays, "label": label}
+
+
+def fake_source(label, seed=0):
+    rng = np.random.default_rng(seed)
+    return [{"ground": rng.integers(0, 255, (12, 16, 3), dtype=np.uint8),
+             "aerial": rng.integers(0, 255, (12, 16, 3), dtype=np.uint8),
+             "label": np.int32(l), "alpha_deg": np.float32(0.0)} for l in label]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("run")
+    made = make_run(root)
+    paths = report.find_run_paths(str(root))
+    out = root / "report"
+    written = report.write_report(paths, str(out), source=fake_source(made["label"]))
+    return {"root": root, "paths": paths, "out": out, "written": written, **made}
+
+
+# Numbers in the markdown that name a table, figure, equation or theorem, not a result.
+_STRUCTURAL = re.compile(
+    r"\b(?:Tables?|Figs?\.|Figures?|eq\.|Theorems?|sections?)\s+\d+(?:\s*(?:to|and|,|-)\s*\d+)*", re.I)
+_LINK_TARGET = re.compile(r"\]\([^)]*\)")
+_NUMBER = re.compile(r"(?<![A-Za-z_\d.])[-+]?\d+(?:\.\d+)?(?![A-Za-z_\d])")
+
+
+def numbers_in(markdown: str) -> list[str]:
+    text = _LINK_TARGET.sub("]()", markdown)
+    text = _STRUCTURAL.sub(" ", text)
+    return _NUMBER.findall(text)
+
+
+def leaves(payload) -> list[float]:
+    out = []
+    if isinstance(payload, dict):
+        for v in payload.values():
+            out += leaves(v)
+    elif isinstance(payload, list):
+        for v in payload:
+            out += leaves(v)
+    elif isinstance(payload, (int, float)) and not isinstance(payload, bool):
+        out.append(float(payload))
+    return out
+
+
+def explained(token: str, values: np.ndarray) -> bool:
+    """Some value, as a fraction, a percent or milliseconds, prints as ``token``."""
+    decimals = len(token.split(".")[1]) if "." in token else 0
+    target, tolerance = float(token), 0.5 * 10.0**-decimals + 1e-9
+    return any(np.any(np.abs(scale * values - target) <= tolerance) for scale in (1.0, 100.0, 1000.0))
+
+
+def _replace_numbers(payload, value_float, value_int):
+    if isinstance(payload, dict):
+        return {k: _replace_numbers(v, value_float, value_int) for k, v in payload.items()}
+    if isinstance(payload, list):
+        return [_replace_numbers(v, value_float, value_int) for v in payload]
+    if isinstance(payload, bool) or payload is None or isinstance(payload, str):
+        return payload
+    return value_int if isinstance(payload, int) else value_float
+
+
+def test_files_written_and_json_strict(run):
+    out = run["out"]
+    assert (out / "REPORT.md").is_file() and (out / "results.json").is_file()
+    results = json.loads((out / "results.json").read_text(), parse_constant=lambda c: pytest.fail(c))
+    assert results["overview"]["schema"] == report.SCHEMA
+    assert {f["key"] for f in results["figures"]} == set(figures.FIGURES)
+    for path in run["written"]["figures"]:
+        assert Path(path).read_bytes()[:8] == PNG_MAGIC
+        assert Path(path).stat().st_size > 5000
+    markdown = (out / "REPORT.md").read_text()
+    for fig in results["figures"]:
+        assert f"]({fig['file']})" in markdown and (out / fig["file"]).is_file()
+    assert not [p for p in os.listdir(out) if p.startswith(".")], "temporary files left behind"
+
+
+def test_every_number_in_report_is_in_results(run):
+    markdown = (run["out"] / "REPORT.md").read_text()
+    values = np.asarray(leaves(json.loads((run["out"] / "results.json").read_text())))
+    tokens = numbers_in(markdown)
+    assert len(tokens) > 200
+    missing = [t for t in tokens if not explained(t, values)]
+    assert not missing, f"numbers in REPORT.md that results.json does not hold: {missing[:20]}"
+
+
+def test_no_number_is_typed_in(run):
+    """With every number of results.json replaced, none of the report's numbers survives."""
+    results = json.loads((run["out"] / "results.json").read_text())
+    sentinel = _replace_numbers(results, 0.123456, 7)
+    markdown = report.render_report(sentinel)
+    values = np.asarray([0.123456, 7.0])
+    stray = [t for t in numbers_in(markdown) if not explained(t, values)]
+    assert not stray, f"numbers typed into the renderer: {sorted(set(stray))}"
+
+
+def test_table3_values(run):
+    results = json.loads((run["out"] / "results.json").read_text())
+    arrays, label = run["arrays"], run["label"]
+    basic = ~arrays["limited_view"]
+    rows = {r["name"]: r for r in results["table3"]["rows"]}
+    pred = arrays["pred__dnn_feature"]
+    per_seed = (pred[:, basic] == label[basic]).mean(axis=1)
+    assert rows["dnn_feature"]["mean"] == pytest.approx(per_seed.mean(), abs=1e-6)
+    assert rows["dnn_feature"]["std"] == pytest.approx(per_seed.std(), abs=1e-6)
+    assert rows["svm_decision"]["std"] == 0.0 and rows["svm_decision"]["deterministic"]
+    ground = (arrays["ground_probs"].argmax(1) == label)[basic].mean()
+    assert rows["ground"]["mean"] == pytest.approx(ground, abs=1e-6)
+    assert rows["ground"]["paper_mean"] == pytest.approx(0.775)
+    assert rows["dnn_feature"]["difference"] == pytest.approx(per_seed.mean() - 0.952, abs=1e-6)
+    # The head's own accuracy equals the analysis' F on the basic set (every sample fused).
+    surf = json.loads((run["root"] / "analysis" / "surface.json").read_text())
+    f_basic = np.asarray(next(c for c in surf["combos"] if c["name"] == "dnn_feature")["fusion_accuracy"])[:, 0]
+    np.testing.assert_allclose(f_basic, per_seed, atol=1e-6)
+
+
+def test_limited_view_and_confusion(run):
+    results = json.loads((run["out"] / "results.json").read_text())
+    arrays, label = run["arrays"], run["label"]
+    lv = results["limited_view"]
+    assert lv["locations"] == list(range(N_LOCATIONS + 1))
+    assert lv["n_samples"] == [N_BASIC + k * PER_LOCATION for k in range(N_LOCATIONS + 1)]
+    ground = next(m for m in lv["methods"] if m["name"] == "ground")
+    right = arrays["ground_probs"].argmax(1) == label
+    assert ground["end"] == pytest.approx(right.mean(), abs=1e-6)
+    assert ground["mean"][2] == pytest.approx(right[: N_BASIC + 2 * PER_LOCATION].mean(), abs=1e-6)
+    by_key = {(m["combo"], m["subset"]): m for m in results["confusion"]}
+    assert set(by_key) == {(c, s) for c in ("svm_decision", "dnn_feature") for s in ("basic", "limited_view")}
+    m = by_key[("dnn_feature", "limited_view")]
+    assert set(m["rows"]) == {"ML", "MR"} and m["order"] == ["ML", "MR", "GS"]
+    pred = arrays["pred__dnn_feature"][m["seed"]]
+    lim = arrays["limited_view"]
+    assert m["rows"]["ML"] == [int(np.sum(pred[lim & (label == ML)] == c)) for c in (ML, MR, GS)]
+    assert m["paper"]["table"] == 7 and m["paper"]["rows"]["ML"] == [457, 58, 85]
+    assert by_key[("svm_decision", "basic")]["paper"]["accuracy"] == pytest.approx((1114 + 1086 + 1139) / 3608,
+                                                                                   abs=1e-6)
+
+
+def test_theorems_and_latency(run):
+    results = json.loads((run["out"] / "results.json").read_text())
+    t1 = results["theorem1"]
+    assert t1["summary"]["max_two_rate_error"] < 1e-5  # the exact split is an identity
+    assert t1["paper_check"]["max_false_positive_rate"] == pytest.approx(0.852, abs=5e-4)
+    assert {r["which"] for r in t1["rows"]} == {"chosen", "one"}
+    t2 = {r["input"]: r for r in results["theorem2"]["rows"]}
+    assert t2["feature"]["source"] == "measured"
+    mu = results["threshold_choice"]["fusion_rate_all"]
+    assert t2["feature"]["predicted_s"] == pytest.approx(0.0012 + mu * 0.005, abs=1e-6)
+    assert results["latency"]["available"] and len(results["latency"]["series"]) == 4
+    assert results["threshold_choice"]["paper_threshold"] == paper.DL_COOPER_THRESHOLD
+
+
+def test_without_latency_or_images(tmp_path):
+    make_run(tmp_path, seed=1, latency=False)
+    paths = report.find_run_paths(str(tmp_path))
+    assert paths.latency_file is None
+    written = report.write_report(paths, str(tmp_path / "out"))  # meta.json has no data dir
+    markdown = Path(written["report"]).read_text()
+    assert "No latency JSON was found" in markdown and "The mosaic was not drawn" in markdown
+    names = {os.path.basename(p) for p in written["figures"]}
+    assert names == {s.filename for k, s in figures.FIGURES.items() if s.needs is None}
+    results = json.loads(Path(written["results"]).read_text())
+    assert all(r["source"] == "analysis" for r in results["theorem2"]["rows"])
+
+
+def test_bad_inputs_name_the_field(tmp_path, run):
+    inputs = report.load_inputs(run["paths"])
+    broken = dict(inputs.predictions)
+    del broken["ground_confidence"]
+    with pytest.raises(ValueError, match="ground_confidence"):
+        report.build_results(inputs._replace(predictions=broken))
+    stale = dict(inputs.surface, n_locations=N_LOCATIONS + 1)
+    with pytest.raises(ValueError, match="n_locations"):
+        report.build_results(inputs._replace(surface=stale))
+    with pytest.raises(ValueError, match="'runs'"):
+        report.build_results(inputs._replace(latency={"ground_latency_s": 0.1}))
+    with pytest.raises(ValueError, match="no predictions dir"):
+        report.find_run_paths(str(tmp_path))
+    with pytest.raises(ValueError, match="label"):
+        rows = [{"index": 0, "label": (int(run["label"][0]) + 1) % 3}]
+        report.load_sample_images(fake_source(run["label"]), rows)
+    with pytest.raises(ValueError, match="section"):
+        report.render_section({}, "table9")
+
+
+def test_build_is_deterministic_and_json_ready(run):
+    inputs = report.load_inputs(run["paths"])
+    first, second = report.build_results(inputs), report.build_results(inputs)
+    assert json.dumps(first, allow_nan=False) == json.dumps(second, allow_nan=False)
+
+
+def test_paper_reference_matches_spec():
+    ref = paper.reference()
+    assert ref["table3"]["dnn_feature"] == {"mean": 0.952, "std": 0.0105, "runs": 5}
+    tables = {(e["combo"], e["subset"]): e for e in ref["confusion"]}
+    assert tables[("svm_decision", "basic")]["row_totals"] == {"ML": 1198, "MR": 1188, "GS": 1222}
+    assert tables[("svm_decision", "limited_view")]["row_totals"] == {"ML": 600, "MR": 600}
+    # SPEC section 7: basic + 15 limited-view locations gives 92.8% (SVM) and 90.7% (DNN feature).
+    for combo, end in (("svm_decision", 0.928), ("dnn_feature", 0.907)):
+        right = sum(e["rows"][t][e["order"].index(t)] for s in ("basic", "limited_view")
+                    for e in [tables[(combo, s)]] for t in e["rows"])
+        assert right / (3608 + 1200) == pytest.approx(end, abs=5e-4)
+        assert ref["limited_view_end_points"][combo]["end"] == end
+    g, f = ref["theorem1_example"]["G"], ref["theorem1_example"]["F"]
+    assert f * (1 - g) / (g * (1 - f) + f * (1 - g)) == pytest.approx(0.852, abs=5e-4)
+    assert math.isclose(ref["threshold"]["dl_cooper_eq7"], 0.75)
+
+
+@pytest.mark.parametrize("script", ["table3", "confusion", "fig_limited_view", "fig_threshold_surface",
+                                    "fig_latency", "fig_threshold_choice", "fig_samples"])
+def test_experiment_scripts(run, script, tmp_path):
+    doc = (REPO / "experiments" / f"{script}.py").read_text().split('"""')[1]
+    assert doc.startswith(f"python experiments/{script}.py --out ")
+    if script == "fig_samples":
+        pytest.skip("needs a built data dir; the mosaic is covered by write_report with a source")
+    env = dict(os.environ, PYTHONPATH=str(REPO), JAX_PLATFORMS="cpu")
+    proc = subprocess.run([sys.executable, str(REPO / "experiments" / f"{script}.py"), "--out", str(run["root"]),
+                           "--dest", str(tmp_path)], env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    produced = os.listdir(tmp_path)
+    assert produced, proc.stdout
+    for name in produced:
+        if name.endswith(".png"):
+            assert (tmp_path / name).read_bytes()[:8] == PNG_MAGIC
