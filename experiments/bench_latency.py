@@ -39,12 +39,14 @@ def build_models(args):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[1])
     parser.add_argument("--model", default="tiny", choices=models.MODEL_NAMES)
-    parser.add_argument("--image-size", type=int, default=None, help="model input side (default 48; 227 AlexNet)")
+    parser.add_argument("--image-size", type=int, default=None,
+                        help="model input side (default 48; 227 AlexNet)")
     parser.add_argument("--frame-size", type=int, default=None, help="rendered frame side (default: model's)")
     parser.add_argument("--frames", type=int, default=100, help="decisions in the run (one per metre)")
     parser.add_argument("--threshold", type=float, default=0.75, help="DL-Cooper's eq. 7 choice")
     parser.add_argument("--fuse-fraction", type=float, default=None)
-    parser.add_argument("--head", default="softmax", choices=sorted(HEADS), help="SF-Cooper Fig. 12 used SOFTMAX")
+    parser.add_argument("--head", default="softmax", choices=sorted(HEADS),
+                        help="SF-Cooper Fig. 12 used SOFTMAX")
     parser.add_argument("--bandwidth-mbps", type=float, default=latency.DEFAULT_LINK.bandwidth_bps / 1e6)
     parser.add_argument("--rtt-ms", type=float, default=latency.DEFAULT_LINK.round_trip_s * 1e3)
     parser.add_argument("--warmup", type=int, default=5)
@@ -52,7 +54,7 @@ def main() -> None:
     parser.add_argument("--ground-run", default=None)
     parser.add_argument("--aerial-run", default=None)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", default=None, help="folder for latency_<kind>.json")
+    parser.add_argument("--out", default=None, help="folder for latency_<kind>.json and the Fig. 12 latency.json")
     args = parser.parse_args()
 
     (ground_model, ground_params), (aerial_model, aerial_params) = build_models(args)
@@ -60,9 +62,11 @@ def main() -> None:
     config = dataclasses.replace(world.default_config(), image_size=(frame_side, frame_side))
     pairs = jax.device_get(world.sample_pairs(jax.random.key(args.seed + 1), args.frames, config))
     # Batched outputs of the frames: the head's training data and the confidence quantile.
-    predict_ground, predict_aerial = (jax.jit(lambda p, x, m=m: m.apply(p, models.prepare_images(x, m.image_size))[1])
-                                      for m in (ground_model, aerial_model))
-    ground_aux, aerial_aux = predict_ground(ground_params, pairs["ground"]), predict_aerial(aerial_params, pairs["aerial"])
+    predict_ground, predict_aerial = (
+        jax.jit(lambda p, x, m=m: m.apply(p, models.prepare_images(x, m.image_size))[1])
+        for m in (ground_model, aerial_model))
+    ground_aux = predict_ground(ground_params, pairs["ground"])
+    aerial_aux = predict_aerial(aerial_params, pairs["aerial"])
     outputs = {"ground_probs": ground_aux["probs"], "aerial_probs": aerial_aux["probs"],
                "ground_features": ground_aux["features"], "aerial_features": aerial_aux["features"]}
     threshold = args.threshold
@@ -85,21 +89,26 @@ def main() -> None:
         reports[kind] = report
         ms = 1e3
         print(f"\n{kind} fusion ({report.payload_values} values, {report.payload_bytes} bytes on the link)")
-        print(f"  l_g {report.l_g * ms:8.3f} ms   l_f {report.l_f * ms:8.3f} ms = aerial {report.aerial_s * ms:.3f}"
-              f" + transfer {report.transfer_s * ms:.3f} + head {report.head_s * ms:.3f}   l_g/l_f {report.l_g / report.l_f:.3f}")
+        print(f"  l_g {report.l_g * ms:8.3f} ms   l_f {report.l_f * ms:8.3f} ms = aerial "
+              f"{report.aerial_s * ms:.3f} + transfer {report.transfer_s * ms:.3f} + head "
+              f"{report.head_s * ms:.3f}   l_g/l_f {report.l_g / report.l_f:.3f}")
         print(f"  mu {report.mu:.3f} (Theorem 2 bound {report.max_fusion_rate:.3f})")
-        print(f"  gated mean {report.gated_mean * ms:8.3f} ms vs Theorem 2 l_g + mu l_f {report.theorem2_gated * ms:8.3f}"
-              f" ms: ratio {report.gated_mean / report.theorem2_gated:.3f}")
+        print(f"  gated mean {report.gated_mean * ms:8.3f} ms vs Theorem 2 l_g + mu l_f "
+              f"{report.theorem2_gated * ms:8.3f} ms: ratio {report.gated_mean / report.theorem2_gated:.3f}")
         from_means = float(report.curve(np.asarray([report.threshold]))["theorem2"][0])
         print(f"  Theorem 2 from the run's mean stage times {from_means * ms:8.3f} ms: ratio "
               f"{report.gated_mean / from_means:.3f} (medians vs means: the rest is timing noise)")
-        print(f"  ungated mean {report.ungated_mean * ms:8.3f} ms vs l_g + l_f {report.theorem2_ungated * ms:8.3f} ms:"
-              f" ratio {report.ungated_mean / report.theorem2_ungated:.3f}; gated/ungated {report.gated_mean / report.ungated_mean:.3f}")
+        print(f"  ungated mean {report.ungated_mean * ms:8.3f} ms vs l_g + l_f "
+              f"{report.theorem2_ungated * ms:8.3f} ms: ratio {report.ungated_mean / report.theorem2_ungated:.3f}; "
+              f"gated/ungated {report.gated_mean / report.ungated_mean:.3f}")
         if args.out:
             latency.save_report(report, os.path.join(args.out, f"latency_{kind}.json"))
+    if args.out:
+        latency.save_fig12(list(reports.values()), os.path.join(args.out, "latency.json"))
     decision, feature = reports["decision"], reports["feature"]
     print(f"\nfeature / decision: l_f {feature.l_f / decision.l_f:.2f}x, ungated mean "
-          f"{feature.ungated_mean / decision.ungated_mean:.2f}x, gated mean {feature.gated_mean / decision.gated_mean:.2f}x")
+          f"{feature.ungated_mean / decision.ungated_mean:.2f}x, "
+          f"gated mean {feature.gated_mean / decision.gated_mean:.2f}x")
 
 
 if __name__ == "__main__":

@@ -1,23 +1,45 @@
 """jaxtrail: cooperative ground/aerial trail following as pure JAX functions.
 
-Submodules (import them directly, e.g. ``from jaxtrail import world``):
+A JAX/Flax reimplementation of DL-Cooper (IJCNN 2018) and SF-Cooper (Sensors 2019):
+each robot's CNN classifies its camera image into move-left / go-straight /
+move-right; when the ground robot's confidence is under a threshold, its output is
+fused with the aerial robot's by an SVM, a softmax or a four-layer DNN.
 
-* ``labels``   class ids, the angle -> label rule, mirroring.
-* ``world``    the synthetic paired ground/aerial trail world (pure JAX renderer).
+Submodules (imported on first use, so ``import jaxtrail`` stays light):
+
+* ``labels``     class ids (ML=0, GS=1, MR=2), the angle -> label rule, mirroring.
+* ``world``      the synthetic paired ground/aerial trail world (pure JAX renderer).
+* ``data``       datasets on disk (TFDS ``paired_trails``), real-data layouts, batches.
+* ``augment``    keyed, jittable augmentation (mirror with label swap, affine, noise).
+* ``models``     the classifiers (Caffe-faithful AlexNet, small CNNs) as init/apply.
+* ``train``      ``make_train`` and the checkpointed, resumable ``fit``.
+* ``extract``    per-sample probabilities and features of both robots.
+* ``fusion``     the fusion heads: ``fusion.svm``, ``fusion.softmax``, ``fusion.dnn``.
+* ``gate``       the confidence gate, vectorised over threshold grids.
+* ``surface``    the accuracy/threshold surface and Theorem 1 quantities in one pass.
+* ``theory``     Theorems 1 and 2 and DL-Cooper's eq. 7 threshold choice.
+* ``latency``    measured per-decision latency (Theorem 2, Fig. 12).
+* ``pipeline``   ``jaxtrail reproduce``: every stage, cached; ``report``/``figures``.
 """
+
+from __future__ import annotations
+
+import importlib
 
 from jaxtrail import labels
 from jaxtrail.labels import CLASS_NAMES, GS, ML, MR, NUM_CLASSES, label_from_angle, mirror_label
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "CLASS_NAMES",
-    "GS",
-    "ML",
-    "MR",
-    "NUM_CLASSES",
-    "label_from_angle",
-    "labels",
-    "mirror_label",
-]
+_SUBMODULES = ("world", "data", "augment", "models", "train", "checkpoint", "extract", "fusion", "gate",
+               "surface", "theory", "latency", "pipeline", "report", "figures", "paper")
+
+
+def __getattr__(name: str):
+    if name in _SUBMODULES:
+        return importlib.import_module(f"jaxtrail.{name}")
+    raise AttributeError(f"module 'jaxtrail' has no attribute {name!r}")
+
+
+__all__ = ["CLASS_NAMES", "GS", "ML", "MR", "NUM_CLASSES", "label_from_angle", "labels", "mirror_label",
+           *_SUBMODULES]

@@ -22,12 +22,14 @@ from __future__ import annotations
 
 import os
 import tempfile
+import textwrap
 from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
+from matplotlib.ticker import MaxNLocator
 
 __all__ = [
     "FIGURES",
@@ -45,15 +47,15 @@ _HEAD_COLOUR = {"svm": "tab:blue", "softmax": "tab:orange", "dnn": "tab:green"}
 _SINGLE_COLOUR = {"ground": "tab:gray", "aerial": "tab:brown"}
 
 
-def _save(figure: Figure, path: str) -> str:
-    """Renders ``figure`` to a PNG at ``path`` atomically."""
+def _save(figure: Figure, path: str, dpi: int = 100) -> str:
+    """Renders ``figure`` to a PNG at ``path`` atomically (tight box: no label is cut off)."""
     FigureCanvasAgg(figure)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as handle:
-            figure.savefig(handle, format="png", dpi=100)
+            figure.savefig(handle, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.15)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -105,11 +107,11 @@ def plot_limited_view(results: Mapping[str, Any], path: str, which: str = "fig5"
     title = ("Fig. 5 in kind: accuracy as limited-view locations are added" if which == "fig5"
              else "Fig. 6 in kind: decision vs feature fusion with limited-view locations")
     ax.set_title(title)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("limited-view test locations added to the basic test set")
     ax.set_ylabel("accuracy (%), fusion at threshold 1 (every pair fused)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
-    figure.tight_layout()
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return _save(figure, path)
 
 
@@ -127,6 +129,7 @@ def plot_threshold_surface(results: Mapping[str, Any], path: str) -> str:
                                 thresholds[0] - step_t / 2, thresholds[-1] + step_t / 2))
     colourbar = figure.colorbar(image, ax=heat)
     colourbar.set_label("accuracy (%)")
+    heat.xaxis.set_major_locator(MaxNLocator(integer=True))
     heat.set_xlabel("limited-view test locations added")
     heat.set_ylabel("threshold t (fuse where psi < t)")
     heat.set_title(f"{ts['label']}: accuracy (%)")
@@ -232,11 +235,11 @@ def plot_samples(results: Mapping[str, Any], images: Mapping[str, np.ndarray], p
         )
         bands.append(band)
         centres.append(top + band.shape[0] / 2)
-        names.append(f"{category['title']}\n({category['count']} test pairs)")
+        names.append(textwrap.fill(category["title"], 22) + f"\n({category['count']} test pairs)")
         top += band.shape[0]
     canvas = np.concatenate(bands, axis=0)
     height, width = canvas.shape[:2]
-    figure = Figure(figsize=(width / 100 + 3.2, height / 100 + 1.4))
+    figure = Figure(figsize=(width / 100, height / 100))
     ax = figure.add_subplot()
     ax.imshow(canvas, interpolation="nearest")
     ax.set_yticks(centres)
@@ -248,8 +251,8 @@ def plot_samples(results: Mapping[str, Any], images: Mapping[str, np.ndarray], p
     ax.legend(handles=[Patch(color=(0, 120 / 255, 0), label="prediction right"),
                        Patch(color=(200 / 255, 0, 0), label="prediction wrong / limited-view pair")],
               loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
-    figure.tight_layout()
-    return _save(figure, path)
+    # Drawn at 1.25x the mosaic's pixels so the captions stay sharp.
+    return _save(figure, path, dpi=125)
 
 
 class FigureSpec(NamedTuple):

@@ -28,11 +28,11 @@ compilation is excluded, then timed call by call with ``block_until_ready``:
   the fused class, read back.
 
 ``l_g`` and the stage times in ``l_f`` are medians over ``n_repeats`` interleaved
-calls (ground, aerial, head, cycling over the frames). Then the run times every
-stage of every decision once more and composes from the same calls both Fig. 12
-sequences: the gated one (the fusion path counted where ``psi < threshold``) and
-the ungated one (always counted), so the two differ by the gate alone. The timed
-loops are Python loops on purpose: a decision's latency is the wall time of
+calls (ground, aerial, head, cycling over the frames). The run, alternating with
+those repeats call by call, times every stage of every decision once more and
+composes from the same calls both Fig. 12 sequences: the gated one (the fusion
+path counted where ``psi < threshold``) and the ungated one (always counted), so
+the two differ by the gate alone. The timed loops are Python loops on purpose: a decision's latency is the wall time of
 separate device calls, which a ``lax.scan`` would fuse into one program.
 
 The link is not simulated in real time; its cost is modelled (:class:`WifiLink`):
@@ -44,7 +44,10 @@ The payload size is configurable.
 
 Everything but the timing is pure: :func:`transfer_seconds`, :func:`gated_latency`
 and :func:`latency_curve` are array functions (jittable, vmappable), and a
-:class:`LatencyReport` can recompose its run at any other threshold.
+:class:`LatencyReport` can recompose its run at any other threshold. Reports are
+saved as JSON (:func:`save_report`); :func:`fig12_summary` / :func:`save_fig12`
+join the decision and feature reports into the Fig. 12 file ``jaxtrail.report``
+reads.
 """
 
 from __future__ import annotations
@@ -70,10 +73,12 @@ __all__ = [
     "INPUT_KINDS",
     "LatencyReport",
     "WifiLink",
+    "fig12_summary",
     "gated_latency",
     "latency_curve",
     "load_report",
     "measure_latency",
+    "save_fig12",
     "save_report",
     "transfer_seconds",
 ]
@@ -323,18 +328,7 @@ class LatencyReport:
 
 def save_report(report: LatencyReport, path: str | os.PathLike) -> None:
     """Writes ``report.to_json()`` atomically (temporary file, then ``os.replace``)."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(report.to_json(indent=2))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    _write_json_atomic(path, report.to_dict())
 
 
 def load_report(path: str | os.PathLike) -> LatencyReport:
@@ -344,6 +338,66 @@ def load_report(path: str | os.PathLike) -> LatencyReport:
         raise FileNotFoundError(f"latency report {path} not found")
     with open(path) as handle:
         return LatencyReport.from_json(handle.read(), where=path)
+
+
+def fig12_summary(reports: Sequence[LatencyReport]) -> dict:
+    """The Fig. 12 / Theorem 2 JSON ``jaxtrail.report`` reads, from one report per input kind.
+
+    Args:
+      reports: :class:`LatencyReport` s with distinct ``input_kind`` (e.g. the
+        decision and the feature run).
+
+    Returns:
+      ``{"ground_latency_s": l_g, "fusion_latency_s": {kind: l_f}, "threshold": t,
+      "runs": [{"name", "input", "gated", "latency_s", "fusion_rate"}, ...]}``: two runs
+      per kind (with and without the gate). ``l_g`` is the mean of the reports'
+      ``l_g`` (the same ground classifier, timed once per report).
+
+    Raises:
+      ValueError: no reports, a repeated input kind, or differing thresholds.
+    """
+    reports = list(reports)
+    if not reports:
+        raise ValueError("fig12_summary: needs at least one LatencyReport")
+    kinds = [r.input_kind for r in reports]
+    if len(set(kinds)) != len(kinds):
+        raise ValueError(f"fig12_summary: one report per input kind, got kinds {kinds}")
+    thresholds = {r.threshold for r in reports}
+    if len(thresholds) != 1:
+        raise ValueError(f"fig12_summary: the reports use different thresholds {sorted(thresholds)}")
+    runs = []
+    for r in reports:
+        runs.append({"name": f"{r.input_kind}_gated", "input": r.input_kind, "gated": True,
+                     "latency_s": list(r.gated_latency), "fusion_rate": r.mu})
+        runs.append({"name": f"{r.input_kind}_always", "input": r.input_kind, "gated": False,
+                     "latency_s": list(r.ungated_latency), "fusion_rate": 1.0})
+    return {
+        "format": REPORT_FORMAT + "/fig12",
+        "ground_latency_s": float(np.mean([r.l_g for r in reports])),
+        "fusion_latency_s": {r.input_kind: r.l_f for r in reports},
+        "threshold": reports[0].threshold,
+        "runs": runs,
+    }
+
+
+def _write_json_atomic(path, payload: dict) -> None:
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            json.dump(payload, handle, indent=2, allow_nan=False)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_fig12(reports: Sequence[LatencyReport], path: str | os.PathLike) -> None:
+    """Writes :func:`fig12_summary` of ``reports`` to ``path`` atomically."""
+    _write_json_atomic(path, fig12_summary(reports))
 
 
 def _cached(builder):
@@ -503,14 +557,18 @@ def measure_latency(
                                                                                   payload_values, 1)
     for i in range(1, n_warmup):
         decide(i % n_decisions)
-    # Medians over interleaved repeats (the machine is shared; see PERF-NOTES.md).
-    repeats = np.asarray([decide(r % n_decisions)[:3] for r in range(n_repeats)], np.float64)
-    l_g, aerial_s, head_s = (float(v) for v in np.median(repeats, axis=0))
+    # The median repeats and the run (one decision per frame pair, SF-Cooper Fig. 12's
+    # one per metre) alternate call by call, so a change of load on the shared machine
+    # (PERF-NOTES.md) moves both alike and Theorem 2 is compared like with like.
+    repeats, run = [], []
+    for step in range(max(n_repeats, n_decisions)):
+        if step < n_repeats:
+            repeats.append(decide(step % n_decisions)[:3])
+        if step < n_decisions:
+            run.append(decide(step))
+    l_g, aerial_s, head_s = (float(v) for v in np.median(np.asarray(repeats, np.float64), axis=0))
     transfer_s = link.transfer_seconds(n_values)
     l_f = aerial_s + transfer_s + head_s
-
-    # The run: one decision per frame pair (SF-Cooper Fig. 12, one per metre).
-    run = [decide(i) for i in range(n_decisions)]
     ground_seconds = np.asarray([r[0] for r in run], np.float64)
     aerial_seconds = np.asarray([r[1] for r in run], np.float64)
     head_seconds = np.asarray([r[2] for r in run], np.float64)

@@ -280,6 +280,15 @@ def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analy
     return stages.run("report", {}, [features, predictions, analysis, latency], fn)
 
 
+def _use_compilation_cache(folder: Path) -> None:
+    """A persistent XLA cache under the run folder: a rerun skips recompiling."""
+    import jax
+
+    folder.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
 def reproduce(cfg: ReproduceConfig, log: Callable[[str], None] = print) -> dict:
     """Runs (or reuses) every stage; returns the stage folders and what ran.
 
@@ -290,6 +299,7 @@ def reproduce(cfg: ReproduceConfig, log: Callable[[str], None] = print) -> dict:
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
+    _use_compilation_cache(out / ".xla-cache")
     stages = Stages(out, log=log)
     names = ["data", "train_ground", "train_aerial", "extract", "fuse", "latency", "analyze", "report"]
     bar = tqdm(total=len(names), desc="reproduce", unit="stage", disable=not cfg.progress, position=0)

@@ -123,7 +123,8 @@ def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis
 
     A predictions dir holds ``manifest.json`` and ``test.npz``; an analysis dir the
     three ``jaxtrail analyze`` files; a features dir ``meta.json`` and ``test.npz``;
-    the latency file is a ``latency*.json``. Hidden folders (a stage's temporary
+    the latency file is a ``latency*.json`` or ``fig12*.json`` (a file with every input
+    kind before one kind's ``latency_<kind>.json``). Hidden folders (a stage's temporary
     output) are skipped; with several candidates the most recently written wins.
 
     Raises:
@@ -140,12 +141,14 @@ def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis
         if {"meta.json", "test.npz"} <= files and "manifest.json" not in files:
             found["features"].append((os.path.getmtime(os.path.join(folder, "meta.json")), folder))
         for name in sorted(files):
-            if name.startswith("latency") and name.endswith(".json"):
+            if name.startswith(("latency", "fig12")) and name.endswith(".json"):
                 path = os.path.join(folder, name)
-                found["latency"].append((os.path.getmtime(path), path))
+                # A combined file (every input kind) wins over one kind's report.
+                combined = not name.startswith("latency_")
+                found["latency"].append((combined, os.path.getmtime(path), path))
 
     def newest(kind):
-        return max(found[kind])[1] if found[kind] else None
+        return max(found[kind])[-1] if found[kind] else None
 
     predictions_dir = predictions_dir or newest("predictions")
     analysis_dir = analysis_dir or newest("analysis")
@@ -195,6 +198,32 @@ def _read_json(path: str) -> Any:
         raise ValueError(f"{path}: not valid JSON ({err})") from None
 
 
+def _load_latency(path: str) -> dict:
+    """The latency JSON in the form the report reads (module doc).
+
+    ``path`` may also be one ``jaxtrail.latency.save_report`` file (one input kind):
+    then every ``latency_*.json`` report beside it is read too and the set is turned
+    into that form with ``jaxtrail.latency.fig12_summary``.
+    """
+    payload = _read_json(path)
+    if not (isinstance(payload, Mapping) and "runs" not in payload and "series" not in payload
+            and "input_kind" in payload):
+        return payload
+    from jaxtrail import latency as latency_module
+
+    folder = os.path.dirname(os.path.abspath(path))
+    reports = {}
+    for name in sorted(os.listdir(folder)):
+        candidate = os.path.join(folder, name)
+        if not (name.startswith("latency_") and name.endswith(".json")) and candidate != os.path.abspath(path):
+            continue
+        sibling = _read_json(candidate)
+        if isinstance(sibling, Mapping) and sibling.get("format") == payload.get("format"):
+            loaded = latency_module.load_report(candidate)
+            reports.setdefault(loaded.input_kind, loaded)
+    return latency_module.fig12_summary(list(reports.values()))
+
+
 def load_inputs(paths: RunPaths) -> ReportInputs:
     """Reads every stage output :func:`build_results` needs (no pickles).
 
@@ -217,7 +246,7 @@ def load_inputs(paths: RunPaths) -> ReportInputs:
     if paths.features_dir is not None:
         meta_path = os.path.join(paths.features_dir, "meta.json")
         meta = _read_json(meta_path) if os.path.isfile(meta_path) else None
-    latency = _read_json(paths.latency_file) if paths.latency_file else None
+    latency = _load_latency(paths.latency_file) if paths.latency_file else None
     recorded = {k: (os.path.abspath(v) if v else None) for k, v in dataclasses.asdict(paths).items()}
     return ReportInputs(predictions, manifest, surface, theorems, threshold, meta, latency, recorded)
 
@@ -735,6 +764,7 @@ def _latency_and_theorem2(latency, latency_path, theorems, choice) -> tuple[dict
 
     t2 = theorems["theorem2"]
     mu = float(choice["fusion_rate_all"])
+    run_threshold = _num(latency.get("threshold")) if latency is not None else None
     rows = []
     for kind in ("decision", "feature"):
         measured = latency is not None
@@ -748,16 +778,21 @@ def _latency_and_theorem2(latency, latency_path, theorems, choice) -> tuple[dict
             source = "measured"
         gated = [s for s in lat["series"] if s["input"] == kind and s["gated"]]
         predicted = float(theory.theorem2_latency(l_g, mu, l_f))
+        max_mu = float(theory.theorem2_max_fusion_rate(l_g, l_f))
+        run_mu = gated[0]["fusion_rate"] if gated else None
+        run_predicted = float(theory.theorem2_latency(l_g, run_mu, l_f)) if run_mu is not None else None
         measured_ls = gated[0]["mean_s"] if gated else None
         rows.append({
             "input": kind, "source": source, "ground_latency_s": _num(l_g), "fusion_latency_s": _num(l_f),
-            "ratio": _num(l_g / l_f) if l_f > 0 else None,
-            "fusion_rate": _num(mu), "max_fusion_rate": _num(theory.theorem2_max_fusion_rate(l_g, l_f)),
-            "predicted_s": _num(predicted), "measured_s": measured_ls,
-            "error_s": _num(predicted - measured_ls) if measured_ls is not None else None,
-            "run_fusion_rate": gated[0]["fusion_rate"] if gated else None,
-            "condition_holds": bool(mu < float(theory.theorem2_max_fusion_rate(l_g, l_f))),
-            "faster_than_always": bool(predicted < l_f),
+            "ratio": _num(l_g / l_f) if l_f > 0 else None, "max_fusion_rate": _num(max_mu),
+            # At the report's threshold (eq. 7 on the basic test pairs), mu over all test pairs.
+            "fusion_rate": _num(mu), "predicted_s": _num(predicted),
+            "condition_holds": bool(mu < max_mu), "faster_than_always": bool(predicted < l_f),
+            # The measured run: its own threshold and fraction fused.
+            "run_threshold": run_threshold, "run_fusion_rate": run_mu, "run_predicted_s": _num(run_predicted),
+            "measured_s": measured_ls,
+            "run_error_s": _num(run_predicted - measured_ls) if run_predicted is not None and measured_ls is not None
+            else None,
         })
     theorem2 = {"threshold": choice["chosen"], "subset": "all", "rows": rows,
                 "analysis_source": t2.get("latency_source")}
@@ -792,7 +827,7 @@ def _samples(combos, table3, label, limited_view, ground_pred, aerial_pred, inde
     broke = ground_right & ~fused_right
     corrected = ~ground_right & fused_right
     return {
-        "combo": best["name"], "label": best["label"], "seed": seed, "seeds": best["seeds"],
+        "combo": best["name"], "label": _combo_label(best), "seed": seed, "seeds": best["seeds"],
         "n_test": int(n), "categories": categories, "rows": rows, "n_shown": len(rows),
         "n_corrected": int(corrected.sum()), "fraction_corrected": _num(corrected.mean()),
         "n_corrected_limited_view": int((corrected & limited_view).sum()),
@@ -904,6 +939,10 @@ def _ms(x) -> str:
     return "n/a" if x is None else f"{1000 * x:.2f} ms"
 
 
+def _pairs(count: int) -> str:
+    return f"{count} pair" if count == 1 else f"{count} pairs"
+
+
 def _pm(mean, std) -> str:
     return f"{_pct(mean)} ± {_pct(std, 2)}" if std is not None else f"{_pct(mean)} (one run)"
 
@@ -1004,16 +1043,16 @@ def _section_confusion(results) -> str:
             total = f"{m['row_totals'][true]}" + (f" / {pap['row_totals'][true]}" if paper_counts else "")
             rows.append([true] + cells + [total])
         subset = "basic" if m["subset"] == "basic" else "limited-view"
-        title = f"### {m['label']}, {subset} test pairs (seed {m['seed']} of {m['seeds']})"
+        title = f"### {m['label']}, {subset} test pairs (seed {m['seed']}, counting from 0, of {m['seeds']})"
         mc = m["most_confused"]
         sentence = (f"**What this shows.** {_pct(m['accuracy'])}% of these pairs are right")
         if pap:
             pmc = pap["most_confused"]
             sentence += f" (paper, Table {pap['table']}: {_pct(pap['accuracy'])}%)"
         sentence += "; the most frequent error is " + (
-            f"true {mc['true']} predicted {mc['predicted']} ({mc['count']} pairs)" if mc["true"] else "none")
+            f"true {mc['true']} predicted {mc['predicted']} ({_pairs(mc['count'])})" if mc["true"] else "none")
         if pap:
-            sentence += f", in the paper true {pmc['true']} predicted {pmc['predicted']} ({pmc['count']} pairs)"
+            sentence += f", in the paper true {pmc['true']} predicted {pmc['predicted']} ({_pairs(pmc['count'])})"
         sentence += "."
         if m["subset"] == "limited_view":
             sentence += (f" GS, a label no limited-view pair has, is predicted for {m['predicted_gs']} of "
@@ -1048,9 +1087,10 @@ def _section_limited_view(results) -> str:
         "**What this shows.** "
         f"Adding all {lv['n_locations']} limited-view "
         f"locations {_compare(ground['change'], 'raises', 'lowers', 'leaves unchanged')} the ground robot's "
-        f"accuracy by {_pct(abs(ground['change']) if ground['change'] is not None else None)} points"
-        + (f" (paper: {_pct(ground['paper_start'])}% → {_pct(ground['paper_end'])}%)" if ground["paper_start"]
-           is not None else "")
+        f"accuracy ({_pct(ground['change'], sign=True)} points, {_pct(ground['start'])}% → {_pct(ground['end'])}%)"
+        + (f"; in the paper, with {ground['paper_locations']} locations, {_pct(ground['paper_start'])}% → "
+           f"{_pct(ground['paper_end'])}% ({_pct(ground['paper_change'], sign=True)} points)"
+           if ground["paper_start"] is not None else "")
         + f". The fusion heads change by {_pct(s['min_fusion_change'], sign=True)} to "
         f"{_pct(s['max_fusion_change'], sign=True)} points; the one that holds up best is "
         f"{s['most_robust_label']} ({_pct(s['most_robust_change'], sign=True)}), and the most accurate with "
@@ -1138,7 +1178,8 @@ def _section_theorem1(results) -> str:
         "G ground accuracy, F fusion accuracy (every pair fused), p the gate's error rate counted once "
         "(correct pairs sent + wrong pairs kept, over all pairs), p_c = correct pairs sent / correct pairs, "
         "p_w = wrong pairs kept / wrong pairs. H predicted by Theorem 1 (one rate p) and by the exact two-rate "
-        "split; p_max: H ≥ G iff p ≤ p_max. Means over seeds, at the eq. 7 threshold and at the grid's threshold nearest 1.",
+        "split; p_max: H ≥ G iff p ≤ p_max. Means over seeds, at the eq. 7 threshold and at the grid's threshold "
+        f"nearest {_frac(results['overview']['table3_threshold'], 0)}.",
         "",
         _table(["method", "subset", "t", "G", "F", "p", "p_c", "p_w", "H measured", "H Theorem 1",
                 "H two-rate", "p_max"], rows),
@@ -1157,17 +1198,20 @@ def _section_theorem1(results) -> str:
 def _section_theorem2(results) -> str:
     t2 = results["theorem2"]
     rows = [[f"{r['input']} fusion", "this run" if r["source"] == "measured" else "paper (not measured)",
-             _ms(r["ground_latency_s"]), _ms(r["fusion_latency_s"]), _frac(r["fusion_rate"]),
-             _frac(r["max_fusion_rate"]), _ms(r["predicted_s"]), _ms(r["measured_s"])] for r in t2["rows"]]
+             _ms(r["ground_latency_s"]), _ms(r["fusion_latency_s"]), _frac(r["max_fusion_rate"]),
+             _frac(r["fusion_rate"]), _ms(r["predicted_s"]), _frac(r["run_threshold"], 2),
+             _frac(r["run_fusion_rate"]), _ms(r["run_predicted_s"]), _ms(r["measured_s"])] for r in t2["rows"]]
     sentences = []
     for r in t2["rows"]:
-        sentence = (f"For {r['input']} fusion mu = {_frac(r['fusion_rate'])} is "
+        sentence = (f"For {r['input']} fusion at t = {_frac(t2['threshold'], 2)}, mu = {_frac(r['fusion_rate'])} is "
                     f"{'below' if r['condition_holds'] else 'not below'} 1 - l_g/l_f = "
                     f"{_frac(r['max_fusion_rate'])}, so the gate is predicted "
                     f"{'to be faster' if r['faster_than_always'] else 'not to be faster'} than always fusing "
                     f"({_ms(r['predicted_s'])} against {_ms(r['fusion_latency_s'])})")
-        if r["measured_s"] is not None:
-            sentence += f"; the measured gated run took {_ms(r['measured_s'])} per decision"
+        if r["measured_s"] is not None and r["run_predicted_s"] is not None:
+            sentence += (f"; the measured gated run (t = {_frac(r['run_threshold'], 2)}, mu = "
+                         f"{_frac(r['run_fusion_rate'])}) took {_ms(r['measured_s'])} per decision against "
+                         f"{_ms(r['run_predicted_s'])} predicted")
         sentences.append(sentence + ".")
     if not any(r["source"] == "measured" for r in t2["rows"]):
         sentences.append("No latency was measured in this run, so l_g and l_f are the paper's values and "
@@ -1175,11 +1219,12 @@ def _section_theorem2(results) -> str:
     text = [
         "## Theorem 2: latency of the gated system",
         "",
-        f"l_s = l_g + mu l_f, with mu the fraction of all test pairs fused at t = "
-        f"{_frac(t2['threshold'], 2)}; the gate beats always fusing iff mu < 1 - l_g / l_f.",
+        f"l_s = l_g + mu l_f; the gate beats always fusing iff mu < 1 - l_g / l_f. mu (t*) is the fraction of "
+        f"all test pairs fused at the eq. 7 threshold t* = {_frac(t2['threshold'], 2)}; the measured run uses "
+        "its own threshold and frames, so its prediction uses its own mu.",
         "",
-        _table(["input", "l_g, l_f from", "l_g", "l_f", "mu", "1 - l_g/l_f", "l_s predicted", "l_s measured"],
-               rows),
+        _table(["input", "l_g, l_f from", "l_g", "l_f", "1 - l_g/l_f", "mu (t*)", "l_s predicted (t*)",
+                "run's t", "run's mu", "l_s predicted (run)", "l_s measured (run)"], rows),
         "",
         "**What this shows.** " + " ".join(sentences),
     ]
@@ -1216,7 +1261,8 @@ def _section_samples(results) -> str:
     text = [
         f"## Sample pairs (the papers' Figs. 8 to 10 in kind), {s['label']}",
         "",
-        f"Seed {s['seed']} of {s['seeds']}, every pair fused; the ground decision is the ground robot alone.",
+        f"Seed {s['seed']} (counting from 0) of {s['seeds']}, every pair fused; the ground decision is the ground "
+        "robot alone.",
         "",
         _table(["category", "test pairs", "share (%)", "shown"], rows),
         _figure(results, "samples") if s.get("images") == "shown" else
@@ -1340,9 +1386,7 @@ def write_report(paths: RunPaths, out_dir: str, *, source=None, figures_subdir: 
             data_dir = paths.data_dir or (inputs.meta or {}).get("data_dir")
             if not data_dir:
                 raise ValueError("no data dir given or recorded in the features' meta.json")
-            from jaxtrail import data
-
-            source = data.load(data_dir, "test")
+            source = open_test_source(data_dir)
         if results["samples"]["rows"]:
             images = load_sample_images(source, results["samples"]["rows"])
             results["samples"]["images"] = "shown"
@@ -1360,9 +1404,18 @@ def write_report(paths: RunPaths, out_dir: str, *, source=None, figures_subdir: 
     return {"report": report_path, "results": results_path, "figures": list(written.values())}
 
 
+def open_test_source(data_dir: str):
+    """``jaxtrail.data.load(data_dir, "test")`` (imported lazily: it pulls in TFDS)."""
+    from jaxtrail import data
+
+    return data.load(data_dir, "test")
+
+
 def experiment_arguments(parser) -> None:
-    """The arguments every ``experiments/`` script shares (run dir and overrides)."""
+    """The arguments every ``experiments/`` script shares (run dir, overrides, destination)."""
     parser.add_argument("--out", required=True, help="the run directory (`jaxtrail reproduce --out`)")
+    parser.add_argument("--dest", default=None, help="where to write (default: --out; tables in "
+                        "DEST/tables, figures in DEST/figures)")
     parser.add_argument("--predictions", default=None, help="PRED_DIR (default: found under --out)")
     parser.add_argument("--analysis", default=None, help="analysis dir (default: found under --out)")
     parser.add_argument("--features", default=None, help="FEATURES_DIR (default: found under --out)")
@@ -1374,3 +1427,64 @@ def paths_from_arguments(args) -> RunPaths:
     """:class:`RunPaths` from :func:`experiment_arguments`' parsed arguments."""
     return find_run_paths(args.out, predictions_dir=args.predictions, analysis_dir=args.analysis,
                           features_dir=args.features, latency_file=args.latency, data_dir=args.data_dir)
+
+
+def run_experiment(argv, *, name: str, doc: str, sections: Sequence[str] = (),
+                   figure_keys: Sequence[str] = ()) -> int:
+    """The body of an ``experiments/`` script: one table and/or figures of a run.
+
+    Builds the results from the run's cached stage outputs, writes each section to
+    ``DEST/tables/<name>.md`` (and prints it) and draws the figures into
+    ``DEST/figures``. A figure whose input is missing (latency, images) is skipped
+    with a message; its section says why.
+
+    Args:
+      argv: command-line arguments (None: ``sys.argv``).
+      name: the script's name (the table file's stem).
+      doc: the script's docstring (its first paragraph is the usage line).
+      sections: :data:`SECTIONS` keys to render.
+      figure_keys: ``jaxtrail.figures.FIGURES`` keys to draw.
+
+    Returns:
+      The exit code (0).
+    """
+    import argparse
+
+    from jaxtrail import figures
+
+    parser = argparse.ArgumentParser(prog=f"experiments/{name}.py", description=doc.strip().split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    experiment_arguments(parser)
+    args = parser.parse_args(argv)
+    paths = paths_from_arguments(args)
+    inputs = load_inputs(paths)
+    results = build_results(inputs)
+    dest = args.dest or args.out
+    images = None
+    if "samples" in figure_keys:
+        data_dir = paths.data_dir or (inputs.meta or {}).get("data_dir")
+        try:
+            if not data_dir:
+                raise ValueError("no data dir given (--data-dir) or recorded in the features' meta.json")
+            images = load_sample_images(open_test_source(data_dir), results["samples"]["rows"])
+            results["samples"]["images"] = "shown"
+        except (ValueError, FileNotFoundError, OSError) as err:
+            results["samples"]["images"] = f"the test images could not be read ({err})"
+    for key in figure_keys:
+        spec = figures.FIGURES[key]
+        if (spec.needs == "latency" and not results["latency"]["available"]) or (
+                spec.needs == "images" and images is None):
+            print(f"{name}: {spec.filename} not drawn ({spec.needs} missing)")
+            continue
+        path = spec.draw(results, images, os.path.join(dest, "figures", spec.filename))
+        # Relative to the table file, which links it.
+        results["figures"].append({"key": key, "file": os.path.relpath(path, os.path.join(dest, "tables")),
+                                   "title": spec.title,
+                                   "caption": spec.caption})
+        print(f"{name}: wrote {path}")
+    if sections:
+        text = "\n".join(render_section(results, section) for section in sections)
+        path = write_text(os.path.join(dest, "tables", f"{name}.md"), text)
+        print(text)
+        print(f"{name}: wrote {path}")
+    return 0

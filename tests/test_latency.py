@@ -244,3 +244,22 @@ def test_bad_input_raises(setup, override, match):
     kind = override.pop("kind", "decision")
     with pytest.raises(ValueError, match=match):
         measure(setup, kind=kind, clock=stage_clock(1, 1, 1), **override)
+
+
+def test_fig12_summary(setup, tmp_path):
+    decision = measure(setup, threshold=0.5, clock=stage_clock(1, 2, 3))
+    feature = measure(setup, kind="feature", threshold=0.5, clock=stage_clock(1, 4, 3))
+    summary = latency.fig12_summary([decision, feature])
+    assert summary["ground_latency_s"] == UNIT
+    assert summary["fusion_latency_s"] == {"decision": decision.l_f, "feature": feature.l_f}
+    runs = {(r["input"], r["gated"]): r for r in summary["runs"]}
+    assert set(runs) == {("decision", True), ("decision", False), ("feature", True), ("feature", False)}
+    assert runs[("feature", True)]["latency_s"] == list(feature.gated_latency)
+    assert runs[("decision", False)]["latency_s"] == list(decision.ungated_latency)
+    assert runs[("decision", True)]["fusion_rate"] == decision.mu
+    latency.save_fig12([decision, feature], tmp_path / "latency.json")
+    assert json.loads((tmp_path / "latency.json").read_text()) == summary
+    with pytest.raises(ValueError, match="one report per input kind"):
+        latency.fig12_summary([decision, decision])
+    with pytest.raises(ValueError, match="at least one"):
+        latency.fig12_summary([])

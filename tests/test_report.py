@@ -1,11 +1,10 @@
 """The report layer (jaxtrail.report, jaxtrail.figures, jaxtrail.paper) on a tiny synthetic run."""
 
+import importlib.util
 import json
 import math
 import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import jax
@@ -87,10 +86,12 @@ def make_run(root: Path, seed: int = 0, *, latency: bool = True) -> dict:
         analyze.write_json_atomic(analysis_dir / file_name, analysis[key])
     if latency:
         runs = [{"name": f"{kind}_{'gated' if gated else 'always'}", "input": kind, "gated": gated,
-                 "latency_s": (rng.random(30) * 0.002 + (0.004 if kind == "feature" else 0.002)).tolist()}
+                 "latency_s": (rng.random(30) * 0.002 + (0.004 if kind == "feature" else 0.002)).tolist(),
+                 "fusion_rate": 0.4 if gated else 1.0}
                 for kind in INPUTS for gated in (True, False)]
         (root / "latency.json").write_text(json.dumps({
-            "ground_latency_s": 0.0012, "fusion_latency_s": {"decision": 0.003, "feature": 0.005}, "runs": runs}))
+            "ground_latency_s": 0.0012, "fusion_latency_s": {"decision": 0.003, "feature": 0.005},
+            "threshold": 0.8, "runs": runs}))
     return {"arrays": arrays, "label": label}
 
 
@@ -111,9 +112,11 @@ def run(tmp_path_factory):
     return {"root": root, "paths": paths, "out": out, "written": written, **made}
 
 
-# Numbers in the markdown that name a table, figure, equation or theorem, not a result.
+# Numbers in the markdown that name a table, figure, equation, theorem or the DNN, or
+# are the constant 1 of a formula ("1 - CL(t)"), not a result.
 _STRUCTURAL = re.compile(
-    r"\b(?:Tables?|Figs?\.|Figures?|eq\.|Theorems?|sections?)\s+\d+(?:\s*(?:to|and|,|-)\s*\d+)*", re.I)
+    r"\b(?:Tables?|Figs?\.|Figures?|eq\.|Theorems?|sections?)\s+\d+(?:\s*(?:to|and|,|-)\s*\d+)*"
+    r"|\b4-layer\b|(?<![\d.])\b1 - (?=[A-Za-z(])", re.I)
 _LINK_TARGET = re.compile(r"\]\([^)]*\)")
 _NUMBER = re.compile(r"(?<![A-Za-z_\d.])[-+]?\d+(?:\.\d+)?(?![A-Za-z_\d])")
 
@@ -244,6 +247,41 @@ def test_theorems_and_latency(run):
     assert results["threshold_choice"]["paper_threshold"] == paper.DL_COOPER_THRESHOLD
 
 
+def _latency_report(kind, m=5, seed=0):
+    """A ``jaxtrail.latency`` report of one input kind, every field filled."""
+    from jaxtrail import latency
+
+    rng = np.random.default_rng(seed)
+    fused = rng.random(m) < 0.5
+    ground_s, aerial_s, head_s = (rng.random(m) * 1e-3 for _ in range(3))
+    values = {name.name: 0.001 for name in __import__("dataclasses").fields(latency.LatencyReport)}
+    values.update(input_kind=kind, threshold=0.8, link={}, payload_values=3, payload_bytes=12, n_warmup=1,
+                  n_repeats=3, mu=float(fused.mean()), confidence=rng.random(m).tolist(), fused=fused.tolist(),
+                  ground_decision=[0] * m, fused_decision=[1] * m, decision=[1] * m,
+                  ground_seconds=ground_s.tolist(), aerial_seconds=aerial_s.tolist(), head_seconds=head_s.tolist(),
+                  gated_latency=(ground_s + fused * 0.002).tolist(), ungated_latency=(ground_s + 0.002).tolist())
+    return latency.LatencyReport(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+
+
+def test_reads_per_kind_latency_reports(tmp_path):
+    from jaxtrail import latency
+
+    make_run(tmp_path, seed=2, latency=False)
+    folder = tmp_path / "latency-abc"
+    for kind in INPUTS:
+        latency.save_report(_latency_report(kind), folder / f"latency_{kind}.json")
+    paths = report.find_run_paths(str(tmp_path))
+    assert os.path.basename(paths.latency_file).startswith("latency_")
+    results = report.build_results(report.load_inputs(paths))
+    series = {(s["input"], s["gated"]) for s in results["latency"]["series"]}
+    assert series == {(k, g) for k in INPUTS for g in (True, False)}
+    feature = next(r for r in results["theorem2"]["rows"] if r["input"] == "feature")
+    assert feature["source"] == "measured" and feature["run_threshold"] == pytest.approx(0.8)
+    # A combined file beside them is preferred.
+    latency.save_fig12([_latency_report(k) for k in INPUTS], folder / "fig12.json")
+    assert os.path.basename(report.find_run_paths(str(tmp_path)).latency_file) == "fig12.json"
+
+
 def test_without_latency_or_images(tmp_path):
     make_run(tmp_path, seed=1, latency=False)
     paths = report.find_run_paths(str(tmp_path))
@@ -300,19 +338,24 @@ def test_paper_reference_matches_spec():
     assert math.isclose(ref["threshold"]["dl_cooper_eq7"], 0.75)
 
 
+def _load_script(name):
+    spec = importlib.util.spec_from_file_location(f"experiment_{name}", REPO / "experiments" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.mark.parametrize("script", ["table3", "confusion", "fig_limited_view", "fig_threshold_surface",
                                     "fig_latency", "fig_threshold_choice", "fig_samples"])
-def test_experiment_scripts(run, script, tmp_path):
-    doc = (REPO / "experiments" / f"{script}.py").read_text().split('"""')[1]
-    assert doc.startswith(f"python experiments/{script}.py --out ")
-    if script == "fig_samples":
-        pytest.skip("needs a built data dir; the mosaic is covered by write_report with a source")
-    env = dict(os.environ, PYTHONPATH=str(REPO), JAX_PLATFORMS="cpu")
-    proc = subprocess.run([sys.executable, str(REPO / "experiments" / f"{script}.py"), "--out", str(run["root"]),
-                           "--dest", str(tmp_path)], env=env, capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    produced = os.listdir(tmp_path)
-    assert produced, proc.stdout
-    for name in produced:
-        if name.endswith(".png"):
-            assert (tmp_path / name).read_bytes()[:8] == PNG_MAGIC
+def test_experiment_scripts(run, script, tmp_path, monkeypatch, capsys):
+    module = _load_script(script)
+    assert module.__doc__.startswith(f"python experiments/{script}.py --out ")
+    monkeypatch.setattr(report, "open_test_source", lambda data_dir: fake_source(run["label"]))
+    assert module.main(["--out", str(run["root"]), "--dest", str(tmp_path), "--data-dir", "unused"]) == 0
+    table = tmp_path / "tables" / f"{script}.md"
+    assert table.is_file() and table.read_text() in capsys.readouterr().out
+    for name in os.listdir(tmp_path / "figures") if (tmp_path / "figures").exists() else []:
+        assert (tmp_path / "figures" / name).read_bytes()[:8] == PNG_MAGIC
+        assert f"](../figures/{name})" in table.read_text()
+    if script.startswith("fig_"):
+        assert os.listdir(tmp_path / "figures")

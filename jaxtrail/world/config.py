@@ -36,7 +36,7 @@ class WorldConfig:
     image_size: tuple[int, int] = (48, 48)
     # Difficulty knobs (module docstring).
     trail_contrast: float = 0.85
-    shadow_density: float = 0.4
+    shadow_density: float = 0.45
     tree_density: float = 1.1
     trail_width_range: tuple[float, float] = (0.6, 3.0)
     branch_probability: float = 0.3
@@ -51,11 +51,11 @@ class WorldConfig:
     beta_deg: float = 15.0
     # Cameras (SPEC section 2).
     ground_height: float = 1.7
-    ground_pitch_deg: float = 8.0
+    ground_pitch_deg: float = 12.0
     ground_hfov_deg: float = 60.0
     aerial_height_range: tuple[float, float] = (3.2, 4.7)
     aerial_back_range: tuple[float, float] = (0.0, 1.5)
-    aerial_hfov_deg: float = 75.0
+    aerial_hfov_deg: float = 90.0
     # Row (fraction of the image height from the top) where the ground robot appears in
     # the aerial image, at its horizontal centre.
     aerial_robot_row: float = 0.92
@@ -63,11 +63,11 @@ class WorldConfig:
     # of poses come from a continuum instead.
     yaw_offsets_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
     yaw_jitter_deg: float = 6.0
-    yaw_continuum_fraction: float = 0.5
+    yaw_continuum_fraction: float = 0.4
     yaw_continuum_deg: float = 45.0
     lateral_offset_fraction: float = 0.6
     # Limited view: the ground robot turned this far from the trail direction.
-    limited_view_yaw_deg: tuple[float, float] = (62.0, 100.0)
+    limited_view_yaw_deg: tuple[float, float] = (62.0, 88.0)
     limited_view_max_trail_fraction: float = 0.002
     # Scene geometry (static sizes).
     trail_segments: int = 64
