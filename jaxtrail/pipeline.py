@@ -235,6 +235,7 @@ def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, feat
         ground_frames = np.stack([f["ground"] for f in frames])
         aerial_frames = np.stack([f["aerial"] for f in frames])
         summary = {"threshold": threshold, "threshold_split": split, "decisions": n, "kinds": {}}
+        reports = []
         for kind, head_name in LATENCY_HEADS.items():
             head = getattr(fusion, head_name)  # the head's module: fit / predict
             inputs = fusion.select_inputs(fit_split, kind)
@@ -248,6 +249,7 @@ def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, feat
                                              head.predict, params, ground_frames, aerial_frames,
                                              input_kind=kind, threshold=threshold)
             latency.save_report(report, folder / f"latency_{kind}.json")
+            reports.append(report)
             summary["kinds"][kind] = {"head": head_name, "l_g": report.l_g, "l_f": report.l_f, "mu": report.mu,
                                       "gated_mean": report.gated_mean, "theorem2_gated": report.theorem2_gated}
             stages.log(f"[latency] {kind} fusion ({head_name}): l_g {report.l_g * 1e3:.2f} ms, "
@@ -257,6 +259,7 @@ def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, feat
         chosen = summary["kinds"].get("feature") or next(iter(summary["kinds"].values()))
         summary["theorem2"] = {"l_g": chosen["l_g"], "l_f": chosen["l_f"]}
         _write_json(folder / "summary.json", summary)
+        latency.save_fig12(reports, folder / "latency.json")  # what the report reads (Fig. 12)
 
     return stages.run("latency", conf, [data_key, ground_run, aerial_run, features], fn)
 
@@ -268,7 +271,7 @@ def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analy
 
     def fn(folder: Path):
         paths = report.RunPaths(predictions_dir=str(predictions), analysis_dir=str(analysis),
-                                features_dir=str(features), latency_file=str(latency / "latency_feature.json"),
+                                features_dir=str(features), latency_file=str(latency / "latency.json"),
                                 data_dir=str(data_dir))
         written = report.write_report(paths, str(out))
         _write_json(folder / "written.json", written)
