@@ -218,6 +218,7 @@ def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, feat
         from jaxtrail import data, fusion, latency, theory, train
         from jaxtrail.commands.fuse import load_split
         from jaxtrail.fusion import dnn
+        from jaxtrail.surface import EQ7_SMOOTHING
 
         ground_model, ground_params = train.load_params(str(ground_run))
         aerial_model, aerial_params = train.load_params(str(aerial_run))
@@ -227,7 +228,8 @@ def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, feat
         if threshold is None:
             correct = np.argmax(fit_split["ground_probs"], axis=-1) == fit_split["label"]
             grid = np.linspace(0.0, 1.0, 101, dtype=np.float32)
-            best, _ = theory.select_threshold(fit_split["ground_confidence"], correct, grid)
+            best, _ = theory.select_threshold(fit_split["ground_confidence"], correct, grid,
+                                              smoothing=EQ7_SMOOTHING)
             threshold = float(best)
         test = data.load(str(data_dir), "test")
         n = min(cfg.latency_decisions, len(test))

@@ -111,6 +111,10 @@ _BATCHED_FIELDS = (
 )
 
 
+#: Smoothing of DL-Cooper's eq. 7 in the threshold choice (``theory.select_threshold``).
+EQ7_SMOOTHING = 0.5
+
+
 def limited_location_index(location, limited_view) -> tuple[np.ndarray, int]:
     """The ``limited_location`` argument of the surface for a test split.
 
@@ -597,13 +601,21 @@ def analyze_predictions(
         "latency_s": _tolist(theory.theorem2_latency(ground_latency_s, mu, fusion_latency_s)),
     }
 
-    eq7 = {"threshold": _tolist(thresholds), "rule": "f(t) = (1-CL)WL / (CL(1-WL)), psi < t; inf as null"}
+    eq7 = {"threshold": _tolist(thresholds),
+           "rule": "f(t) = (1-CL)WL / (CL(1-WL)), psi < t; inf as null; the choice uses each count + "
+                   f"{EQ7_SMOOTHING} (Haldane-Anscombe), the exact curve is f_exact",
+           "smoothing": EQ7_SMOOTHING}
     for subset, mask in (("basic", limited_location < 0), ("all", np.ones_like(ground_correct))):
-        _, f_curve = theory.select_threshold(confidence, ground_correct, thresholds, mask=mask)
-        f_curve = np.asarray(f_curve)
-        # The first maximum, as select_threshold picks it, reported in the caller's precision.
-        best = thresholds[int(np.flatnonzero(f_curve == f_curve.max())[0])]
-        eq7[subset] = {"best_threshold": float(best), "f": _tolist(f_curve)}
+        entry = {}
+        for suffix, smoothing in (("", EQ7_SMOOTHING), ("_exact", 0.0)):
+            _, f_curve = theory.select_threshold(confidence, ground_correct, thresholds, mask=mask,
+                                                 smoothing=smoothing)
+            f_curve = np.asarray(f_curve)
+            # The first maximum, as select_threshold picks it, reported in the caller's precision.
+            best = thresholds[int(np.flatnonzero(f_curve == f_curve.max())[0])]
+            entry[f"best_threshold{suffix}"] = float(best)
+            entry[f"f{suffix}"] = _tolist(f_curve)
+        eq7[subset] = entry
 
     return {
         "surface": {

@@ -177,7 +177,7 @@ def _count_below(values, include, thresholds):
 
 
 @jax.jit
-def _select_threshold(confidence, correct, thresholds, mask):
+def _select_threshold(confidence, correct, thresholds, mask, smoothing=0.0):
     correct = correct & mask
     wrong = (~correct) & mask
     n_correct = jnp.sum(correct).astype(jnp.float32)
@@ -186,8 +186,13 @@ def _select_threshold(confidence, correct, thresholds, mask):
     # confidence is below t (strict, the gate's rule); 0 for an empty class.
     cl = _safe_divide(_count_below(confidence, correct, thresholds).astype(jnp.float32), n_correct, 0.0)
     wl = _safe_divide(_count_below(confidence, wrong, thresholds).astype(jnp.float32), n_wrong, 0.0)
-    numerator = (1 - cl) * wl
-    denominator = cl * (1 - wl)
+    # With smoothing s > 0, each count gets +s (the Haldane-Anscombe correction of an odds
+    # ratio): f = (n_c - c + s)(w + s) / ((c + s)(n_w - w + s)), always finite. s = 0 is
+    # eq. 7 exactly, since (1 - CL) WL / (CL (1 - WL)) = (n_c - c) w / (c (n_w - w)).
+    c = cl * n_correct
+    w = wl * n_wrong
+    numerator = jnp.where(smoothing > 0, (n_correct - c + smoothing) * (w + smoothing), (1 - cl) * wl)
+    denominator = jnp.where(smoothing > 0, (c + smoothing) * (n_wrong - w + smoothing), cl * (1 - wl))
     # DL-Cooper eq. 7. A zero denominator with a positive numerator is a perfect split
     # on one side (no correct sample sent, or every wrong one sent): +inf. 0/0 means the
     # gate sends nothing or everything, which separates nothing: 0.
@@ -201,7 +206,7 @@ def _select_threshold(confidence, correct, thresholds, mask):
     return thresholds[index], f_curve
 
 
-def select_threshold(confidence, correct, thresholds, *, mask=None):
+def select_threshold(confidence, correct, thresholds, *, mask=None, smoothing: float = 0.0):
     """DL-Cooper's threshold choice (eq. 7): the ``t`` maximising ``f(t)``.
 
     ``f(t) = (1 - CL(t)) WL(t) / (CL(t) (1 - WL(t)))``, the odds that a wrong ground
@@ -216,10 +221,17 @@ def select_threshold(confidence, correct, thresholds, *, mask=None):
       correct: ``Bool[Array, "n"]`` whether the ground decision is right.
       thresholds: ``Float[Array, "t"]`` candidate thresholds (any order).
       mask: optional ``Bool[Array, "n"]``; False leaves a sample out (padding).
+      smoothing: 0 (default) is eq. 7 exactly. As written, eq. 7 is +inf wherever no
+        correct sample is sent (a low ``t`` that sends a single wrong sample) or every
+        wrong one is, so its first maximum is often such a degenerate ``t``. ``s > 0``
+        adds ``s`` to each of the four counts (Haldane-Anscombe; 0.5 is customary),
+        which keeps ``f`` finite and ranks those thresholds by their evidence.
 
     Returns:
       ``(best_threshold, f_curve)``: a float32 scalar and ``Float[Array, "t"]``.
     """
+    if smoothing < 0:
+        raise ValueError(f"smoothing must be >= 0, got {smoothing}")
     confidence = jnp.asarray(confidence, jnp.float32)
     correct = jnp.asarray(correct)
     thresholds = jnp.asarray(thresholds, jnp.float32)
@@ -239,7 +251,7 @@ def select_threshold(confidence, correct, thresholds, *, mask=None):
     if correct.dtype != jnp.bool_:
         correct = correct != 0
     if confidence.ndim > 1:
-        batched = jax.vmap(lambda c, k, m: _select_threshold(c, k, thresholds, m))
+        batched = jax.vmap(lambda c, k, m: _select_threshold(c, k, thresholds, m, smoothing))
         flat = batched(
             confidence.reshape(-1, confidence.shape[-1]),
             correct.reshape(-1, confidence.shape[-1]),
@@ -247,4 +259,4 @@ def select_threshold(confidence, correct, thresholds, *, mask=None):
         )
         lead = confidence.shape[:-1]
         return flat[0].reshape(lead), flat[1].reshape(lead + thresholds.shape)
-    return _select_threshold(confidence, correct, thresholds, mask)
+    return _select_threshold(confidence, correct, thresholds, mask, jnp.float32(smoothing))

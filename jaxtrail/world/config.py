@@ -51,8 +51,8 @@ class WorldConfig:
     beta_deg: float = 15.0
     # Cameras (SPEC section 2).
     ground_height: float = 1.7
-    ground_pitch_deg: float = 12.0
-    ground_hfov_deg: float = 60.0
+    ground_pitch_deg: float = 10.0
+    ground_hfov_deg: float = 52.0
     aerial_height_range: tuple[float, float] = (3.2, 4.7)
     aerial_back_range: tuple[float, float] = (0.0, 1.5)
     aerial_hfov_deg: float = 90.0
