@@ -9,6 +9,8 @@ import jax
 import numpy as np
 import pytest
 
+import jaxtrail
+
 from jaxtrail import augment, cli, extract, models, train
 
 jax.config.update("jax_disable_most_optimizations", True)
@@ -100,6 +102,8 @@ def test_cli_train_and_extract(monkeypatch, tmp_path, runs):
     fake.load = load
     fake.load_arrays = lambda data_dir, split: splits[split]
     monkeypatch.setitem(sys.modules, "jaxtrail.data", fake)
+    # `from jaxtrail import data` reads the package attribute once jaxtrail.data was imported.
+    monkeypatch.setattr(jaxtrail, "data", fake, raising=False)
     monkeypatch.setitem(train.PROFILES, "quick", (CFG, {}))
     out = tmp_path / "ground"
     argv = ["train", "--view", "ground", "--data-dir", "DD", "--out", str(out), "--seed", "1",

@@ -52,10 +52,10 @@ class WorldConfig:
     # Cameras (SPEC section 2).
     ground_height: float = 1.7
     ground_pitch_deg: float = 10.0
-    ground_hfov_deg: float = 52.0
+    ground_hfov_deg: float = 56.0
     aerial_height_range: tuple[float, float] = (3.2, 4.7)
     aerial_back_range: tuple[float, float] = (0.0, 1.5)
-    aerial_hfov_deg: float = 90.0
+    aerial_hfov_deg: float = 80.0
     # Row (fraction of the image height from the top) where the ground robot appears in
     # the aerial image, at its horizontal centre.
     aerial_robot_row: float = 0.92
@@ -67,7 +67,7 @@ class WorldConfig:
     yaw_continuum_deg: float = 45.0
     lateral_offset_fraction: float = 0.6
     # Limited view: the ground robot turned this far from the trail direction.
-    limited_view_yaw_deg: tuple[float, float] = (62.0, 88.0)
+    limited_view_yaw_deg: tuple[float, float] = (62.0, 95.0)
     limited_view_max_trail_fraction: float = 0.002
     # Scene geometry (static sizes).
     trail_segments: int = 64

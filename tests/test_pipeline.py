@@ -1,0 +1,55 @@
+"""Smoke run of `jaxtrail reproduce` on a tiny world: every stage, caching, resume."""
+
+import json
+
+import pytest
+
+from jaxtrail import pipeline, world
+
+SMOKE = world.Preset(
+    name="smoke",
+    world=world.WorldConfig(image_size=(48, 48)),
+    splits={"train": world.SplitSpec(6, 9, 2, 6), "fusion": world.SplitSpec(4, 9, 2, 6),
+            "test": world.SplitSpec(3, 9, 2, 6)},
+)
+
+
+@pytest.fixture()
+def smoke_preset(monkeypatch):
+    monkeypatch.setitem(world.PRESETS, "smoke", SMOKE)
+
+
+def _config(out):
+    return pipeline.profile_config("quick", out=str(out), preset="smoke", train_epochs=1, fusion_seeds=2,
+                                   heads=("svm", "dnn"), dnn_max_epochs=4, latency_decisions=6,
+                                   progress=False)
+
+
+def test_reproduce_runs_caches_and_resumes(tmp_path, smoke_preset, monkeypatch):
+    cfg = _config(tmp_path / "run")
+    real_fuse = pipeline._fuse_stage
+
+    def crash(*args, **kwargs):
+        raise KeyboardInterrupt("simulated interruption during the fuse stage")
+
+    monkeypatch.setattr(pipeline, "_fuse_stage", crash)
+    with pytest.raises(KeyboardInterrupt):
+        pipeline.reproduce(cfg, log=lambda m: None)
+    monkeypatch.setattr(pipeline, "_fuse_stage", real_fuse)
+
+    resumed = pipeline.reproduce(cfg, log=lambda m: None)
+    assert resumed["skipped"] == ["data", "train_ground", "train_aerial", "extract"]
+    assert resumed["ran"] == ["fuse", "latency", "analyze", "report"]
+
+    out = tmp_path / "run"
+    report = (out / "REPORT.md").read_text()
+    results = json.loads((out / "results.json").read_text())
+    assert "Table 3" in report and results
+    for name in ("fig5_limited_view", "fig7_threshold_surface", "fig12_latency", "eq7_threshold_choice",
+                 "samples_mosaic"):
+        png = out / "figures" / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+    again = pipeline.reproduce(cfg, log=lambda m: None)
+    assert again["ran"] == []
+    assert (out / "REPORT.md").read_text() == report
