@@ -52,7 +52,7 @@ class WorldConfig:
     # Cameras (SPEC section 2).
     ground_height: float = 1.7
     ground_pitch_deg: float = 10.0
-    ground_hfov_deg: float = 56.0
+    ground_hfov_deg: float = 52.0
     aerial_height_range: tuple[float, float] = (3.2, 4.7)
     aerial_back_range: tuple[float, float] = (0.0, 1.5)
     aerial_hfov_deg: float = 80.0
