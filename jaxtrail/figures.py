@@ -21,7 +21,6 @@ Figures (:data:`FIGURES`):
 from __future__ import annotations
 
 import os
-import tempfile
 import textwrap
 from typing import Any, Callable, Mapping, NamedTuple
 
@@ -30,6 +29,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
+
+from jaxtrail import atomic
 
 __all__ = [
     "FIGURES",
@@ -50,18 +51,8 @@ _SINGLE_COLOUR = {"ground": "tab:gray", "aerial": "tab:brown"}
 def _save(figure: Figure, path: str, dpi: int = 100) -> str:
     """Renders ``figure`` to a PNG at ``path`` atomically (tight box: no label is cut off)."""
     FigureCanvasAgg(figure)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            figure.savefig(handle, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.15)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic.write_with(path, lambda handle: figure.savefig(handle, format="png", dpi=dpi,
+                                                                 bbox_inches="tight", pad_inches=0.15))
 
 
 def _colour(method: Mapping[str, Any]) -> str:

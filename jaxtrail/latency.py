@@ -57,7 +57,6 @@ import functools
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 
@@ -65,7 +64,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import gate, models, theory
+from jaxtrail import atomic, gate, models, theory
 from jaxtrail.fusion._common import first_argmax
 
 __all__ = [
@@ -381,18 +380,7 @@ def fig12_summary(reports: Sequence[LatencyReport]) -> dict:
 
 
 def _write_json_atomic(path, payload: dict) -> None:
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            json.dump(payload, handle, indent=2, allow_nan=False)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic.write_json(path, payload, indent=2, allow_nan=False)
 
 
 def save_fig12(reports: Sequence[LatencyReport], path: str | os.PathLike) -> None:

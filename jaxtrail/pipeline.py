@@ -22,6 +22,8 @@ from typing import Callable
 
 import numpy as np
 
+from jaxtrail import atomic
+
 DONE = "DONE.json"
 
 
@@ -70,9 +72,7 @@ def _key(payload: dict) -> str:
 
 
 def _write_json(path: Path, payload: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(payload, indent=2, sort_keys=True, default=str))
-    os.replace(tmp, path)
+    atomic.write_json(path, payload, indent=2, sort_keys=True, default=str)
 
 
 class Stages:

@@ -43,12 +43,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import tempfile
 from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from jaxtrail import labels, paper
+from jaxtrail import atomic, labels, paper
 
 __all__ = [
     "ReportInputs",
@@ -1035,7 +1034,7 @@ def _section_confusion(results) -> str:
                  "(the one with the median basic accuracy), the paper's counts after the slash.")
     for m in results["confusion"]:
         pap = m.get("paper")
-        header = [f"true \\ predicted"] + list(m["order"]) + ["total"]
+        header = ["true \\ predicted"] + list(m["order"]) + ["total"]
         rows = []
         for true, counts in m["rows"].items():
             paper_counts = pap["rows"].get(true) if pap else None
@@ -1305,29 +1304,14 @@ def render_report(results: Mapping[str, Any]) -> str:
 # Writing.
 
 
-def _atomic_write_bytes(path: str, payload: bytes) -> str:
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(payload)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
 def write_text(path: str, text: str) -> str:
     """Writes text atomically (temporary file beside it, then ``os.replace``)."""
-    return _atomic_write_bytes(path, text.encode())
+    return atomic.write_bytes(path, text.encode())
 
 
 def write_json(path: str, payload) -> str:
     """Writes strict JSON (no NaN) atomically."""
-    return _atomic_write_bytes(path, json.dumps(payload, indent=1, allow_nan=False).encode())
+    return atomic.write_bytes(path, json.dumps(payload, indent=1, allow_nan=False).encode())
 
 
 def load_sample_images(source, rows: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:

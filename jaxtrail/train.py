@@ -27,7 +27,6 @@ import dataclasses
 import functools
 import json
 import os
-import tempfile
 import time
 from typing import Any, Callable, NamedTuple
 
@@ -36,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxtrail import augment, checkpoint, labels, models
+from jaxtrail import atomic, augment, checkpoint, labels, models
 
 RUN_FILE = "run.json"
 METRICS_FILE = "metrics.json"
@@ -337,17 +336,7 @@ def view_data(arrays: dict, view: str) -> dict:
 
 def write_json(path: str, payload) -> None:
     """Writes JSON atomically (temporary file in the same folder, then ``os.replace``)."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            json.dump(payload, handle, indent=2)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic.write_json(path, payload, indent=2)
 
 
 def read_run(run_dir: str) -> dict:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -69,17 +68,10 @@ def load_predictions(pred_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray]
 
 
 def write_json_atomic(path: Path, payload) -> None:
-    """Writes JSON to a temporary file beside ``path``, then renames it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            json.dump(payload, handle, allow_nan=False, separators=(",", ":"))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Writes compact strict JSON atomically (temporary file beside ``path``, then rename)."""
+    from jaxtrail import atomic
+
+    atomic.write_json(path, payload, allow_nan=False, separators=(",", ":"))
 
 
 def analyze_dir(pred_dir, out_dir, *, thresholds=None, ground_latency_s: float = 0.18,

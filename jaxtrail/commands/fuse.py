@@ -13,12 +13,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import tempfile
 
 import jax
 import numpy as np
 
-from jaxtrail import fusion
+from jaxtrail import atomic, fusion
 from jaxtrail.fusion import dnn
 
 # Arrays every features split carries (docs/CONTRACTS.md, extraction -> fusion).
@@ -52,19 +51,6 @@ def load_split(features_dir: str, split: str) -> dict:
     return arrays
 
 
-def _atomic_write(path: str, write) -> None:
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -> None:
     """Writes ``test.npz`` then ``manifest.json`` (each atomically) into ``out_dir``."""
     os.makedirs(out_dir, exist_ok=True)
@@ -72,7 +58,7 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
     for r in results:
         arrays[f"scores__{r.name}"] = r.scores.astype(np.float32)
         arrays[f"pred__{r.name}"] = r.pred.astype(np.int32)
-    _atomic_write(os.path.join(out_dir, "test.npz"), lambda f: np.savez(f, **arrays))
+    atomic.write_with(os.path.join(out_dir, "test.npz"), lambda f: np.savez(f, **arrays))
     combos = []
     for r in results:
         seeds = int(r.scores.shape[0])
@@ -89,7 +75,7 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
         })
     manifest = {"combos": combos, **manifest_extra}
     text = json.dumps(manifest, indent=2).encode()
-    _atomic_write(os.path.join(out_dir, "manifest.json"), lambda f: f.write(text))
+    atomic.write_with(os.path.join(out_dir, "manifest.json"), lambda f: f.write(text))
 
 
 def _names(text: str, allowed, what: str) -> list[str]:

@@ -41,6 +41,7 @@ import numpy as np
 import tensorflow_datasets as tfds
 from etils import epath
 
+from jaxtrail import atomic
 from jaxtrail.labels import CLASS_NAMES, GS, NUM_CLASSES, check_labels
 from jaxtrail.data import folder as folder_layout
 from jaxtrail.data import idsia as idsia_layout
@@ -323,9 +324,7 @@ def quiet_tfds_logs():
 
 
 def _write_json_atomic(path: Path, payload: dict):
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(payload, indent=2) + "\n")
-    os.replace(tmp, path)
+    atomic.write_bytes(path, (json.dumps(payload, indent=2) + "\n").encode())
 
 
 def dataset_path(data_dir: str | os.PathLike, name: str) -> Path:

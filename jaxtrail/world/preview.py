@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
-
 import cv2
 import numpy as np
 
+from jaxtrail import atomic
 from jaxtrail.labels import CLASS_NAMES
 
 _CAPTION_H = 14
@@ -63,18 +61,7 @@ def mosaic(ground: np.ndarray, aerial: np.ndarray, label: np.ndarray, alpha_deg:
 
 def write_png(path: str, rgb: np.ndarray) -> str:
     """Writes an RGB image atomically (temporary file in the same folder, then rename)."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
     ok, encoded = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     if not ok:
         raise ValueError(f"could not encode PNG for {path}")
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".png.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(encoded.tobytes())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic.write_bytes(path, encoded.tobytes())

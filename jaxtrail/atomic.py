@@ -1,0 +1,39 @@
+"""Atomic file writes: a temporary file beside the target, then ``os.replace``.
+
+A reader sees either the old file or the complete new one, never half a file, and a
+write that fails midway leaves the old file as it was (the temporary file is removed).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from typing import Any, BinaryIO, Callable
+
+
+def write_with(path: str | os.PathLike, write: Callable[[BinaryIO], Any]) -> str:
+    """Calls ``write(handle)`` on a binary temporary file, then renames it to ``path``."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            write(handle)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_bytes(path: str | os.PathLike, payload: bytes) -> str:
+    """Writes ``payload`` to ``path`` atomically."""
+    return write_with(path, lambda handle: handle.write(payload))
+
+
+def write_json(path: str | os.PathLike, payload: Any, **dumps_kwargs) -> str:
+    """Writes ``json.dumps(payload, **dumps_kwargs)`` atomically (UTF-8)."""
+    return write_bytes(path, json.dumps(payload, **dumps_kwargs).encode())
