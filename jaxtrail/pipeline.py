@@ -22,6 +22,7 @@ from typing import Callable
 
 import numpy as np
 
+import jaxtrail
 from jaxtrail import atomic
 
 DONE = "DONE.json"
@@ -85,7 +86,8 @@ class Stages:
         self.skipped: list[str] = []
 
     def run(self, name: str, config: dict, inputs: list[Path], fn: Callable[[Path], None]) -> Path:
-        key = _key({"stage": name, "config": config, "inputs": [p.name for p in inputs]})
+        key = _key({"stage": name, "config": config, "inputs": [p.name for p in inputs],
+                    "version": jaxtrail.__version__})
         folder = self.root / f"{name}-{key}"
         if (folder / DONE).is_file():
             self.log(f"[{name}] cached: {folder}")
@@ -117,7 +119,13 @@ def _data_stage(stages: Stages, cfg: ReproduceConfig) -> tuple[Path, Path]:
                 "image_size": list(cfg.image_size or _train_image_size(cfg))}
         build = lambda d: data.build("folder", d, manual_dir=cfg.manual_dir, image_size=tuple(conf["image_size"]))
     else:
-        conf = {"source": "synthetic", "preset": cfg.preset, "seed": cfg.world_seed}
+        from jaxtrail import world
+
+        preset = world.get_preset(cfg.preset)
+        # The world's knobs and splits are part of the key: a changed world is rebuilt.
+        conf = {"source": "synthetic", "preset": cfg.preset, "seed": cfg.world_seed,
+                "world": dataclasses.asdict(preset.world),
+                "splits": {k: dataclasses.asdict(v) for k, v in preset.splits.items()}}
         build = lambda d: data.build("synthetic", d, preset=cfg.preset, seed=cfg.world_seed)
 
     def fn(folder: Path):
