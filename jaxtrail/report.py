@@ -284,13 +284,6 @@ def _median_seed(accuracy_per_seed: np.ndarray) -> int:
     return int(order[(order.size - 1) // 2])
 
 
-def _limited_location_index(location: np.ndarray, limited_view: np.ndarray) -> tuple[np.ndarray, int]:
-    """-1 for a basic sample, else the rank of its location among the limited-view ones."""
-    distinct = np.unique(location[limited_view])
-    rank = np.searchsorted(distinct, location).astype(np.int32)
-    return np.where(limited_view, rank, -1).astype(np.int32), int(distinct.size)
-
-
 def nested_accuracy(correct: np.ndarray, limited_location: np.ndarray, n_locations: int):
     """Accuracy on the nested subsets "basic + limited-view locations 0..k-1".
 
@@ -861,7 +854,9 @@ def build_results(inputs: ReportInputs) -> dict:
     basic = ~limited_view
     if not basic.any():
         raise ValueError("predictions: the test split has no basic (not limited-view) sample; Table 3 needs some")
-    limited_location, n_locations = _limited_location_index(location, limited_view)
+    from jaxtrail.surface import limited_location_index  # the surface's own column order
+
+    limited_location, n_locations = limited_location_index(location, limited_view)
     ground_pred = np.argmax(predictions["ground_probs"], axis=-1).astype(np.int32)
     aerial_pred = np.argmax(predictions["aerial_probs"], axis=-1).astype(np.int32)
     ground_correct, aerial_correct = ground_pred == label, aerial_pred == label
