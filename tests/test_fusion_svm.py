@@ -95,10 +95,19 @@ def test_agrees_with_sklearn_wide_inputs_precomputed():
 
 
 def test_precomputed_and_elementwise_columns_agree(decision_case):
-    train, labels, test, _, params, _ = decision_case  # 6 values: elementwise columns
-    precomputed, _ = fit(jax.random.key(0), train, labels, kernel="precomputed")
+    train, labels, test, _, params, _ = decision_case  # "auto" at n = 300: precomputed
+    columns, _ = fit(jax.random.key(0), train, labels, kernel="columns")  # 6 values: elementwise
     ours = np.asarray(predict_labels(params, test))
-    assert np.mean(np.asarray(predict_labels(precomputed, test)) == ours) >= 0.99
+    assert np.mean(np.asarray(predict_labels(columns, test)) == ours) >= 0.99
+
+
+def test_auto_kernel_choice():
+    assert svm._use_precomputed(6000, 6, "auto")
+    assert svm._use_precomputed(2000, 8192, "auto")
+    assert not svm._use_precomputed(20000, 6, "auto")
+    assert not svm._use_precomputed(300, 6, "columns")
+    with pytest.raises(ValueError, match="kernel"):
+        svm._use_precomputed(300, 6, "dense")
 
 
 def test_deterministic_and_vmapped_keys_equal_single_fit(decision_case):

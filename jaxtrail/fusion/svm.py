@@ -29,11 +29,16 @@ end slightly above ``tol``; predictions still match scikit-learn (tests).
 
 Performance choices (PERF-NOTES, RBF SVM section, measured on this CPU):
 
-* Kernel columns: for low-dimensional inputs (the 6-value decision fusion) the two
-  columns an SMO step needs are computed elementwise from the inputs,
-  ``expm1(-gamma * sum_d (x_d - x_i,d)^2)``; nothing of size n^2 is stored. For wide
-  inputs (the 8,192-value feature fusion) the kernel matrix is computed once
-  with a matrix product and the columns are read from it.
+* Kernel columns: while the matrix ``K'`` fits in 1 GiB (n <= 16,384) it is
+  computed once with a matrix product and each step reads its two rows, for any
+  input width (6-value decision fusion: about 1.3x faster per step at n = 6,000
+  than recomputing; 8,192-value feature fusion: far faster). Larger n computes
+  the two columns per step: elementwise from the inputs for narrow inputs,
+  ``expm1(-gamma * sum_d (x_d - x_i,d)^2)``, by a mat-vec for wide ones.
+* Tried and dropped (measured interleaved, no gain): unrolling 4 or 8 SMO steps
+  per ``while_loop`` iteration (the loop itself is not the cost: the ~28 small
+  kernels of a step are), ``vmap`` of the three problems (about 3x the cost of a
+  single step per batched step), a float32-position first-index.
 * The alpha update is elementwise (``where(index == i, ...)``), fused into the
   gradient pass; a scatter there cost about 35% of a step.
 * "Max, then the first index equal to it" replaces ``argmax``.
@@ -70,10 +75,11 @@ from jaxtrail.labels import NUM_CLASSES
 
 # libsvm's TAU: floor for the curvature a_ij of a working pair.
 _TAU = 1e-12
-# Inputs at least this wide get the precomputed kernel matrix ("auto").
-_PRECOMPUTE_MIN_DIM = 32
-# ... as long as that matrix stays below this many bytes.
-_PRECOMPUTE_MAX_BYTES = 2 << 30
+# "auto" precomputes the kernel matrix, whatever the input width, while it stays
+# below this many bytes (n <= 16,384 in float32); larger n computes columns per step.
+_PRECOMPUTE_MAX_BYTES = 1 << 30
+# Column source: inputs narrower than this sum their features elementwise.
+_ELEMENTWISE_MAX_DIM = 32
 # Test rows per block in predict (bounds the [block, n_train] kernel in memory).
 _PREDICT_BLOCK = 1024
 
@@ -167,7 +173,8 @@ def _use_precomputed(n: int, dim: int, kernel: str) -> bool:
         return False
     if kernel != "auto":
         raise ValueError(f"kernel: expected 'auto', 'precomputed' or 'columns', got {kernel!r}")
-    return dim >= _PRECOMPUTE_MIN_DIM and n * n * 4 <= _PRECOMPUTE_MAX_BYTES
+    del dim  # reading a row beat computing it for 6 values too (module doc)
+    return n * n * 4 <= _PRECOMPUTE_MAX_BYTES
 
 
 def _make_column_source(x: jax.Array, gamma: jax.Array, precomputed: bool):
@@ -182,8 +189,9 @@ def _make_column_source(x: jax.Array, gamma: jax.Array, precomputed: bool):
     if precomputed:
         sq_dist = _squared_distances(x, x) * (1.0 - jnp.eye(n, dtype=jnp.float32))
         shifted_kernel = jnp.expm1(-gamma * sq_dist)  # K' = K - 1, module doc
-        return lambda i: shifted_kernel[i]
-    if dim < _PRECOMPUTE_MIN_DIM:
+        # column(None) returns the whole [n, n] matrix (exact-gradient refresh).
+        return lambda i: shifted_kernel if i is None else shifted_kernel[i]
+    if dim < _ELEMENTWISE_MAX_DIM:
         features = x.T  # [D, n]
 
         def sq_dist_column(i):
@@ -347,10 +355,16 @@ def fit_with_info(
     labels = jnp.asarray(labels, jnp.int32)
     # One-vs-rest targets (SPEC section 5): +1 for class c, -1 for the rest. [3, n]
     targets = jnp.where(labels[None, :] == jnp.arange(NUM_CLASSES)[:, None], 1.0, -1.0)
-    column = _make_column_source(x, hp.gamma, _use_precomputed(n, dim, kernel))
+    precomputed = _use_precomputed(n, dim, kernel)
+    column = _make_column_source(x, hp.gamma, precomputed)
+    # The matrix itself when precomputed (a cheap mat-vec per refresh: recomputing
+    # it cost seconds per refresh for 8,192-value inputs), else None.
+    matrix = column(None) if precomputed else None
 
     def exact_grad_fn(y):
         def exact_grad(alpha):
+            if matrix is not None:
+                return y * jnp.matmul(matrix, y * alpha, precision=jax.lax.Precision.HIGHEST) - 1.0
             # Q a - e with Q_ts = y_t y_s K'_ts, blocked over rows to bound memory.
             coef = y * alpha
             padded, _ = _pad_rows(x, _PREDICT_BLOCK)
@@ -401,7 +415,7 @@ def fit(
       inputs: tuple of per-view ``Float[Array, "n d_v"]`` (any number of views).
       labels: ``Int[Array, "n"]`` class ids 0..2.
       hparams: :class:`SVMHParams`; :func:`default_hparams` when ``None``.
-      kernel: ``"auto"`` (precompute the kernel for wide inputs), ``"precomputed"``
+      kernel: ``"auto"`` (precompute the kernel while it fits 1 GiB), ``"precomputed"``
         or ``"columns"`` (compute the two kernel columns of each step elementwise).
 
     Returns:

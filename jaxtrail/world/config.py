@@ -54,11 +54,11 @@ class WorldConfig:
     ground_pitch_deg: float = 10.0
     ground_hfov_deg: float = 52.0
     aerial_height_range: tuple[float, float] = (3.2, 4.7)
-    aerial_back_range: tuple[float, float] = (0.0, 1.5)
-    aerial_hfov_deg: float = 80.0
+    aerial_back_range: tuple[float, float] = (0.0, 1.0)
+    aerial_hfov_deg: float = 90.0
     # Row (fraction of the image height from the top) where the ground robot appears in
     # the aerial image, at its horizontal centre.
-    aerial_robot_row: float = 0.92
+    aerial_robot_row: float = 0.96
     # Poses: the papers point the robot 30 deg left, straight and 30 deg right; a fraction
     # of poses come from a continuum instead.
     yaw_offsets_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
@@ -67,7 +67,7 @@ class WorldConfig:
     yaw_continuum_deg: float = 45.0
     lateral_offset_fraction: float = 0.6
     # Limited view: the ground robot turned this far from the trail direction.
-    limited_view_yaw_deg: tuple[float, float] = (62.0, 95.0)
+    limited_view_yaw_deg: tuple[float, float] = (60.0, 82.0)
     limited_view_max_trail_fraction: float = 0.002
     # Scene geometry (static sizes).
     trail_segments: int = 64
