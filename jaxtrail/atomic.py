@@ -1,4 +1,5 @@
-"""Atomic file writes: a temporary file beside the target, then ``os.replace``.
+"""File helpers: atomic writes (a temporary file beside the target, then ``os.replace``)
+and pickle-free npz reads.
 
 A reader sees either the old file or the complete new one, never half a file, and a
 write that fails midway leaves the old file as it was (the temporary file is removed).
@@ -37,3 +38,22 @@ def write_bytes(path: str | os.PathLike, payload: bytes) -> str:
 def write_json(path: str | os.PathLike, payload: Any, **dumps_kwargs) -> str:
     """Writes ``json.dumps(payload, **dumps_kwargs)`` atomically (UTF-8)."""
     return write_bytes(path, json.dumps(payload, **dumps_kwargs).encode())
+
+
+def read_npz(path: str | os.PathLike) -> dict:
+    """Reads every array of an ``.npz`` file, never unpickling (a user's file is data only).
+
+    Raises:
+      FileNotFoundError: ``path`` does not exist.
+      ValueError: the file is not an npz archive, or an array needs pickles (object dtype).
+    """
+    import numpy as np
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            return {name: np.asarray(archive[name]) for name in archive.files}
+    except (ValueError, OSError) as err:
+        raise ValueError(f"{path}: cannot be read as an npz archive without pickles ({err})") from None

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import labels, models, train
+from jaxtrail import atomic, labels, models, train
 
 SPLITS = ("train", "fusion", "test")
 META_FILE = "meta.json"
@@ -219,5 +219,4 @@ def extract(ground_run: str, aerial_run: str, sources: dict, out_dir: str, *, ba
 
 def load_features(path: str) -> dict:
     """Reads one ``<split>.npz`` without pickle into a dict of NumPy arrays."""
-    with np.load(path, allow_pickle=False) as archive:
-        return {name: archive[name] for name in archive.files}
+    return atomic.read_npz(path)

@@ -231,13 +231,7 @@ def load_inputs(paths: RunPaths) -> ReportInputs:
       ValueError: a file cannot be read.
     """
     npz_path = os.path.join(paths.predictions_dir, "test.npz")
-    if not os.path.isfile(npz_path):
-        raise FileNotFoundError(f"{npz_path}: no such file")
-    try:
-        with np.load(npz_path, allow_pickle=False) as archive:
-            predictions = {name: np.asarray(archive[name]) for name in archive.files}
-    except ValueError as err:
-        raise ValueError(f"{npz_path}: cannot be read without pickles ({err})") from None
+    predictions = atomic.read_npz(npz_path)
     manifest_path = os.path.join(paths.predictions_dir, "manifest.json")
     manifest = _read_json(manifest_path) if os.path.isfile(manifest_path) else None
     surface, theorems, threshold = (_read_json(os.path.join(paths.analysis_dir, n)) for n in ANALYSIS_FILES)

@@ -47,14 +47,12 @@ def parse_thresholds(text: str) -> np.ndarray:
 def load_predictions(pred_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict | None]:
     """Loads ``test.npz`` (no pickles) and ``manifest.json`` (None if absent)."""
     pred_dir = Path(pred_dir)
+    from jaxtrail import atomic
+
     npz_path = pred_dir / "test.npz"
     if not npz_path.is_file():
         raise FileNotFoundError(f"--predictions: {npz_path} does not exist")
-    try:
-        with np.load(npz_path, allow_pickle=False) as npz:
-            arrays = {key: npz[key] for key in npz.files}
-    except ValueError as err:
-        raise ValueError(f"{npz_path}: cannot be read without pickles ({err})") from None
+    arrays = atomic.read_npz(npz_path)
     manifest_path = pred_dir / "manifest.json"
     manifest = None
     if manifest_path.is_file():

@@ -39,8 +39,7 @@ def load_split(features_dir: str, split: str) -> dict:
     path = os.path.join(features_dir, f"{split}.npz")
     if not os.path.isfile(path):
         raise FileNotFoundError(f"{path}: no such features file")
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {k: np.asarray(data[k]) for k in data.files}
+    arrays = atomic.read_npz(path)
     missing = [k for k in SPLIT_KEYS if k not in arrays]
     if missing:
         raise ValueError(f"{path}: missing key(s) {missing}")
