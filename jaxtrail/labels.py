@@ -60,9 +60,9 @@ def label_from_angle(alpha_deg, beta_deg=DEFAULT_BETA_DEG):
       ``Int[Array, "..."]`` class ids (int32), same array library as the input.
     """
     xp = _xp(alpha_deg)
-    alpha = wrap_degrees(alpha_deg)
-    if np.any(np.asarray(beta_deg) < 0) if xp is np else False:
+    if isinstance(beta_deg, (int, float)) and beta_deg < 0:
         raise ValueError(f"beta_deg must be >= 0, got {beta_deg}")
+    alpha = wrap_degrees(alpha_deg)
     label = xp.where(alpha < -beta_deg, ML, xp.where(alpha > beta_deg, MR, GS))
     return label.astype(xp.int32)
 
