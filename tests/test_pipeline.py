@@ -53,3 +53,11 @@ def test_reproduce_runs_caches_and_resumes(tmp_path, smoke_preset, monkeypatch):
     again = pipeline.reproduce(cfg, log=lambda m: None)
     assert again["ran"] == []
     assert (out / "REPORT.md").read_text() == report
+
+    # The interrupted-and-resumed run gives the numbers of an uninterrupted one (latency is
+    # wall-clock, so only the accuracy sections are compared).
+    straight = tmp_path / "straight"
+    pipeline.reproduce(_config(straight), log=lambda m: None)
+    other = json.loads((straight / "results.json").read_text())
+    for section in ("table3", "confusion", "limited_view", "threshold_surface", "theorem1"):
+        assert other[section] == results[section], section

@@ -230,18 +230,26 @@ def _kkt_gap(alpha, grad, y, C):
 
 
 def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
-    """One SMO step: select the pair by WSS 2, move along it, update the gradient."""
-    alpha, grad = state.alpha, state.grad
+    """One SMO step: select the pair by WSS 2, move along it, update the gradient.
+
+    ``state.grad`` here carries ``f = -y * G`` (``Float[Array, "n"]``), the quantity
+    WSS 2 ranks, so no per-step multiply by ``y`` is needed before the reductions.
+    """
+    alpha, minus_yg = state.alpha, state.grad
     C = hp.C
-    minus_yg = -y * grad
     up = jnp.where(y > 0, alpha < C, alpha > 0)
     low = jnp.where(y > 0, alpha > 0, alpha < C)
-    # WSS 2, first index: the maximal violator in I_up (Fan et al. 2005, section 3).
+    # WSS 2 (Fan et al. 2005, section 3): m(a) = max over I_up and M(a) = min over
+    # I_low of -y G, in one reduction over the stacked [2, n] (one reduction chain
+    # instead of two on XLA:CPU).
     up_vals = jnp.where(up, minus_yg, -jnp.inf)
-    i = first_argmax(up_vals)
-    gmax = up_vals[i]
-    gmin = jnp.min(jnp.where(low, minus_yg, jnp.inf))
+    extremes = jnp.max(jnp.stack([up_vals, jnp.where(low, -minus_yg, -jnp.inf)]), axis=1)
+    gmax, gmin = extremes[0], -extremes[1]
     gap = gmax - gmin
+    # First index: the first maximal violator in I_up.
+    n = alpha.shape[0]
+    index = jnp.arange(n, dtype=jnp.int32)
+    i = jnp.min(jnp.where(up_vals == gmax, index, n))
     # Shifted kernel column K' = K - 1 (module doc, "Float32 care").
     k_i = column(i)
     # a_it = K_ii + K_tt - 2 K_it = -2 K'_it for the RBF, exact for near-duplicates.
@@ -249,7 +257,9 @@ def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
     b = gmax - minus_yg
     candidate = low & (minus_yg < gmax)
     # Second index: the largest guaranteed decrease b^2 / a (Fan et al., Theorem 3).
-    j = first_argmin(jnp.where(candidate, -(b * b) / curvature, jnp.inf))
+    score = jnp.where(candidate, (b * b) / curvature, -jnp.inf)
+    best = jnp.max(score)
+    j = jnp.min(jnp.where(score == best, index, n))
     k_j = column(j)
     # Move a_i += y_i t, a_j -= y_j t (keeps y^T a): the 1-D optimum t = b_ij / a_ij,
     # clipped so both stay in [0, C] (the same point as libsvm's clipped update).
@@ -263,17 +273,17 @@ def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
     new_ai = jnp.where(active & (step >= room_i), jnp.where(y_i > 0, C, 0.0), a_i + y_i * step)
     new_aj = jnp.where(active & (step >= room_j), jnp.where(y_j > 0, 0.0, C), a_j - y_j * step)
     d_i, d_j = new_ai - a_i, new_aj - a_j
-    # G += Q_:i d_i + Q_:j d_j, Q_ti = y_t y_i K'_ti, summed with Kahan compensation
-    # so tens of thousands of float32 updates do not drift past tol.
-    increment = y * (k_i * (y_i * d_i) + k_j * (y_j * d_j)) - state.grad_carry
-    new_grad = grad + increment
-    grad_carry = (new_grad - grad) - increment
+    # G += Q_:i d_i + Q_:j d_j with Q_ti = y_t y_i K'_ti, so -y G moves by
+    # -(K'_:i y_i d_i + K'_:j y_j d_j); summed with Kahan compensation so tens of
+    # thousands of float32 updates do not drift past tol.
+    increment = -(k_i * (y_i * d_i) + k_j * (y_j * d_j)) - state.grad_carry
+    new_f = minus_yg + increment
+    grad_carry = (new_f - minus_yg) - increment
     # Elementwise, not a scatter: it fuses into the gradient pass (a scatter in the
     # loop body cost ~35% of the step on this CPU).
-    index = jnp.arange(alpha.shape[0], dtype=jnp.int32)
     alpha = jnp.where(index == i, new_ai, jnp.where(index == j, new_aj, alpha))
     iteration = state.iteration + active.astype(jnp.int32)
-    return _SMOState(alpha, new_grad, grad_carry, iteration, gap)
+    return _SMOState(alpha, new_f, grad_carry, iteration, gap)
 
 
 def _solve_binary(y, column, exact_grad, hp: SVMHParams):
@@ -296,7 +306,7 @@ def _solve_binary(y, column, exact_grad, hp: SVMHParams):
     def smo_round(carry):
         alpha, grad, total_iter, rounds, _ = carry
         start = _SMOState(
-            alpha, grad, jnp.zeros_like(grad), jnp.zeros((), jnp.int32), jnp.asarray(jnp.inf, jnp.float32)
+            alpha, -y * grad, jnp.zeros_like(grad), jnp.zeros((), jnp.int32), jnp.asarray(jnp.inf, jnp.float32)
         )
         state = jax.lax.while_loop(smo_continue, lambda st: _smo_step(st, y, column, hp), start)
         grad = exact_grad(state.alpha)
