@@ -42,6 +42,13 @@ Performance choices (PERF-NOTES, RBF SVM section, measured on this CPU):
 * The alpha update is elementwise (``where(index == i, ...)``), fused into the
   gradient pass; a scatter there cost about 35% of a step.
 * "Max, then the first index equal to it" replaces ``argmax``.
+* Fewer kernels per step (same steps, same iterates; A/B in one process against the
+  previous version: 1.2-1.45x at n = 2,000, 1.06-1.25x at n = 6,000): the loop
+  carries ``-y G`` instead of ``G``; m(a) and M(a) come from one reduction over the
+  stacked [2, n]; XLA:CPU splits each long reduction into three kernels, so for
+  n <= 4,096 the reductions run on a padded [n / 128, 128] tiling (two levels;
+  slower at n = 6,000, where the plain reduction is kept). Untried: shrinking and a
+  looser in-loop tolerance.
 * The three binary problems run one after another (``lax.map``) in one compiled
   call, which beat ``vmap`` of the working-set loop.
 
@@ -80,6 +87,8 @@ _TAU = 1e-12
 _PRECOMPUTE_MAX_BYTES = 1 << 30
 # Column source: inputs narrower than this sum their features elementwise.
 _ELEMENTWISE_MAX_DIM = 32
+# Working-set reductions use the tiled two-level layout up to this n (see _max_last).
+_TILED_MAX_N = 4096
 # Test rows per block in predict (bounds the [block, n_train] kernel in memory).
 _PREDICT_BLOCK = 1024
 
@@ -229,6 +238,32 @@ def _kkt_gap(alpha, grad, y, C):
     return gmax - gmin
 
 
+def _tiled(values: jax.Array, fill) -> jax.Array:
+    """``Float[Array, "... n"] -> [..., R, 128]`` padded with ``fill``: a two-level
+    reduction layout that XLA:CPU runs in fewer kernels than one long reduction."""
+    n = values.shape[-1]
+    pad = (-n) % 128
+    widths = [(0, 0)] * (values.ndim - 1) + [(0, pad)]
+    padded = jnp.pad(values, widths, constant_values=fill)
+    return padded.reshape(values.shape[:-1] + ((n + pad) // 128, 128))
+
+
+def _max_last(values: jax.Array) -> jax.Array:
+    """Max over the last axis; tiled for n <= _TILED_MAX_N (measured: 1.2x per step
+    at n = 2,000, 0.93x at n = 6,000, where the plain reduction is kept)."""
+    if values.shape[-1] > _TILED_MAX_N:
+        return jnp.max(values, axis=-1)
+    return jnp.max(jnp.max(_tiled(values, -jnp.inf), axis=-1), axis=-1)
+
+
+def _min_index(values: jax.Array) -> jax.Array:
+    """Min over the last axis of int32 candidate indices; tiled as :func:`_max_last`."""
+    if values.shape[-1] > _TILED_MAX_N:
+        return jnp.min(values, axis=-1)
+    big = jnp.iinfo(jnp.int32).max
+    return jnp.min(jnp.min(_tiled(values, big), axis=-1), axis=-1)
+
+
 def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
     """One SMO step: select the pair by WSS 2, move along it, update the gradient.
 
@@ -243,13 +278,13 @@ def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
     # I_low of -y G, in one reduction over the stacked [2, n] (one reduction chain
     # instead of two on XLA:CPU).
     up_vals = jnp.where(up, minus_yg, -jnp.inf)
-    extremes = jnp.max(jnp.stack([up_vals, jnp.where(low, -minus_yg, -jnp.inf)]), axis=1)
+    extremes = _max_last(jnp.stack([up_vals, jnp.where(low, -minus_yg, -jnp.inf)]))
     gmax, gmin = extremes[0], -extremes[1]
     gap = gmax - gmin
     # First index: the first maximal violator in I_up.
     n = alpha.shape[0]
     index = jnp.arange(n, dtype=jnp.int32)
-    i = jnp.min(jnp.where(up_vals == gmax, index, n))
+    i = _min_index(jnp.where(up_vals == gmax, index, n))
     # Shifted kernel column K' = K - 1 (module doc, "Float32 care").
     k_i = column(i)
     # a_it = K_ii + K_tt - 2 K_it = -2 K'_it for the RBF, exact for near-duplicates.
@@ -258,8 +293,8 @@ def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
     candidate = low & (minus_yg < gmax)
     # Second index: the largest guaranteed decrease b^2 / a (Fan et al., Theorem 3).
     score = jnp.where(candidate, (b * b) / curvature, -jnp.inf)
-    best = jnp.max(score)
-    j = jnp.min(jnp.where(score == best, index, n))
+    best = _max_last(score)
+    j = _min_index(jnp.where(score == best, index, n))
     k_j = column(j)
     # Move a_i += y_i t, a_j -= y_j t (keeps y^T a): the 1-D optimum t = b_ij / a_ij,
     # clipped so both stay in [0, C] (the same point as libsvm's clipped update).
