@@ -141,14 +141,19 @@ def plot_threshold_choice(results: Mapping[str, Any], path: str) -> str:
     """DL-Cooper's eq. 7 curve f(t) on the basic test pairs, the chosen and the paper's t."""
     c = results["threshold_choice"]
     t = np.asarray(c["thresholds"], np.float64)
-    f = np.asarray([np.nan if v is None else v for v in c["f"]], np.float64)
     figure = Figure(figsize=(7.5, 4.6))
     ax = figure.add_subplot()
-    positive = np.isfinite(f) & (f > 0)
-    if positive.any():
-        ax.semilogy(t[positive], f[positive], marker=".", color="tab:blue", label="f(t), eq. 7 (finite values)")
-    else:
-        ax.plot(t[np.isfinite(f)], f[np.isfinite(f)], marker=".", color="tab:blue", label="f(t), eq. 7")
+    curves = [("f_exact", "f(t), eq. 7 as written (finite values)", "tab:blue"),
+              ("f", f"f(t), counts + {c.get('smoothing', 0.0)} (the choice)", "tab:orange")]
+    for key, label, colour in curves:
+        if key not in c:
+            continue
+        f = np.asarray([np.nan if v is None else v for v in c[key]], np.float64)
+        positive = np.isfinite(f) & (f > 0)
+        if positive.any():
+            ax.semilogy(t[positive], f[positive], marker=".", color=colour, label=label)
+        else:
+            ax.plot(t[np.isfinite(f)], f[np.isfinite(f)], marker=".", color=colour, label=label)
     ax.axvline(c["chosen"], color="tab:red", label=f"chosen t = {c['chosen']:.2f}")
     ax.axvline(c["paper_threshold"], color="black", linestyle="--",
                label=f"DL-Cooper's t = {c['paper_threshold']:.2f} (paper)")

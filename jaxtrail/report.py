@@ -604,13 +604,18 @@ def _threshold_choice(surface, threshold, combos, ref) -> dict:
             "basic_change": _num(accuracy[i_chosen, 0] - accuracy[i_one, 0]),
             "all_change": _num(accuracy[i_chosen, last] - accuracy[i_one, last]),
         })
+    # The choice maximises the smoothed curve (``f``); eq. 7 as written is ``f_exact``
+    # (absent in analyses written before the smoothing existed, where ``f`` is exact).
     f_basic = threshold["basic"]["f"]
+    f_exact = threshold["basic"].get("f_exact", f_basic)
     recommended = ref["threshold"]["sf_cooper_recommended"]
     return {
         "thresholds": _nums(thresholds),
         "f": [None if v is None else _num(v) for v in f_basic],
+        "f_exact": [None if v is None else _num(v) for v in f_exact],
         "f_all": [None if v is None else _num(v) for v in threshold["all"]["f"]],
-        "n_infinite": int(sum(v is None for v in f_basic)),
+        "smoothing": _num(threshold.get("smoothing", 0.0)),
+        "n_infinite": int(sum(v is None for v in f_exact)),
         "n_thresholds": int(thresholds.size),
         "chosen": _num(thresholds[i_chosen]),
         "chosen_all": _num(threshold["all"]["best_threshold"]),
@@ -1136,7 +1141,10 @@ def _section_threshold_choice(results) -> str:
         "## The threshold by DL-Cooper's eq. 7",
         "",
         "f(t) = (1 - CL(t)) WL(t) / (CL(t) (1 - WL(t))), with CL(t) / WL(t) the fraction of correct / wrong "
-        "ground decisions with psi < t, on the basic test pairs; the first maximum is the threshold.",
+        "ground decisions with psi < t, on the basic test pairs; the first maximum is the threshold. "
+        f"The choice adds {c['smoothing']} to each of the four counts (the Haldane-Anscombe correction; "
+        "as written, f is infinite wherever no correct or every wrong decision is below t, and its first "
+        "maximum is then such a degenerate t).",
         "",
         _table(["method", f"basic, t = {t} (%)", f"basic, t = {one} (%)", "change", f"all, t = {t} (%)",
                 f"all, t = {one} (%)", "change"], rows),
@@ -1148,8 +1156,8 @@ def _section_threshold_choice(results) -> str:
         f"{'inside' if c['in_paper_recommended'] else 'outside'}. At t = {t} the gate sends "
         f"{_pct(c['fusion_rate_basic'])}% of the basic pairs ({_pct(c['fusion_rate_all'])}% of all pairs) to "
         f"fusion, against {_pct(c['fusion_rate_basic_at_one'])}% at t = {one}. f(t) is infinite at "
-        f"{c['n_infinite']} of {c['n_thresholds']} thresholds (no correct ground decision below t yet, or all "
-        "of them), which the figure leaves out.",
+        f"{c['n_infinite']} of {c['n_thresholds']} thresholds as written (no correct ground decision below t "
+        "yet, or every wrong one), which the figure leaves out of the exact curve.",
     ]
     return "\n".join(text)
 
