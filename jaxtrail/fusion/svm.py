@@ -66,6 +66,7 @@ probabilities); the prediction is their first argmax, as scikit-learn.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -89,6 +90,12 @@ _PRECOMPUTE_MAX_BYTES = 1 << 30
 _ELEMENTWISE_MAX_DIM = 32
 # Working-set reductions use the tiled two-level layout up to this n (see _max_last).
 _TILED_MAX_N = 4096
+# Shrinking: re-check the active set every this many steps (libsvm: min(n, 1000)).
+_SHRINK_EVERY = 1000
+# Smallest working size the active set is gathered into (see _buckets).
+_MIN_BUCKET = 64
+# The first solver round stops at this many times tol, then unshrinks (libsvm).
+_UNSHRINK_FACTOR = 10.0
 # Test rows per block in predict (bounds the [block, n_train] kernel in memory).
 _PREDICT_BLOCK = 1024
 
@@ -138,12 +145,15 @@ class SVMInfo(NamedTuple):
       dual_objective: ``Float[Array, "3"]`` ``1/2 a^T Q a - e^T a`` at the end
         (with ``K'``; equal to the ``K`` value while ``y^T a = 0``).
       num_support: ``Int[Array, "3"]`` number of nonzero ``a_i``.
+      rounds: ``Int[Array, "3"]`` solver rounds: 1 + the exact-gradient refreshes
+        that restarted the (unshrunk) solver.
     """
 
     iterations: jax.Array
     gap: jax.Array
     dual_objective: jax.Array
     num_support: jax.Array
+    rounds: jax.Array
 
 
 def default_hparams() -> SVMHParams:
@@ -187,44 +197,67 @@ def _use_precomputed(n: int, dim: int, kernel: str) -> bool:
 
 
 def _make_column_source(x: jax.Array, gamma: jax.Array, precomputed: bool):
-    """Builds ``column(i) -> K'_:i`` (``Float[Array, "n"]``), the solver's kernel columns.
+    """Builds ``columns(selection) -> (i -> K'[selection[i], selection])``.
 
-    Precomputed: the [n, n] matrix ``K'`` is built once with a matrix product.
-    Otherwise each column is computed elementwise from the inputs, laid out [D, n]
-    with the feature sum unrolled for narrow inputs (PERF-NOTES: elementwise beat
-    a mat-vec); nothing of size n^2 is stored.
+    ``selection=None`` means all ``n`` variables in order. Precomputed: the [n, n]
+    matrix ``K'`` is built once with a matrix product and a column is a (gathered)
+    row of it. Otherwise each column is computed from the (gathered) inputs:
+    elementwise, laid out [D, m] with the feature sum unrolled for narrow inputs
+    (PERF-NOTES: elementwise beat a mat-vec), by a mat-vec for wide ones; nothing of
+    size n^2 is stored.
+
+    Returns:
+      ``(columns, matrix)`` with ``matrix`` the [n, n] ``K'`` or ``None``.
     """
     n, dim = x.shape
     if precomputed:
-        sq_dist = _squared_distances(x, x) * (1.0 - jnp.eye(n, dtype=jnp.float32))
-        shifted_kernel = jnp.expm1(-gamma * sq_dist)  # K' = K - 1, module doc
-        # column(None) returns the whole [n, n] matrix (exact-gradient refresh).
-        return lambda i: shifted_kernel if i is None else shifted_kernel[i]
-    if dim < _ELEMENTWISE_MAX_DIM:
-        features = x.T  # [D, n]
-
-        def sq_dist_column(i):
-            point = jax.lax.dynamic_index_in_dim(features, i, axis=1, keepdims=False)  # [D]
-            total = jnp.zeros((n,), jnp.float32)
+        if dim < _ELEMENTWISE_MAX_DIM:
+            # Narrow inputs: one fused elementwise pass, exact zeros on the diagonal
+            # (measured 0.77 s against 1.1 s for the matrix-product form at n = 15,000).
+            sq_dist = jnp.zeros((n, n), jnp.float32)
             for d in range(dim):
-                total = total + jnp.square(features[d] - point[d])
-            return total
+                sq_dist = sq_dist + jnp.square(x[:, None, d] - x[None, :, d])
+        else:
+            sq_dist = _squared_distances(x, x) * (1.0 - jnp.eye(n, dtype=jnp.float32))
+        shifted_kernel = jnp.expm1(-gamma * sq_dist)  # K' = K - 1, module doc
 
-    else:
-        sq_norms = jnp.sum(x * x, axis=1)
+        def columns(selection):
+            if selection is None:
+                return lambda i: shifted_kernel[i]
+            return lambda i: jnp.take(shifted_kernel[selection[i]], selection)
 
-        def sq_dist_column(i):
-            cross = jnp.matmul(x, x[i], precision=jax.lax.Precision.HIGHEST)
-            return jnp.maximum(sq_norms + sq_norms[i] - 2.0 * cross, 0.0).at[i].set(0.0)
+        return columns, shifted_kernel
 
-    return lambda i: jnp.expm1(-gamma * sq_dist_column(i))
+    def columns(selection):
+        points = x if selection is None else x[selection]
+        m = points.shape[0]
+        if dim < _ELEMENTWISE_MAX_DIM:
+            features = points.T  # [D, m]
+
+            def sq_dist_column(i):
+                point = jax.lax.dynamic_index_in_dim(features, i, axis=1, keepdims=False)  # [D]
+                total = jnp.zeros((m,), jnp.float32)
+                for d in range(dim):
+                    total = total + jnp.square(features[d] - point[d])
+                return total
+
+        else:
+            sq_norms = jnp.sum(points * points, axis=1)
+
+            def sq_dist_column(i):
+                cross = jnp.matmul(points, points[i], precision=jax.lax.Precision.HIGHEST)
+                return jnp.maximum(sq_norms + sq_norms[i] - 2.0 * cross, 0.0).at[i].set(0.0)
+
+        return lambda i: jnp.expm1(-gamma * sq_dist_column(i))
+
+    return columns, None
 
 
 class _SMOState(NamedTuple):
-    alpha: jax.Array  # [n]
-    grad: jax.Array  # [n]  G = Q a - e
-    grad_carry: jax.Array  # [n]  Kahan compensation of grad's running sum
-    iteration: jax.Array  # [] steps taken in this round
+    alpha: jax.Array  # [m]
+    grad: jax.Array  # [m]  f = -y G (see _smo_step)
+    grad_carry: jax.Array  # [m]  Kahan compensation of the running sum
+    iteration: jax.Array  # [] steps taken in this run
     gap: jax.Array  # [] m(a) - M(a) seen at the last selection
 
 
@@ -264,27 +297,35 @@ def _min_index(values: jax.Array) -> jax.Array:
     return jnp.min(jnp.min(_tiled(values, big), axis=-1), axis=-1)
 
 
-def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
+def _up_low(alpha, y, C):
+    """Index sets of WSS 2: I_up (a_t may grow along y_t) and I_low (may shrink)."""
+    up = jnp.where(y > 0, alpha < C, alpha > 0)
+    low = jnp.where(y > 0, alpha > 0, alpha < C)
+    return up, low
+
+
+def _smo_step(state: _SMOState, y, live, column, hp: SVMHParams) -> _SMOState:
     """One SMO step: select the pair by WSS 2, move along it, update the gradient.
 
-    ``state.grad`` here carries ``f = -y * G`` (``Float[Array, "n"]``), the quantity
+    ``state.grad`` here carries ``f = -y G`` (``Float[Array, "m"]``), the quantity
     WSS 2 ranks, so no per-step multiply by ``y`` is needed before the reductions.
+    Only ``live`` variables (``Bool[Array, "m"]``: not shrunk) can be selected.
     """
     alpha, minus_yg = state.alpha, state.grad
     C = hp.C
-    up = jnp.where(y > 0, alpha < C, alpha > 0)
-    low = jnp.where(y > 0, alpha > 0, alpha < C)
+    up, low = _up_low(alpha, y, C)
+    up, low = up & live, low & live
     # WSS 2 (Fan et al. 2005, section 3): m(a) = max over I_up and M(a) = min over
-    # I_low of -y G, in one reduction over the stacked [2, n] (one reduction chain
+    # I_low of -y G, in one reduction over the stacked [2, m] (one reduction chain
     # instead of two on XLA:CPU).
     up_vals = jnp.where(up, minus_yg, -jnp.inf)
     extremes = _max_last(jnp.stack([up_vals, jnp.where(low, -minus_yg, -jnp.inf)]))
     gmax, gmin = extremes[0], -extremes[1]
     gap = gmax - gmin
     # First index: the first maximal violator in I_up.
-    n = alpha.shape[0]
-    index = jnp.arange(n, dtype=jnp.int32)
-    i = _min_index(jnp.where(up_vals == gmax, index, n))
+    m = alpha.shape[0]
+    index = jnp.arange(m, dtype=jnp.int32)
+    i = _min_index(jnp.where(up_vals == gmax, index, m))
     # Shifted kernel column K' = K - 1 (module doc, "Float32 care").
     k_i = column(i)
     # a_it = K_ii + K_tt - 2 K_it = -2 K'_it for the RBF, exact for near-duplicates.
@@ -294,7 +335,7 @@ def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
     # Second index: the largest guaranteed decrease b^2 / a (Fan et al., Theorem 3).
     score = jnp.where(candidate, (b * b) / curvature, -jnp.inf)
     best = _max_last(score)
-    j = _min_index(jnp.where(score == best, index, n))
+    j = _min_index(jnp.where(score == best, index, m))
     k_j = column(j)
     # Move a_i += y_i t, a_j -= y_j t (keeps y^T a): the 1-D optimum t = b_ij / a_ij,
     # clipped so both stay in [0, C] (the same point as libsvm's clipped update).
@@ -321,32 +362,117 @@ def _smo_step(state: _SMOState, y, column, hp: SVMHParams) -> _SMOState:
     return _SMOState(alpha, new_f, grad_carry, iteration, gap)
 
 
-def _solve_binary(y, column, exact_grad, hp: SVMHParams):
-    """SMO for one binary problem, with exact-gradient refresh rounds.
+def _run_steps(alpha, f, y, live, column, hp: SVMHParams, budget):
+    """At most ``budget`` SMO steps on the live variables, or until their gap < tol.
+
+    Returns ``(alpha, f, steps, gap)``; ``gap`` is the one seen at the last selection.
+    """
+
+    def keep_going(state: _SMOState):
+        return (state.gap >= hp.tol) & (state.iteration < budget)
+
+    start = _SMOState(alpha, f, jnp.zeros_like(f), jnp.zeros((), jnp.int32), jnp.asarray(jnp.inf, jnp.float32))
+    state = jax.lax.while_loop(keep_going, lambda st: _smo_step(st, y, live, column, hp), start)
+    return state.alpha, state.grad, state.iteration, state.gap
+
+
+def _buckets(n: int) -> tuple[int, ...]:
+    """Static working sizes for the shrunk problem: 64, 128, ... below n, then n."""
+    sizes = []
+    size = _MIN_BUCKET
+    while size < n:
+        sizes.append(size)
+        size *= 2
+    return tuple(sizes) + (n,)
+
+
+def _shrunk_selection(active: jax.Array, size: int) -> jax.Array:
+    """``Int[Array, "size"]``: the active indices in order, then inactive ones as padding.
+
+    One scatter of a permutation (active first, each group in index order); no sort.
+    """
+    n = active.shape[0]
+    count = jnp.sum(active, dtype=jnp.int32)
+    position = jnp.where(
+        active,
+        jnp.cumsum(active, dtype=jnp.int32) - 1,
+        count + jnp.cumsum(~active, dtype=jnp.int32) - 1,
+    )
+    return jnp.zeros((size,), jnp.int32).at[position].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
+
+
+def _solve_binary(y, columns, exact_grad, hp: SVMHParams, shrinking: bool = True):
+    """SMO with shrinking for one binary problem, with exact-gradient refresh rounds.
+
+    Shrinking (libsvm, Chang and Lin 2011, section 5.1): every ``_SHRINK_EVERY``
+    steps a bounded variable that cannot be part of a violating pair now (in I_up
+    only with ``-y G < M(a)``, or in I_low only with ``-y G > m(a)``) leaves the
+    active set. The active variables are gathered into the smallest of the static
+    sizes :func:`_buckets` that holds them (``lax.switch``, one compiled branch per
+    size), so a step costs O(active) instead of O(n); the full-size branch works in
+    place. Shrunk variables' gradients go stale; when the active problem converges,
+    the gradient is recomputed exactly from ``a`` and, if the exact gap is still above
+    ``tol``, a new round starts with every variable active (libsvm's unshrinking),
+    at most ``refreshes`` times.
 
     Args:
       y: ``Float[Array, "n"]`` +1 (the class) / -1 (the rest).
-      column: ``i -> K'_:i``, the shifted-kernel column.
+      columns: ``selection -> (i -> K'[selection[i], selection])``, the shifted-kernel
+        column source restricted to a selection (``None``: all ``n`` variables).
       exact_grad: ``alpha -> Float[Array, "n"]`` the gradient ``Q a - e`` recomputed.
       hp: hyperparameters.
+      shrinking: ``False`` keeps every variable active (plain SMO with refreshes).
 
     Returns:
-      ``(alpha, grad, iterations, gap)`` with ``grad`` exact.
+      ``(alpha, grad, iterations, rounds, gap)`` with ``grad`` exact.
     """
     n = y.shape[0]
+    sizes = _buckets(n) if shrinking else (n,)
 
-    def smo_continue(state: _SMOState):
-        return (state.gap >= hp.tol) & (state.iteration < hp.max_iter)
+    def full_branch(alpha, f, active, budget, hp):
+        return _run_steps(alpha, f, y, active, columns(None), hp, budget)
+
+    def shrunk_branch(size):
+        def run(alpha, f, active, budget, hp):
+            selection = _shrunk_selection(active, size)
+            a_s, f_s, steps, gap = _run_steps(
+                alpha[selection], f[selection], y[selection], active[selection], columns(selection), hp, budget
+            )
+            return alpha.at[selection].set(a_s), f.at[selection].set(f_s), steps, gap
+
+        return run
+
+    branches = [shrunk_branch(size) for size in sizes[:-1]] + [full_branch]
+    bucket_limits = jnp.asarray(sizes[:-1], jnp.int32)
+
+    def shrink_continue(carry):
+        _, _, _, steps, gap, hp = carry
+        return (gap >= hp.tol) & (steps < hp.max_iter)
+
+    def shrink_round(carry):
+        alpha, f, active, steps, _, hp = carry
+        up, low = _up_low(alpha, y, hp.C)
+        gmax = jnp.max(jnp.where(up & active, f, -jnp.inf))
+        gmin = jnp.min(jnp.where(low & active, f, jnp.inf))
+        # libsvm's be_shrunk: bounded (in one set only) and beyond the other set's extreme.
+        shrink = (up & ~low & (f < gmin)) | (low & ~up & (f > gmax))
+        if shrinking:
+            active = active & ~shrink
+        bucket = jnp.searchsorted(bucket_limits, jnp.sum(active, dtype=jnp.int32))
+        budget = jnp.minimum(_SHRINK_EVERY, hp.max_iter - steps)
+        alpha, f, taken, gap = jax.lax.switch(bucket, branches, alpha, f, active, budget, hp)
+        return alpha, f, active, steps + taken, gap, hp
 
     def smo_round(carry):
         alpha, grad, total_iter, rounds, _ = carry
-        start = _SMOState(
-            alpha, -y * grad, jnp.zeros_like(grad), jnp.zeros((), jnp.int32), jnp.asarray(jnp.inf, jnp.float32)
-        )
-        state = jax.lax.while_loop(smo_continue, lambda st: _smo_step(st, y, column, hp), start)
-        grad = exact_grad(state.alpha)
-        gap = _kkt_gap(state.alpha, grad, y, hp.C)
-        return state.alpha, grad, total_iter + state.iteration, rounds + 1, gap
+        # libsvm unshrinks once the gap reaches 10 tol: the first round stops there.
+        first_tol = _UNSHRINK_FACTOR * hp.tol if shrinking else hp.tol
+        round_hp = hp._replace(tol=jnp.where(rounds == 0, first_tol, hp.tol))
+        start = (alpha, -y * grad, jnp.ones((n,), bool), jnp.zeros((), jnp.int32), jnp.asarray(jnp.inf, jnp.float32), round_hp)
+        alpha, _, _, steps, _, _ = jax.lax.while_loop(shrink_continue, shrink_round, start)
+        grad = exact_grad(alpha)
+        gap = _kkt_gap(alpha, grad, y, hp.C)
+        return alpha, grad, total_iter + steps, rounds + 1, gap
 
     def round_continue(carry):
         rounds, gap = carry[3], carry[4]
@@ -359,8 +485,8 @@ def _solve_binary(y, column, exact_grad, hp: SVMHParams):
         jnp.zeros((), jnp.int32),
         jnp.asarray(jnp.inf, jnp.float32),
     )
-    alpha, grad, iterations, _, gap = jax.lax.while_loop(round_continue, smo_round, init)
-    return alpha, grad, iterations, gap
+    alpha, grad, iterations, rounds, gap = jax.lax.while_loop(round_continue, smo_round, init)
+    return alpha, grad, iterations, rounds, gap
 
 
 def _rho(alpha, grad, y, C):
@@ -386,6 +512,7 @@ def fit_with_info(
     hparams: SVMHParams | None = None,
     *,
     kernel: str = "auto",
+    shrinking: bool = True,
 ):
     """Fits the one-vs-rest RBF SVM; see :func:`fit`. Also returns solver diagnostics.
 
@@ -398,13 +525,29 @@ def fit_with_info(
     x = join_views(views)
     n, dim = x.shape
     labels = jnp.asarray(labels, jnp.int32)
+    solve = jax.custom_batching.sequential_vmap(
+        functools.partial(_solve_ovr, precomputed=_use_precomputed(n, dim, kernel), shrinking=bool(shrinking))
+    )
+    dual_coef, intercept, info = solve(x, labels, hp)
+    params = SVMParams(support_inputs=x, dual_coef=dual_coef, intercept=intercept, gamma=hp.gamma)
+    return params, info
+
+
+def _solve_ovr(x, labels, hp: SVMHParams, *, precomputed: bool, shrinking: bool):
+    """The three one-vs-rest duals of ``x`` [n, D]; ``(dual_coef, intercept, SVMInfo)``.
+
+    Wrapped in ``jax.custom_batching.sequential_vmap`` by :func:`fit_with_info`: under
+    ``vmap`` over data or hyperparameters each member is solved on its own in a
+    ``lax.map`` (it stops when it converges and picks its own shrinking sizes, where a
+    batched working-set loop would run every member, and every ``lax.switch``
+    branch, until the slowest converges). Batching only the key leaves it unbatched.
+    """
+    n, dim = x.shape
     # One-vs-rest targets (SPEC section 5): +1 for class c, -1 for the rest. [3, n]
     targets = jnp.where(labels[None, :] == jnp.arange(NUM_CLASSES)[:, None], 1.0, -1.0)
-    precomputed = _use_precomputed(n, dim, kernel)
-    column = _make_column_source(x, hp.gamma, precomputed)
     # The matrix itself when precomputed (a cheap mat-vec per refresh: recomputing
     # it cost seconds per refresh for 8,192-value inputs), else None.
-    matrix = column(None) if precomputed else None
+    columns, matrix = _make_column_source(x, hp.gamma, precomputed)
 
     def exact_grad_fn(y):
         def exact_grad(alpha):
@@ -426,19 +569,18 @@ def fit_with_info(
         return exact_grad
 
     def solve_one(y):
-        alpha, grad, iterations, gap = _solve_binary(y, column, exact_grad_fn(y), hp)
+        alpha, grad, iterations, rounds, gap = _solve_binary(y, columns, exact_grad_fn(y), hp, shrinking)
         rho = _rho(alpha, grad, y, hp.C)
         # 1/2 a^T Q a - e^T a = 1/2 a^T (G + e) - e^T a = 1/2 a^T (G - e).
         objective = 0.5 * jnp.dot(alpha, grad - 1.0)
         num_sv = jnp.sum(alpha > 0).astype(jnp.int32)
-        return alpha * y, -rho, iterations, gap, objective, num_sv
+        return alpha * y, -rho, iterations, gap, objective, num_sv, rounds
 
     # The three binary problems one after another in one compiled call (PERF-NOTES:
     # this beat vmap of the working-set loop; measured again here).
-    dual_coef, intercept, iterations, gap, objective, num_sv = jax.lax.map(solve_one, targets)
-    params = SVMParams(support_inputs=x, dual_coef=dual_coef, intercept=intercept, gamma=hp.gamma)
-    info = SVMInfo(iterations=iterations, gap=gap, dual_objective=objective, num_support=num_sv)
-    return params, info
+    dual_coef, intercept, iterations, gap, objective, num_sv, rounds = jax.lax.map(solve_one, targets)
+    info = SVMInfo(iterations=iterations, gap=gap, dual_objective=objective, num_support=num_sv, rounds=rounds)
+    return dual_coef, intercept, info
 
 
 def fit(
@@ -448,10 +590,11 @@ def fit(
     hparams: SVMHParams | None = None,
     *,
     kernel: str = "auto",
+    shrinking: bool = True,
 ) -> SVMParams:
     """Fits the one-vs-rest RBF SVM (SPEC section 5) by SMO.
 
-    Pure and jittable (``kernel`` is static). Works under
+    Pure and jittable (``kernel`` and ``shrinking`` are static). Works under
     ``jax.vmap`` over keys (the key is unused, so the solver is not batched) and
     over ``hparams`` leaves (batched, see the module doc).
 
@@ -462,6 +605,8 @@ def fit(
       hparams: :class:`SVMHParams`; :func:`default_hparams` when ``None``.
       kernel: ``"auto"`` (precompute the kernel while it fits 1 GiB), ``"precomputed"``
         or ``"columns"`` (compute the two kernel columns of each step elementwise).
+      shrinking: libsvm's shrinking heuristic (on by default, as in scikit-learn's
+        ``SVC(shrinking=True)``); ``False`` runs plain SMO over all variables.
 
     Returns:
       :class:`SVMParams`.
@@ -469,7 +614,7 @@ def fit(
     Raises:
       ValueError: bad views or labels (see ``jaxtrail.fusion._common``).
     """
-    return fit_with_info(key, inputs, labels, hparams, kernel=kernel)[0]
+    return fit_with_info(key, inputs, labels, hparams, kernel=kernel, shrinking=shrinking)[0]
 
 
 def _pad_rows(x: jax.Array, block: int):
