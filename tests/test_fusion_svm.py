@@ -47,7 +47,7 @@ def sklearn_dual_objective(estimator, gamma):
     return 0.5 * coef @ np.exp(-gamma * sq) @ coef - np.abs(coef).sum()
 
 
-fit = jax.jit(svm.fit_with_info, static_argnames=("kernel",))
+fit = jax.jit(svm.fit_with_info, static_argnames=("kernel", "shrinking"))
 predict_labels = jax.jit(svm.predict_labels)
 
 
@@ -121,19 +121,63 @@ def test_deterministic_and_vmapped_keys_equal_single_fit(decision_case):
 
 
 def test_vmapped_hyperparameter_grid_equals_separate_fits():
-    train, labels = decision_data(6, 64)
-    test, _ = decision_data(7, 64)
+    # n = 300: the shrunk problem moves through the 64/128/256 buckets under vmap.
+    train, labels = decision_data(6, 300)
+    test, _ = decision_data(7, 300)
     grid = svm.default_hparams()._replace(C=jnp.asarray([10.0, 5e3]))
     axes = svm.SVMHParams(C=0, gamma=None, tol=None, max_iter=None, refreshes=None)
-    batched = jax.jit(jax.vmap(svm.fit, in_axes=(None, None, None, axes)))(
+    batched, batched_info = jax.jit(jax.vmap(svm.fit_with_info, in_axes=(None, None, None, axes)))(
         jax.random.key(0), train, labels, grid
     )
     for g, C in enumerate([10.0, 5e3]):
-        single, _ = fit(jax.random.key(0), train, labels, svm.default_hparams()._replace(C=jnp.float32(C)))
+        single, info = fit(jax.random.key(0), train, labels, svm.default_hparams()._replace(C=jnp.float32(C)))
         member = jax.tree.map(lambda x: x[g], batched)
+        # Each member is solved on its own (sequential_vmap): the same steps.
+        np.testing.assert_array_equal(np.asarray(batched_info.iterations[g]), np.asarray(info.iterations))
         np.testing.assert_array_equal(
             np.asarray(svm.predict_labels(member, test)), np.asarray(svm.predict_labels(single, test))
         )
+
+
+def test_vmapped_datasets_equal_separate_fits():
+    sets = [decision_data(seed, 200) for seed in (20, 21, 22)]
+    views = tuple(np.stack([s[0][v] for s in sets]) for v in range(2))
+    labels = np.stack([s[1] for s in sets])
+    test, _ = decision_data(23, 200)
+    batched, info = jax.jit(jax.vmap(svm.fit_with_info, in_axes=(None, 0, 0)))(jax.random.key(0), views, labels)
+    assert info.iterations.shape == (3, 3)
+    for b, (train, train_labels) in enumerate(sets):
+        single, single_info = fit(jax.random.key(0), train, train_labels)
+        np.testing.assert_array_equal(np.asarray(info.iterations[b]), np.asarray(single_info.iterations))
+        member = jax.tree.map(lambda x: x[b], batched)
+        np.testing.assert_array_equal(
+            np.asarray(svm.predict_labels(member, test)), np.asarray(svm.predict_labels(single, test))
+        )
+
+
+def test_shrinking_reaches_the_same_solution():
+    train, labels = decision_data(24, 1500)
+    test, _ = decision_data(25, 1500)
+    shrunk, shrunk_info = fit(jax.random.key(0), train, labels)
+    plain, plain_info = fit(jax.random.key(0), train, labels, shrinking=False)
+    # Both stop by libsvm's rule on the exact gradient, so the duals agree closely.
+    np.testing.assert_allclose(
+        np.asarray(shrunk_info.dual_objective), np.asarray(plain_info.dual_objective), rtol=1e-3
+    )
+    assert np.all(np.asarray(shrunk_info.gap) < 3e-3)
+    rounds = np.asarray(shrunk_info.rounds)
+    assert np.all((rounds >= 1) & (rounds <= 1 + int(svm.default_hparams().refreshes)))
+    agree = np.mean(np.asarray(predict_labels(shrunk, test)) == np.asarray(predict_labels(plain, test)))
+    assert agree >= 0.995
+
+
+def test_buckets_and_shrunk_selection():
+    assert svm._buckets(300) == (64, 128, 256, 300)
+    assert svm._buckets(64) == (64,)
+    active = jnp.asarray([False, True, False, True, True, False])
+    selection = np.asarray(svm._shrunk_selection(active, 4))
+    # Active indices first, in order, then inactive ones as padding.
+    np.testing.assert_array_equal(selection, [1, 3, 4, 0])
 
 
 def test_three_views_equal_joined_single_view():
