@@ -1,4 +1,5 @@
 """PYTHONPATH=. python experiments/bench_fusion.py [--svm-sizes 2000,6000,15000] [--wide-n 2000] [--seeds 5]
+    [--ab-shrinking]
 
 Benchmarks the fusion heads against baselines measured in the same run (the
 machine is shared: read the ratios, not the absolute seconds):
@@ -7,7 +8,9 @@ machine is shared: read the ratios, not the absolute seconds):
   gamma=0.005))`` on synthetic decision-fusion data (6 values) at each size in
   ``--svm-sizes``, and on 8,192-value feature-like data at ``--wide-n`` (there
   also against scikit-learn on a kernel precomputed by NumPy, the fair expert
-  baseline of PERF-NOTES); test accuracy of both and their agreement.
+  baseline of PERF-NOTES); test accuracy of both and their agreement. With
+  ``--ab-shrinking`` also the JAX solver without shrinking (``shrinking=False``),
+  as the ratio plain/shrunk.
 * K = ``--seeds`` seeds of SOFTMAX and of the DNN fitted in one vmapped call
   against K sequential jitted fits.
 
@@ -59,7 +62,7 @@ def timed(fn, *args):
     return out, time.perf_counter() - start
 
 
-def bench_svm(name, train, labels, test, test_labels, precomputed_baseline=False):
+def bench_svm(name, train, labels, test, test_labels, precomputed_baseline=False, ab_shrinking=False):
     compiled = jax.jit(svm.fit_with_info).lower(jax.random.key(0), train, labels).compile()
     (params, info), jax_s = timed(compiled, jax.random.key(0), train, labels)
     ours = np.asarray(jax.jit(svm.predict_labels)(params, test))
@@ -68,7 +71,8 @@ def bench_svm(name, train, labels, test, test_labels, precomputed_baseline=False
     reference = OneVsRestClassifier(SVC(kernel="rbf", C=5e3, gamma=0.005)).fit(x, labels)
     sk_s = time.perf_counter() - start
     theirs = reference.predict(x_test)
-    line = (f"{name}: jax {jax_s:.2f} s ({int(info.iterations.sum())} SMO steps), sklearn {sk_s:.2f} s, "
+    line = (f"{name}: jax {jax_s:.2f} s ({int(info.iterations.sum())} SMO steps, rounds "
+            f"{','.join(str(int(r)) for r in info.rounds)}), sklearn {sk_s:.2f} s, "
             f"sklearn/jax {sk_s / jax_s:.2f}x | acc jax {np.mean(ours == test_labels):.4f} "
             f"sklearn {np.mean(theirs == test_labels):.4f} agree {np.mean(ours == theirs):.4f}")
     if precomputed_baseline:
@@ -80,6 +84,13 @@ def bench_svm(name, train, labels, test, test_labels, precomputed_baseline=False
         sq_t = (x_test**2).sum(1)
         pred = pre.predict(np.exp(-0.005 * np.maximum(sq_t[:, None] + sq[None, :] - 2 * x_test @ x.T, 0)))
         line += f" | sklearn precomputed {pre_s:.2f} s ({pre_s / jax_s:.2f}x), agree {np.mean(ours == pred):.4f}"
+    if ab_shrinking:
+        plain_fit = functools.partial(svm.fit_with_info, shrinking=False)
+        plain = jax.jit(plain_fit).lower(jax.random.key(0), train, labels).compile()
+        (plain_params, plain_info), plain_s = timed(plain, jax.random.key(0), train, labels)
+        plain_pred = np.asarray(jax.jit(svm.predict_labels)(plain_params, test))
+        line += (f" | no shrinking {plain_s:.2f} s ({int(plain_info.iterations.sum())} steps), "
+                 f"plain/shrunk {plain_s / jax_s:.2f}x, agree {np.mean(plain_pred == ours):.4f}")
     print(line, flush=True)
 
 
@@ -103,18 +114,19 @@ def main(argv=None):
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--seed-n", type=int, default=2000, help="samples for the seed benchmarks")
     parser.add_argument("--dnn-epochs", type=int, default=300)
+    parser.add_argument("--ab-shrinking", action="store_true", help="also time the SVM without shrinking")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(0)
     test, test_labels = decision_data(rng, 3000)
     for n in [int(s) for s in args.svm_sizes.split(",") if s]:
         train, labels = decision_data(rng, n)
-        bench_svm(f"SVM decision n={n}", train, labels, test, test_labels)
+        bench_svm(f"SVM decision n={n}", train, labels, test, test_labels, ab_shrinking=args.ab_shrinking)
     if args.wide_n:
         centres = 0.09 * rng.standard_normal((2, 3, 4096))
         train, labels = wide_data(rng, args.wide_n, centres)
         wide_test, wide_labels = wide_data(rng, 2000, centres)
         bench_svm(f"SVM feature n={args.wide_n} (8,192 values)", train, labels, wide_test, wide_labels,
-                  precomputed_baseline=True)
+                  precomputed_baseline=True, ab_shrinking=args.ab_shrinking)
     train, labels = decision_data(rng, args.seed_n)
     bench_seeds("SOFTMAX decision", softmax.fit, train, labels, args.seeds)
     config = dnn.DNNConfig(max_epochs=args.dnn_epochs)

@@ -47,17 +47,27 @@ Performance choices (PERF-NOTES, RBF SVM section, measured on this CPU):
   carries ``-y G`` instead of ``G``; m(a) and M(a) come from one reduction over the
   stacked [2, n]; XLA:CPU splits each long reduction into three kernels, so for
   n <= 4,096 the reductions run on a padded [n / 128, 128] tiling (two levels;
-  slower at n = 6,000, where the plain reduction is kept). Untried: shrinking and a
-  looser in-loop tolerance.
+  slower at n = 6,000, where the plain reduction is kept).
 * The three binary problems run one after another (``lax.map``) in one compiled
   call, which beat ``vmap`` of the working-set loop.
+* Shrinking (libsvm's heuristic, on by default as in scikit-learn; see
+  :func:`_solve_binary`): at C = 5e3 most variables end at a bound and leave the
+  active set early, and the rest of the solve runs on a gathered problem of the
+  smallest static size 64, 128, 256, ... that holds them (``lax.switch``), so late
+  steps cost microseconds instead of O(n). The first round stops at 10 tol and
+  unshrinks, as libsvm. ``experiments/bench_fusion.py --ab-shrinking``, one run,
+  6-value inputs: 2.0x, 2.2x, 2.6x faster than without shrinking at n = 2,000,
+  6,000, 15,000 (same steps within 6%, identical predictions), 1.2x, 1.5x, 1.7x
+  faster than scikit-learn; 8,192 values at n = 2,000: no gain (0.92x; few steps,
+  the kernel matrix product is most of the fit there).
 
 ``fit`` takes a key for a uniform head interface; the SVM is deterministic and
 ignores it. Under ``jax.vmap`` over keys the solver is therefore not batched at
-all (its inputs are unbatched) and costs one fit. Under ``vmap`` over
-hyperparameters (C, gamma) the working-set loop is batched: correct, but every
-member runs until the slowest converges, and each step pays for all members, so
-a small grid is usually faster as a Python loop of jitted fits.
+all (its inputs are unbatched) and costs one fit. Under ``vmap`` over data or
+hyperparameters (C, gamma) the solver is wrapped in
+``jax.custom_batching.sequential_vmap``: the members are solved one after another
+in one compiled call, each stopping when it converges and shrinking on its own,
+instead of a batched working-set loop in which every member pays for the slowest.
 
 Scores are the three decision values ``f_c(x) = sum_i a_i y_i K'(x_i, x) - rho_c``
 (equal to the usual ``sum_i a_i y_i K(x_i, x) - rho_c`` since ``y^T a = 0``; not
@@ -595,8 +605,8 @@ def fit(
     """Fits the one-vs-rest RBF SVM (SPEC section 5) by SMO.
 
     Pure and jittable (``kernel`` and ``shrinking`` are static). Works under
-    ``jax.vmap`` over keys (the key is unused, so the solver is not batched) and
-    over ``hparams`` leaves (batched, see the module doc).
+    ``jax.vmap`` over keys (the key is unused, so the solver is not batched), over
+    the data and over ``hparams`` leaves (members solved in sequence, module doc).
 
     Args:
       key: a PRNG key (unused: the solver is deterministic).
