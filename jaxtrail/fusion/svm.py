@@ -271,13 +271,21 @@ class _SMOState(NamedTuple):
     gap: jax.Array  # [] m(a) - M(a) seen at the last selection
 
 
-def _kkt_gap(alpha, grad, y, C):
-    """Maximal KKT violation m(a) - M(a) (Fan et al. 2005, eq. 9)."""
-    minus_yg = -y * grad
+def _up_low(alpha, y, C):
+    """Index sets of WSS 2: I_up (a_t may grow along y_t) and I_low (may shrink)."""
     up = jnp.where(y > 0, alpha < C, alpha > 0)
     low = jnp.where(y > 0, alpha > 0, alpha < C)
-    gmax = jnp.max(jnp.where(up, minus_yg, -jnp.inf))
-    gmin = jnp.min(jnp.where(low, minus_yg, jnp.inf))
+    return up, low
+
+
+def _extremes(minus_yg, up, low):
+    """``(m(a), M(a))``: max of ``-y G`` over ``up``, min over ``low``."""
+    return jnp.max(jnp.where(up, minus_yg, -jnp.inf)), jnp.min(jnp.where(low, minus_yg, jnp.inf))
+
+
+def _kkt_gap(alpha, grad, y, C):
+    """Maximal KKT violation m(a) - M(a) (Fan et al. 2005, eq. 9)."""
+    gmax, gmin = _extremes(-y * grad, *_up_low(alpha, y, C))
     return gmax - gmin
 
 
@@ -305,13 +313,6 @@ def _min_index(values: jax.Array) -> jax.Array:
         return jnp.min(values, axis=-1)
     big = jnp.iinfo(jnp.int32).max
     return jnp.min(jnp.min(_tiled(values, big), axis=-1), axis=-1)
-
-
-def _up_low(alpha, y, C):
-    """Index sets of WSS 2: I_up (a_t may grow along y_t) and I_low (may shrink)."""
-    up = jnp.where(y > 0, alpha < C, alpha > 0)
-    low = jnp.where(y > 0, alpha > 0, alpha < C)
-    return up, low
 
 
 def _smo_step(state: _SMOState, y, live, column, hp: SVMHParams) -> _SMOState:
@@ -461,13 +462,11 @@ def _solve_binary(y, columns, exact_grad, hp: SVMHParams, shrinking: bool = True
 
     def shrink_round(carry):
         alpha, f, active, steps, _, hp = carry
-        up, low = _up_low(alpha, y, hp.C)
-        gmax = jnp.max(jnp.where(up & active, f, -jnp.inf))
-        gmin = jnp.min(jnp.where(low & active, f, jnp.inf))
-        # libsvm's be_shrunk: bounded (in one set only) and beyond the other set's extreme.
-        shrink = (up & ~low & (f < gmin)) | (low & ~up & (f > gmax))
         if shrinking:
-            active = active & ~shrink
+            up, low = _up_low(alpha, y, hp.C)
+            gmax, gmin = _extremes(f, up & active, low & active)
+            # libsvm's be_shrunk: bounded (in one set only) and beyond the other set's extreme.
+            active = active & ~((up & ~low & (f < gmin)) | (low & ~up & (f > gmax)))
         bucket = jnp.searchsorted(bucket_limits, jnp.sum(active, dtype=jnp.int32))
         budget = jnp.minimum(_SHRINK_EVERY, hp.max_iter - steps)
         alpha, f, taken, gap = jax.lax.switch(bucket, branches, alpha, f, active, budget, hp)
