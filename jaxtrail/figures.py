@@ -138,7 +138,7 @@ def plot_threshold_surface(results: Mapping[str, Any], path: str) -> str:
 
 
 def plot_threshold_choice(results: Mapping[str, Any], path: str) -> str:
-    """DL-Cooper's eq. 7 curve f(t) on the basic test pairs, the chosen and the paper's t."""
+    """DL-Cooper's eq. 7 curve f(t) on the split it is chosen on, the chosen and the paper's t."""
     c = results["threshold_choice"]
     t = np.asarray(c["thresholds"], np.float64)
     figure = Figure(figsize=(7.5, 4.6))

@@ -1,19 +1,20 @@
-"""The "threshold" gate: fuse only when the ground robot is unsure (SPEC section 4).
+"""The "threshold" gate: fuse only when the ground robot is unsure (docs/METHOD.md, the gate).
 
-SF-Cooper section 3.1 / Algorithm 1: ``psi`` is the largest of the ground
-classifier's three softmax probabilities. Rule used everywhere in jaxtrail
-(docs/CONTRACTS.md): fuse where ``psi < threshold``, strictly; a tie
-``psi == threshold`` keeps the ground decision (DL-Cooper writes "<=", we do
-not). So threshold 1 fuses every sample whose ``psi < 1`` and a sample with
-``psi == 1.0`` exactly is never fused; threshold 0 never fuses.
+SF-Cooper Algorithm 1: ``psi`` is the largest of the ground classifier's three
+softmax probabilities. Rule used everywhere in jaxtrail (docs/CONTRACTS.md):
+fuse where ``psi < threshold`` or ``threshold >= 1``. Below 1 the rule is
+strict: a tie ``psi == threshold`` keeps the ground decision (DL-Cooper writes
+"<=", we do not); threshold 0 never fuses. A threshold of 1 or more fuses every
+sample, including those with ``psi == 1.0`` exactly, which a confident float32
+softmax does produce: "threshold 1" means "always fuse", as in the papers'
+Table 3, in every table and figure.
 
 Final decision = the fused decision where fused, else the ground decision
 (the ground classifier's first argmax).
 
 Everything is vectorised over a whole threshold grid at once, and over any
 leading axes of the fused predictions (heads, seeds). :func:`accuracy_curve`
-uses the sort-and-cumulative-sum algorithm (PERF-NOTES, accuracy surface): sort
-``psi`` once, then the accuracy at every threshold is a prefix sum read at
+uses the sort-and-cumulative-sum algorithm: sort ``psi`` once, then the accuracy at every threshold is a prefix sum read at
 ``searchsorted(psi_sorted, t, side="left")`` = the number of samples with
 ``psi < t``; its cost is O(n log n + T log n) instead of O(T n).
 """
@@ -38,8 +39,29 @@ def confidence(ground_probs: jax.Array) -> jax.Array:
     return jnp.max(jnp.asarray(ground_probs), axis=-1)
 
 
+def gate_confidence(psi: jax.Array) -> jax.Array:
+    """``psi`` clipped to the largest float below 1, so that ``< t`` is the gate's rule.
+
+    For float thresholds of the same dtype, ``gate_confidence(psi) < t`` holds iff
+    ``psi < t or t >= 1``: the sorted algorithms (:func:`accuracy_curve`,
+    ``jaxtrail.surface``, ``jaxtrail.theory``) count fused samples with one
+    ``searchsorted`` on these values.
+
+    Args:
+      psi: ``Float[Array, "..."]`` ground confidences.
+
+    Returns:
+      ``Float[Array, "..."]`` of the same dtype.
+    """
+    psi = jnp.asarray(psi)
+    if not jnp.issubdtype(psi.dtype, jnp.floating):
+        psi = psi.astype(jnp.float32)
+    below_one = jnp.nextafter(jnp.ones((), psi.dtype), jnp.zeros((), psi.dtype))
+    return jnp.minimum(psi, below_one)
+
+
 def fuse_mask(psi: jax.Array, thresholds: jax.Array) -> jax.Array:
-    """Where to fuse: ``psi < threshold`` (strict), for every threshold.
+    """Where to fuse: ``psi < threshold`` (strict), or everywhere for ``threshold >= 1``.
 
     Args:
       psi: ``Float[Array, "n"]`` ground confidences.
@@ -51,12 +73,12 @@ def fuse_mask(psi: jax.Array, thresholds: jax.Array) -> jax.Array:
     psi = jnp.asarray(psi)
     thresholds = jnp.asarray(thresholds, psi.dtype)
     if thresholds.ndim == 0:
-        return psi < thresholds
-    return psi[None, :] < thresholds[:, None]
+        return (psi < thresholds) | (thresholds >= 1)
+    return (psi[None, :] < thresholds[:, None]) | (thresholds[:, None] >= 1)
 
 
 def gated_predictions(ground_probs: jax.Array, fused_pred: jax.Array, thresholds: jax.Array) -> jax.Array:
-    """Final decisions for every threshold: fused where ``psi < t``, else ground.
+    """Final decisions for every threshold: fused where :func:`fuse_mask`, else ground.
 
     Args:
       ground_probs: ``Float[Array, "n 3"]``.
@@ -119,7 +141,7 @@ def accuracy_curve(
     if weight.shape != (n,):
         raise ValueError(f"sample_mask: expected shape ({n},), got {weight.shape}")
     thresholds = jnp.atleast_1d(jnp.asarray(thresholds, ground_probs.dtype))
-    psi = confidence(ground_probs)
+    psi = gate_confidence(confidence(ground_probs))
     ground_correct = (first_argmax(ground_probs) == labels).astype(jnp.float32) * weight  # [n]
     fused_correct = (fused_pred == jnp.broadcast_to(labels, fused_pred.shape)).astype(jnp.float32)
     fused_correct = fused_correct * jnp.broadcast_to(weight, fused_pred.shape)  # [..., n]
@@ -130,7 +152,7 @@ def accuracy_curve(
     zero = jnp.zeros(gain.shape[:-1] + (1,), gain.dtype)
     gain_prefix = jnp.concatenate([zero, jnp.cumsum(gain, axis=-1)], axis=-1)  # [..., n+1]
     weight_prefix = jnp.concatenate([jnp.zeros((1,), jnp.float32), jnp.cumsum(weight[order])])
-    # Number of samples with psi < t: strict, so a tie is not fused.
+    # Number of fused samples: psi < t (strict, a tie is not fused), all of them at t >= 1.
     num_fused = jnp.searchsorted(psi_sorted, thresholds, side="left")  # [T]
     total = jnp.maximum(jnp.sum(weight), 1.0)
     correct = jnp.sum(ground_correct) + jnp.take(gain_prefix, num_fused, axis=-1)
@@ -155,5 +177,6 @@ __all__ = [
     "accuracy_curve_dense",
     "confidence",
     "fuse_mask",
+    "gate_confidence",
     "gated_predictions",
 ]

@@ -1,20 +1,21 @@
 """Per-decision latency of the ground classifier, the fusion path and the gated pipeline.
 
-What the papers measure (SPEC section 6, Theorem 2; SF-Cooper section 3.4 and
-Fig. 12; DL-Cooper section IV.C and Fig. 7):
+What the papers measure (docs/METHOD.md, Theorem 2; SF-Cooper section 4.3 and
+Fig. 12; DL-Cooper section IV.D and Fig. 7):
 
 * ``l_g``: the ground classifier alone, one frame (batch 1).
-* ``l_f``: the fusion path a decision adds on top of the ground classifier when the
-  gate sends it to fusion: the aerial classifier on the partner frame, the transfer
-  of its output to the fusing side, and the fusion head (SF-Cooper: "the latency of
-  the feature fusion modules"). The ground output is reused, not recomputed, so a
-  fused decision costs ``l_g + l_f`` and a confident one ``l_g``; the mean over a
-  run is Theorem 2's ``l_s = l_g + mu l_f`` by construction, which is what the
-  measured run is compared with. The ungated pipeline ("without threshold" in
-  Fig. 12) fuses every decision and costs ``l_g + l_f`` each.
+* ``l_f``: the latency per decision of the system that always fuses ("without
+  threshold" in Fig. 12), measured as the mean of the ungated run. This is the
+  papers' ``l_f``: Theorem 2 predicts ``l_g + mu l_f`` for the gated run.
+* ``l_extra``: the fusion path a decision adds on top of the ground classifier when
+  the gate sends it to fusion: the aerial classifier on the partner frame, the
+  transfer of its output to the fusing side, and the fusion head. The ground output
+  is reused, not recomputed, so a fused decision costs ``l_g + l_extra`` and a
+  confident one ``l_g``; the gated run's mean is ``l_g + mu l_extra``, less than
+  the papers' prediction by ``mu l_g`` (:func:`jaxtrail.theory.theorem2_reuse_latency`).
 * The gated run: one decision per frame pair (the papers' "one metre = one
-  decision"); a decision is fused where ``psi < threshold`` (strict, the rule of
-  :mod:`jaxtrail.gate`).
+  decision"); a decision is fused where :func:`jaxtrail.gate.fuse_mask` says
+  (``psi < threshold``, every decision at ``threshold >= 1``).
 
 Timing. Each stage is a jitted function of fixed shapes (a ``[1, H, W, 3]`` frame;
 one trace per model, cached across calls), called ``n_warmup`` times first so
@@ -27,7 +28,7 @@ compilation is excluded, then timed call by call with ``block_until_ready``:
 * head stage: ``head_predict(head_params, (ground_payload, aerial_payload))`` ->
   the fused class, read back.
 
-``l_g`` and the stage times in ``l_f`` are medians over ``n_repeats`` interleaved
+``l_g`` and the stage times in ``l_extra`` are medians over ``n_repeats`` interleaved
 calls (ground, aerial, head, cycling over the frames). The run, alternating with
 those repeats call by call, times every stage of every decision once more and
 composes from the same calls both Fig. 12 sequences: the gated one (the fusion
@@ -35,11 +36,12 @@ path counted where ``psi < threshold``) and the ungated one (always counted), so
 the two differ by the gate alone. The timed loops are Python loops on purpose: a decision's latency is the wall time of
 separate device calls, which a ``lax.scan`` would fuse into one program.
 
-The link is not simulated in real time; its cost is modelled (:class:`WifiLink`):
+The link is not measured; its cost is modelled (:class:`WifiLink`):
 ``round_trip_s + 8 * payload_bytes / bandwidth_bps``, the request from the fusing
 side plus the reply that carries the payload: 3 float32 values for decision fusion,
-the feature vector (4,096 float32 for AlexNet) for feature fusion (SPEC section 6:
-feature fusion is slower because 4,096 values cross the link instead of 3).
+the feature vector (4,096 float32 for AlexNet) for feature fusion (SF-Cooper section
+5.3: feature fusion is slower because 4,096 values cross the link instead of 3). So
+the gap between feature and decision fusion comes mostly from this model.
 The payload size is configurable.
 
 Everything but the timing is pure: :func:`transfer_seconds`, :func:`gated_latency`
@@ -82,9 +84,9 @@ __all__ = [
     "transfer_seconds",
 ]
 
-# Which classifier output crosses the link for each kind of fusion (SPEC section 5).
+# Which classifier output crosses the link for each kind of fusion (docs/METHOD.md).
 INPUT_KINDS = {"decision": "probs", "feature": "features"}
-REPORT_FORMAT = "jaxtrail.latency/1"
+REPORT_FORMAT = "jaxtrail.latency/2"
 
 
 def transfer_seconds(payload_bytes, bandwidth_bps, round_trip_s):
@@ -186,20 +188,23 @@ def latency_curve(ground_seconds, fusion_seconds, confidence, thresholds):
 
     Returns:
       dict of ``Float[Array, "T"]``: ``mean_latency`` (the run's mean at each
-      threshold), ``mu`` (fraction fused) and ``theorem2`` (``l_g + mu l_f`` with
-      ``l_g`` / ``l_f`` the means of the stage times over all M decisions). The two
-      differ only by how much the fused decisions' fusion times differ from the
-      average one, which is the noise Theorem 2 ignores.
+      threshold), ``mu`` (fraction fused), ``theorem2`` (the papers' ``l_g + mu l_f``
+      with ``l_f`` the always-fusing mean) and ``reuse`` (``l_g + mu l_extra`` with
+      ``l_extra`` the mean fusion path), ``l_g``, ``l_extra`` and ``l_f`` being means
+      over all M decisions. ``reuse`` differs from ``mean_latency`` only by how much
+      the fused decisions' fusion times differ from the average one; ``theorem2``
+      also counts ``l_g`` twice for each fused decision.
     """
     thresholds = jnp.atleast_1d(jnp.asarray(thresholds, jnp.float32))
     latency, fused = gated_latency(ground_seconds, fusion_seconds, confidence, thresholds)
     mu = jnp.mean(fused.astype(jnp.float32), axis=-1)
-    l_g = jnp.mean(jnp.asarray(ground_seconds, jnp.float32))
-    l_f = jnp.mean(jnp.asarray(fusion_seconds, jnp.float32))
+    l_g = jnp.broadcast_to(jnp.mean(jnp.asarray(ground_seconds, jnp.float32)), mu.shape)
+    l_extra = jnp.broadcast_to(jnp.mean(jnp.asarray(fusion_seconds, jnp.float32)), mu.shape)
     return {
         "mean_latency": jnp.mean(latency, axis=-1),
         "mu": mu,
-        "theorem2": theory.theorem2_latency(jnp.broadcast_to(l_g, mu.shape), mu, jnp.broadcast_to(l_f, mu.shape)),
+        "theorem2": theory.theorem2_latency(l_g, mu, l_g + l_extra),
+        "reuse": theory.theorem2_reuse_latency(l_g, mu, l_extra),
     }
 
 
@@ -223,12 +228,15 @@ class LatencyReport:
       aerial_s: median aerial stage time.
       transfer_s: modelled transfer time of one payload.
       head_s: median fusion head time.
-      l_f: ``aerial_s + transfer_s + head_s`` (Theorem 2's ``l_f``).
+      l_extra: ``aerial_s + transfer_s + head_s``, the fusion path alone.
+      l_f: ``ungated_mean``, the papers' ``l_f`` (latency of always fusing).
       mu: fraction of the run's decisions sent to fusion.
       gated_mean: measured mean latency per decision of the gated run.
       ungated_mean: measured mean of the same run fusing every decision.
-      theorem2_gated: ``l_g + mu l_f`` (:func:`jaxtrail.theory.theorem2_latency`).
-      theorem2_ungated: ``l_g + l_f`` (Theorem 2 with ``mu = 1``).
+      theorem2_gated: ``l_g + mu l_f``, Theorem 2 as the papers state it
+        (:func:`jaxtrail.theory.theorem2_latency`).
+      reuse_gated: ``l_g + mu l_extra``, the reuse decomposition
+        (:func:`jaxtrail.theory.theorem2_reuse_latency`).
       max_fusion_rate: Theorem 2's bound ``1 - l_g / l_f`` on ``mu`` for ``l_s < l_f``.
       confidence: per-decision ground confidence psi.
       fused: per-decision gate outcome (``psi < threshold``).
@@ -253,12 +261,13 @@ class LatencyReport:
     aerial_s: float
     transfer_s: float
     head_s: float
+    l_extra: float
     l_f: float
     mu: float
     gated_mean: float
     ungated_mean: float
     theorem2_gated: float
-    theorem2_ungated: float
+    reuse_gated: float
     max_fusion_rate: float
     confidence: tuple[float, ...]
     fused: tuple[bool, ...]
@@ -347,10 +356,12 @@ def fig12_summary(reports: Sequence[LatencyReport]) -> dict:
         decision and the feature run).
 
     Returns:
-      ``{"ground_latency_s": l_g, "fusion_latency_s": {kind: l_f}, "threshold": t,
-      "runs": [{"name", "input", "gated", "latency_s", "fusion_rate"}, ...]}``: two runs
-      per kind (with and without the gate). ``l_g`` is the mean of the reports'
-      ``l_g`` (the same ground classifier, timed once per report).
+      ``{"ground_latency_s": l_g, "fusion_latency_s": {kind: l_f}, "extra_latency_s":
+      {kind: l_extra}, "transfer_s": {kind: modelled link time}, "payload_bytes":
+      {kind: bytes}, "link": the link model, "threshold": t, "runs": [{"name", "input",
+      "gated", "latency_s", "fusion_rate"}, ...]}``: two runs per kind (with and
+      without the gate). ``l_g`` is the mean of the reports' ``l_g`` (the same ground
+      classifier, timed once per report); ``l_f`` is each kind's always-fusing mean.
 
     Raises:
       ValueError: no reports, a repeated input kind, or differing thresholds.
@@ -374,6 +385,10 @@ def fig12_summary(reports: Sequence[LatencyReport]) -> dict:
         "format": REPORT_FORMAT + "/fig12",
         "ground_latency_s": float(np.mean([r.l_g for r in reports])),
         "fusion_latency_s": {r.input_kind: r.l_f for r in reports},
+        "extra_latency_s": {r.input_kind: r.l_extra for r in reports},
+        "transfer_s": {r.input_kind: r.transfer_s for r in reports},
+        "payload_bytes": {r.input_kind: r.payload_bytes for r in reports},
+        "link": reports[0].link,
         "threshold": reports[0].threshold,
         "runs": runs,
     }
@@ -409,7 +424,7 @@ def _extractor(model) -> Callable:
     def extract(params, frame):
         _, aux = model.apply(params, models.prepare_images(frame, model.image_size), train=False)
         probs = aux["probs"]
-        # psi (SPEC section 3) and the ground class (first argmax, as jaxtrail.gate).
+        # psi (the gate's confidence) and the ground class (first argmax, as jaxtrail.gate).
         return probs, aux["features"], gate.confidence(probs)[0], first_argmax(probs)[0]
 
     return jax.jit(extract)
@@ -547,7 +562,7 @@ def measure_latency(
         decide(i % n_decisions)
     # The median repeats and the run (one decision per frame pair, SF-Cooper Fig. 12's
     # one per metre) alternate call by call, so a change of load on the shared machine
-    # (PERF-NOTES.md) moves both alike and Theorem 2 is compared like with like.
+    # moves both alike and Theorem 2 is compared like with like.
     repeats, run = [], []
     for step in range(max(n_repeats, n_decisions)):
         if step < n_repeats:
@@ -556,18 +571,19 @@ def measure_latency(
             run.append(decide(step))
     l_g, aerial_s, head_s = (float(v) for v in np.median(np.asarray(repeats, np.float64), axis=0))
     transfer_s = link.transfer_seconds(n_values)
-    l_f = aerial_s + transfer_s + head_s
+    l_extra = aerial_s + transfer_s + head_s
     ground_seconds = np.asarray([r[0] for r in run], np.float64)
     aerial_seconds = np.asarray([r[1] for r in run], np.float64)
     head_seconds = np.asarray([r[2] for r in run], np.float64)
     confidence = np.asarray([r[3] for r in run], np.float32)
     ground_decision = [r[4] for r in run]
     fused_decision = [r[5] for r in run]
-    fused = confidence < np.float32(threshold)  # the strict rule of jaxtrail.gate
+    fused = np.asarray(gate.fuse_mask(confidence, np.float32(threshold)))
     fusion_seconds = aerial_seconds + transfer_s + head_seconds
     gated = ground_seconds + np.where(fused, fusion_seconds, 0.0)
     ungated = ground_seconds + fusion_seconds
     mu = float(np.mean(fused))
+    l_f = float(np.mean(ungated))  # the papers' l_f: the always-fusing system, measured
     return LatencyReport(
         input_kind=input_kind,
         threshold=float(threshold),
@@ -580,12 +596,13 @@ def measure_latency(
         aerial_s=aerial_s,
         transfer_s=transfer_s,
         head_s=head_s,
+        l_extra=l_extra,
         l_f=l_f,
         mu=mu,
         gated_mean=float(np.mean(gated)),
-        ungated_mean=float(np.mean(ungated)),
+        ungated_mean=l_f,
         theorem2_gated=float(theory.theorem2_latency(np.float64(l_g), np.float64(mu), np.float64(l_f))),
-        theorem2_ungated=l_g + l_f,
+        reuse_gated=float(theory.theorem2_reuse_latency(np.float64(l_g), np.float64(mu), np.float64(l_extra))),
         max_fusion_rate=float(theory.theorem2_max_fusion_rate(np.float64(l_g), np.float64(l_f))),
         confidence=tuple(float(c) for c in confidence),
         fused=tuple(bool(f) for f in fused),

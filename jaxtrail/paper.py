@@ -20,7 +20,9 @@ import copy
 from typing import Any
 
 __all__ = [
+    "ALEXNET",
     "CONFUSION",
+    "DNN_HPARAMS",
     "DL_COOPER_ACCURACY_PCT",
     "DL_COOPER_THRESHOLD",
     "FIG5_FIG6_END_POINTS_PCT",
@@ -103,6 +105,12 @@ THEOREM1_EXAMPLE = {"G": 0.775, "F": 0.952, "max_false_positive_rate": 0.852}
 
 # SF-Cooper section 4.4: l_g about 0.18 s, l_f about 1.92 s.
 THEOREM2_EXAMPLE = {"ground_latency_s": 0.18, "fusion_latency_s": 1.92}
+
+# SF-Cooper section 4.2: the four-layer DNN's hyperparameters (eq. 2 sums the loss over samples).
+DNN_HPARAMS = {"learning_rate": 0.7, "lambda": 3e-5, "max_epochs": 300, "tol": 1e-5}
+
+# The papers' classifier: AlexNet fine-tuned at 227 x 227, FC7 features of 4,096 values.
+ALEXNET = {"input_size": 227, "feature_dim": 4096, "decision_dim": 3}
 
 # SF-Cooper test set: basic pairs per class and limited-view pairs per class.
 TEST_SET = {

@@ -45,7 +45,7 @@ class ReproduceConfig:
     dnn_max_epochs: int = 300
     dnn_batch_size: int = 128
     train_epochs: int | None = None  # None: the training profile's
-    latency_threshold: float | None = None  # None: the eq. 7 threshold of the basic set
+    latency_threshold: float | None = None  # None: the run's eq. 7 threshold (fusion split)
     latency_decisions: int = 300  # decisions in the Fig. 12 run (one per metre)
     image_size: tuple[int, int] | None = None  # real data only; None: the profile's
     progress: bool = True
@@ -200,9 +200,7 @@ def _analyze_stage(stages, cfg, predictions, latency) -> Path:
     from jaxtrail.commands.analyze import analyze_dir
 
     def fn(folder: Path):
-        measured = json.loads((latency / "summary.json").read_text())
-        analyze_dir(str(predictions), str(folder), ground_latency_s=measured["theorem2"]["l_g"],
-                    fusion_latency_s=measured["theorem2"]["l_f"], log=stages.log)
+        analyze_dir(str(predictions), str(folder), latency_summary=str(latency / "summary.json"), log=stages.log)
 
     return stages.run("analyze", {}, [predictions, latency], fn)
 
@@ -210,12 +208,12 @@ def _analyze_stage(stages, cfg, predictions, latency) -> Path:
 LATENCY_HEADS = {"decision": "svm", "feature": "dnn"}  # the papers' best head per input (Table 3)
 
 
-def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, features) -> Path:
-    """Times l_g, l_f and a gated run (Fig. 12) with the trained classifiers and heads.
+def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, features, predictions) -> Path:
+    """Times l_g, l_extra, l_f and a gated run (Fig. 12) with the trained classifiers and heads.
 
     The heads are fitted here (one seed) on the features the fuse stage trains on; the
-    gate threshold is DL-Cooper's eq. 7 choice on that split (never the test split),
-    unless ``latency_threshold`` is given.
+    gate threshold is the run's one eq. 7 threshold, which the fuse stage chose on that
+    split (``threshold.json``), unless ``latency_threshold`` is given.
     """
     conf = {"threshold": cfg.latency_threshold, "decisions": cfg.latency_decisions, "seed": cfg.seed,
             "heads": LATENCY_HEADS, "dnn": [cfg.dnn_max_epochs, cfg.dnn_batch_size]}
@@ -223,10 +221,9 @@ def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, feat
     def fn(folder: Path):
         import jax
 
-        from jaxtrail import data, fusion, latency, theory, train
+        from jaxtrail import data, fusion, latency, train
         from jaxtrail.commands.fuse import load_split
         from jaxtrail.fusion import dnn
-        from jaxtrail.surface import EQ7_SMOOTHING
 
         ground_model, ground_params = train.load_params(str(ground_run))
         aerial_model, aerial_params = train.load_params(str(aerial_run))
@@ -234,11 +231,7 @@ def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, feat
         fit_split = load_split(str(features), split)
         threshold = cfg.latency_threshold
         if threshold is None:
-            correct = np.argmax(fit_split["ground_probs"], axis=-1) == fit_split["label"]
-            grid = np.linspace(0.0, 1.0, 101, dtype=np.float32)
-            best, _ = theory.select_threshold(fit_split["ground_confidence"], correct, grid,
-                                              smoothing=EQ7_SMOOTHING)
-            threshold = float(best)
+            threshold = float(json.loads((predictions / "threshold.json").read_text())["threshold"])
         test = data.load(str(data_dir), "test")
         n = min(cfg.latency_decisions, len(test))
         frames = [test[i] for i in range(n)]
@@ -260,18 +253,18 @@ def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, feat
                                              input_kind=kind, threshold=threshold)
             latency.save_report(report, folder / f"latency_{kind}.json")
             reports.append(report)
-            summary["kinds"][kind] = {"head": head_name, "l_g": report.l_g, "l_f": report.l_f, "mu": report.mu,
-                                      "gated_mean": report.gated_mean, "theorem2_gated": report.theorem2_gated}
+            summary["kinds"][kind] = {"head": head_name, "l_g": report.l_g, "l_extra": report.l_extra,
+                                      "l_f": report.l_f, "mu": report.mu, "gated_mean": report.gated_mean,
+                                      "theorem2_gated": report.theorem2_gated, "reuse_gated": report.reuse_gated,
+                                      "transfer_s": report.transfer_s, "link": report.link}
             stages.log(f"[latency] {kind} fusion ({head_name}): l_g {report.l_g * 1e3:.2f} ms, "
-                       f"l_f {report.l_f * 1e3:.2f} ms, mu {report.mu:.2f}, gated mean "
-                       f"{report.gated_mean * 1e3:.2f} ms vs Theorem 2 {report.theorem2_gated * 1e3:.2f} ms")
-        # Theorem 2 in the analysis uses feature fusion (SF-Cooper's setting).
-        chosen = summary["kinds"].get("feature") or next(iter(summary["kinds"].values()))
-        summary["theorem2"] = {"l_g": chosen["l_g"], "l_f": chosen["l_f"]}
+                       f"l_extra {report.l_extra * 1e3:.2f} ms, always fusing (l_f) {report.l_f * 1e3:.2f} ms, "
+                       f"mu {report.mu:.2f}, gated mean {report.gated_mean * 1e3:.2f} ms vs Theorem 2 "
+                       f"{report.theorem2_gated * 1e3:.2f} ms, reuse {report.reuse_gated * 1e3:.2f} ms")
         _write_json(folder / "summary.json", summary)
         latency.save_fig12(reports, folder / "latency.json")  # what the report reads (Fig. 12)
 
-    return stages.run("latency", conf, [data_key, ground_run, aerial_run, features], fn)
+    return stages.run("latency", conf, [data_key, ground_run, aerial_run, features, predictions], fn)
 
 
 def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analysis, latency) -> Path:
@@ -333,7 +326,8 @@ def reproduce(cfg: ReproduceConfig, log: Callable[[str], None] = print) -> dict:
         arrays_cache.clear()
         features = step("extract", _extract_stage(stages, cfg, data_dir, data_key, ground, aerial))
         predictions = step("fuse", _fuse_stage(stages, cfg, features))
-        latency = step("latency", _latency_stage(stages, cfg, data_dir, data_key, ground, aerial, features))
+        latency = step("latency", _latency_stage(stages, cfg, data_dir, data_key, ground, aerial, features,
+                                                 predictions))
         analysis = step("analyze", _analyze_stage(stages, cfg, predictions, latency))
         step("report", _report_stage(stages, cfg, out, data_dir, features, predictions, analysis, latency))
     finally:

@@ -175,6 +175,8 @@ class ReportInputs(NamedTuple):
       meta: the features' ``meta.json`` or None.
       latency: the latency JSON or None.
       paths: where each came from (strings or None), recorded in the results.
+      fusion_split: arrays of ``PRED_DIR/fusion.npz`` (the heads' training split:
+        ``label``, ``limited_view``, ``ground_probs``, ``aerial_probs``, ...) or None.
     """
 
     predictions: Mapping[str, np.ndarray]
@@ -185,6 +187,7 @@ class ReportInputs(NamedTuple):
     meta: Mapping[str, Any] | None = None
     latency: Mapping[str, Any] | None = None
     paths: Mapping[str, str | None] | None = None
+    fusion_split: Mapping[str, np.ndarray] | None = None
 
 
 def _read_json(path: str) -> Any:
@@ -241,7 +244,9 @@ def load_inputs(paths: RunPaths) -> ReportInputs:
         meta = _read_json(meta_path) if os.path.isfile(meta_path) else None
     latency = _load_latency(paths.latency_file) if paths.latency_file else None
     recorded = {k: (os.path.abspath(v) if v else None) for k, v in dataclasses.asdict(paths).items()}
-    return ReportInputs(predictions, manifest, surface, theorems, threshold, meta, latency, recorded)
+    fusion_path = os.path.join(paths.predictions_dir, "fusion.npz")
+    fusion_split = atomic.read_npz(fusion_path) if os.path.isfile(fusion_path) else None
+    return ReportInputs(predictions, manifest, surface, theorems, threshold, meta, latency, recorded, fusion_split)
 
 
 # ---------------------------------------------------------------------------------
@@ -349,8 +354,8 @@ def _check_analysis(surface: Mapping[str, Any], theorems: Mapping[str, Any], thr
                     combos: list[dict], n_locations: int) -> None:
     for name, payload, keys in (
         ("surface.json", surface, ("thresholds", "n_locations", "gate", "combos")),
-        ("theorems.json", theorems, ("theorem1", "theorem1_paper_check", "theorem2")),
-        ("threshold.json", threshold, ("threshold", "basic", "all")),
+        ("theorems.json", theorems, ("theorem1", "theorem1_prediction", "theorem1_paper_check", "theorem2")),
+        ("threshold.json", threshold, ("threshold", "threshold_exact", "thresholds", "f", "f_exact", "split")),
     ):
         if not isinstance(payload, Mapping):
             raise ValueError(f"{name}: expected a JSON object")
@@ -364,8 +369,9 @@ def _check_analysis(surface: Mapping[str, Any], theorems: Mapping[str, Any], thr
     absent = [c["name"] for c in combos if c["name"] not in names]
     if absent:
         raise ValueError(f"surface.json: no entry for combo(s) {absent} (stale analysis?)")
-    if list(threshold["threshold"]) != list(surface["thresholds"]):
-        raise ValueError("threshold.json: its thresholds differ from surface.json's (stale analysis?)")
+    for value in (threshold["threshold"], 1.0):
+        if not any(abs(float(t) - float(value)) < 1e-9 for t in surface["thresholds"]):
+            raise ValueError(f"surface.json: its thresholds lack {value} (the eq. 7 threshold or 1; stale analysis?)")
 
 
 # ---------------------------------------------------------------------------------
@@ -586,9 +592,9 @@ def _threshold_surface(surface, ref) -> dict:
 
 
 def _threshold_choice(surface, threshold, combos, ref) -> dict:
-    """DL-Cooper eq. 7: f(t), the threshold it picks, and what that threshold gives."""
+    """DL-Cooper eq. 7: the run's one threshold, chosen on the heads' training split."""
     thresholds = np.asarray(surface["thresholds"], np.float64)
-    chosen = float(threshold["basic"]["best_threshold"])
+    chosen = float(threshold["threshold"])
     i_chosen = _nearest_index(thresholds, chosen)
     i_one = _nearest_index(thresholds, 1.0)
     last = int(surface["n_locations"])
@@ -604,21 +610,22 @@ def _threshold_choice(surface, threshold, combos, ref) -> dict:
             "basic_change": _num(accuracy[i_chosen, 0] - accuracy[i_one, 0]),
             "all_change": _num(accuracy[i_chosen, last] - accuracy[i_one, last]),
         })
-    # The choice maximises the smoothed curve (``f``); eq. 7 as written is ``f_exact``
-    # (absent in analyses written before the smoothing existed, where ``f`` is exact).
-    f_basic = threshold["basic"]["f"]
-    f_exact = threshold["basic"].get("f_exact", f_basic)
+    f_exact = threshold["f_exact"]
     recommended = ref["threshold"]["sf_cooper_recommended"]
+    share_one = surface["gate"].get("share_psi_one", {})
     return {
-        "thresholds": _nums(thresholds),
-        "f": [None if v is None else _num(v) for v in f_basic],
+        "split": str(threshold["split"]),
+        "thresholds": _nums(threshold["thresholds"]),
+        "f": [None if v is None else _num(v) for v in threshold["f"]],
         "f_exact": [None if v is None else _num(v) for v in f_exact],
-        "f_all": [None if v is None else _num(v) for v in threshold["all"]["f"]],
         "smoothing": _num(threshold.get("smoothing", 0.0)),
+        "used": str(threshold.get("used", "smoothed")),
+        "n_interior": threshold.get("n_interior"),
         "n_infinite": int(sum(v is None for v in f_exact)),
-        "n_thresholds": int(thresholds.size),
+        "n_thresholds": int(len(threshold["thresholds"])),
         "chosen": _num(thresholds[i_chosen]),
-        "chosen_all": _num(threshold["all"]["best_threshold"]),
+        "chosen_exact": _num(threshold["threshold_exact"]),
+        "exact_equals_used": bool(abs(float(threshold["threshold_exact"]) - chosen) < 1e-9),
         "one": _num(thresholds[i_one]),
         "index_chosen": i_chosen,
         "index_one": i_one,
@@ -629,12 +636,14 @@ def _threshold_choice(surface, threshold, combos, ref) -> dict:
         "fusion_rate_basic": _num(gate_mu[i_chosen, 0]),
         "fusion_rate_all": _num(gate_mu[i_chosen, last]),
         "fusion_rate_basic_at_one": _num(gate_mu[i_one, 0]),
+        "share_psi_one_test": _num(share_one.get("all")),
+        "share_psi_one_split": _num(threshold.get("share_psi_one")),
         "combos": per_combo,
     }
 
 
 def _theorem1(theorems, choice, combos, n_locations, ref) -> dict:
-    """Theorem 1 at the chosen threshold and at 1, basic set and all locations."""
+    """Theorem 1 with the papers' p = p_w on the test split, and as a prediction."""
     rows = []
     wanted = {c["name"]: c for c in combos}
     for row in theorems["theorem1"]:
@@ -645,36 +654,99 @@ def _theorem1(theorems, choice, combos, n_locations, ref) -> dict:
             def at(key):
                 return float(row[key][index]) if row[key][index] is not None else float("nan")
             G, F = float(row["G"]), float(row["F"])
-            p, p_max = at("p"), float(row["max_false_positive_rate"])
+            p, p_max = at("p_w"), float(row["max_false_positive_rate"])
             H = at("H_measured")
             rows.append({
                 "combo": row["combo"], "label": _combo_label(wanted[row["combo"]]), "subset": subset,
                 "locations": int(row["locations"]), "which": which, "threshold": _num(at("threshold")),
-                "G": _num(G), "F": _num(F), "p": _num(p), "p_c": _num(at("p_c")), "p_w": _num(at("p_w")),
-                "mu": _num(at("mu")), "H_measured": _num(H), "H_single_rate": _num(at("H_single_rate")),
+                "G": _num(G), "F": _num(F), "p": _num(p), "p_c": _num(at("p_c")), "p_w": _num(p),
+                "mu": _num(at("mu")), "H_measured": _num(H), "H_papers": _num(at("H_papers")),
                 "H_two_rate": _num(at("H_two_rate")), "max_false_positive_rate": _num(p_max),
-                "single_rate_error": _num(at("H_single_rate") - H), "two_rate_error": _num(at("H_two_rate") - H),
+                "papers_error": _num(at("H_papers") - H), "two_rate_error": _num(at("H_two_rate") - H),
                 "predicted_gain": bool(p <= p_max), "measured_gain": bool(H >= G),
             })
     if not rows:
         raise ValueError("theorems.json: no Theorem 1 row for any combo of the predictions")
+    prediction = []
+    for row in theorems.get("theorem1_prediction", []):
+        if row["combo"] not in wanted:
+            continue
+        prediction.append({
+            "combo": row["combo"], "label": _combo_label(wanted[row["combo"]]), "subset": row["subset"],
+            "threshold": _num(row["threshold"]), "n_fusion": int(row["n_fusion"]), "n_test": int(row["n_test"]),
+            **{k: _num(row[k]) for k in ("G", "mu", "p_c", "p_w", "F", "F_c", "F_w", "H_predicted", "H_papers",
+                                          "H_measured", "se_measured", "se_predicted", "error", "papers_error")},
+            "z": _num(row["z"]) if row.get("z") is not None else None,
+            "within_2se": bool(row.get("z") is not None and abs(row["z"]) <= 2.0),
+        })
     check = theorems["theorem1_paper_check"]
-    single = [abs(r["single_rate_error"]) for r in rows if r["single_rate_error"] is not None]
+    papers = [abs(r["papers_error"]) for r in rows if r["papers_error"] is not None]
     two = [abs(r["two_rate_error"]) for r in rows if r["two_rate_error"] is not None]
+    errors = [abs(r["error"]) for r in prediction if r["error"] is not None]
+    papers_pred = [abs(r["papers_error"]) for r in prediction if r["papers_error"] is not None]
     return {
         "rows": rows,
+        "prediction": prediction,
         "summary": {
             "n_rows": len(rows),
             "n_agree": sum(r["predicted_gain"] == r["measured_gain"] for r in rows),
             "n_measured_gain": sum(r["measured_gain"] for r in rows),
-            "max_single_rate_error": _num(max(single)) if single else None,
+            "max_papers_error": _num(max(papers)) if papers else None,
             "max_two_rate_error": _num(max(two)) if two else None,
+            "n_predicted": len(prediction),
+            "n_within_2se": sum(r["within_2se"] for r in prediction),
+            "max_prediction_error": _num(max(errors)) if errors else None,
+            "mean_prediction_error": _num(np.mean(errors)) if errors else None,
+            "mean_papers_prediction_error": _num(np.mean(papers_pred)) if papers_pred else None,
         },
         "paper_check": {
             "G": _num(check["G"]), "F": _num(check["F"]),
             "max_false_positive_rate": _num(check["max_false_positive_rate"]),
             "paper_max_false_positive_rate": ref["theorem1_example"]["max_false_positive_rate"],
         },
+    }
+
+
+def _error_overlap(predictions, fusion_split) -> dict:
+    """How often both robots are wrong, against independence, and the oracle ceiling."""
+    rows = []
+    for split, arrays in (("fusion", fusion_split), ("test", predictions)):
+        if arrays is None:
+            continue
+        label = np.asarray(arrays["label"])
+        ground_wrong = np.argmax(arrays["ground_probs"], axis=-1) != label
+        aerial_wrong = np.argmax(arrays["aerial_probs"], axis=-1) != label
+        limited = np.asarray(arrays["limited_view"], bool)
+        for subset, mask in (("basic", ~limited), ("all", np.ones_like(limited))):
+            if not mask.any():
+                continue
+            g, a = float(ground_wrong[mask].mean()), float(aerial_wrong[mask].mean())
+            both = float((ground_wrong & aerial_wrong)[mask].mean())
+            product = g * a
+            rows.append({"split": split, "subset": subset, "n": int(mask.sum()),
+                         "ground_error": _num(g), "aerial_error": _num(a), "both_wrong": _num(both),
+                         "independent": _num(product), "ratio": _num(both / product) if product > 0 else None,
+                         "oracle_ceiling": _num(1.0 - both)})
+    return {"rows": rows}
+
+
+def _deviations(predictions, fusion_split, manifest, meta, latency, choice) -> dict:
+    """The numbers behind the report's list of deviations from the papers."""
+    n_test = int(np.asarray(predictions["label"]).shape[0])
+    n_fusion = int(np.asarray(fusion_split["label"]).shape[0]) if fusion_split is not None else None
+    link = (latency or {}).get("link")
+    models = {view: str(info.get("model", {}).get("name", "?")) for view, info in ((meta or {}).get("models")
+                                                                                   or {}).items()}
+    return {
+        "train_split": (manifest or {}).get("train_split"),
+        "n_fusion": n_fusion, "n_test": n_test,
+        "fusion_to_test": _num(n_fusion / n_test) if n_fusion else None,
+        "paper_fusion_ratio": [6, 4],
+        "smoothing": choice["smoothing"], "threshold": choice["chosen"], "threshold_exact": choice["chosen_exact"],
+        "link": link, "bandwidth_mbps": _num(link["bandwidth_bps"] / 1e6) if link else None, "models": models,
+        "dnn": dict(paper.DNN_HPARAMS),
+        "effective_lambda": _num(paper.DNN_HPARAMS["lambda"] * n_fusion) if n_fusion else None,
+        "alexnet": dict(paper.ALEXNET),
     }
 
 
@@ -734,12 +806,10 @@ def _latency_value(latency: Mapping[str, Any], keys: Sequence[str], kind: str | 
 
 
 def _latency_and_theorem2(latency, latency_path, theorems, choice) -> tuple[dict, dict]:
-    """Fig. 12 (measured latency per decision) and Theorem 2 at the chosen threshold."""
-    from jaxtrail import theory  # jax import kept out of the module import
-
+    """Fig. 12 (measured latency per decision) and Theorem 2 (computed by the analysis)."""
     where = latency_path or "latency JSON"
     if latency is None:
-        lat = {"available": False, "source": None, "series": [], "summary": {}}
+        lat = {"available": False, "source": None, "series": [], "summary": {}, "link": None, "transfer": []}
     else:
         if not isinstance(latency, Mapping):
             raise ValueError(f"{where}: expected a JSON object")
@@ -748,45 +818,24 @@ def _latency_and_theorem2(latency, latency_path, theorems, choice) -> tuple[dict
         means = {(s["input"], s["gated"]): s["mean_s"] for s in series}
         if ("decision", False) in means and ("feature", False) in means and means[("decision", False)] > 0:
             summary["feature_over_decision"] = _num(means[("feature", False)] / means[("decision", False)])
+            gap = means[("feature", False)] - means[("decision", False)]
+            transfer = latency.get("transfer_s") or {}
+            if gap > 0 and "feature" in transfer and "decision" in transfer:
+                summary["link_share_of_gap"] = _num((transfer["feature"] - transfer["decision"]) / gap)
         for kind in ("decision", "feature"):
             if (kind, True) in means and (kind, False) in means and means[(kind, False)] > 0:
                 summary[f"gated_over_always_{kind}"] = _num(means[(kind, True)] / means[(kind, False)])
-        lat = {"available": True, "source": where, "series": series, "summary": summary}
-
+        transfer = [{"input": kind, "transfer_s": _num(value),
+                     "payload_bytes": (latency.get("payload_bytes") or {}).get(kind)}
+                    for kind, value in sorted((latency.get("transfer_s") or {}).items())]
+        link = latency.get("link")
+        lat = {"available": True, "source": where, "series": series, "summary": summary, "link": link,
+               "bandwidth_mbps": _num(link["bandwidth_bps"] / 1e6) if link else None, "transfer": transfer}
     t2 = theorems["theorem2"]
-    mu = float(choice["fusion_rate_all"])
-    run_threshold = _num(latency.get("threshold")) if latency is not None else None
     rows = []
-    for kind in ("decision", "feature"):
-        measured = latency is not None
-        l_g = _latency_value(latency, ("ground_latency_s", "l_g"), None, where) if measured else None
-        l_f = _latency_value(latency, ("fusion_latency_s", "l_f"), kind, where) if measured else None
-        if l_g is None or l_f is None:
-            if measured and not any(s["input"] == kind for s in lat["series"]):
-                continue
-            l_g, l_f, source = float(t2["ground_latency_s"]), float(t2["fusion_latency_s"]), "analysis"
-        else:
-            source = "measured"
-        gated = [s for s in lat["series"] if s["input"] == kind and s["gated"]]
-        predicted = float(theory.theorem2_latency(l_g, mu, l_f))
-        max_mu = float(theory.theorem2_max_fusion_rate(l_g, l_f))
-        run_mu = gated[0]["fusion_rate"] if gated else None
-        run_predicted = float(theory.theorem2_latency(l_g, run_mu, l_f)) if run_mu is not None else None
-        measured_ls = gated[0]["mean_s"] if gated else None
-        rows.append({
-            "input": kind, "source": source, "ground_latency_s": _num(l_g), "fusion_latency_s": _num(l_f),
-            "ratio": _num(l_g / l_f) if l_f > 0 else None, "max_fusion_rate": _num(max_mu),
-            # At the report's threshold (eq. 7 on the basic test pairs), mu over all test pairs.
-            "fusion_rate": _num(mu), "predicted_s": _num(predicted),
-            "condition_holds": bool(mu < max_mu), "faster_than_always": bool(predicted < l_f),
-            # The measured run: its own threshold and fraction fused.
-            "run_threshold": run_threshold, "run_fusion_rate": run_mu, "run_predicted_s": _num(run_predicted),
-            "measured_s": measured_ls,
-            "run_error_s": _num(run_predicted - measured_ls) if run_predicted is not None and measured_ls is not None
-            else None,
-        })
-    theorem2 = {"threshold": choice["chosen"], "subset": "all", "rows": rows,
-                "analysis_source": t2.get("latency_source")}
+    for row in t2["rows"]:
+        rows.append({k: (_num(v) if isinstance(v, float) else v) for k, v in row.items()})
+    theorem2 = {"threshold": _num(t2.get("threshold", choice["chosen"])), "source": t2.get("source"), "rows": rows}
     return lat, theorem2
 
 
@@ -867,6 +916,13 @@ def build_results(inputs: ReportInputs) -> dict:
 
     table3 = _table3(combos, ground_correct, aerial_correct, basic, ref)
     choice = _threshold_choice(inputs.surface, inputs.threshold, combos, ref)
+    # Table 3 ("threshold 1": every pair fused) is the surface's t = 1 column, seed by seed.
+    by_name = {c["name"]: c for c in inputs.surface["combos"]}
+    table3["summary"]["surface_at_one_max_difference"] = _num(max(
+        float(np.max(np.abs(np.asarray(by_name[c["name"]]["accuracy"], np.float64)[:, choice["index_one"], 0]
+                            - c["accuracy_basic"]))) for c in combos))
+    table3["summary"]["share_psi_one"] = _num(float(np.mean(np.asarray(predictions["ground_confidence"])[basic]
+                                                            >= 1.0)))
     latency_path = (inputs.paths or {}).get("latency_file")
     latency, theorem2 = _latency_and_theorem2(inputs.latency, latency_path, inputs.theorems, choice)
     seeds = sorted({c["seeds"] for c in combos})
@@ -904,6 +960,8 @@ def build_results(inputs: ReportInputs) -> dict:
         "theorem1": _theorem1(inputs.theorems, choice, combos, n_locations, ref),
         "theorem2": theorem2,
         "latency": latency,
+        "error_overlap": _error_overlap(predictions, inputs.fusion_split),
+        "deviations": _deviations(predictions, inputs.fusion_split, inputs.manifest, meta, inputs.latency, choice),
         "samples": _samples(combos, table3, label, limited_view, ground_pred, aerial_pred,
                             np.asarray(predictions["index"])),
         "paper": ref,
@@ -987,6 +1045,13 @@ def _overview(results) -> str:
 def _section_table3(results) -> str:
     t = results["table3"]
     s = t["summary"]
+    softmax = [r for r in t["rows"] if r.get("head") == "softmax" and r["std"] is not None]
+    softmax_note = ""
+    if softmax:
+        spread = max(r["std"] for r in softmax)
+        softmax_note = (f"SOFTMAX's spread over seeds is at most {_pct(spread, 2)} points: its problem is "
+                        "convex, so every initialisation reaches the same optimum (the papers average over "
+                        "runs because their initialisation mattered).")
     rows = []
     for r in t["rows"]:
         note = " (the fit ignores the seed)" if r["kind"] == "fusion" and r["deterministic"] else ""
@@ -1015,9 +1080,73 @@ def _section_table3(results) -> str:
         + (f"; the sign of that difference differs for {', '.join(differing)}." if differing
            else "; the sign agrees for every head.")
         + " The synthetic world is not the papers' data, so the difference column compares two settings, "
-        "not two implementations.",
+        "not two implementations. "
+        f"These are the surface's t = {thr} column, seed by seed (largest difference "
+        f"{_frac(s['surface_at_one_max_difference'], 6)}); {_pct(s['share_psi_one'], 2)}% of the basic test "
+        f"pairs have psi = {thr} exactly in float32 and are fused at t = {thr} like every other."
+        + (f" {softmax_note}" if softmax_note else ""),
     ]
     return "\n".join(text)
+
+
+def _section_error_overlap(results) -> str:
+    rows = [[r["split"], r["subset"], r["n"], _pct(r["ground_error"]), _pct(r["aerial_error"]),
+             _pct(r["both_wrong"]), _pct(r["independent"]), _frac(r["ratio"], 2) if r["ratio"] is not None else "n/a",
+             _pct(r["oracle_ceiling"])] for r in results["error_overlap"]["rows"]]
+    text = ["## When both robots are wrong", "",
+            "Fusion can only be right where at least one robot is, unless a head guesses: 1 - (both wrong) is the "
+            "oracle ceiling of any head. If the two robots' errors were independent, both would be wrong on "
+            "(ground error) x (aerial error) of the pairs.", "",
+            _table(["split", "subset", "pairs", "ground wrong (%)", "aerial wrong (%)", "both wrong (%)",
+                    "if independent (%)", "both / independent", "oracle ceiling (%)"], rows)]
+    test = next((r for r in results["error_overlap"]["rows"] if r["split"] == "test" and r["subset"] == "basic"),
+                None)
+    if test is not None:
+        best = results["table3"]["summary"]
+        text += ["", "**What this shows.** "
+                 f"On the basic test pairs both robots are wrong on {_pct(test['both_wrong'])}%, "
+                 f"{_frac(test['ratio'], 2)} times the {_pct(test['independent'])}% of independent errors, which "
+                 f"caps fusion at {_pct(test['oracle_ceiling'])}%; the best head reaches {_pct(best['best_mean'])}%."]
+    return "\n".join(text)
+
+
+def _section_deviations(results) -> str:
+    d = results["deviations"]
+    models = ", ".join(f"{v} ({k})" for k, v in d["models"].items()) or "not recorded"
+    link = d["link"]
+    ratio = (f"{d['n_fusion']} fusion-split pairs against {d['n_test']} test pairs (ratio "
+             f"{_frac(d['fusion_to_test'], 2)}; DL-Cooper's fusion heads use a train:test ratio of "
+             f"{d['paper_fusion_ratio'][0]}:{d['paper_fusion_ratio'][1]})"
+             if d["n_fusion"] else f"{d['n_test']} test pairs")
+    dnn, alexnet = d["dnn"], d["alexnet"]
+    items = [
+        f"- **Held-out fusion split.** The heads train on the `{d['train_split']}` split, which the classifiers "
+        f"never saw, and are tested on the test split: {ratio}. The papers do not say which images their fusion "
+        "heads were trained on; training them on the classifiers' own training images would feed them "
+        "over-confident probabilities.",
+        "- **DNN loss.** The four-layer DNN averages the classification loss over samples where the papers' "
+        f"eq. 2 sums it, so the papers' lambda = {dnn['lambda']:g} acts on a mean: against a summed loss the "
+        "effective lambda is lambda x n"
+        + (f" = {d['effective_lambda']:.3g} for the {d['n_fusion']} training pairs" if d["n_fusion"] else "")
+        + f", and the learning rate {dnn['learning_rate']:g} applies to the mean gradient.",
+        "- **Input standardisation.** The DNN standardises each input with the training split's mean and "
+        f"standard deviation (the papers do not say; the {alexnet['feature_dim']:,} FC7 values and the "
+        f"{alexnet['decision_dim']} probabilities have very different scales). The SVM and SOFTMAX see the raw "
+        "values.",
+        f"- **Eq. 7 smoothing.** The threshold maximises eq. 7 with {d['smoothing']} added to each count, "
+        "among the thresholds that send some but not all of the correct and of the wrong ground decisions "
+        f"(t = {_frac(d['threshold'], 2)}; eq. 7 as written picks {_frac(d['threshold_exact'], 2)}).",
+        ("- **Modelled link.** The link between the robots is a model, not a measurement: "
+         f"{_frac(d['bandwidth_mbps'], 1)} Mbit/s and a {_ms(link['round_trip_s'])} round trip "
+         f"({link['value_bytes']} bytes per value). The papers measured Wi-Fi to a cloud server."
+         if link else "- **Link.** No latency was measured in this run."),
+        "- **Synthetic world.** The images are rendered by jaxtrail's own trail world (trees, canopies, "
+        "shadows, lighting and camera geometry after SF-Cooper's setup), not the papers' forest footage; "
+        "accuracies compare settings, not implementations.",
+        f"- **Classifiers.** This profile uses {models}; the papers fine-tune AlexNet at "
+        f"{alexnet['input_size']} x {alexnet['input_size']} (the `paper` profile).",
+    ]
+    return "\n".join(["## Deviations from the papers", "", *items])
 
 
 def _section_confusion(results) -> str:
@@ -1141,23 +1270,27 @@ def _section_threshold_choice(results) -> str:
         "## The threshold by DL-Cooper's eq. 7",
         "",
         "f(t) = (1 - CL(t)) WL(t) / (CL(t) (1 - WL(t))), with CL(t) / WL(t) the fraction of correct / wrong "
-        "ground decisions with psi < t, on the basic test pairs; the first maximum is the threshold. "
-        f"The choice adds {c['smoothing']} to each of the four counts (the Haldane-Anscombe correction; "
-        "as written, f is infinite wherever no correct or every wrong decision is below t, and its first "
-        "maximum is then such a degenerate t).",
+        f"ground decisions the gate sends at t (psi < t), on every pair of the {c['split']} split (the split the "
+        "heads train on, never the test split). Candidates are the thresholds that send some but not all of "
+        f"the correct and of the wrong decisions ({c['n_interior']} of {c['n_thresholds']}), where eq. 7 is "
+        "finite as written; the first maximum wins. "
+        f"The threshold used adds {c['smoothing']} to each of the four counts (the Haldane-Anscombe correction), "
+        "so that a threshold sending one or two wrong decisions and no correct one does not win on a single "
+        "sample. This one threshold is used everywhere below (the latency run, the theorem tables, the figures).",
         "",
         _table(["method", f"basic, t = {t} (%)", f"basic, t = {one} (%)", "change", f"all, t = {t} (%)",
                 f"all, t = {one} (%)", "change"], rows),
         _figure(results, "threshold"),
         "**What this shows.** "
-        f"Eq. 7 picks t = {t} here (on every test pair: {_frac(c['chosen_all'], 2)}); DL-Cooper found "
+        f"Eq. 7 with smoothing picks t = {t}; eq. 7 as written picks t = {_frac(c['chosen_exact'], 2)}"
+        f"{' (the same)' if c['exact_equals_used'] else ''}, and t = {t} is used. DL-Cooper found "
         f"{_frac(c['paper_threshold'], 2)} ({_frac(c['chosen_minus_paper'], 2, sign=True)} here) and SF-Cooper "
         f"recommends {_frac(rec[0], 2)} to {_frac(rec[1], 2)}, which t = {t} is "
         f"{'inside' if c['in_paper_recommended'] else 'outside'}. At t = {t} the gate sends "
-        f"{_pct(c['fusion_rate_basic'])}% of the basic pairs ({_pct(c['fusion_rate_all'])}% of all pairs) to "
-        f"fusion, against {_pct(c['fusion_rate_basic_at_one'])}% at t = {one}. f(t) is infinite at "
-        f"{c['n_infinite']} of {c['n_thresholds']} thresholds as written (no correct ground decision below t "
-        "yet, or every wrong one), which the figure leaves out of the exact curve.",
+        f"{_pct(c['fusion_rate_basic'])}% of the basic test pairs ({_pct(c['fusion_rate_all'])}% of all test "
+        f"pairs) to fusion, against {_pct(c['fusion_rate_basic_at_one'])}% at t = {one}. "
+        f"{_pct(c['share_psi_one_test'], 2)}% of the test pairs have psi = {one} exactly in float32 "
+        f"({_pct(c['share_psi_one_split'], 2)}% on the {c['split']} split); t = {one} fuses them too.",
     ]
     return "\n".join(text)
 
@@ -1166,61 +1299,99 @@ def _section_theorem1(results) -> str:
     t1 = results["theorem1"]
     s, chk = t1["summary"], t1["paper_check"]
     rows = [[r["label"], f"basic + {r['locations']}", _frac(r["threshold"], 2), _frac(r["G"]), _frac(r["F"]),
-             _frac(r["p"]), _frac(r["p_c"]), _frac(r["p_w"]), _frac(r["H_measured"]), _frac(r["H_single_rate"]),
-             _frac(r["H_two_rate"]), _frac(r["max_false_positive_rate"])] for r in t1["rows"]]
+             _frac(r["p_w"]), _frac(r["p_c"]), _frac(r["H_measured"]), _frac(r["H_papers"]),
+             _frac(r["max_false_positive_rate"])] for r in t1["rows"]]
     text = [
         "## Theorem 1: accuracy of the gated system",
         "",
-        "G ground accuracy, F fusion accuracy (every pair fused), p the gate's error rate counted once "
-        "(correct pairs sent + wrong pairs kept, over all pairs), p_c = correct pairs sent / correct pairs, "
-        "p_w = wrong pairs kept / wrong pairs. H predicted by Theorem 1 (one rate p) and by the exact two-rate "
-        "split; p_max: H ≥ G iff p ≤ p_max. Means over seeds, at the eq. 7 threshold and at the grid's threshold "
-        f"nearest {_frac(results['overview']['table3_threshold'], 0)}.",
+        "G ground accuracy, F fusion accuracy (every pair fused), p_w = wrong ground decisions not sent to "
+        "fusion / wrong ground decisions (the papers' p), p_c = correct ground decisions sent / correct ones "
+        "(for which the papers reuse the same p). H by the papers' Theorem 1 uses p = p_w for both; "
+        "p_max: H ≥ G iff p ≤ p_max. Test split, means over seeds, at the eq. 7 threshold and at "
+        f"{_frac(results['overview']['table3_threshold'], 0)}.",
         "",
-        _table(["method", "subset", "t", "G", "F", "p", "p_c", "p_w", "H measured", "H Theorem 1",
-                "H two-rate", "p_max"], rows),
+        _table(["method", "subset", "t", "G", "F", "p_w (papers' p)", "p_c", "H measured", "H Theorem 1",
+                "p_max"], rows),
         "",
         "**What this shows.** "
-        f"The two-rate split reproduces the measured H to within {_frac(s['max_two_rate_error'], 4)} (it is "
-        f"an identity up to the mean over seeds); Theorem 1's single-rate formula is off by up to "
-        f"{_frac(s['max_single_rate_error'], 4)}. Its condition p ≤ p_max predicts whether H ≥ G correctly in "
-        f"{s['n_agree']} of {s['n_rows']} rows (H ≥ G holds in {s['n_measured_gain']}). The paper's example "
-        f"G = {_frac(chk['G'])}, F = {_frac(chk['F'])} gives p ≤ {_frac(chk['max_false_positive_rate'])} with "
-        f"jaxtrail's formula, {_frac(chk['paper_max_false_positive_rate'])} in the paper.",
+        f"With the papers' p, Theorem 1 is off the measured H by up to {_frac(s['max_papers_error'], 4)}, "
+        f"because the gate's two errors are not one rate (p_c ≠ p_w). Its condition p ≤ p_max says correctly "
+        f"whether H ≥ G in {s['n_agree']} of {s['n_rows']} rows (H ≥ G holds in {s['n_measured_gain']}). Keeping "
+        f"the two rates and the fusion accuracies on the two subsets sent apart gives H exactly (largest "
+        f"difference {_frac(s['max_two_rate_error'], 4)}, rounding). The papers' example G = {_frac(chk['G'])}, "
+        f"F = {_frac(chk['F'])} gives p ≤ {_frac(chk['max_false_positive_rate'])} with jaxtrail's formula, "
+        f"{_frac(chk['paper_max_false_positive_rate'])} in the paper.",
     ]
+    if t1["prediction"]:
+        prows = [[r["label"], r["subset"], _frac(r["G"]), _frac(r["p_c"]), _frac(r["p_w"]), _frac(r["F_c"]),
+                  _frac(r["F_w"]), _frac(r["H_predicted"]), _frac(r["H_papers"]), _frac(r["H_measured"]),
+                  _frac(r["se_measured"]), _frac(r["error"], 4, sign=True),
+                  _frac(r["z"], 2, sign=True) if r["z"] is not None else "n/a"] for r in t1["prediction"]]
+        text += [
+            "",
+            "### Theorem 1 as a prediction",
+            "",
+            f"The rates and the fusion accuracies are estimated on the split the heads train on "
+            f"({max(r['n_fusion'] for r in t1['prediction'])} pairs in all; "
+            "the heads' decisions there are out-of-fold: each location's pairs are predicted by a head fitted "
+            "on the other half of the locations, one seed), then H is predicted for the test split at the same "
+            "threshold and compared with the H measured there (mean over seeds). se: the binomial standard "
+            "error of the measured H; z: the error over the combined standard error of both.",
+            "",
+            _table(["method", "subset", "G", "p_c", "p_w", "F_c", "F_w", "H predicted (two rates)",
+                    "H predicted (Theorem 1)", "H measured", "se", "error", "z"], prows),
+            "",
+            "**What this shows.** "
+            f"The two-rate prediction from the fusion split is within two standard errors of the measured H in "
+            f"{s['n_within_2se']} of {s['n_predicted']} rows (mean absolute error "
+            f"{_frac(s['mean_prediction_error'], 4)}, largest {_frac(s['max_prediction_error'], 4)}); the "
+            f"papers' single-rate formula with the same estimates is off by {_frac(s['mean_papers_prediction_error'], 4)} "
+            "on average.",
+        ]
     return "\n".join(text)
 
 
 def _section_theorem2(results) -> str:
     t2 = results["theorem2"]
-    rows = [[f"{r['input']} fusion", "this run" if r["source"] == "measured" else "paper (not measured)",
-             _ms(r["ground_latency_s"]), _ms(r["fusion_latency_s"]), _frac(r["max_fusion_rate"]),
-             _frac(r["fusion_rate"]), _ms(r["predicted_s"]), _frac(r["run_threshold"], 2),
-             _frac(r["run_fusion_rate"]), _ms(r["run_predicted_s"]), _ms(r["measured_s"])] for r in t2["rows"]]
+    rows = [[f"{r['input']} fusion", _ms(r["l_g"]), _ms(r["l_extra"]) if r["l_extra"] is not None else "n/a",
+             _ms(r["l_f"]), _frac(r["mu"]), _frac(r["bound"]), _ms(r["papers_s"]),
+             _ms(r["reuse_s"]) if r["reuse_s"] is not None else "n/a",
+             _ms(r["measured_s"]) if r["measured_s"] is not None else "n/a"] for r in t2["rows"]]
     sentences = []
     for r in t2["rows"]:
-        sentence = (f"For {r['input']} fusion at t = {_frac(t2['threshold'], 2)}, mu = {_frac(r['fusion_rate'])} is "
-                    f"{'below' if r['condition_holds'] else 'not below'} 1 - l_g/l_f = "
-                    f"{_frac(r['max_fusion_rate'])}, so the gate is predicted "
-                    f"{'to be faster' if r['faster_than_always'] else 'not to be faster'} than always fusing "
-                    f"({_ms(r['predicted_s'])} against {_ms(r['fusion_latency_s'])})")
-        if r["measured_s"] is not None and r["run_predicted_s"] is not None:
-            sentence += (f"; the measured gated run (t = {_frac(r['run_threshold'], 2)}, mu = "
-                         f"{_frac(r['run_fusion_rate'])}) took {_ms(r['measured_s'])} per decision against "
-                         f"{_ms(r['run_predicted_s'])} predicted")
+        sentence = (f"For {r['input']} fusion, mu = {_frac(r['mu'])} is "
+                    f"{'below' if r['condition_holds'] else 'not below'} 1 - l_g/l_f = {_frac(r['bound'])}, so the "
+                    f"papers' Theorem 2 predicts the gate {'is' if r['predicted_faster'] else 'is not'} faster than "
+                    f"always fusing ({_ms(r['papers_s'])} against {_ms(r['l_f'])} per decision)")
+        if r["measured_s"] is not None:
+            sentence += (f"; measured, the gated run took {_ms(r['measured_s'])} per decision, "
+                         f"{'faster' if r['measured_faster'] else 'not faster'} than always fusing")
+            if r["follows"] == "reuse":
+                sentence += (f". The measurement follows the reuse decomposition l_g + mu l_extra = "
+                             f"{_ms(r['reuse_s'])} (error {_ms(r['reuse_error_s'])}, against "
+                             f"{_ms(r['papers_error_s'])} for the papers' formula): a fused decision here reuses "
+                             "the ground robot's output and costs l_g + l_extra once, while the papers' formula "
+                             f"counts l_g again for each fused decision ({_ms(r['double_counted_s'])} per "
+                             "decision on average)")
+            elif r["follows"] == "papers":
+                sentence += (f". The measurement is nearer the papers' formula (error {_ms(r['papers_error_s'])}) "
+                             f"than the reuse decomposition {_ms(r['reuse_s'])} (error {_ms(r['reuse_error_s'])} "
+                             ")")
         sentences.append(sentence + ".")
-    if not any(r["source"] == "measured" for r in t2["rows"]):
-        sentences.append("No latency was measured in this run, so l_g and l_f are the paper's values and "
-                         "only mu comes from this run.")
+    if t2["source"] != "measured":
+        sentences.append("No latency was measured in this run, so l_g and l_f are the papers' values and only "
+                         "mu comes from this run.")
     text = [
         "## Theorem 2: latency of the gated system",
         "",
-        f"l_s = l_g + mu l_f; the gate beats always fusing iff mu < 1 - l_g / l_f. mu (t*) is the fraction of "
-        f"all test pairs fused at the eq. 7 threshold t* = {_frac(t2['threshold'], 2)}; the measured run uses "
-        "its own threshold and frames, so its prediction uses its own mu.",
+        f"As the papers state it: l_s = l_g + mu l_f, with l_f the latency per decision of the system that always "
+        f"fuses (here the measured mean of the ungated run), and the gate beats always fusing iff mu < 1 - l_g / "
+        f"l_f. Beside it, the decomposition this pipeline implements: a fused decision reuses the ground output "
+        f"and adds the fusion path l_extra (aerial classifier, link, head), so l_s = l_g + mu l_extra. mu is the "
+        f"fraction fused in the timed run, at the run's eq. 7 threshold t = {_frac(t2['threshold'], 2)}.",
         "",
-        _table(["input", "l_g, l_f from", "l_g", "l_f", "1 - l_g/l_f", "mu (t*)", "l_s predicted (t*)",
-                "run's t", "run's mu", "l_s predicted (run)", "l_s measured (run)"], rows),
+        _table(["input", "l_g", "l_extra", "l_f (always fusing)", "mu", "1 - l_g/l_f", "l_g + mu l_f",
+                "l_g + mu l_extra", "l_s measured"], rows),
         "",
         "**What this shows.** " + " ".join(sentences),
     ]
@@ -1245,6 +1416,15 @@ def _section_latency(results) -> str:
         key = f"gated_over_always_{kind}"
         if key in sm:
             sentences.append(f"With the gate, {kind} fusion takes {_frac(sm[key], 2)} times its ungated time.")
+    link = lat.get("link")
+    if link:
+        transfer = ", ".join(f"{_ms(t['transfer_s'])} for {t['input']} fusion ({t['payload_bytes']} bytes)"
+                             for t in lat.get("transfer", []))
+        sentences.append(
+            f"The link is modelled, not measured: {_frac(lat['bandwidth_mbps'], 1)} Mbit/s and a "
+            f"{_ms(link['round_trip_s'])} round trip give {transfer}."
+            + (f" That model accounts for {_pct(sm['link_share_of_gap'])}% of the gap between feature and "
+               "decision fusion without the gate." if "link_share_of_gap" in sm else ""))
     text = [head, "", _table(["run", "decisions", "mean", "median", "max", "fraction fused"], rows),
             _figure(results, "latency"), "**What this shows.** " + (" ".join(sentences) or
                                                                      "The runs measured are listed above.")]
@@ -1274,6 +1454,7 @@ def _section_samples(results) -> str:
 SECTIONS = {
     "overview": _overview,
     "table3": _section_table3,
+    "error_overlap": _section_error_overlap,
     "confusion": _section_confusion,
     "limited_view": _section_limited_view,
     "threshold_surface": _section_threshold_surface,
@@ -1282,6 +1463,7 @@ SECTIONS = {
     "theorem2": _section_theorem2,
     "latency": _section_latency,
     "samples": _section_samples,
+    "deviations": _section_deviations,
 }
 
 

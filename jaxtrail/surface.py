@@ -1,9 +1,9 @@
 """The accuracy/threshold surface over limited-view splits, in one jitted pass.
 
-What is measured (SPEC sections 4, 6, 7; SF-Cooper Figs. 5, 6, 7): the gated system
-takes the ground decision where the ground confidence ``psi >= threshold`` and the
-fusion head's decision where ``psi < threshold`` (strict: a tie is not fused,
-docs/CONTRACTS.md). Its accuracy is measured on growing test subsets: column ``k``
+What is measured (docs/METHOD.md; SF-Cooper Figs. 5, 6, 7): the gated system
+takes the fusion head's decision where the gate fuses (``psi < threshold``, strict,
+or every sample at ``threshold >= 1``: ``jaxtrail.gate``) and the ground decision
+elsewhere. Its accuracy is measured on growing test subsets: column ``k``
 holds the basic test set plus the limited-view samples of locations ``0..k-1``
 (SF-Cooper Fig. 5 adds the 15 limited-view test locations one by one).
 
@@ -16,9 +16,9 @@ cumulative sum over the groups then gives the nested subsets. The gate-only coun
 (how many samples, how many fused) are the bin boundaries themselves.
 
 Besides the accuracy ``H`` the same pass gives, per threshold and subset, the
-quantities of Theorem 1 (DL-Cooper section IV.C): the fraction fused ``mu``, ``G``,
-the single false-positive rate ``p``, the exact two-rate decomposition and both
-predictions of ``H``. See ``Surface`` for the definitions.
+quantities of Theorem 1 (DL-Cooper section IV.D, SF-Cooper section 4.3): the fraction fused ``mu``, ``G``,
+the gate's two error rates ``p_c`` and ``p_w`` (the papers' ``p``), the papers'
+prediction of ``H`` and the exact two-rate decomposition. See ``Surface`` for the definitions.
 """
 
 from __future__ import annotations
@@ -32,13 +32,15 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxtrail import theory
+from jaxtrail import paper, theory
+from jaxtrail.gate import gate_confidence
 
 __all__ = [
     "Surface",
     "accuracy_surface",
     "analyze_predictions",
     "gated_surface",
+    "theorem2_table",
     "limited_location_index",
 ]
 
@@ -57,16 +59,14 @@ class Surface(NamedTuple):
       n_samples: ``Int[Array, "L+1"]`` size of each subset.
       ground_accuracy: ``Float[Array, "L+1"]`` G, the ground classifier's accuracy.
       fusion_rate: ``Float[Array, "T L+1"]`` mu, fraction sent to fusion (Theorem 2).
-      false_positive_rate: ``Float[Array, "T L+1"]`` the papers' single p: the gate's
-        error rate, (correct ground samples sent + wrong ones not sent) / n. It is the
-        one rate that, used for both events as Theorem 1 does, counts every gate
-        mistake once.
+      gate_error_rate: ``Float[Array, "T L+1"]`` the gate's mistakes counted once:
+        (correct ground samples sent + wrong ones not sent) / n.
       correct_sent_rate: ``Float[Array, "T L+1"]`` p_c, correct ground samples sent to
         fusion / correct ground samples.
       wrong_kept_rate: ``Float[Array, "T L+1"]`` p_w, wrong ground samples not sent /
-        wrong ground samples (DL-Cooper's definition of its p).
+        wrong ground samples (the papers' definition of their p).
       min_fusion_accuracy: ``Float[Array, "T L+1"]`` Theorem 1's bound: H >= G iff
-        F >= this, for the measured G and single p.
+        F >= this, for the measured G and p = p_w.
       accuracy: ``Float[Array, "... T L+1"]`` H, measured accuracy of the gated system.
       fusion_accuracy: ``Float[Array, "... L+1"]`` F, the fusion head's accuracy on the
         whole subset (every sample fused: the theorem's F).
@@ -74,19 +74,19 @@ class Surface(NamedTuple):
         on the correct ground samples sent to fusion (0 where none is sent).
       fusion_accuracy_wrong_sent: ``Float[Array, "... T L+1"]`` F_w, fusion accuracy on
         the wrong ground samples sent (0 where none is sent).
-      theorem1_single_rate: ``Float[Array, "... T L+1"]`` H predicted by Theorem 1 from
-        G, the single p and F.
+      theorem1_papers: ``Float[Array, "... T L+1"]`` H by the papers' Theorem 1 from
+        G, p = p_w and F.
       theorem1_two_rate: ``Float[Array, "... T L+1"]`` the exact decomposition
         G (1 - p_c) + G p_c F_c + (1 - G)(1 - p_w) F_w; equals ``accuracy`` to rounding.
       max_false_positive_rate: ``Float[Array, "... L+1"]`` Theorem 1's bound: H >= G
-        iff p <= this, for the measured G and F.
+        iff p <= this, for the measured G and F (the papers' p = p_w).
     """
 
     thresholds: jax.Array
     n_samples: jax.Array
     ground_accuracy: jax.Array
     fusion_rate: jax.Array
-    false_positive_rate: jax.Array
+    gate_error_rate: jax.Array
     correct_sent_rate: jax.Array
     wrong_kept_rate: jax.Array
     min_fusion_accuracy: jax.Array
@@ -94,7 +94,7 @@ class Surface(NamedTuple):
     fusion_accuracy: jax.Array
     fusion_accuracy_correct_sent: jax.Array
     fusion_accuracy_wrong_sent: jax.Array
-    theorem1_single_rate: jax.Array
+    theorem1_papers: jax.Array
     theorem1_two_rate: jax.Array
     max_false_positive_rate: jax.Array
 
@@ -105,7 +105,7 @@ _BATCHED_FIELDS = (
     "fusion_accuracy",
     "fusion_accuracy_correct_sent",
     "fusion_accuracy_wrong_sent",
-    "theorem1_single_rate",
+    "theorem1_papers",
     "theorem1_two_rate",
     "max_false_positive_rate",
 )
@@ -183,9 +183,10 @@ def _surface_fields(confidence, ground_pred, fused_pred, label, limited_location
     group = limited_location + 1  # 0 = basic, k = limited-view location k-1
 
     # j = number of thresholds <= psi; with the thresholds sorted, a sample is fused at
-    # the m-th threshold iff psi < t_m iff j <= m (SPEC section 4: strict gate).
+    # the m-th threshold iff psi < t_m iff j <= m (jaxtrail.gate: strict below 1).
+    # psi is clipped below 1 (gate.gate_confidence) so that a threshold >= 1 fuses all.
     threshold_order = jnp.argsort(thresholds)
-    j = jnp.searchsorted(thresholds[threshold_order], confidence, side="right").astype(jnp.int32)
+    j = jnp.searchsorted(thresholds[threshold_order], gate_confidence(confidence), side="right").astype(jnp.int32)
     key = (2 * group + ground_correct.astype(jnp.int32)) * stride + j
     n_bins = 2 * n_groups * stride
 
@@ -236,7 +237,7 @@ def _surface_fields(confidence, ground_pred, fused_pred, label, limited_location
     fusion_rate = _ratio(correct_sent + wrong_sent, n_samples[None])
     correct_sent_rate = _ratio(correct_sent, n_correct[None])
     wrong_kept_rate = _ratio(n_wrong[None] - wrong_sent, n_wrong[None])
-    false_positive_rate = _ratio(correct_sent + n_wrong[None] - wrong_sent, n_samples[None])
+    gate_error_rate = _ratio(correct_sent + n_wrong[None] - wrong_sent, n_samples[None])
     accuracy = _ratio(
         (n_correct[None] - correct_sent)[None] + correct_sent_hits + wrong_sent_hits, n_samples[None, None]
     )
@@ -245,8 +246,8 @@ def _surface_fields(confidence, ground_pred, fused_pred, label, limited_location
     fusion_accuracy_wrong_sent = _ratio(wrong_sent_hits, wrong_sent[None])
 
     g_t = jnp.broadcast_to(ground_accuracy[None], fusion_rate.shape)  # [T, G]
-    # Theorem 1 with one p for both gate errors, and the exact split into p_c and p_w.
-    theorem1_single_rate = theory.theorem1_accuracy(g_t[None], false_positive_rate[None], fusion_accuracy[:, None])
+    # Theorem 1 with the papers' one p = p_w for both gate errors, and the exact split.
+    theorem1_papers = theory.theorem1_accuracy(g_t[None], wrong_kept_rate[None], fusion_accuracy[:, None])
     theorem1_two_rate = (
         g_t[None] * (1 - correct_sent_rate[None])
         + (g_t * correct_sent_rate)[None] * fusion_accuracy_correct_sent
@@ -257,15 +258,15 @@ def _surface_fields(confidence, ground_pred, fused_pred, label, limited_location
         n_samples=n_samples.astype(jnp.int32),
         ground_accuracy=ground_accuracy,
         fusion_rate=fusion_rate,
-        false_positive_rate=false_positive_rate,
+        gate_error_rate=gate_error_rate,
         correct_sent_rate=correct_sent_rate,
         wrong_kept_rate=wrong_kept_rate,
-        min_fusion_accuracy=theory.theorem1_min_fusion_accuracy(g_t, false_positive_rate),
+        min_fusion_accuracy=theory.theorem1_min_fusion_accuracy(g_t, wrong_kept_rate),
         accuracy=accuracy,
         fusion_accuracy=fusion_accuracy,
         fusion_accuracy_correct_sent=fusion_accuracy_correct_sent,
         fusion_accuracy_wrong_sent=fusion_accuracy_wrong_sent,
-        theorem1_single_rate=theorem1_single_rate,
+        theorem1_papers=theorem1_papers,
         theorem1_two_rate=theorem1_two_rate,
         max_false_positive_rate=theory.theorem1_max_false_positive(ground_accuracy[None], fusion_accuracy),
     )
@@ -446,9 +447,6 @@ def accuracy_surface(
 # ---------------------------------------------------------------------------------
 # The analysis of a fusion stage's predictions (``jaxtrail analyze``).
 
-# SPEC section 6: the papers' latencies, used until jaxtrail.latency measures ours.
-PAPER_GROUND_LATENCY_S = 0.18
-PAPER_FUSION_LATENCY_S = 1.92
 DEFAULT_THRESHOLDS = np.round(np.linspace(0.0, 1.0, 101), 6)
 
 _REQUIRED_KEYS = ("label", "location", "limited_view", "ground_probs", "ground_confidence")
@@ -490,15 +488,106 @@ def _combos(arrays: Mapping[str, np.ndarray], manifest: Mapping[str, Any] | None
     return combos
 
 
+def _fused_rows(arrays: Mapping[str, np.ndarray], prefix: str, combos: list[dict], where: str) -> dict:
+    out = {}
+    for combo in combos:
+        key = f"{prefix}{combo['name']}"
+        if key in arrays:
+            out[combo["name"]] = np.asarray(arrays[key]).astype(np.int32)
+    return out
+
+
+def _binomial_se(p: float, n: float) -> float:
+    return float(np.sqrt(max(p * (1 - p), 0.0) / n)) if n > 0 else float("nan")
+
+
+def _theorem1_prediction(fusion_arrays, arrays, combos, threshold: float, limited_location) -> list[dict]:
+    """Theorem 1 as a prediction: rates and fusion accuracies on the fusion split
+    (out-of-fold), H predicted for the test split, against H measured there."""
+    f_label = np.asarray(fusion_arrays["label"])
+    f_conf = np.asarray(fusion_arrays["ground_confidence"], np.float32)
+    f_ground_correct = _first_argmax(np.asarray(fusion_arrays["ground_probs"])) == f_label
+    f_limited = np.asarray(fusion_arrays["limited_view"], bool)
+    t_label = np.asarray(arrays["label"])
+    t_conf = np.asarray(arrays["ground_confidence"], np.float32)
+    t_ground_correct = _first_argmax(np.asarray(arrays["ground_probs"])) == t_label
+    oof = _fused_rows(fusion_arrays, "oof__", combos, "fusion.npz")
+    rows = []
+    for combo in combos:
+        if combo["name"] not in oof:
+            continue
+        for subset, f_mask, t_mask in (("basic", ~f_limited, limited_location < 0),
+                                       ("all", np.ones_like(f_limited), np.ones_like(t_label, bool))):
+            est = jax.device_get(theory.gate_rates(f_conf, f_ground_correct, oof[combo["name"]] == f_label,
+                                                   threshold, f_mask))
+            measured = jax.device_get(theory.gate_rates(t_conf, t_ground_correct, combo["pred"] == t_label[None],
+                                                        threshold, t_mask))
+            predicted = float(theory.theorem1_two_rate(est.G, est.p_c, est.p_w, est.F_c, est.F_w))
+            papers = float(theory.theorem1_accuracy(est.G, est.p_w, est.F))
+            h = float(np.mean(measured.H))
+            se_measured = _binomial_se(h, float(measured.n))
+            se_predicted = _binomial_se(predicted, float(est.n))
+            se = float(np.hypot(se_measured, se_predicted))
+            rows.append({
+                "combo": combo["name"], "subset": subset, "threshold": float(threshold),
+                "n_fusion": int(est.n), "n_test": int(measured.n),
+                "G": float(est.G), "mu": float(est.mu), "p_c": float(est.p_c), "p_w": float(est.p_w),
+                "F": float(est.F), "F_c": float(est.F_c), "F_w": float(est.F_w),
+                "H_predicted": predicted, "H_papers": papers, "H_measured": h,
+                "H_measured_seeds": _tolist(measured.H),
+                "se_measured": se_measured, "se_predicted": se_predicted,
+                "error": predicted - h, "z": (predicted - h) / se if se > 0 else None,
+                "papers_error": papers - h,
+            })
+    return rows
+
+
+def theorem2_table(l_g: float, l_f: float, mu: float, *, l_extra: float | None = None,
+                   measured_s: float | None = None) -> dict:
+    """Theorem 2 in the papers' terms beside the reuse decomposition, as a JSON dict.
+
+    Args:
+      l_g: ground classifier latency (s).
+      l_f: latency per decision of the system that always fuses (s): the papers' l_f.
+      mu: fraction of decisions fused.
+      l_extra: the fusion path alone (aerial classifier, link, head), or None.
+      measured_s: measured mean latency per decision of the gated run, or None.
+
+    Returns:
+      ``papers_s`` (l_g + mu l_f), ``bound`` (1 - l_g / l_f), ``condition_holds``
+      (mu < bound), ``predicted_faster`` (papers_s < l_f), ``reuse_s`` (l_g + mu
+      l_extra), the errors against ``measured_s``, ``measured_faster`` and
+      ``follows`` (``"reuse"`` or ``"papers"``: the model nearer the measurement).
+    """
+    papers = float(theory.theorem2_latency(l_g, mu, l_f))
+    bound = float(theory.theorem2_max_fusion_rate(l_g, l_f))
+    out = {"l_g": float(l_g), "l_f": float(l_f), "mu": float(mu), "papers_s": papers, "bound": bound,
+           "condition_holds": bool(mu < bound), "predicted_faster": bool(papers < l_f),
+           "l_extra": None if l_extra is None else float(l_extra), "reuse_s": None, "measured_s": None,
+           "papers_error_s": None, "reuse_error_s": None, "measured_faster": None, "follows": None,
+           "double_counted_s": float(mu * l_g)}
+    if l_extra is not None:
+        out["reuse_s"] = float(theory.theorem2_reuse_latency(l_g, mu, l_extra))
+    if measured_s is not None:
+        out["measured_s"] = float(measured_s)
+        out["measured_faster"] = bool(measured_s < l_f)
+        out["papers_error_s"] = papers - float(measured_s)
+        if out["reuse_s"] is not None:
+            out["reuse_error_s"] = out["reuse_s"] - float(measured_s)
+            out["follows"] = "reuse" if abs(out["reuse_error_s"]) <= abs(out["papers_error_s"]) else "papers"
+    return out
+
+
 def analyze_predictions(
     arrays: Mapping[str, np.ndarray],
     manifest: Mapping[str, Any] | None = None,
     *,
     thresholds: Sequence[float] | np.ndarray | None = None,
-    ground_latency_s: float = PAPER_GROUND_LATENCY_S,
-    fusion_latency_s: float = PAPER_FUSION_LATENCY_S,
+    fusion_arrays: Mapping[str, np.ndarray] | None = None,
+    threshold_choice: Mapping[str, Any] | None = None,
+    latency: Mapping[str, Any] | None = None,
 ) -> dict[str, dict]:
-    """The surface, the theorem tables and the eq. 7 curve of a fusion stage's output.
+    """The surface, the theorem tables and the threshold of a fusion stage's output.
 
     One surface pass covers every combo and seed (their rows are stacked).
 
@@ -507,9 +596,15 @@ def analyze_predictions(
         ``Int[Array, "S N"]``, ``label``, ``location``, ``limited_view``,
         ``ground_probs`` ``[N, 3]``, ``ground_confidence`` ``[N]``.
       manifest: ``PRED_DIR/manifest.json`` as a dict, or None (combos found from keys).
-      thresholds: the gate thresholds; default 0.00, 0.01, ..., 1.00.
-      ground_latency_s: l_g for the Theorem 2 table (default: the paper's 0.18 s).
-      fusion_latency_s: l_f for the Theorem 2 table (default: the paper's 1.92 s).
+      thresholds: the gate thresholds of the surface; default 0.00, 0.01, ..., 1.00.
+      fusion_arrays: ``PRED_DIR/fusion.npz`` (the heads' training split with each
+        head's out-of-fold ``oof__<name>``), or None: no Theorem 1 prediction.
+      threshold_choice: ``PRED_DIR/threshold.json`` (the run's eq. 7 threshold). None:
+        chosen here by :func:`jaxtrail.theory.eq7_choice` on ``fusion_arrays``, or, if
+        those are absent too, on the test split (marked ``"split": "test"``).
+      latency: the latency stage's ``summary.json`` (``kinds``: per input kind ``l_g``,
+        ``l_extra``, ``l_f`` = the measured always-fusing mean, ``mu``, ``gated_mean``),
+        or None: Theorem 2 with the papers' l_g and l_f and this run's mu.
 
     Returns:
       ``{"surface": ..., "theorems": ..., "threshold": ...}``, each a JSON-ready dict
@@ -521,6 +616,8 @@ def analyze_predictions(
     for key in _REQUIRED_KEYS:
         if key not in arrays:
             raise ValueError(f"predictions: test.npz lacks the array {key!r}")
+        if fusion_arrays is not None and key not in fusion_arrays:
+            raise ValueError(f"predictions: fusion.npz lacks the array {key!r}")
     label = np.asarray(arrays["label"])
     n = label.shape[0] if label.ndim == 1 else -1
     ground_probs = np.asarray(arrays["ground_probs"])
@@ -536,19 +633,29 @@ def analyze_predictions(
     combos = _combos(arrays, manifest)
     rows = np.concatenate([c["pred"] for c in combos], axis=0).astype(np.int32)
 
+    # The run's one threshold (DL-Cooper eq. 7), chosen on the heads' training split.
+    if threshold_choice is None:
+        source = fusion_arrays if fusion_arrays is not None else arrays
+        correct = _first_argmax(np.asarray(source["ground_probs"])) == np.asarray(source["label"])
+        threshold_choice = dict(theory.eq7_choice(source["ground_confidence"], correct, DEFAULT_THRESHOLDS),
+                                split="fusion" if fusion_arrays is not None else "test")
+    chosen = float(threshold_choice["threshold"])
+    # The surface always holds the chosen threshold and 1 (Table 3: every pair fused).
+    thresholds = np.unique(np.concatenate([thresholds, [chosen, 1.0]]))
+
     surface = jax.device_get(
         gated_surface(confidence, ground_pred, rows, label, limited_location, thresholds, n_locations)
     )
-    ground_correct = ground_pred == label
-
     gate = {
         "n_samples": _tolist(surface.n_samples),
         "ground_accuracy": _tolist(surface.ground_accuracy),
         "fusion_rate": _tolist(surface.fusion_rate),
-        "false_positive_rate": _tolist(surface.false_positive_rate),
+        "gate_error_rate": _tolist(surface.gate_error_rate),
         "correct_sent_rate": _tolist(surface.correct_sent_rate),
         "wrong_kept_rate": _tolist(surface.wrong_kept_rate),
         "min_fusion_accuracy": _tolist(surface.min_fusion_accuracy),
+        "share_psi_one": {"basic": float(np.mean(confidence[limited_location < 0] >= 1.0)),
+                          "all": float(np.mean(confidence >= 1.0))},
     }
     per_head = ("accuracy",) + _BATCHED_FIELDS[1:]
     surface_combos, theorem1_rows = [], []
@@ -565,6 +672,7 @@ def analyze_predictions(
         entry["accuracy_std"] = _tolist(accuracy.std(0))
         surface_combos.append(entry)
         # Theorem 1 table, mean over seeds, on the basic set (k = 0) and on all (k = L).
+        # p is the papers' p = p_w; the two-rate H is an identity on the same samples.
         for k in sorted({0, n_locations}):
             theorem1_rows.append(
                 {
@@ -573,14 +681,14 @@ def analyze_predictions(
                     "threshold": _tolist(thresholds),
                     "G": float(surface.ground_accuracy[k]),
                     "mu": _tolist(surface.fusion_rate[:, k]),
-                    "p": _tolist(surface.false_positive_rate[:, k]),
+                    "p": _tolist(surface.wrong_kept_rate[:, k]),
                     "p_c": _tolist(surface.correct_sent_rate[:, k]),
                     "p_w": _tolist(surface.wrong_kept_rate[:, k]),
                     "F": float(np.asarray(surface.fusion_accuracy)[start:stop, k].mean()),
                     "F_c": _tolist(np.asarray(surface.fusion_accuracy_correct_sent)[start:stop, :, k].mean(0)),
                     "F_w": _tolist(np.asarray(surface.fusion_accuracy_wrong_sent)[start:stop, :, k].mean(0)),
                     "H_measured": _tolist(accuracy[:, :, k].mean(0)),
-                    "H_single_rate": _tolist(np.asarray(surface.theorem1_single_rate)[start:stop, :, k].mean(0)),
+                    "H_papers": _tolist(np.asarray(surface.theorem1_papers)[start:stop, :, k].mean(0)),
                     "H_two_rate": _tolist(np.asarray(surface.theorem1_two_rate)[start:stop, :, k].mean(0)),
                     "min_fusion_accuracy": _tolist(surface.min_fusion_accuracy[:, k]),
                     "max_false_positive_rate": float(
@@ -590,32 +698,25 @@ def analyze_predictions(
             )
         start = stop
 
-    mu = np.asarray(surface.fusion_rate)
-    theorem2 = {
-        "ground_latency_s": float(ground_latency_s),
-        "fusion_latency_s": float(fusion_latency_s),
-        "latency_source": "arguments (default: the paper's l_g = 0.18 s, l_f = 1.92 s)",
-        "max_fusion_rate": float(theory.theorem2_max_fusion_rate(ground_latency_s, fusion_latency_s)),
-        "threshold": _tolist(thresholds),
-        "mu": _tolist(mu),
-        "latency_s": _tolist(theory.theorem2_latency(ground_latency_s, mu, fusion_latency_s)),
-    }
+    i_chosen = int(np.flatnonzero(thresholds == chosen)[0])
+    theorem2 = {"threshold": chosen, "rows": []}
+    kinds = (latency or {}).get("kinds") or {}
+    if kinds:
+        theorem2["source"] = "measured"
+        for kind, values in kinds.items():
+            row = theorem2_table(values["l_g"], values["l_f"], values["mu"], l_extra=values.get("l_extra"),
+                                 measured_s=values.get("gated_mean"))
+            theorem2["rows"].append({"input": kind, **row})
+    else:
+        theorem2["source"] = "paper"
+        mu = float(np.asarray(surface.fusion_rate)[i_chosen, n_locations])
+        row = theorem2_table(paper.THEOREM2_EXAMPLE["ground_latency_s"], paper.THEOREM2_EXAMPLE["fusion_latency_s"],
+                             mu)
+        theorem2["rows"].append({"input": "paper", **row})
 
-    eq7 = {"threshold": _tolist(thresholds),
-           "rule": "f(t) = (1-CL)WL / (CL(1-WL)), psi < t; inf as null; the choice uses each count + "
-                   f"{EQ7_SMOOTHING} (Haldane-Anscombe), the exact curve is f_exact",
-           "smoothing": EQ7_SMOOTHING}
-    for subset, mask in (("basic", limited_location < 0), ("all", np.ones_like(ground_correct))):
-        entry = {}
-        for suffix, smoothing in (("", EQ7_SMOOTHING), ("_exact", 0.0)):
-            _, f_curve = theory.select_threshold(confidence, ground_correct, thresholds, mask=mask,
-                                                 smoothing=smoothing)
-            f_curve = np.asarray(f_curve)
-            # The first maximum, as select_threshold picks it, reported in the caller's precision.
-            best = thresholds[int(np.flatnonzero(f_curve == f_curve.max())[0])]
-            entry[f"best_threshold{suffix}"] = float(best)
-            entry[f"f{suffix}"] = _tolist(f_curve)
-        eq7[subset] = entry
+    prediction = []
+    if fusion_arrays is not None:
+        prediction = _theorem1_prediction(fusion_arrays, arrays, combos, chosen, limited_location)
 
     return {
         "surface": {
@@ -623,18 +724,20 @@ def analyze_predictions(
             "n_locations": int(n_locations),
             "location_ids": _tolist(location_ids),
             "columns": "k = basic set + limited-view locations 0..k-1",
-            "gate_rule": "fuse where psi < threshold",
+            "gate_rule": "fuse where psi < threshold; a threshold of one or more fuses every pair",
             "gate": gate,
             "combos": surface_combos,
         },
         "theorems": {
             "theorem1": theorem1_rows,
+            "theorem1_prediction": prediction,
             "theorem1_paper_check": {
-                "G": 0.775,
-                "F": 0.952,
-                "max_false_positive_rate": float(theory.theorem1_max_false_positive(0.775, 0.952)),
+                "G": paper.THEOREM1_EXAMPLE["G"],
+                "F": paper.THEOREM1_EXAMPLE["F"],
+                "max_false_positive_rate": float(theory.theorem1_max_false_positive(
+                    paper.THEOREM1_EXAMPLE["G"], paper.THEOREM1_EXAMPLE["F"])),
             },
             "theorem2": theorem2,
         },
-        "threshold": eq7,
+        "threshold": dict(threshold_choice),
     }

@@ -1,14 +1,25 @@
 """The papers' two theorems and DL-Cooper's threshold choice, as array functions.
 
-Notation (SPEC section 6; DL-Cooper section IV.C, SF-Cooper section 3.4):
+Notation (docs/METHOD.md; DL-Cooper section IV.D, SF-Cooper section 4.3):
 
 * ``G`` ground accuracy (DL-Cooper writes ``M``), ``F`` fusion accuracy (``P``),
-  ``p`` the gate's false-positive rate, ``mu`` the fraction of samples sent to fusion,
-  ``l_g`` / ``l_f`` the latency of the ground classifier alone / of ground + aerial +
-  fusion (DL-Cooper's ``lp``).
-* Theorem 1: ``H = G (1 - p) + G p F + (1 - G)(1 - p) F`` and ``H >= G`` iff
-  ``F >= G p / (G p + (1 - G)(1 - p))``.
-* Theorem 2: ``l_s = l_g + mu l_f`` and ``l_s < l_f`` if ``mu < 1 - l_g / l_f``.
+  ``mu`` the fraction of samples sent to fusion.
+* The gate's two errors: ``p_c`` = correct ground samples sent to fusion / correct
+  ground samples, ``p_w`` = wrong ground samples not sent / wrong ground samples.
+  The papers define their single ``p`` as the rate of wrong ground decisions that
+  are not sent to fusion, i.e. ``p = p_w``, and then use the same ``p`` for the
+  correct samples that are sent.
+* Theorem 1 (the papers): ``H = G (1 - p) + G p F + (1 - G)(1 - p) F`` and
+  ``H >= G`` iff ``F >= G p / (G p + (1 - G)(1 - p))``. Kept apart, the two rates
+  and the fusion accuracies on the two subsets sent give the exact
+  ``H = G (1 - p_c) + G p_c F_c + (1 - G)(1 - p_w) F_w`` (:func:`theorem1_two_rate`).
+* Theorem 2 (the papers): ``l_s = l_g + mu l_f`` and ``l_s < l_f`` iff
+  ``mu < 1 - l_g / l_f``, where ``l_g`` is the ground classifier's latency and
+  ``l_f`` the latency of the system that always fuses. A pipeline that reuses the
+  ground output when it fuses costs ``l_g + l_extra`` per fused decision, where
+  ``l_extra`` is the fusion path alone (aerial classifier, link, head); its mean is
+  ``l_g + mu l_extra`` (:func:`theorem2_reuse_latency`), below always fusing
+  (``l_g + l_extra``) for every ``mu < 1``.
 * DL-Cooper eq. 7: the threshold maximises
   ``f(t) = (1 - CL(t)) WL(t) / (CL(t) (1 - WL(t)))``.
 
@@ -22,18 +33,31 @@ function, never NaN.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxtrail.gate import fuse_mask, gate_confidence
+
 __all__ = [
+    "EQ7_SMOOTHING",
+    "GateRates",
+    "eq7_choice",
+    "gate_rates",
     "select_threshold",
     "theorem1_accuracy",
     "theorem1_max_false_positive",
     "theorem1_min_fusion_accuracy",
+    "theorem1_two_rate",
     "theorem2_latency",
     "theorem2_max_fusion_rate",
+    "theorem2_reuse_latency",
 ]
+
+#: Added to each of eq. 7's four counts by default (Haldane-Anscombe); see select_threshold.
+EQ7_SMOOTHING = 0.5
 
 
 def _is_concrete(x) -> bool:
@@ -68,15 +92,16 @@ def _safe_divide(numerator, denominator, where_zero):
 
 
 def theorem1_accuracy(G, p, F):
-    """Total accuracy of the gated system by Theorem 1 (DL-Cooper section IV.C).
+    """Total accuracy of the gated system by Theorem 1 (DL-Cooper section IV.D, eq. 4; SF-Cooper eq. 3).
 
     ``H = G (1 - p) + G p F + (1 - G)(1 - p) F``: correct ground decisions kept, plus
     correct ground samples wrongly sent to fusion and fixed there, plus wrong ground
-    samples rightly sent and fixed. The paper uses one rate ``p`` for both gate errors.
+    samples rightly sent and fixed. The papers use one rate ``p`` for both gate
+    errors and define it as ``p_w``, the rate of wrong ground decisions not sent.
 
     Args:
       G: ``Float[Array, "..."]`` ground accuracy in [0, 1].
-      p: ``Float[Array, "..."]`` gate false-positive rate in [0, 1].
+      p: ``Float[Array, "..."]`` the gate's error rate in [0, 1] (the papers: ``p_w``).
       F: ``Float[Array, "..."]`` fusion accuracy in [0, 1].
 
     Returns:
@@ -97,7 +122,7 @@ def theorem1_min_fusion_accuracy(G, p):
 
     Args:
       G: ``Float[Array, "..."]`` ground accuracy in [0, 1].
-      p: ``Float[Array, "..."]`` gate false-positive rate in [0, 1].
+      p: ``Float[Array, "..."]`` the gate's error rate in [0, 1] (the papers: ``p_w``).
 
     Returns:
       ``Float[Array, "..."]`` F_min in [0, 1].
@@ -129,16 +154,120 @@ def theorem1_max_false_positive(G, F):
     return _safe_divide(F * (1 - G), G * (1 - F) + F * (1 - G), 1.0)
 
 
+def theorem1_two_rate(G, p_c, p_w, F_c, F_w):
+    """Accuracy of the gated system with the gate's two errors kept apart (exact).
+
+    ``H = G (1 - p_c) + G p_c F_c + (1 - G)(1 - p_w) F_w``: correct ground samples
+    kept, correct ones sent and still right after fusion (``F_c`` = fusion accuracy
+    on them), wrong ones sent and fixed (``F_w``). With the rates and accuracies of
+    one set of samples this is an identity; with those of another set (the fusion
+    split) it predicts H.
+
+    Args:
+      G: ``Float[Array, "..."]`` ground accuracy in [0, 1].
+      p_c: ``Float[Array, "..."]`` correct ground samples sent / correct ones.
+      p_w: ``Float[Array, "..."]`` wrong ground samples kept / wrong ones.
+      F_c: ``Float[Array, "..."]`` fusion accuracy on the correct samples sent.
+      F_w: ``Float[Array, "..."]`` fusion accuracy on the wrong samples sent.
+
+    Returns:
+      ``Float[Array, "..."]`` H.
+    """
+    for name, value in (("G", G), ("p_c", p_c), ("p_w", p_w), ("F_c", F_c), ("F_w", F_w)):
+        _check_range(name, value, 0.0, 1.0)
+    G, p_c, p_w, F_c, F_w = (_as_float(v) for v in (G, p_c, p_w, F_c, F_w))
+    return G * (1 - p_c) + G * p_c * F_c + (1 - G) * (1 - p_w) * F_w
+
+
+class GateRates(NamedTuple):
+    """What Theorem 1 needs, measured on one set of samples (:func:`gate_rates`).
+
+    Ratios with an empty denominator are 0. ``...`` = the leading axes of the fused
+    predictions (heads, seeds).
+
+    Attributes:
+      n: ``Float[Array, ""]`` samples counted.
+      G: ground accuracy.
+      mu: fraction sent to fusion.
+      p_c: correct ground samples sent / correct ground samples.
+      p_w: wrong ground samples kept / wrong ground samples (the papers' ``p``).
+      n_correct_sent: correct ground samples sent.
+      n_wrong_sent: wrong ground samples sent.
+      F: ``Float[Array, "..."]`` fusion accuracy on every sample (all fused).
+      F_c: ``Float[Array, "..."]`` fusion accuracy on the correct samples sent.
+      F_w: ``Float[Array, "..."]`` fusion accuracy on the wrong samples sent.
+      H: ``Float[Array, "..."]`` accuracy of the gated system on these samples.
+    """
+
+    n: jax.Array
+    G: jax.Array
+    mu: jax.Array
+    p_c: jax.Array
+    p_w: jax.Array
+    n_correct_sent: jax.Array
+    n_wrong_sent: jax.Array
+    F: jax.Array
+    F_c: jax.Array
+    F_w: jax.Array
+    H: jax.Array
+
+
+def gate_rates(confidence, ground_correct, fused_correct, threshold, mask=None) -> GateRates:
+    """Theorem 1's rates and accuracies from predictions, at one threshold.
+
+    Args:
+      confidence: ``Float[Array, "n"]`` ground confidence psi.
+      ground_correct: ``Bool[Array, "n"]`` whether the ground decision is right.
+      fused_correct: ``Bool[Array, "... n"]`` whether the fusion head is right.
+      threshold: a scalar; fused where :func:`jaxtrail.gate.fuse_mask`.
+      mask: optional ``Bool[Array, "n"]``: only True samples count.
+
+    Returns:
+      A :class:`GateRates`; ``theorem1_two_rate(G, p_c, p_w, F_c, F_w)`` equals its
+      ``H`` up to rounding.
+    """
+    confidence = jnp.asarray(confidence, jnp.float32)
+    ground_correct = jnp.asarray(ground_correct, bool)
+    fused_correct = jnp.asarray(fused_correct, bool)
+    weight = jnp.ones(confidence.shape, jnp.float32) if mask is None else jnp.asarray(mask, jnp.float32)
+    sent = fuse_mask(confidence, jnp.asarray(threshold, jnp.float32)).astype(jnp.float32) * weight
+    right = ground_correct.astype(jnp.float32) * weight
+    wrong = (~ground_correct).astype(jnp.float32) * weight
+    lead = lambda x: jnp.broadcast_to(x, fused_correct.shape)  # noqa: E731 (rank promotion is explicit)
+    fused_right = fused_correct.astype(jnp.float32) * lead(weight)
+    n, n_right, n_wrong = jnp.sum(weight), jnp.sum(right), jnp.sum(wrong)
+    right_sent, wrong_sent = jnp.sum(right * sent), jnp.sum(wrong * sent)
+    hits_right_sent = jnp.sum(fused_right * lead(right * sent), axis=-1)
+    hits_wrong_sent = jnp.sum(fused_right * lead(wrong * sent), axis=-1)
+    H = (n_right - right_sent + hits_right_sent + hits_wrong_sent)
+    return GateRates(
+        n=n,
+        G=_safe_divide(n_right, n, 0.0),
+        mu=_safe_divide(right_sent + wrong_sent, n, 0.0),
+        p_c=_safe_divide(right_sent, n_right, 0.0),
+        p_w=_safe_divide(n_wrong - wrong_sent, n_wrong, 0.0),
+        n_correct_sent=right_sent,
+        n_wrong_sent=wrong_sent,
+        F=_safe_divide(jnp.sum(fused_right, axis=-1), n, 0.0),
+        F_c=_safe_divide(hits_right_sent, right_sent, 0.0),
+        F_w=_safe_divide(hits_wrong_sent, wrong_sent, 0.0),
+        H=_safe_divide(H, n, 0.0),
+    )
+
+
 def theorem2_latency(l_g, mu, l_f):
-    """Mean latency per decision of the gated system (Theorem 2).
+    """Mean latency per decision of the gated system, Theorem 2 as the papers state it.
 
     ``l_s = l_g + mu l_f``: every decision runs the ground classifier; the fraction
-    ``mu`` sent to fusion also pays the fusion path.
+    ``mu`` sent to fusion also pays ``l_f``, the latency of the system that always
+    fuses. A pipeline that reuses the ground output when it fuses pays less: see
+    :func:`theorem2_reuse_latency`.
 
     Args:
       l_g: ``Float[Array, "..."]`` ground classifier latency (seconds), >= 0.
       mu: ``Float[Array, "..."]`` fraction of samples fused, in [0, 1].
-      l_f: ``Float[Array, "..."]`` ground + aerial + fusion latency (seconds), >= 0.
+      l_f: ``Float[Array, "..."]`` latency per decision of the always-fusing system
+        (seconds), >= 0.
 
     Returns:
       ``Float[Array, "..."]`` l_s in seconds.
@@ -149,16 +278,39 @@ def theorem2_latency(l_g, mu, l_f):
     return _as_float(l_g) + _as_float(mu) * _as_float(l_f)
 
 
-def theorem2_max_fusion_rate(l_g, l_f):
-    """The fusion rate below which gating beats always fusing (Theorem 2).
+def theorem2_reuse_latency(l_g, mu, l_extra):
+    """Mean latency per decision when a fused decision reuses the ground output.
 
-    ``l_s < l_f`` iff ``mu < 1 - l_g / l_f``. The result is not clipped: a value
-    <= 0 means no fusion rate helps. For ``l_f = 0`` no ``mu`` gives ``l_s < 0``, so
-    the result is 0.
+    ``l_s = l_g + mu l_extra`` with ``l_extra`` the fusion path alone (aerial
+    classifier, link, head): a fused decision costs ``l_g + l_extra``, the same as
+    a decision of the always-fusing system, so the gate is faster than always fusing
+    for every ``mu < 1`` (if ``l_extra > 0``). Against the papers' Theorem 2 with
+    ``l_f = l_g + l_extra`` this is smaller by ``mu l_g``.
 
     Args:
       l_g: ``Float[Array, "..."]`` ground classifier latency (seconds), >= 0.
-      l_f: ``Float[Array, "..."]`` fusion-path latency (seconds), >= 0.
+      mu: ``Float[Array, "..."]`` fraction of samples fused, in [0, 1].
+      l_extra: ``Float[Array, "..."]`` fusion path latency (seconds), >= 0.
+
+    Returns:
+      ``Float[Array, "..."]`` l_s in seconds.
+    """
+    _check_range("l_g", l_g, 0.0, None)
+    _check_range("mu", mu, 0.0, 1.0)
+    _check_range("l_extra", l_extra, 0.0, None)
+    return _as_float(l_g) + _as_float(mu) * _as_float(l_extra)
+
+
+def theorem2_max_fusion_rate(l_g, l_f):
+    """The fusion rate below which gating beats always fusing (Theorem 2, the papers).
+
+    ``l_s < l_f`` iff ``mu < 1 - l_g / l_f``, with ``l_f`` the latency of the system
+    that always fuses. The result is not clipped: a value <= 0 means no fusion rate
+    helps. For ``l_f = 0`` no ``mu`` gives ``l_s < 0``, so the result is 0.
+
+    Args:
+      l_g: ``Float[Array, "..."]`` ground classifier latency (seconds), >= 0.
+      l_f: ``Float[Array, "..."]`` always-fusing latency (seconds), >= 0.
 
     Returns:
       ``Float[Array, "..."]`` the bound on mu (strict).
@@ -170,27 +322,37 @@ def theorem2_max_fusion_rate(l_g, l_f):
 
 
 def _count_below(values, include, thresholds):
-    """Number of included ``values`` strictly below each threshold: ``[T]`` int32."""
+    """Number of included ``values`` the gate sends at each threshold: ``[T]`` int32.
+
+    ``values < t`` on :func:`jaxtrail.gate.gate_confidence`, i.e. ``psi < t`` or
+    ``t >= 1``, the gate's rule.
+    """
     # Excluded values become +inf, which is never < t: one sort, one searchsorted.
-    keyed = jnp.sort(jnp.where(include, values, jnp.inf))
+    keyed = jnp.sort(jnp.where(include, gate_confidence(values), jnp.inf))
     return jnp.searchsorted(keyed, thresholds, side="left").astype(jnp.int32)
 
 
+def _first_max(values):
+    """First index of the maximum (faster than argmax on CPU, same tie rule)."""
+    return jnp.min(jnp.where(values == jnp.max(values), jnp.arange(values.shape[0]), values.shape[0]))
+
+
 @jax.jit
-def _select_threshold(confidence, correct, thresholds, mask, smoothing=0.0):
+def _eq7(confidence, correct, thresholds, mask, smoothing):
+    """``(f_curve, CL, WL, interior)`` over the thresholds, each ``[T]``."""
     correct = correct & mask
     wrong = (~correct) & mask
     n_correct = jnp.sum(correct).astype(jnp.float32)
     n_wrong = jnp.sum(wrong).astype(jnp.float32)
-    # SPEC section 4: CL(t) / WL(t) = fraction of correct / wrong ground samples whose
-    # confidence is below t (strict, the gate's rule); 0 for an empty class.
-    cl = _safe_divide(_count_below(confidence, correct, thresholds).astype(jnp.float32), n_correct, 0.0)
-    wl = _safe_divide(_count_below(confidence, wrong, thresholds).astype(jnp.float32), n_wrong, 0.0)
+    # CL(t) / WL(t) = fraction of correct / wrong ground samples the gate sends at t
+    # (psi < t, strict); 0 for an empty class.
+    c = _count_below(confidence, correct, thresholds).astype(jnp.float32)
+    w = _count_below(confidence, wrong, thresholds).astype(jnp.float32)
+    cl = _safe_divide(c, n_correct, 0.0)
+    wl = _safe_divide(w, n_wrong, 0.0)
     # With smoothing s > 0, each count gets +s (the Haldane-Anscombe correction of an odds
     # ratio): f = (n_c - c + s)(w + s) / ((c + s)(n_w - w + s)), always finite. s = 0 is
     # eq. 7 exactly, since (1 - CL) WL / (CL (1 - WL)) = (n_c - c) w / (c (n_w - w)).
-    c = cl * n_correct
-    w = wl * n_wrong
     numerator = jnp.where(smoothing > 0, (n_correct - c + smoothing) * (w + smoothing), (1 - cl) * wl)
     denominator = jnp.where(smoothing > 0, (c + smoothing) * (n_wrong - w + smoothing), cl * (1 - wl))
     # DL-Cooper eq. 7. A zero denominator with a positive numerator is a perfect split
@@ -201,35 +363,25 @@ def _select_threshold(confidence, correct, thresholds, mask, smoothing=0.0):
         numerator / jnp.where(denominator > 0, denominator, 1.0),
         jnp.where(numerator > 0, jnp.inf, 0.0),
     )
-    # First index of the maximum (faster than argmax on CPU, same tie rule).
-    index = jnp.min(jnp.where(f_curve == jnp.max(f_curve), jnp.arange(f_curve.shape[0]), f_curve.shape[0]))
-    return thresholds[index], f_curve
+    # Where the gate sends some but not all of each kind, f is finite as written.
+    interior = (c > 0) & (c < n_correct) & (w > 0) & (w < n_wrong)
+    return f_curve, cl, wl, interior
 
 
-def select_threshold(confidence, correct, thresholds, *, mask=None, smoothing: float = 0.0):
-    """DL-Cooper's threshold choice (eq. 7): the ``t`` maximising ``f(t)``.
+def _choose(f_curve, interior):
+    """The first maximum of ``f`` among interior thresholds (all of them if none is)."""
+    candidates = jnp.where(jnp.any(interior), interior, jnp.ones_like(interior))
+    return _first_max(jnp.where(candidates, f_curve, -jnp.inf))
 
-    ``f(t) = (1 - CL(t)) WL(t) / (CL(t) (1 - WL(t)))``, the odds that a wrong ground
-    sample is sent to fusion over the odds that a correct one is, where CL(t) / WL(t)
-    are the fractions of correctly / wrongly classified ground samples with confidence
-    strictly below ``t`` (SPEC section 4). Where the denominator is 0, ``f`` is +inf if
-    the numerator is positive and 0 otherwise. Ties go to the first threshold in the
-    given order. Vmappable over any argument.
 
-    Args:
-      confidence: ``Float[Array, "n"]`` ground confidence psi (max softmax).
-      correct: ``Bool[Array, "n"]`` whether the ground decision is right.
-      thresholds: ``Float[Array, "t"]`` candidate thresholds (any order).
-      mask: optional ``Bool[Array, "n"]``; False leaves a sample out (padding).
-      smoothing: 0 (default) is eq. 7 exactly. As written, eq. 7 is +inf wherever no
-        correct sample is sent (a low ``t`` that sends a single wrong sample) or every
-        wrong one is, so its first maximum is often such a degenerate ``t``. ``s > 0``
-        adds ``s`` to each of the four counts (Haldane-Anscombe; 0.5 is customary),
-        which keeps ``f`` finite and ranks those thresholds by their evidence.
+@jax.jit
+def _select_threshold(confidence, correct, thresholds, mask, smoothing, interior_only):
+    f_curve, _, _, interior = _eq7(confidence, correct, thresholds, mask, smoothing)
+    interior = jnp.where(interior_only, interior, jnp.ones_like(interior))
+    return thresholds[_choose(f_curve, interior)], f_curve
 
-    Returns:
-      ``(best_threshold, f_curve)``: a float32 scalar and ``Float[Array, "t"]``.
-    """
+
+def _eq7_arguments(confidence, correct, thresholds, mask, smoothing):
     if smoothing < 0:
         raise ValueError(f"smoothing must be >= 0, got {smoothing}")
     confidence = jnp.asarray(confidence, jnp.float32)
@@ -250,8 +402,41 @@ def select_threshold(confidence, correct, thresholds, *, mask=None, smoothing: f
     _check_range("confidence", confidence, None, None)
     if correct.dtype != jnp.bool_:
         correct = correct != 0
+    return confidence, correct, thresholds, mask
+
+
+def select_threshold(confidence, correct, thresholds, *, mask=None, smoothing: float = EQ7_SMOOTHING,
+                     interior_only: bool = True):
+    """DL-Cooper's threshold choice (eq. 7): the ``t`` maximising ``f(t)``.
+
+    ``f(t) = (1 - CL(t)) WL(t) / (CL(t) (1 - WL(t)))``, the odds that a wrong ground
+    sample is sent to fusion over the odds that a correct one is, where CL(t) / WL(t)
+    are the fractions of correctly / wrongly classified ground samples the gate sends
+    at ``t`` (``psi < t``; every sample at ``t >= 1``). Where the denominator is 0,
+    ``f`` is +inf if the numerator is positive and 0 otherwise. Ties go to the first
+    threshold in the given order. Vmappable over any argument. The pipeline calls it
+    with these defaults, on the fusion split (:func:`eq7_choice`).
+
+    Args:
+      confidence: ``Float[Array, "n"]`` ground confidence psi (max softmax).
+      correct: ``Bool[Array, "n"]`` whether the ground decision is right.
+      thresholds: ``Float[Array, "t"]`` candidate thresholds (any order).
+      mask: optional ``Bool[Array, "n"]``; False leaves a sample out (padding).
+      smoothing: ``s`` added to each of the four counts (Haldane-Anscombe; default
+        0.5), which ranks thresholds by their evidence instead of letting a single
+        sample decide; 0 is eq. 7 exactly.
+      interior_only: choose only among thresholds with ``0 < CL < 1`` and
+        ``0 < WL < 1`` (default), where eq. 7 is finite as written; elsewhere the
+        gate sends none or all of one kind and separates nothing measurable. If no
+        threshold qualifies, every threshold is a candidate.
+
+    Returns:
+      ``(best_threshold, f_curve)``: a float32 scalar and ``Float[Array, "t"]``.
+    """
+    confidence, correct, thresholds, mask = _eq7_arguments(confidence, correct, thresholds, mask, smoothing)
+    args = (jnp.float32(smoothing), jnp.asarray(bool(interior_only)))
     if confidence.ndim > 1:
-        batched = jax.vmap(lambda c, k, m: _select_threshold(c, k, thresholds, m, smoothing))
+        batched = jax.vmap(lambda c, k, m: _select_threshold(c, k, thresholds, m, *args))
         flat = batched(
             confidence.reshape(-1, confidence.shape[-1]),
             correct.reshape(-1, confidence.shape[-1]),
@@ -259,4 +444,55 @@ def select_threshold(confidence, correct, thresholds, *, mask=None, smoothing: f
         )
         lead = confidence.shape[:-1]
         return flat[0].reshape(lead), flat[1].reshape(lead + thresholds.shape)
-    return _select_threshold(confidence, correct, thresholds, mask, jnp.float32(smoothing))
+    return _select_threshold(confidence, correct, thresholds, mask, *args)
+
+
+def _json_floats(x) -> list:
+    """A JSON-ready list: floats rounded to 7 digits, infinities as None."""
+    arr = np.asarray(x, np.float64)
+    return [None if not np.isfinite(v) else round(float(v), 7) for v in arr]
+
+
+def eq7_choice(confidence, correct, thresholds, *, mask=None, smoothing: float = EQ7_SMOOTHING) -> dict:
+    """Eq. 7 both ways, exact and smoothed, restricted to interior thresholds.
+
+    The one threshold choice of a run: the pipeline calls this once, on the fusion
+    split, and uses ``threshold`` (the smoothed choice) everywhere.
+
+    Args:
+      confidence, correct, thresholds, mask: as :func:`select_threshold` (one set).
+      smoothing: the smoothing of the choice that is used (> 0).
+
+    Returns:
+      A JSON-ready dict: ``threshold`` (used: the smoothed choice), ``threshold_exact``
+      (eq. 7 as written), ``smoothing``, ``thresholds``, ``f`` and ``f_exact`` (the two
+      curves; infinities as None), ``CL``, ``WL``, ``interior`` (bool list), and
+      ``n_interior``, ``n_correct``, ``n_wrong``.
+    """
+    if not smoothing > 0:
+        raise ValueError(f"smoothing must be > 0 for the choice that is used, got {smoothing}")
+    confidence, correct, thresholds, mask = _eq7_arguments(confidence, correct, thresholds, mask, smoothing)
+    if confidence.ndim != 1:
+        raise ValueError(f"eq7_choice: confidence must be a vector [n], got shape {confidence.shape}")
+    f_smooth, cl, wl, interior = _eq7(confidence, correct, thresholds, mask, jnp.float32(smoothing))
+    f_exact = _eq7(confidence, correct, thresholds, mask, jnp.float32(0.0))[0]
+    used, exact = int(_choose(f_smooth, interior)), int(_choose(f_exact, interior))
+    grid = np.asarray(thresholds, np.float64)
+    correct_in = np.asarray(correct & mask)
+    return {
+        "threshold": round(float(grid[used]), 7),
+        "threshold_exact": round(float(grid[exact]), 7),
+        "used": "smoothed",
+        "smoothing": float(smoothing),
+        "rule": "f(t) = (1-CL)WL / (CL(1-WL)) over thresholds with 0 < CL < 1 and 0 < WL < 1; the smoothed "
+                "curve adds `smoothing` to each count (Haldane-Anscombe); the first maximum is chosen",
+        "thresholds": _json_floats(grid),
+        "f": _json_floats(f_smooth),
+        "f_exact": _json_floats(f_exact),
+        "CL": _json_floats(cl),
+        "WL": _json_floats(wl),
+        "interior": [bool(v) for v in np.asarray(interior)],
+        "n_interior": int(np.sum(np.asarray(interior))),
+        "n_correct": int(correct_in.sum()),
+        "n_wrong": int(np.asarray(mask).sum() - correct_in.sum()),
+    }

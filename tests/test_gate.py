@@ -1,4 +1,5 @@
-"""The threshold gate: strict ``psi < threshold``, grid-vectorised, sort-based curve."""
+"""The threshold gate: strict ``psi < threshold``, every sample at ``threshold >= 1``, grid-vectorised,
+sort-based curve."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -7,17 +8,32 @@ import pytest
 from jaxtrail import gate
 
 
-def test_tie_is_not_fused_and_threshold_one():
-    # psi = 0.75 exactly (representable), and psi = 1.0 exactly.
+def test_tie_is_not_fused_and_threshold_one_fuses_everything():
+    # psi = 0.75 exactly (representable), and psi = 1.0 exactly, as a confident float32 softmax gives.
     ground_probs = jnp.asarray([[0.75, 0.125, 0.125], [1.0, 0.0, 0.0], [0.5, 0.25, 0.25]], jnp.float32)
     psi = gate.confidence(ground_probs)
     np.testing.assert_array_equal(psi, [0.75, 1.0, 0.5])
-    mask = gate.fuse_mask(psi, jnp.asarray([0.75, 1.0, 0.0]))
-    np.testing.assert_array_equal(mask, [[False, False, True], [True, False, True], [False, False, False]])
+    mask = gate.fuse_mask(psi, jnp.asarray([0.75, 1.0, 0.0, 1.5]))
+    np.testing.assert_array_equal(
+        mask, [[False, False, True], [True, True, True], [False, False, False], [True, True, True]])
     fused = jnp.asarray([2, 2, 2])
     final = gate.gated_predictions(ground_probs, fused, jnp.asarray([0.75, 1.0]))
-    np.testing.assert_array_equal(final, [[0, 0, 2], [2, 0, 2]])
+    np.testing.assert_array_equal(final, [[0, 0, 2], [2, 2, 2]])
     assert gate.fuse_mask(psi, 0.75).shape == (3,)
+    assert bool(gate.fuse_mask(jnp.float32(1.0), 1.0))
+    # The sorted curve agrees: at t = 1 every sample takes the fused decision.
+    accuracy, fused_fraction = gate.accuracy_curve(ground_probs, fused, jnp.asarray([0, 1, 2]),
+                                                   jnp.asarray([0.99, 1.0]))
+    np.testing.assert_allclose(fused_fraction, [2 / 3, 1.0])
+    np.testing.assert_allclose(accuracy, [1 / 3, 1 / 3])
+
+
+def test_gate_confidence_is_the_rule_for_sorted_counts():
+    psi = jnp.asarray([0.0, 0.5, 0.99999994, 1.0], jnp.float32)
+    thresholds = jnp.asarray([0.0, 0.5, 0.99999994, 1.0, 2.0], jnp.float32)
+    direct = gate.fuse_mask(psi, thresholds)
+    sorted_rule = gate.gate_confidence(psi)[None, :] < thresholds[:, None]
+    np.testing.assert_array_equal(direct, sorted_rule)
 
 
 def test_leading_axes_heads_and_seeds():
@@ -49,7 +65,8 @@ def test_sorted_curve_equals_dense_rule_with_ties(with_mask):
     np.testing.assert_allclose(mu, dense_mu, atol=1e-6)
     psi = probs.max(1)
     weight = np.ones(n) if mask is None else mask.astype(float)
-    np.testing.assert_allclose(mu[8], (weight * (psi < 1.0)).sum() / weight.sum(), atol=1e-6)
+    np.testing.assert_allclose(mu[8], 1.0, atol=1e-6)  # t = 1 fuses every sample, psi = 1 included
+    np.testing.assert_allclose(mu[7], (weight * (psi < 7 / 8)).sum() / weight.sum(), atol=1e-6)
     np.testing.assert_allclose(mu[0], 0.0)
 
 

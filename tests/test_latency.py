@@ -117,16 +117,20 @@ def test_fake_clock_theorem2_exact(setup):
     assert report.l_g == 3 * UNIT and report.aerial_s == 11 * UNIT and report.head_s == 2 * UNIT
     assert report.payload_values == 3 and report.payload_bytes == 12
     assert math.isclose(report.transfer_s, 12 * UNIT, rel_tol=1e-12)
-    assert math.isclose(report.l_f, 25 * UNIT, rel_tol=1e-12)
+    assert math.isclose(report.l_extra, 25 * UNIT, rel_tol=1e-12)
     fused = np.asarray(report.fused)
     expected = np.where(fused, 28 * UNIT, 3 * UNIT)
     np.testing.assert_allclose(report.gated_latency, expected, rtol=1e-12)
     np.testing.assert_allclose(report.ungated_latency, 28 * UNIT, rtol=1e-12)
     assert report.mu == fused.mean()
-    # Theorem 2: the gated mean is l_g + mu l_f; always fusing costs l_g + l_f.
-    assert math.isclose(report.gated_mean, report.theorem2_gated, rel_tol=1e-6)
-    assert math.isclose(report.ungated_mean, report.theorem2_ungated, rel_tol=1e-12)
-    assert math.isclose(report.max_fusion_rate, 1 - 3 / 25, rel_tol=1e-6)
+    # The papers' l_f is the always-fusing system's latency, the measured ungated mean.
+    assert report.l_f == report.ungated_mean and math.isclose(report.l_f, 28 * UNIT, rel_tol=1e-12)
+    # The run reuses the ground output: its mean is l_g + mu l_extra, and the papers' Theorem 2
+    # (l_g + mu l_f) counts l_g once more per fused decision.
+    assert math.isclose(report.gated_mean, report.reuse_gated, rel_tol=1e-6)
+    assert math.isclose(report.theorem2_gated, (3 + report.mu * 28) * UNIT, rel_tol=1e-6)
+    assert math.isclose(report.theorem2_gated - report.gated_mean, report.mu * report.l_g, rel_tol=1e-6)
+    assert math.isclose(report.max_fusion_rate, 1 - 3 / 28, rel_tol=1e-6)
 
 
 def test_gate_fraction_and_decisions_match_batched_reference(setup):
@@ -147,7 +151,7 @@ def test_gate_fraction_and_decisions_match_batched_reference(setup):
     np.testing.assert_allclose(
         report.gated_latency,
         np.asarray(report.ground_seconds) + np.where(report.fused, report.fusion_seconds, 0.0), rtol=1e-12)
-    assert report.l_f == report.aerial_s + report.transfer_s + report.head_s
+    assert report.l_extra == report.aerial_s + report.transfer_s + report.head_s
 
 
 def test_threshold_edges(setup):
@@ -167,7 +171,7 @@ def test_feature_payload_and_override(setup):
     # The papers' AlexNet payload, configured explicitly.
     alexnet = measure(setup, kind="feature", threshold=0.6, payload_values=4096, clock=stage_clock(2, 2, 2))
     assert alexnet.payload_bytes == 16384 and math.isclose(alexnet.transfer_s, 0.0115536, rel_tol=1e-12)
-    assert alexnet.l_f - report.l_f == pytest.approx(alexnet.transfer_s - report.transfer_s, rel=1e-9)
+    assert alexnet.l_extra - report.l_extra == pytest.approx(alexnet.transfer_s - report.transfer_s, rel=1e-9)
 
 
 def test_no_retrace_across_calls(setup):
@@ -211,9 +215,12 @@ def test_gated_latency_and_curve_pure():
     curve = latency.latency_curve(ground, fusion, psi, thresholds)
     np.testing.assert_allclose(curve["mu"], [0.0, 0.25, 0.75, 1.0])
     np.testing.assert_allclose(curve["mean_latency"], [1.25, 3.75, 9.75, 12.75])
-    # Theorem 2 with the run's mean stage times: l_g = 1.25, l_f = 11.5.
-    np.testing.assert_allclose(curve["theorem2"], 1.25 + np.array([0.0, 0.25, 0.75, 1.0]) * 11.5)
-    np.testing.assert_allclose(curve["theorem2"][-1], curve["mean_latency"][-1])
+    # With the run's mean stage times, l_g = 1.25 and l_extra = 11.5: the reuse decomposition, and
+    # the papers' Theorem 2 with l_f = l_g + l_extra = 12.75 (the always-fusing mean).
+    mu = np.array([0.0, 0.25, 0.75, 1.0])
+    np.testing.assert_allclose(curve["reuse"], 1.25 + mu * 11.5)
+    np.testing.assert_allclose(curve["theorem2"], 1.25 + mu * 12.75)
+    np.testing.assert_allclose(curve["reuse"][-1], curve["mean_latency"][-1])
 
 
 def test_report_curve_matches_run(setup):
@@ -221,8 +228,9 @@ def test_report_curve_matches_run(setup):
     curve = report.curve(jnp.array([report.threshold, 2.0]))
     np.testing.assert_allclose(curve["mean_latency"], [report.gated_mean, report.ungated_mean], rtol=1e-6)
     np.testing.assert_allclose(curve["mu"][0], report.mu)
-    # The fake clock makes every stage constant, so Theorem 2 is exact.
+    # The fake clock makes every stage constant, so both models are exact.
     np.testing.assert_allclose(curve["theorem2"][0], report.theorem2_gated, rtol=1e-6)
+    np.testing.assert_allclose(curve["reuse"][0], report.reuse_gated, rtol=1e-6)
 
 
 @pytest.mark.parametrize("override, match", [
@@ -252,6 +260,9 @@ def test_fig12_summary(setup, tmp_path):
     summary = latency.fig12_summary([decision, feature])
     assert summary["ground_latency_s"] == UNIT
     assert summary["fusion_latency_s"] == {"decision": decision.l_f, "feature": feature.l_f}
+    assert summary["extra_latency_s"] == {"decision": decision.l_extra, "feature": feature.l_extra}
+    assert summary["transfer_s"]["feature"] > summary["transfer_s"]["decision"]
+    assert summary["link"] == latency.DEFAULT_LINK.to_dict()
     runs = {(r["input"], r["gated"]): r for r in summary["runs"]}
     assert set(runs) == {("decision", True), ("decision", False), ("feature", True), ("feature", False)}
     assert runs[("feature", True)]["latency_s"] == list(feature.gated_latency)

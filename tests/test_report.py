@@ -37,24 +37,37 @@ def _probs_for(rng, pred):
     return (raw / raw.sum(axis=1, keepdims=True)).astype(np.float32)
 
 
-def make_run(root: Path, seed: int = 0, *, latency: bool = True) -> dict:
-    """Writes a features dir, a predictions dir, an analysis dir (and a latency JSON)."""
-    rng = np.random.default_rng(seed)
-    basic_label = rng.permutation(np.resize(np.array([ML, GS, MR], np.int32), N_BASIC))
+def _split(rng, n_basic, location_offset):
+    basic_label = rng.permutation(np.resize(np.array([ML, GS, MR], np.int32), n_basic))
     limited_label = np.resize(np.array([ML, MR], np.int32), N_LOCATIONS * PER_LOCATION)
     label = np.concatenate([basic_label, limited_label]).astype(np.int32)
     n = label.size
-    limited_view = np.arange(n) >= N_BASIC
-    location = np.where(limited_view, 100 + (np.arange(n) - N_BASIC) // PER_LOCATION, np.arange(n) % 5)
-    location = location.astype(np.int32)
+    limited_view = np.arange(n) >= n_basic
+    location = np.where(limited_view, 100 + (np.arange(n) - n_basic) // PER_LOCATION, np.arange(n) % 5)
+    location = (location + location_offset).astype(np.int32)
     ground_pred = np.where(limited_view, _noisy_pred(rng, label, 0.3), _noisy_pred(rng, label, 0.75))
     ground_probs = _probs_for(rng, ground_pred)
     aerial_probs = _probs_for(rng, _noisy_pred(rng, label, 0.8))
-    common = {
+    return {
         "label": label, "location": location, "limited_view": limited_view, "ground_probs": ground_probs,
         "aerial_probs": aerial_probs, "ground_confidence": ground_probs.max(axis=1),
         "index": np.arange(n, dtype=np.int32),
     }
+
+
+#: The latency stage's summary (per kind: l_g, the fusion path, always fusing, mu, gated mean).
+LATENCY_SUMMARY = {"kinds": {
+    "decision": {"l_g": 0.0012, "l_extra": 0.003, "l_f": 0.0042, "mu": 0.4, "gated_mean": 0.0024},
+    "feature": {"l_g": 0.0012, "l_extra": 0.005, "l_f": 0.0062, "mu": 0.4, "gated_mean": 0.0032},
+}}
+
+
+def make_run(root: Path, seed: int = 0, *, latency: bool = True) -> dict:
+    """Writes a features dir, a predictions dir (with the fusion split), an analysis dir (and a latency JSON)."""
+    rng = np.random.default_rng(seed)
+    common = _split(rng, N_BASIC, 0)
+    fusion_split = _split(rng, 2 * N_BASIC, 1000)
+    label, n = common["label"], common["label"].size
     features_dir = root / "features"
     features_dir.mkdir(parents=True)
     np.savez(features_dir / "test.npz", **common, ground_features=rng.normal(size=(n, 4)).astype(np.float32),
@@ -73,14 +86,17 @@ def make_run(root: Path, seed: int = 0, *, latency: bool = True) -> dict:
                 pred = np.repeat(pred[:1], SEEDS, axis=0)
             arrays[f"pred__{name}"] = pred
             arrays[f"scores__{name}"] = np.eye(3, dtype=np.float32)[pred]
+            fusion_split[f"oof__{name}"] = _noisy_pred(rng, fusion_split["label"], 0.8 + 0.03 * h)
             combos.append({"name": name, "head": head, "input": kind, "seeds": SEEDS,
                            "fit_seconds": [0.1] * SEEDS, "fit_mode": "shared" if head == "svm" else "vmapped"})
     pred_dir = root / "predictions"
     pred_dir.mkdir()
     np.savez(pred_dir / "test.npz", **arrays)
-    manifest = {"combos": combos, "features_dir": str(features_dir)}
+    np.savez(pred_dir / "fusion.npz", **fusion_split)
+    manifest = {"combos": combos, "features_dir": str(features_dir), "train_split": "fusion"}
     (pred_dir / "manifest.json").write_text(json.dumps(manifest))
-    analysis = surface.analyze_predictions(arrays, manifest, thresholds=np.round(np.linspace(0.3, 1.0, 15), 6))
+    analysis = surface.analyze_predictions(arrays, manifest, thresholds=np.round(np.linspace(0.3, 1.0, 15), 6),
+                                           fusion_arrays=fusion_split, latency=LATENCY_SUMMARY if latency else None)
     analysis_dir = root / "analysis"
     for file_name, key in zip(analyze.OUTPUT_FILES, ("surface", "theorems", "threshold")):
         analyze.write_json_atomic(analysis_dir / file_name, analysis[key])
@@ -90,9 +106,13 @@ def make_run(root: Path, seed: int = 0, *, latency: bool = True) -> dict:
                  "fusion_rate": 0.4 if gated else 1.0}
                 for kind in INPUTS for gated in (True, False)]
         (root / "latency.json").write_text(json.dumps({
-            "ground_latency_s": 0.0012, "fusion_latency_s": {"decision": 0.003, "feature": 0.005},
+            "ground_latency_s": 0.0012, "fusion_latency_s": {"decision": 0.0042, "feature": 0.0062},
+            "extra_latency_s": {"decision": 0.003, "feature": 0.005},
+            "transfer_s": {"decision": 0.0050048, "feature": 0.0051536}, "payload_bytes": {"decision": 12,
+                                                                                         "feature": 384},
+            "link": {"bandwidth_bps": 20e6, "round_trip_s": 0.005, "value_bytes": 4},
             "threshold": 0.8, "runs": runs}))
-    return {"arrays": arrays, "label": label}
+    return {"arrays": arrays, "label": label, "fusion": fusion_split}
 
 
 def fake_source(label, seed=0):
@@ -234,17 +254,36 @@ def test_limited_view_and_confusion(run):
 
 
 def test_theorems_and_latency(run):
+    from jaxtrail import theory
+
     results = json.loads((run["out"] / "results.json").read_text())
     t1 = results["theorem1"]
-    assert t1["summary"]["max_two_rate_error"] < 1e-5  # the exact split is an identity
+    assert t1["summary"]["max_two_rate_error"] < 1e-5  # the exact split is an identity (a check, not a result)
     assert t1["paper_check"]["max_false_positive_rate"] == pytest.approx(0.852, abs=5e-4)
     assert {r["which"] for r in t1["rows"]} == {"chosen", "one"}
+    # The papers' p is p_w, the rate of wrong ground decisions not sent.
+    assert all(r["p"] == r["p_w"] for r in t1["rows"])
+    # Theorem 1 as a prediction: rates from the fusion split's out-of-fold decisions, at the one threshold.
+    fusion = run["fusion"]
+    t = results["threshold_choice"]["chosen"]
+    ground_correct = fusion["ground_probs"].argmax(1) == fusion["label"]
+    est = theory.gate_rates(fusion["ground_confidence"], ground_correct, fusion["oof__svm_decision"] == fusion["label"],
+                            t, ~fusion["limited_view"])
+    row = next(r for r in t1["prediction"] if r["combo"] == "svm_decision" and r["subset"] == "basic")
+    assert row["H_predicted"] == pytest.approx(float(theory.theorem1_two_rate(est.G, est.p_c, est.p_w, est.F_c,
+                                                                                est.F_w)), abs=1e-6)
+    assert row["n_fusion"] == 2 * N_BASIC and row["n_test"] == N_BASIC
+    assert row["se_measured"] == pytest.approx(math.sqrt(row["H_measured"] * (1 - row["H_measured"]) / N_BASIC),
+                                               abs=1e-6)
+    # Theorem 2: the papers' l_f is the always-fusing mean, beside the reuse decomposition.
     t2 = {r["input"]: r for r in results["theorem2"]["rows"]}
-    assert t2["feature"]["source"] == "measured"
-    mu = results["threshold_choice"]["fusion_rate_all"]
-    assert t2["feature"]["predicted_s"] == pytest.approx(0.0012 + mu * 0.005, abs=1e-6)
+    assert results["theorem2"]["source"] == "measured"
+    assert t2["feature"]["papers_s"] == pytest.approx(0.0012 + 0.4 * 0.0062, abs=1e-9)
+    assert t2["feature"]["reuse_s"] == pytest.approx(0.0012 + 0.4 * 0.005, abs=1e-9)
+    assert t2["feature"]["follows"] == "reuse"
     assert results["latency"]["available"] and len(results["latency"]["series"]) == 4
     assert results["threshold_choice"]["paper_threshold"] == paper.DL_COOPER_THRESHOLD
+    assert results["threshold_choice"]["split"] == "fusion"
 
 
 def _latency_report(kind, m=5, seed=0):
@@ -275,8 +314,6 @@ def test_reads_per_kind_latency_reports(tmp_path):
     results = report.build_results(report.load_inputs(paths))
     series = {(s["input"], s["gated"]) for s in results["latency"]["series"]}
     assert series == {(k, g) for k in INPUTS for g in (True, False)}
-    feature = next(r for r in results["theorem2"]["rows"] if r["input"] == "feature")
-    assert feature["source"] == "measured" and feature["run_threshold"] == pytest.approx(0.8)
     # A combined file beside them is preferred.
     latency.save_fig12([_latency_report(k) for k in INPUTS], folder / "fig12.json")
     assert os.path.basename(report.find_run_paths(str(tmp_path)).latency_file) == "fig12.json"
@@ -292,7 +329,8 @@ def test_without_latency_or_images(tmp_path):
     names = {os.path.basename(p) for p in written["figures"]}
     assert names == {s.filename for k, s in figures.FIGURES.items() if s.needs is None}
     results = json.loads(Path(written["results"]).read_text())
-    assert all(r["source"] == "analysis" for r in results["theorem2"]["rows"])
+    assert results["theorem2"]["source"] == "paper"
+    assert "l_g and l_f are the papers' values" in markdown
 
 
 def test_bad_inputs_name_the_field(tmp_path, run):

@@ -32,7 +32,7 @@ def brute_force(confidence, ground_pred, fused_pred, label, limited_location, th
     for b in range(B):
         fc = fused_pred[b] == label
         for i, t in enumerate(thresholds):
-            sent = confidence < t  # strict: a tie is not fused
+            sent = (confidence < t) | (t >= 1)  # strict below 1: a tie is not fused; t >= 1 fuses all
             for k in range(K):
                 m = limited_location < k
                 final = np.where(sent, fused_pred[b], ground_pred)
@@ -72,7 +72,7 @@ def test_matches_brute_force_with_ties(data, order):
     close = lambda a, b: np.testing.assert_allclose(np.asarray(a), b, atol=1e-6)  # noqa
     close(got.accuracy, ref["accuracy"])
     close(got.fusion_rate, ref["mu"][0])
-    close(got.false_positive_rate, ref["p"][0])
+    close(got.gate_error_rate, ref["p"][0])
     close(got.correct_sent_rate, ref["p_c"][0])
     close(got.wrong_kept_rate, ref["p_w"][0])
     close(got.fusion_accuracy_correct_sent, ref["F_c"])
@@ -98,26 +98,40 @@ def test_threshold_extremes_and_theorem_fields():
     confidence, ground_pred, fused_pred, label, limited_location = _random_case(0, lead=(2, 3))
     thresholds = np.array([0.0, 0.8, 1.01], np.float32)
     s = surface.gated_surface(confidence, ground_pred, fused_pred, label, limited_location, thresholds, 4)
-    chex.assert_shape([s.accuracy, s.theorem1_single_rate], (2, 3, 3, 5))
+    chex.assert_shape([s.accuracy, s.theorem1_papers], (2, 3, 3, 5))
     chex.assert_shape([s.fusion_accuracy, s.max_false_positive_rate], (2, 3, 5))
     chex.assert_shape([s.fusion_rate, s.min_fusion_accuracy], (3, 5))
     ground = np.asarray(s.ground_accuracy)
     np.testing.assert_allclose(np.asarray(s.accuracy)[..., 0, :], np.broadcast_to(ground, (2, 3, 5)), atol=1e-6)
     np.testing.assert_allclose(np.asarray(s.accuracy)[..., 2, :], np.asarray(s.fusion_accuracy), atol=1e-6)
-    # Threshold 0 fuses nothing: p is the ground error rate; above 1 it is G.
-    np.testing.assert_allclose(np.asarray(s.false_positive_rate)[0], 1 - ground, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(s.false_positive_rate)[2], ground, atol=1e-6)
+    # Threshold 0 fuses nothing: the gate's errors are the ground errors; above 1 they are G.
+    np.testing.assert_allclose(np.asarray(s.gate_error_rate)[0], 1 - ground, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(s.gate_error_rate)[2], ground, atol=1e-6)
     np.testing.assert_allclose(np.asarray(s.fusion_rate)[[0, 2]], [np.zeros(5), np.ones(5)])
-    # Theorem 1 with the single p, by its formula (SPEC section 6).
-    p, F = np.asarray(s.false_positive_rate), np.asarray(s.fusion_accuracy)[:, :, None, :]
+    # The papers' Theorem 1 with p = p_w (wrong ground decisions kept), by its formula.
+    p, F = np.asarray(s.wrong_kept_rate), np.asarray(s.fusion_accuracy)[:, :, None, :]
     expected = ground * (1 - p) + ground * p * F + (1 - ground) * (1 - p) * F
-    np.testing.assert_allclose(np.asarray(s.theorem1_single_rate), expected, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(s.theorem1_papers), expected, atol=1e-6)
     np.testing.assert_allclose(np.asarray(s.theorem1_two_rate), np.asarray(s.accuracy), atol=1e-6)
-    # k = 0 is the basic set alone: the same pass on the basic samples only.
+    # Column k = 0 is the basic set alone, counted directly.
     basic = limited_location < 0
-    alone = surface.accuracy_surface(confidence[basic], ground_pred[basic], fused_pred[..., basic], label[basic],
-                                     limited_location[basic], thresholds, 0)
-    np.testing.assert_allclose(np.asarray(alone)[..., 0], np.asarray(s.accuracy)[..., 0], atol=1e-6)
+    for i, t in enumerate(thresholds):
+        final = np.where((confidence < t) | (t >= 1), fused_pred, ground_pred)
+        direct = (final[..., basic] == label[basic]).mean(-1)
+        np.testing.assert_allclose(np.asarray(s.accuracy)[..., i, 0], direct, atol=1e-6)
+
+
+def test_threshold_one_fuses_psi_one_and_equals_every_pair_fused():
+    confidence, ground_pred, fused_pred, label, limited_location = _random_case(3, lead=(2,))
+    confidence[::4] = 1.0  # a confident float32 softmax rounds to exactly 1
+    thresholds = np.array([0.5, 1.0], np.float32)
+    s = surface.gated_surface(confidence, ground_pred, fused_pred, label, limited_location, thresholds, 4)
+    # t = 1 ("every pair fused", the papers' Table 3) is the heads' own accuracy on every subset.
+    np.testing.assert_allclose(np.asarray(s.accuracy)[:, 1], np.asarray(s.fusion_accuracy), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(s.fusion_rate)[1], 1.0)
+    basic = limited_location < 0
+    np.testing.assert_allclose(np.asarray(s.accuracy)[:, 1, 0], (fused_pred[:, basic] == label[basic]).mean(-1),
+                               atol=1e-6)
 
 
 def _confusion_samples(rows):
@@ -290,9 +304,13 @@ def test_analyze_command(tmp_path):
     assert args.func(args) == 0
     out = {name: json.loads((tmp_path / "out" / name).read_text()) for name in analyze.OUTPUT_FILES}
     surf = out["surface.json"]
-    assert surf["n_locations"] == 3 and len(surf["thresholds"]) == 8
+    chosen = out["threshold.json"]["threshold"]
+    # Without fusion.npz the threshold is chosen on the test split, and says so.
+    assert out["threshold.json"]["split"] == "test"
+    grid = np.round(np.arange(0.3, 1.01, 0.1), 6)
+    assert surf["thresholds"] == sorted(set(grid.tolist()) | {chosen})
     svm = surf["combos"][0]
-    assert svm["name"] == "svm_decision" and np.asarray(svm["accuracy"]).shape == (2, 8, 4)
+    assert svm["name"] == "svm_decision" and np.asarray(svm["accuracy"]).shape == (2, len(surf["thresholds"]), 4)
     # The library result equals a direct surface call for the same seed.
     limited_location, _ = surface.limited_location_index(arrays["location"], arrays["limited_view"])
     direct = surface.accuracy_surface(arrays["ground_confidence"], arrays["ground_probs"].argmax(1).astype(np.int32),
@@ -302,8 +320,9 @@ def test_analyze_command(tmp_path):
     theorems = out["theorems.json"]
     assert round(theorems["theorem1_paper_check"]["max_false_positive_rate"], 3) == 0.852
     assert {row["locations"] for row in theorems["theorem1"]} == {0, 3}
-    assert theorems["theorem2"]["max_fusion_rate"] == pytest.approx(1 - 0.18 / 1.92)
-    assert out["threshold.json"]["basic"]["best_threshold"] in surf["thresholds"]
+    assert theorems["theorem2"]["source"] == "paper"
+    assert theorems["theorem2"]["rows"][0]["bound"] == pytest.approx(1 - 0.18 / 1.92)
+    assert theorems["theorem1_prediction"] == []  # no fusion split: no prediction
     with pytest.raises(FileNotFoundError, match="test.npz"):
         analyze.run(parser.parse_args(["analyze", "--predictions", str(tmp_path), "--out", str(tmp_path / "o")]))
     with pytest.raises(ValueError, match="thresholds"):

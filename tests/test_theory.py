@@ -91,15 +91,22 @@ def test_bad_values_raise(call, field):
         call()
 
 
-def _f_reference(confidence, correct, thresholds):
-    """Eq. 7 by the definition, one threshold at a time (SPEC section 4)."""
-    out = []
+def _f_reference(confidence, correct, thresholds, smoothing=0.0):
+    """Eq. 7 by the definition, one threshold at a time (the gate sends psi < t, all at t >= 1)."""
+    out, interior = [], []
+    n_c, n_w = correct.sum(), (~correct).sum()
     for t in thresholds:
-        cl = np.mean(confidence[correct] < t) if correct.any() else 0.0
-        wl = np.mean(confidence[~correct] < t) if (~correct).any() else 0.0
+        sent = (confidence < t) | (t >= 1)
+        c, w = np.sum(sent[correct]), np.sum(sent[~correct])
+        interior.append(0 < c < n_c and 0 < w < n_w)
+        if smoothing > 0:
+            out.append((n_c - c + smoothing) * (w + smoothing) / ((c + smoothing) * (n_w - w + smoothing)))
+            continue
+        cl = c / n_c if n_c else 0.0
+        wl = w / n_w if n_w else 0.0
         num, den = (1 - cl) * wl, cl * (1 - wl)
         out.append(num / den if den > 0 else (np.inf if num > 0 else 0.0))
-    return np.asarray(out)
+    return np.asarray(out), np.asarray(interior)
 
 
 GRID = np.round(np.linspace(0.3, 1.0, 8), 2).astype(np.float32)  # thresholds; confidences tie with them
@@ -114,8 +121,8 @@ GRID = np.round(np.linspace(0.3, 1.0, 8), 2).astype(np.float32)  # thresholds; c
 def test_select_threshold_matches_definition(conf_index, jitter, correct):
     confidence = (GRID[np.asarray(conf_index)] + np.asarray(jitter, np.float32)).astype(np.float32)
     correct = np.asarray(correct)
-    best, f_curve = theory.select_threshold(confidence, correct, GRID)
-    expected = _f_reference(confidence, correct, GRID)
+    best, f_curve = theory.select_threshold(confidence, correct, GRID, smoothing=0.0, interior_only=False)
+    expected, _ = _f_reference(confidence, correct, GRID)
     np.testing.assert_allclose(np.asarray(f_curve), expected, rtol=1e-5)
     assert not np.any(np.isnan(np.asarray(f_curve)))
     # The first maximum of the returned curve; it is a maximum of the exact curve to
@@ -124,13 +131,72 @@ def test_select_threshold_matches_definition(conf_index, jitter, correct):
     chosen = int(np.flatnonzero(curve == curve.max())[0])
     assert float(best) == GRID[chosen]
     assert expected[chosen] == pytest.approx(expected.max(), rel=1e-5)
+    # The default (the pipeline's): smoothed counts, first maximum among interior thresholds.
+    best, f_curve = theory.select_threshold(confidence, correct, GRID)
+    smoothed, interior = _f_reference(confidence, correct, GRID, smoothing=theory.EQ7_SMOOTHING)
+    np.testing.assert_allclose(np.asarray(f_curve), smoothed, rtol=1e-5)
+    candidates = np.where(interior, smoothed, -np.inf) if interior.any() else smoothed
+    assert smoothed[int(np.flatnonzero(GRID == float(best))[0])] == pytest.approx(candidates.max(), rel=1e-5)
+
+
+def test_eq7_choice_constructed_case():
+    # 8 wrong ground decisions with psi 0.41..0.48 and 0.81..0.84 (4 each), 20 correct ones with psi
+    # 0.45 and 0.55..0.99. At t = 0.42 eq. 7 as written is +inf (one wrong sent, no correct): a
+    # single sample decides. Among interior thresholds (0 < CL < 1, 0 < WL < 1) eq. 7 as written
+    # peaks at t = 0.46 (CL = 1/20, WL = 4/8: f = 19); the smoothed choice is checked against the
+    # brute-force reference.
+    wrong = np.array([0.41, 0.42, 0.43, 0.44, 0.81, 0.82, 0.83, 0.84], np.float32)
+    correct_psi = np.concatenate([[0.45], np.linspace(0.55, 0.99, 19)]).astype(np.float32)
+    confidence = np.concatenate([wrong, correct_psi])
+    correct = np.concatenate([np.zeros(8, bool), np.ones(20, bool)])
+    grid = np.round(np.linspace(0.0, 1.0, 101), 6)
+    _, exact_all = theory.select_threshold(confidence, correct, grid, smoothing=0.0, interior_only=False)
+    assert float(grid[int(np.argmax(np.asarray(exact_all)))]) == pytest.approx(0.42)  # +inf, degenerate
+    choice = theory.eq7_choice(confidence, correct, grid)
+    assert choice["threshold_exact"] == pytest.approx(0.46)
+    smoothed, interior = _f_reference(confidence, correct, grid.astype(np.float32), smoothing=0.5)
+    expected = float(grid[int(np.argmax(np.where(interior, smoothed, -np.inf)))])
+    assert choice["threshold"] == pytest.approx(expected)
+    assert choice["interior"] == interior.tolist() and choice["n_correct"] == 20 and choice["n_wrong"] == 8
+    # The default of select_threshold is the choice the pipeline uses.
+    best, _ = theory.select_threshold(confidence, correct, grid)
+    assert float(best) == pytest.approx(choice["threshold"])
+
+
+def test_gate_rates_and_two_rate_identity_constructed():
+    # 10 samples: ground right on the first 6; psi; the fused head right on 0, 1, 6, 7.
+    confidence = np.array([0.9, 0.5, 0.95, 0.4, 0.99, 0.8, 0.45, 0.6, 0.97, 0.3], np.float32)
+    ground_correct = np.arange(10) < 6
+    fused_correct = np.isin(np.arange(10), [0, 1, 6, 7])
+    r = theory.gate_rates(confidence, ground_correct, fused_correct, 0.7)
+    # Sent at t = 0.7: samples 1, 3 (correct), 6, 7, 9 (wrong).
+    assert float(r.G) == pytest.approx(0.6) and float(r.mu) == pytest.approx(0.5)
+    assert float(r.p_c) == pytest.approx(2 / 6) and float(r.p_w) == pytest.approx(1 / 4)
+    assert float(r.F_c) == pytest.approx(1 / 2) and float(r.F_w) == pytest.approx(2 / 3)
+    assert float(r.F) == pytest.approx(0.4)
+    # Kept correct 0, 2, 4, 5; fused right 1, 6, 7: H = 7 / 10.
+    assert float(r.H) == pytest.approx(0.7)
+    assert float(theory.theorem1_two_rate(r.G, r.p_c, r.p_w, r.F_c, r.F_w)) == pytest.approx(0.7)
+    # The papers' single p (= p_w) for both errors misses it: 0.6*0.75 + 0.6*0.25*0.4 + 0.4*0.75*0.4.
+    assert float(theory.theorem1_accuracy(r.G, r.p_w, r.F)) == pytest.approx(0.45 + 0.06 + 0.12)
+    # t = 1 sends everything: H = F.
+    assert float(theory.gate_rates(confidence, ground_correct, fused_correct, 1.0).H) == pytest.approx(0.4)
+
+
+def test_theorem2_papers_against_reuse_constructed():
+    # l_g = 1 ms, l_extra = 3 ms: always fusing costs l_f = 4 ms; mu = 0.8.
+    papers = float(theory.theorem2_latency(1e-3, 0.8, 4e-3))
+    reuse = float(theory.theorem2_reuse_latency(1e-3, 0.8, 3e-3))
+    assert papers == pytest.approx(4.2e-3) and reuse == pytest.approx(3.4e-3)
+    assert float(theory.theorem2_max_fusion_rate(1e-3, 4e-3)) == pytest.approx(0.75)  # 0.8 is not below
+    assert papers - reuse == pytest.approx(0.8 * 1e-3)  # the papers' formula counts l_g again per fused decision
 
 
 def test_select_threshold_separating_case_and_degenerate_sets():
     confidence = np.array([0.4, 0.5, 0.9, 0.95], np.float32)
     correct = np.array([False, False, True, True])
     thresholds = np.array([0.3, 0.6, 0.92, 1.0], np.float32)
-    best, f_curve = theory.select_threshold(confidence, correct, thresholds)
+    best, f_curve = theory.select_threshold(confidence, correct, thresholds, smoothing=0.0, interior_only=False)
     # t = 0.3 sends nothing (0/0 -> 0); t = 0.6 sends both wrong and no correct: +inf.
     np.testing.assert_array_equal(np.asarray(f_curve)[:2], [0.0, np.inf])
     assert float(best) == pytest.approx(0.6)

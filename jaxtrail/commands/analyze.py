@@ -1,13 +1,15 @@
 """``jaxtrail analyze``: the accuracy/threshold surface, the theorem tables, eq. 7.
 
-Reads a fusion stage's output (``PRED_DIR/manifest.json`` and ``PRED_DIR/test.npz``,
-docs/CONTRACTS.md) and writes, atomically, into ``--out``:
+Reads a fusion stage's output (``PRED_DIR/manifest.json``, ``test.npz``, and where
+present ``fusion.npz`` and ``threshold.json``, docs/CONTRACTS.md) and, optionally, the
+latency stage's ``summary.json``, and writes, atomically, into ``--out``:
 
 * ``surface.json``: accuracy over thresholds x limited-view locations for every combo
   and seed, and the gate's and Theorem 1's quantities (``jaxtrail.surface.Surface``);
-* ``theorems.json``: the Theorem 1 table (basic set and all locations) and the
-  Theorem 2 table for the given latencies;
-* ``threshold.json``: DL-Cooper's eq. 7 curve and the threshold it picks.
+* ``theorems.json``: the Theorem 1 table (basic set and all locations), Theorem 1 as
+  a prediction from the fusion split, and the Theorem 2 table;
+* ``threshold.json``: the run's eq. 7 threshold (chosen by ``jaxtrail fuse`` on the
+  heads' training split) with its curves.
 
 The work is ``jaxtrail.surface.analyze_predictions``; this file only does I/O.
 """
@@ -72,19 +74,33 @@ def write_json_atomic(path: Path, payload) -> None:
     atomic.write_json(path, payload, allow_nan=False, separators=(",", ":"))
 
 
-def analyze_dir(pred_dir, out_dir, *, thresholds=None, ground_latency_s: float = 0.18,
-                fusion_latency_s: float = 1.92, log=print) -> dict:
-    """Analyses ``pred_dir`` and writes the three JSON files into ``out_dir``; returns them."""
-    from jaxtrail import surface  # imported here so `jaxtrail --help` stays fast
+def _read_json(path: Path, what: str):
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{what} {path}: not valid JSON ({err})") from None
+
+
+def analyze_dir(pred_dir, out_dir, *, thresholds=None, latency_summary=None, log=print) -> dict:
+    """Analyses ``pred_dir`` and writes the three JSON files into ``out_dir``; returns them.
+
+    ``latency_summary`` is the latency stage's ``summary.json`` path (None: Theorem 2
+    with the papers' latencies).
+    """
+    from jaxtrail import atomic, surface  # imported here so `jaxtrail --help` stays fast
 
     arrays, manifest = load_predictions(pred_dir)
-    result = surface.analyze_predictions(
-        arrays,
-        manifest,
-        thresholds=thresholds,
-        ground_latency_s=ground_latency_s,
-        fusion_latency_s=fusion_latency_s,
-    )
+    fusion_path, threshold_path = Path(pred_dir) / "fusion.npz", Path(pred_dir) / "threshold.json"
+    fusion_arrays = atomic.read_npz(fusion_path) if fusion_path.is_file() else None
+    choice = _read_json(threshold_path, "--predictions") if threshold_path.is_file() else None
+    latency = None
+    if latency_summary is not None:
+        path = Path(latency_summary)
+        if not path.is_file():
+            raise FileNotFoundError(f"--latency: {path} does not exist")
+        latency = _read_json(path, "--latency")
+    result = surface.analyze_predictions(arrays, manifest, thresholds=thresholds, fusion_arrays=fusion_arrays,
+                                         threshold_choice=choice, latency=latency)
     out = Path(out_dir)
     for name, key in zip(OUTPUT_FILES, ("surface", "theorems", "threshold")):
         write_json_atomic(out / name, result[key])
@@ -96,14 +112,13 @@ def analyze_dir(pred_dir, out_dir, *, thresholds=None, ground_latency_s: float =
         mean = np.asarray(combo["accuracy_mean"], dtype=float)
         log(f"  {combo['name']}: accuracy at the largest threshold {mean[-1, 0]:.4f} (basic), "
             f"{mean[-1, -1]:.4f} (basic + {n_locations} locations)")
-    log(f"  eq. 7 threshold (basic set): {result['threshold']['basic']['best_threshold']:.4f}")
+    log(f"  eq. 7 threshold (chosen on {result['threshold']['split']}): {result['threshold']['threshold']:.2f}")
     return result
 
 
 def run(args: argparse.Namespace) -> int:
     thresholds = parse_thresholds(args.thresholds) if args.thresholds else None
-    analyze_dir(args.predictions, args.out, thresholds=thresholds, ground_latency_s=args.ground_latency,
-                fusion_latency_s=args.fusion_latency)
+    analyze_dir(args.predictions, args.out, thresholds=thresholds, latency_summary=args.latency)
     return 0
 
 
@@ -119,8 +134,7 @@ def register(subparsers) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="folder for the JSON files")
     parser.add_argument("--thresholds", default=None, metavar="SPEC",
                         help="START:STOP:STEP (STOP included) or a list a,b,c; default 0:1:0.01")
-    parser.add_argument("--ground-latency", type=float, default=0.18, metavar="SECONDS",
-                        help="l_g for the Theorem 2 table (default: the paper's 0.18 s)")
-    parser.add_argument("--fusion-latency", type=float, default=1.92, metavar="SECONDS",
-                        help="l_f for the Theorem 2 table (default: the paper's 1.92 s)")
+    parser.add_argument("--latency", default=None, metavar="SUMMARY_JSON",
+                        help="the latency stage's summary.json for Theorem 2 (default: the papers' "
+                        "l_g = 0.18 s, l_f = 1.92 s)")
     parser.set_defaults(func=run)

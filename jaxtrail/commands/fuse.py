@@ -4,8 +4,11 @@
 
 Reads ``FEATURES_DIR/<split>.npz`` (docs/CONTRACTS.md), trains on the ``fusion``
 split (falls back to ``train`` when absent, and says so), predicts ``test`` and
-writes ``PRED_DIR/test.npz`` and ``PRED_DIR/manifest.json`` atomically. The work
-is :func:`jaxtrail.fusion.fit_predict_all`.
+writes, atomically, ``PRED_DIR/test.npz``, ``PRED_DIR/manifest.json``, and from the
+split the heads train on: ``PRED_DIR/fusion.npz`` (each head's out-of-fold
+predictions, for Theorem 1's prediction) and ``PRED_DIR/threshold.json`` (the
+run's one gate threshold, DL-Cooper's eq. 7, :func:`jaxtrail.theory.eq7_choice`).
+The work is :func:`jaxtrail.fusion.fit_predict_all`.
 """
 
 from __future__ import annotations
@@ -17,8 +20,13 @@ import os
 import jax
 import numpy as np
 
-from jaxtrail import atomic, fusion
+from jaxtrail import atomic, fusion, theory
 from jaxtrail.fusion import dnn
+
+#: Candidate thresholds of the eq. 7 choice: 0.00, 0.01, ..., 1.00.
+THRESHOLD_GRID = np.round(np.linspace(0.0, 1.0, 101), 6)
+#: Location folds of the out-of-fold predictions on the heads' training split.
+OUT_OF_FOLD_FOLDS = 2
 
 # Arrays every features split carries (docs/CONTRACTS.md, extraction -> fusion).
 SPLIT_KEYS = (
@@ -77,6 +85,30 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
     atomic.write_with(os.path.join(out_dir, "manifest.json"), lambda f: f.write(text))
 
 
+def choose_threshold(split: dict, split_name: str) -> dict:
+    """The run's gate threshold: eq. 7 on every pair of the split the heads train on."""
+    correct = np.argmax(split["ground_probs"], axis=-1) == split["label"]
+    choice = theory.eq7_choice(split["ground_confidence"], correct, THRESHOLD_GRID)
+    choice["split"] = split_name
+    choice["share_psi_one"] = float(np.mean(np.asarray(split["ground_confidence"]) >= 1.0))
+    return choice
+
+
+def write_fusion_split(out_dir: str, train: dict, train_split: str, heads, kinds, *, seed: int,
+                       dnn_config: dnn.DNNConfig, log=print) -> None:
+    """Writes ``fusion.npz``: the training split's copied keys and ``oof__<name>`` [N]."""
+    arrays = {k: train[k] for k in COPIED_KEYS}
+    for head in heads:
+        for kind in kinds:
+            inputs = fusion.select_inputs(train, kind, f"{train_split} split")
+            arrays[f"oof__{head}_{kind}"] = fusion.out_of_fold_predictions(
+                jax.random.key(seed), head, inputs, train["label"], train["location"],
+                n_folds=OUT_OF_FOLD_FOLDS, dnn_config=dnn_config)
+            correct = np.mean(arrays[f"oof__{head}_{kind}"] == train["label"])
+            log(f"fuse: {head}_{kind} out-of-fold accuracy on {train_split}: {correct:.4f}")
+    atomic.write_with(os.path.join(out_dir, "fusion.npz"), lambda f: np.savez(f, **arrays))
+
+
 def _names(text: str, allowed, what: str) -> list[str]:
     names = [t.strip() for t in text.split(",") if t.strip()]
     bad = [t for t in names if t not in allowed]
@@ -106,8 +138,16 @@ def fuse_features(features_dir: str, out_dir: str, *, heads, kinds, seeds: int =
         "root_seed": seed,
         "dnn_config": {"max_epochs": dnn_config.max_epochs, "batch_size": dnn_config.batch_size},
     }
+    choice = choose_threshold(train, train_split)
+    extra["threshold"] = choice["threshold"]
+    extra["out_of_fold_folds"] = OUT_OF_FOLD_FOLDS
+    os.makedirs(out_dir, exist_ok=True)
+    write_fusion_split(out_dir, train, train_split, heads, kinds, seed=seed, dnn_config=dnn_config, log=log)
+    atomic.write_json(os.path.join(out_dir, "threshold.json"), choice, indent=1, allow_nan=False)
     write_predictions(out_dir, results, test, extra)
-    log(f"fuse: wrote {out_dir}/test.npz and manifest.json ({len(results)} combos)")
+    log(f"fuse: eq. 7 threshold on {train_split}: {choice['threshold']:.2f} (exact eq. 7: "
+        f"{choice['threshold_exact']:.2f}); wrote {out_dir}/test.npz, fusion.npz, threshold.json, manifest.json "
+        f"({len(results)} combos)")
     return extra
 
 

@@ -1,4 +1,4 @@
-"""Fusion heads (SPEC section 5) and the orchestration ``jaxtrail fuse`` runs.
+"""Fusion heads (docs/METHOD.md, the fusion heads) and the orchestration ``jaxtrail fuse`` runs.
 
 Heads, each a module of pure functions ``fit(key, inputs, labels, hparams)``,
 ``predict(params, inputs) -> scores [n, 3]`` and ``default_hparams()``:
@@ -216,6 +216,59 @@ def fit_predict_all(
     return results
 
 
+def fold_of_groups(groups, n_folds: int = 2) -> np.ndarray:
+    """Fold id of each sample, whole groups (locations) per fold, alternating by id.
+
+    Args:
+      groups: ``Int[Array, "n"]`` group id of each sample (the location).
+      n_folds: number of folds (>= 2, at most the number of groups).
+
+    Returns:
+      ``int32 [n]`` fold ids in ``0..n_folds-1``: the k-th smallest group id goes to
+      fold ``k % n_folds``, so every group's samples share one fold.
+    """
+    groups = np.asarray(groups)
+    distinct, rank = np.unique(groups, return_inverse=True)
+    if int(n_folds) < 2 or distinct.size < int(n_folds):
+        raise ValueError(f"n_folds must be in [2, {distinct.size}] (the number of groups), got {n_folds}")
+    return (rank.reshape(groups.shape) % int(n_folds)).astype(np.int32)
+
+
+def out_of_fold_predictions(key, head: str, inputs: tuple, labels, groups, *, n_folds: int = 2, hparams=None,
+                            dnn_config: dnn.DNNConfig = dnn.DNNConfig()) -> np.ndarray:
+    """Predictions for every sample by a head fitted without that sample's group.
+
+    Used to estimate a head's accuracy on the split it is trained on without the
+    optimism of in-sample predictions (Theorem 1's prediction, ``jaxtrail analyze``):
+    fold ``k``'s samples are predicted by one fit (one seed, ``key``) on the other
+    folds (:func:`fold_of_groups`).
+
+    Args:
+      key: PRNG key of the fits.
+      head: head name.
+      inputs: tuple of per-view ``[n, d_v]`` arrays.
+      labels: ``[n]`` class ids.
+      groups: ``[n]`` group ids (locations); a group never spans two folds.
+      n_folds: number of folds.
+      hparams: the head's hparams (``None``: defaults).
+      dnn_config: static DNN choices.
+
+    Returns:
+      ``int32 [n]`` fused class ids.
+    """
+    labels = np.asarray(labels)
+    fold = fold_of_groups(groups, n_folds)
+    pred = np.full(labels.shape, -1, np.int32)
+    for k in range(int(n_folds)):
+        held = fold == k
+        train_inputs = tuple(np.asarray(v)[~held] for v in inputs)
+        test_inputs = tuple(np.asarray(v)[held] for v in inputs)
+        scores, *_ = fit_predict(key, head, train_inputs, labels[~held], test_inputs, num_seeds=1,
+                                 hparams=hparams, dnn_config=dnn_config)
+        pred[held] = np.asarray(first_argmax(jnp.asarray(scores[0])), np.int32)
+    return pred
+
+
 __all__ = [
     "DETERMINISTIC_HEADS",
     "HEADS",
@@ -224,7 +277,9 @@ __all__ = [
     "dnn",
     "fit_predict",
     "fit_predict_all",
+    "fold_of_groups",
     "join_views",
+    "out_of_fold_predictions",
     "select_inputs",
     "softmax",
     "svm",
