@@ -58,8 +58,55 @@ def test_same_key_same_bytes_other_key_other_bytes(sample):
     assert not np.array_equal(sample["ground"], other["ground"])
 
 
-def test_label_follows_alpha(sample):
-    np.testing.assert_array_equal(sample["label"], world.labels_from_alpha(sample["alpha_deg"], CONFIG))
+def _alpha_from_geometry(scene, pose, lookahead_m):
+    """alpha recomputed from the scene and pose with plain NumPy: arclength from the
+    vertices, our own interpolation, the segment direction from the vertices (not the
+    scene's headings)."""
+    c = np.asarray(scene.centreline, np.float64)
+    seg = np.diff(c, axis=0)
+    arclength = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
+
+    def point(s):
+        return np.array([np.interp(s, arclength, c[:, 0]), np.interp(s, arclength, c[:, 1])])
+
+    s = float(pose.s)
+    i = min(int(np.searchsorted(arclength, s, side="right")) - 1, len(seg) - 1)
+    direction = seg[i] / np.hypot(*seg[i])
+    left = np.array([-direction[1], direction[0]])
+    position = point(s) + float(pose.lateral) * left
+    yaw = np.arctan2(direction[1], direction[0]) + float(pose.yaw_offset)
+    to_target = point(s + lookahead_m) - position
+    bearing = np.arctan2(to_target[1], to_target[0])
+    alpha = (np.degrees(yaw - bearing) + 180.0) % 360.0 - 180.0
+    # Positive alpha = the target lies right of the optical axis.
+    right = np.array([np.sin(yaw), -np.cos(yaw)])
+    return alpha, float(to_target @ right)
+
+
+def test_alpha_follows_the_geometry(sample):
+    key = jax.random.PRNGKey(0)
+    k_scene = jax.random.split(key, 5)[0]
+    scenes = jax.device_get(pairs._sample_scenes(jax.random.split(k_scene, 3), CONFIG))
+    for i in range(len(sample["label"])):
+        scene = jax.tree.map(lambda x: x[sample["location"][i]], scenes)
+        pose = jax.tree.map(lambda x: x[i], sample["pose"])
+        alpha, rightward = _alpha_from_geometry(scene, pose, CONFIG.lookahead_m)
+        np.testing.assert_allclose(sample["alpha_deg"][i], alpha, atol=0.05)
+        if abs(alpha) > 0.5:
+            assert np.sign(alpha) == np.sign(rightward)
+    # The label from alpha by SPEC section 1's rule, written out here (beta = 15).
+    a = sample["alpha_deg"]
+    expected = np.where(a < -15.0, ML, np.where(a > 15.0, MR, GS))
+    np.testing.assert_array_equal(sample["label"], expected)
+
+
+def test_labels_at_the_class_boundaries():
+    # "Just beyond" is 0.001 deg: labels.wrap_degrees works in float32 around 180 deg,
+    # where one ulp is 1.5e-5 deg, so a 1-ulp step past 15 is wrapped back onto 15.
+    alpha = np.array([-89.0, -15.001, -15.0, 0.0, 15.0, 15.001, 89.0], np.float32)
+    np.testing.assert_array_equal(world.labels_from_alpha(alpha, CONFIG), [ML, ML, GS, GS, GS, MR, MR])
+    np.testing.assert_array_equal(np.asarray(world.labels_from_alpha(jnp.asarray(alpha), CONFIG)),
+                                  [ML, ML, GS, GS, GS, MR, MR])
 
 
 def test_ground_robot_projects_to_bottom_centre_of_aerial_image():
@@ -85,16 +132,18 @@ def test_ground_robot_projects_to_bottom_centre_of_aerial_image():
 @jax.jit
 def _trail_pixels(scene, pose):
     """Counts trail pixels in the ground view rendered with a pure-red trail on pure-green
-    ground, without noise, shadow or haze: an independent check of the renderer's flag."""
+    ground, blue trees and sky, without noise, shadow or haze: an independent check of the
+    renderer's count. Any red on a blue-free pixel is trail (soft edges included)."""
     config = CONFIG
-    flat = scene._replace(grass_rgb=jnp.array([0.0, 1.0, 0.0]), dry_rgb=jnp.array([0.0, 1.0, 0.0]),
-                          dirt_rgb=jnp.array([1.0, 0.0, 0.0]), fog=jnp.float32(0.0),
-                          shadow_strength=jnp.float32(0.0), brightness=jnp.float32(1.0),
-                          tint=jnp.ones(3))
+    green, blue = jnp.array([0.0, 1.0, 0.0]), jnp.array([0.0, 0.0, 1.0])
+    flat = scene._replace(grass_rgb=green, dry_rgb=green, dirt_rgb=jnp.array([1.0, 0.0, 0.0]),
+                          trunk_rgb=blue, leaf_rgb=blue, zenith_rgb=blue, horizon_rgb=blue,
+                          fog=jnp.float32(0.0), shadow_strength=jnp.float32(0.0),
+                          brightness=jnp.float32(1.0), tint=jnp.ones(3))
     cfg = dataclasses.replace(config, sensor_noise=0.0)
     out = pairs.render_pair(flat, pose, jax.random.PRNGKey(0), cfg)
     g = out["ground"].astype(jnp.int32)
-    return jnp.sum((g[..., 0] > g[..., 1] + 20) & (g[..., 0] > 40))
+    return jnp.sum((g[..., 0] > 0) & (g[..., 2] == 0)), out["ground_trail_pixels"]
 
 
 def test_limited_view_flag_matches_the_render():
@@ -107,14 +156,17 @@ def test_limited_view_flag_matches_the_render():
     for i in range(n):
         scene = jax.tree.map(lambda x: x[out["location"][i]], scenes)
         pose = jax.tree.map(lambda x: x[i], out["pose"])
-        visible = int(_trail_pixels(scene, pose))
+        visible, counted = (int(v) for v in _trail_pixels(scene, pose))
+        assert counted == out["ground_trail_pixels"][i]  # the count does not depend on colours
+        assert visible <= counted  # a weight too small to round to 1/255 is still counted
         if out["limited_view"][i]:
             flagged += 1
-            assert visible <= CONFIG.limited_view_max_trail_fraction * SIZE[0] * SIZE[1]
+            assert counted <= CONFIG.limited_view_max_trail_pixels
             assert out["label"][i] in (ML, MR)
         else:
             assert visible > 0
     assert flagged >= n // 3
+    assert CONFIG.limited_view_max_trail_pixels == 2  # "a handful" at every image size
 
 
 def test_splits_are_disjoint_by_location_and_balanced(tiny_splits):

@@ -10,8 +10,22 @@ Difficulty knobs (what each makes harder):
 * ``shadow_density``: fraction of the ground under dappled canopy shadow, on top of the
   trees' own shadows. Shadows draw dark bands across the trail that look like edges;
   they hurt the low ground view most, which sees them large and close.
-* ``tree_density``: trees per metre of trail (both sides together). Trunks occlude the
-  ground view; canopies shadow the ground.
+* ``tree_density``: trees per square metre of forest (it used to be trees per metre of
+  trail, in a corridor along it). Trunks occlude the ground view; canopies shadow the
+  ground. The forest is uniform over a box aligned with the trail's chord that reaches
+  ``forest_margin_m`` beyond every trail and branch vertex; only the trail and the branch
+  (plus a trunk's clearance) are kept free. Uniform on purpose: with trees only near the
+  trail, a ground camera turned away from it (limited view) saw trees on the trail's side
+  and open land on the other, and a linear probe on 8x8 thumbnails told ML from MR 57-60%
+  of the time (``jaxtrail.world.probe``; chance 50%); with the uniform forest, 48-49%. 0.08 / m^2 matches the old
+  corridor's density within about 4 m of the trail edge. A scene gets
+  ``round(tree_density * box area)`` trees, at most ``max_trees`` (768 covers the largest
+  box of 2,000 sampled scenes at the defaults: 660 trees).
+* ``forest_margin_m``: how far the forest box reaches beyond the trail. The renderer
+  draws only the ``trees_per_camera`` trees nearest a point 8 m in front of the camera;
+  for a limited-view pose that point lies at most about 9 m from the trail, and the 20
+  nearest trees at 0.08 / m^2 lie within about 9-13 m of it, so 25 m keeps the box edge
+  out of every view (``tests/test_world_probe.py`` checks it).
 * ``canopy_base_range``, ``canopy_radius_range``: canopies that hang at the aerial
   camera's altitude hide the trail ahead from it (the ground camera looks under them).
 * ``trail_width_range``: metres, narrow path (0.6) to forest road (3.0).
@@ -37,7 +51,7 @@ class WorldConfig:
     # Difficulty knobs (module docstring).
     trail_contrast: float = 0.85
     shadow_density: float = 0.45
-    tree_density: float = 1.1
+    tree_density: float = 0.08
     trail_width_range: tuple[float, float] = (0.6, 3.0)
     branch_probability: float = 0.3
     brightness_range: tuple[float, float] = (0.55, 1.15)
@@ -66,13 +80,17 @@ class WorldConfig:
     yaw_continuum_fraction: float = 0.4
     yaw_continuum_deg: float = 45.0
     lateral_offset_fraction: float = 0.6
-    # Limited view: the ground robot turned this far from the trail direction.
+    # Limited view: the ground robot turned this far from the trail direction; a pose is
+    # re-drawn until its ground image shows at most ``limited_view_max_trail_pixels``
+    # pixels of trail (any trail weight above zero, soft edges included: a count of
+    # pixels, not a fraction, so the rule is as strict at 224x224 as at 24x24).
     limited_view_yaw_deg: tuple[float, float] = (60.0, 82.0)
-    limited_view_max_trail_fraction: float = 0.002
+    limited_view_max_trail_pixels: int = 2
     # Scene geometry (static sizes).
     trail_segments: int = 64
     branch_segments: int = 16
-    max_trees: int = 128
+    max_trees: int = 768
+    forest_margin_m: float = 25.0
     trees_per_camera: int = 20
 
 
@@ -115,6 +133,11 @@ def validate(config: WorldConfig) -> WorldConfig:
         bad("limited_view_yaw_deg", "must start outside the ground camera's half field of view")
     if config.trail_segments < 48 or config.branch_segments < 2:
         bad("trail_segments", "need at least 48 trail and 2 branch segments")
+    if int(config.limited_view_max_trail_pixels) != config.limited_view_max_trail_pixels \
+            or config.limited_view_max_trail_pixels < 0:
+        bad("limited_view_max_trail_pixels", "must be an integer >= 0")
+    if config.forest_margin_m < 0:
+        bad("forest_margin_m", "must be >= 0")
     if not 1 <= config.trees_per_camera <= config.max_trees:
         bad("trees_per_camera", "must be in [1, max_trees]")
     if not config.yaw_offsets_deg:

@@ -9,7 +9,8 @@ aerial image carries the same label.
 
 Limited view (SPEC section 1): the robot turned ``limited_view_yaw_deg`` away from the
 trail. A limited-view pair is accepted only if its rendered ground image shows at most
-``limited_view_max_trail_fraction`` trail pixels; otherwise it is re-drawn.
+``limited_view_max_trail_pixels`` pixels of trail (any trail weight above zero, soft
+edges included); otherwise its pose is re-drawn, at most ``_MAX_REDRAWS`` times.
 """
 
 from __future__ import annotations
@@ -109,13 +110,13 @@ def render_pair(scene: Scene, pose: Pose, noise_key, config: WorldConfig):
     # Both views through one traced renderer (half the program to compile).
     cameras = jax.tree.map(lambda g, a: jnp.stack([g, a]), ground_cam, aerial_cam)
     noise = jax.random.normal(noise_key, (2, height, width, 3))
-    rgb, trail_fraction = jax.vmap(render_view, in_axes=(None, None, 0, 0, None))(jnp, scene, cameras, noise, config)
+    rgb, trail_pixels = jax.vmap(render_view, in_axes=(None, None, 0, 0, None))(jnp, scene, cameras, noise, config)
     return {
         "ground": to_uint8(jnp, rgb[0]),
         "aerial": to_uint8(jnp, rgb[1]),
         "alpha_deg": alpha.astype(jnp.float32),
         "label": label_from_angle(alpha, config.beta_deg),
-        "ground_trail_fraction": trail_fraction[0],
+        "ground_trail_pixels": trail_pixels[0],
     }
 
 
@@ -153,7 +154,7 @@ def _sample_pairs(key, n: int, config: WorldConfig, pairs_per_location: int, lim
     side = jnp.where(jax.random.bernoulli(k_side, 0.5, (n,)), 1.0, -1.0)
     poses = jax.vmap(sample_pose, in_axes=(0, 0, None, 0, 0))(jax.random.split(k_pose, n), pair_scenes, config, limited, side)
     out = jax.vmap(render_pair, in_axes=(0, 0, 0, None))(pair_scenes, poses, jax.random.split(k_noise, n), config)
-    out["limited_view"] = limited & (out["ground_trail_fraction"] <= config.limited_view_max_trail_fraction)
+    out["limited_view"] = limited & (out["ground_trail_pixels"] <= config.limited_view_max_trail_pixels)
     out["location"] = location
     out["pose"] = poses
     return out
@@ -170,12 +171,13 @@ def sample_pairs(key, n: int, config: WorldConfig | None = None, *, pairs_per_lo
       pairs_per_location: consecutive pairs share one scene (location).
       limited_view_fraction: probability that a pair is drawn as a limited-view pose. Such a
         pair is flagged ``limited_view`` only if its render shows no trail (at most
-        ``config.limited_view_max_trail_fraction``); use ``iter_split`` for guaranteed sets.
+        ``config.limited_view_max_trail_pixels`` pixels); use ``iter_split`` for guaranteed sets.
 
     Returns:
       A dict: ``ground`` and ``aerial`` ``UInt8[Array, "n h w 3"]``, ``label`` int32 [n],
       ``alpha_deg`` float32 [n], ``location`` int32 [n], ``limited_view`` bool [n],
-      ``ground_trail_fraction`` float32 [n], and ``pose`` (a ``Pose`` of [n] arrays). The
+      ``ground_trail_pixels`` int32 [n] (trail pixels in the ground image), and ``pose``
+      (a ``Pose`` of [n] arrays). The
       scene of location ``j`` is ``sample_scene(jax.random.split(k_scene, n_locations)[j])``,
       so ``(key, n, config)`` re-renders everything.
     """
@@ -287,7 +289,7 @@ def _chunk_pairs(root_key, locations: np.ndarray, limited: bool, n_pairs: int, c
             else:
                 for k in out:
                     out[k][pending] = drawn[k]
-            pending = pending[drawn["ground_trail_fraction"] > config.limited_view_max_trail_fraction]
+            pending = pending[drawn["ground_trail_pixels"] > config.limited_view_max_trail_pixels]
             if pending.size == 0:
                 break
         else:

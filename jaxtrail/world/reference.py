@@ -40,14 +40,14 @@ def render_pair_numpy(scene, pose, noise: np.ndarray, config: WorldConfig) -> di
 
     Returns:
       dict with ``ground``, ``aerial`` (uint8 [h, w, 3]), ``alpha_deg``, ``label``,
-      ``ground_trail_fraction``.
+      ``ground_trail_pixels`` (trail pixels in the ground image, see ``render_view``).
     """
     position, yaw, alpha = pose_geometry_numpy(scene, pose, config)
     start = int(np.asarray(trail_window_start(np.float32(pose.s), config)))
     scene = scene._replace(centreline=scene.centreline[start:start + _WINDOW_SEGMENTS + 1])
     ground_cam, aerial_cam = pair_cameras(np, position, yaw, np.float32(pose.aerial_height),
                                           np.float32(pose.aerial_back), config)
-    ground, fraction = render_view(np, scene, ground_cam, noise[0], config)
+    ground, trail_pixels = render_view(np, scene, ground_cam, noise[0], config)
     aerial, _ = render_view(np, scene, aerial_cam, noise[1], config)
     return {"ground": to_uint8(np, ground), "aerial": to_uint8(np, aerial), "alpha_deg": alpha,
-            "label": int(label_from_angle(alpha, config.beta_deg)), "ground_trail_fraction": float(fraction)}
+            "label": int(label_from_angle(alpha, config.beta_deg)), "ground_trail_pixels": int(trail_pixels)}

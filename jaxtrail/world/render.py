@@ -96,8 +96,10 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig):
       config: the world config (static).
 
     Returns:
-      ``(rgb, trail_fraction)``: ``Float[Array, "h w 3"]`` in [0, 1], and the fraction
-      of pixels that show trail (main trail or branch) ground.
+      ``(rgb, trail_pixels)``: ``Float[Array, "h w 3"]`` in [0, 1], and the number
+      (int32) of pixels that show any trail (main trail or branch) ground: every pixel
+      whose trail weight is above zero, soft edges included, so "no trail in view"
+      means no trail colour at all, at any image size.
     """
     height, width = config.image_size
     dirs = ray_directions(xp, camera, height, width)  # [P, 3]
@@ -186,8 +188,8 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig):
     rgb = xp.where(is_sky[:, None], sky, surface)
     rgb = rgb * scene.brightness * scene.tint[None, :]
     rgb = rgb.reshape(height, width, 3) + config.sensor_noise * noise
-    trail_fraction = xp.mean((is_ground & (trail > 0.5)).astype(xp.float32))
-    return xp.clip(rgb, 0.0, 1.0), trail_fraction
+    trail_pixels = xp.sum((is_ground & (trail > 0.0)).astype(xp.int32))
+    return xp.clip(rgb, 0.0, 1.0), trail_pixels
 
 
 def to_uint8(xp, rgb):

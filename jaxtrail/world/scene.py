@@ -112,6 +112,27 @@ def _mix(a, b, t):
     return a + (b - a) * t
 
 
+def forest_box(centreline, branch, branch_on, margin, heading0):
+    """The box the forest fills: aligned with the trail's chord, ``margin`` metres beyond
+    every trail (and active branch) vertex.
+
+    Returns ``(origin [2], axes [2, 2] (rows: along, across the chord), lo [2], hi [2])``:
+    the box is ``origin + a * axes[0] + b * axes[1]`` for ``lo <= (a, b) <= hi``. Every
+    trail point lies at least ``margin`` from the box's edges.
+    """
+    origin = centreline[0]
+    chord = centreline[-1] - origin
+    length = jnp.sqrt(jnp.sum(chord * chord))
+    fallback = jnp.stack([jnp.cos(heading0), jnp.sin(heading0)])
+    u = jnp.where(length > 1.0, chord / jnp.maximum(length, 1e-6), fallback)
+    axes = jnp.stack([u, jnp.stack([-u[1], u[0]])])
+    points = jnp.concatenate([centreline, jnp.where(branch_on, branch, origin[None, :])], axis=0)
+    local = (points - origin[None, :]) @ axes.T
+    lo = jnp.min(local, axis=0) - margin
+    hi = jnp.max(local, axis=0) + margin
+    return origin, axes, lo, hi
+
+
 def sample_scene(key, config: WorldConfig) -> Scene:
     """Samples one scene (a location). Pure; ``jax.vmap`` over keys for many."""
     n_seg, n_branch, n_trees = config.trail_segments, config.branch_segments, config.max_trees
@@ -134,20 +155,19 @@ def sample_scene(key, config: WorldConfig) -> Scene:
     branch, _ = _walk(centreline[split_at], branch_heading, branch_kappa)
     branch_half_width = half_width * uniform((), 0.45, 0.85)
 
-    # Trees beside the trail, never on it.
-    s_tree = uniform((n_trees,), 0.0, float(n_seg))
-    base = interpolate_polyline(jnp, centreline, s_tree)
-    h_tree = heading[jnp.clip(jnp.floor(s_tree).astype(jnp.int32), 0, n_seg - 1)]
-    normal = jnp.stack([-jnp.sin(h_tree), jnp.cos(h_tree)], axis=-1)
-    tree_side = draws.sign((n_trees,))
-    lateral = jnp.minimum(half_width + 0.9 + 3.5 * -jnp.log1p(-uniform((n_trees,))), 14.0)
-    tree_xy = base + (tree_side * lateral)[:, None] * normal
+    # Trees: a uniform forest over a box around the trail and branch, never on either.
+    # Uniform, not a corridor along the trail: a camera turned away from the trail must
+    # see the same forest on both sides (no side cue, ``jaxtrail.world.probe``).
+    origin, axes, lo, hi = forest_box(centreline, branch, branch_on, config.forest_margin_m, heading0)
+    box = lo[None, :] + (hi - lo)[None, :] * uniform((n_trees, 2))
+    tree_xy = origin[None, :] + box @ axes
+    area = jnp.prod(hi - lo)
+    n_active = jnp.minimum(jnp.round(config.tree_density * area), n_trees)
     trunk_radius = uniform((n_trees,), 0.12, 0.35)
     trunk_height = uniform((n_trees,), *config.canopy_base_range)
     canopy_radius = uniform((n_trees,), *config.canopy_radius_range)
     clear_main = polyline_distance(jnp, tree_xy, centreline) > half_width + trunk_radius + 0.3
     clear_branch = polyline_distance(jnp, tree_xy, branch) > branch_half_width + trunk_radius + 0.3
-    n_active = min(n_trees, int(round(config.tree_density * n_seg)))
     tree_on = clear_main & (clear_branch | ~branch_on) & (jnp.arange(n_trees) < n_active)
 
     # Palette: season moves grass from green to straw; dirt from brown earth to grey gravel.
