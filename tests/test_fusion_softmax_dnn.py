@@ -107,6 +107,55 @@ def test_dnn_early_stop_fires_by_the_rule():
     assert np.all(np.isnan(history[int(info.epochs) + 1:]))
 
 
+# (ground class, aerial class) -> label. Each label fills three cells, and no per-view
+# additive scores A[g, c] + B[a, c] pick the label in every cell (an LP has no
+# solution), so a linear head on the joined probabilities cannot fit it; either view
+# alone recovers at most 5 of 9 cells.
+NONLINEAR_TABLE = np.asarray([[2, 2, 1], [2, 1, 0], [0, 0, 1]], np.int32)
+
+
+def nonlinear_fusion_data(seed, n):
+    """Ground/aerial probability triples; the label is NONLINEAR_TABLE[ground, aerial]."""
+    rng = np.random.default_rng(seed)
+    classes = rng.integers(0, 3, (2, n))
+    views = []
+    for c in classes:
+        logits = 3.0 * np.eye(3)[c] + 0.5 * rng.standard_normal((n, 3))
+        probs = np.exp(logits)
+        views.append((probs / probs.sum(1, keepdims=True)).astype(np.float32))
+    return tuple(views), NONLINEAR_TABLE[classes[0], classes[1]]
+
+
+def best_single_view_accuracy(view, labels):
+    """The best any rule of one view's arg-max class can do: the majority label per class."""
+    seen = view.argmax(1)
+    return sum(np.bincount(labels[seen == c], minlength=3).max() for c in range(3)) / labels.shape[0]
+
+
+def test_dnn_learns_a_nonlinear_fusion_with_the_papers_hyperparameters():
+    # SF-Cooper section 4.1: lambda 3e-5, learning rate 0.7, at most 300 epochs, stop when
+    # the training error changes by < 1e-5 over ten epochs; 256-unit layers (section 3.2).
+    hp = dnn.default_hparams()
+    np.testing.assert_allclose([float(hp.l2), float(hp.learning_rate), float(hp.tol)], [3e-5, 0.7, 1e-5], rtol=1e-6)
+    config = dnn.DNNConfig()
+    assert (config.max_epochs, config.window, config.transform_units, config.fusion_units) == (300, 10, 256, 256)
+    train, labels = nonlinear_fusion_data(0, 300)
+    test, test_labels = nonlinear_fusion_data(1, 600)
+    params, info = dnn_fit(jax.random.key(0), train, labels)  # the defaults throughout
+    epochs = int(info.epochs)
+    assert 1 <= epochs <= 300 and (bool(info.stopped_early) or epochs == 300)
+    history = np.asarray(info.loss_history)
+    assert history[epochs] < 0.5 * history[0]
+    train_acc = np.mean(np.asarray(dnn.predict_labels(params, train)) == labels)
+    test_acc = np.mean(np.asarray(dnn.predict_labels(params, test)) == test_labels)
+    assert train_acc >= 0.97 and test_acc >= 0.95, (train_acc, test_acc)
+    single = max(best_single_view_accuracy(v, test_labels) for v in test)
+    assert single <= 0.65 and test_acc >= single + 0.3, (single, test_acc)
+    # The problem needs the hidden layers: the linear SOFTMAX head on the same 6 values falls short.
+    linear = softmax_fit(jax.random.key(0), train, labels, softmax.default_hparams())[0]
+    assert np.mean(np.asarray(softmax.predict_labels(linear, test)) == test_labels) <= test_acc - 0.1
+
+
 def test_dnn_weight_decay_enters_the_loss_as_specified():
     views, labels = decision_data(7, 40)
     params = dnn.init(jax.random.key(0), (3, 3), config=SMALL)

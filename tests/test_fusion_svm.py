@@ -110,14 +110,61 @@ def test_auto_kernel_choice():
         svm._use_precomputed(300, 6, "dense")
 
 
-def test_deterministic_and_vmapped_keys_equal_single_fit(decision_case):
-    train, labels, test, _, params, _ = decision_case
-    again, _ = fit(jax.random.key(7), train, labels)
-    chex.assert_trees_all_equal(params, again)
-    keys = jax.random.split(jax.random.key(0), 3)
-    batched = jax.jit(jax.vmap(svm.fit, in_axes=(0, None, None)))(keys, train, labels)
+def _top_level_primitives(jaxpr):
+    return sorted(e.primitive.name for e in jaxpr.jaxpr.eqns if e.primitive.name != "broadcast_in_dim")
+
+
+def test_unused_key_under_vmap_is_one_unbatched_fit(decision_case):
+    # Contract (module doc, and fusion.DETERMINISTIC_HEADS relies on it: one fit serves
+    # every seed): fit ignores the key, so vmap over keys leaves the solver unbatched.
+    train, labels, _, _, params, info = decision_case
+    keys = jax.random.split(jax.random.key(3), 3)
+    batched_fit = jax.vmap(svm.fit_with_info, in_axes=(0, None, None))
+    single = jax.make_jaxpr(svm.fit_with_info)(keys[0], train, labels)
+    over_keys = jax.make_jaxpr(batched_fit)(keys, train, labels)
+    # The same computation plus broadcasts of its outputs: no sequential_vmap scan over
+    # members, which a key that reached the solver (e.g. a random working-set
+    # tie-break) would add.
+    assert _top_level_primitives(over_keys) == _top_level_primitives(single)
+    assert "scan" not in _top_level_primitives(over_keys)
+    batched, batched_info = jax.jit(batched_fit)(keys, train, labels)
     for s in range(3):
-        chex.assert_trees_all_close(jax.tree.map(lambda x: x[s], batched), params, atol=1e-5)
+        chex.assert_trees_all_equal(jax.tree.map(lambda x: x[s], batched), params)
+        chex.assert_trees_all_equal(jax.tree.map(lambda x: x[s], batched_info), info)
+
+
+def test_keys_that_permute_the_rows_reach_the_same_solution(decision_case):
+    # Keys with a real effect: each shuffles the training rows, so vmap over keys
+    # batches the data (members solved in sequence) and each member solves a
+    # differently ordered problem. The RBF dual is strictly convex, so the solution,
+    # mapped back to the original row order, and the decision function must not
+    # depend on the order (a row/label misalignment, or a shrinking gather that
+    # loses the order, would change them).
+    train, labels, test, _, params, info = decision_case
+    n = labels.shape[0]
+
+    def shuffled_fit(key):
+        order = jax.random.permutation(key, n)
+        views = tuple(jnp.asarray(v)[order] for v in train)
+        return svm.fit_with_info(key, views, jnp.asarray(labels)[order]), order
+
+    (batched, batched_info), orders = jax.jit(jax.vmap(shuffled_fit))(jax.random.split(jax.random.key(1), 2))
+    orders = np.asarray(orders)
+    assert not np.array_equal(orders[0], orders[1]) and not np.array_equal(orders[0], np.arange(n))
+    reference_scores = np.asarray(svm.predict(params, test))
+    for s in range(2):
+        member = jax.tree.map(lambda x: x[s], batched)
+        np.testing.assert_array_equal(np.asarray(member.support_inputs), np.concatenate(train, 1)[orders[s]])
+        coef = np.empty((3, n), np.float32)
+        coef[:, orders[s]] = np.asarray(member.dual_coef)
+        # The coefficients agree to the stopping tolerance (a_i ranges over [0, C = 5e3];
+        # a misaligned row would be off by up to C).
+        np.testing.assert_allclose(coef, np.asarray(params.dual_coef), atol=0.1 * 5e3)
+        np.testing.assert_allclose(np.asarray(batched_info.dual_objective[s]), np.asarray(info.dual_objective),
+                                   rtol=2e-5)
+        np.testing.assert_allclose(np.asarray(svm.predict(member, test)), reference_scores, atol=0.02)
+        agree = np.mean(np.asarray(predict_labels(member, test)) == np.asarray(predict_labels(params, test)))
+        assert agree >= 0.99
 
 
 def test_vmapped_hyperparameter_grid_equals_separate_fits():
@@ -180,15 +227,29 @@ def test_buckets_and_shrunk_selection():
     np.testing.assert_array_equal(selection, [1, 3, 4, 0])
 
 
-def test_three_views_equal_joined_single_view():
+def test_three_views_against_sklearn_and_a_numpy_kernel():
+    # Three views of 3 values: the SVM must behave as scikit-learn's one-vs-rest RBF
+    # SVC on the 9 joined columns, its support inputs must be the views joined in view
+    # order, and its scores the decision function written out in float64 NumPy.
     views, labels = decision_data(8, 64, views=3)
     test, _ = decision_data(9, 64, views=3)
-    three, _ = fit(jax.random.key(0), views, labels)
-    joined, _ = fit(jax.random.key(0), (np.concatenate(views, axis=1),), labels)
-    np.testing.assert_array_equal(
-        np.asarray(predict_labels(three, test)),
-        np.asarray(predict_labels(joined, (np.concatenate(test, axis=1),))),
-    )
+    params, info = fit(jax.random.key(0), views, labels)
+    x_train = np.concatenate(views, axis=1).astype(np.float64)
+    x_test = np.concatenate(test, axis=1).astype(np.float64)
+    np.testing.assert_array_equal(np.asarray(params.support_inputs), x_train.astype(np.float32))
+    ours = np.asarray(svm.predict(params, test))
+    # By hand: f_c(x) = sum_i coef_ci exp(-gamma |x_i - x|^2) + intercept_c.
+    kernel = np.exp(-0.005 * ((x_test[:, None, :] - x_train[None, :, :]) ** 2).sum(-1))
+    by_hand = kernel @ np.asarray(params.dual_coef, np.float64).T + np.asarray(params.intercept, np.float64)
+    np.testing.assert_allclose(ours, by_hand, atol=1e-2)
+    reference = sklearn_ovr(views, labels)
+    theirs = np.stack([e.decision_function(x_test) for e in reference.estimators_], axis=1)
+    # Decision values are O(10) here; both solvers stop at libsvm's tol 1e-3.
+    np.testing.assert_allclose(ours, theirs, atol=0.05)
+    assert np.mean(np.asarray(predict_labels(params, test)) == reference.predict(x_test)) >= 0.98
+    for c, estimator in enumerate(reference.estimators_):
+        np.testing.assert_allclose(float(info.dual_objective[c]), sklearn_dual_objective(estimator, 0.005),
+                                   rtol=1e-3)
 
 
 def test_no_recompile_for_new_data_of_the_same_shape():

@@ -9,38 +9,86 @@ from jaxtrail import models
 
 jax.config.update("jax_disable_most_optimizations", True)
 
-# The Caffe reference AlexNet (SPEC section 3), fc8 = 3, as (kernel elements, outputs):
-# weights = k*k*in/groups*out, plus one bias per output.
-CAFFE_ALEXNET_LAYERS = [
-    ("conv1", 11 * 11 * 3, 96),
-    ("conv2", 5 * 5 * 96 // 2, 256),
-    ("conv3", 3 * 3 * 256, 384),
-    ("conv4", 3 * 3 * 384 // 2, 384),
-    ("conv5", 3 * 3 * 384 // 2, 256),
-    ("fc6", 6 * 6 * 256, 4096),
-    ("fc7", 4096, 4096),
-    ("fc8", 4096, 3),
-]
-CAFFE_ALEXNET_PARAMS = sum(fan_in * out + out for _, fan_in, out in CAFFE_ALEXNET_LAYERS)
+# The Caffe reference AlexNet (bvlc_reference_caffenet / the papers' model) with a
+# 3-way fc8, written down independently of jaxtrail.models as Caffe's own blob
+# shapes: a convolution's weight blob is (out, in / group, kh, kw), an inner
+# product's (out, in), every layer has one bias per output.
+CAFFE_ALEXNET_BLOBS = {
+    "conv1": (96, 3, 11, 11),
+    "conv2": (256, 48, 5, 5),  # group 2: each half sees 96 / 2 = 48 channels
+    "conv3": (384, 256, 3, 3),
+    "conv4": (384, 192, 3, 3),  # group 2
+    "conv5": (256, 192, 3, 3),  # group 2
+    "fc6": (4096, 9216),  # 6 * 6 * 256 after pool5
+    "fc7": (4096, 4096),
+    "fc8": (3, 4096),
+}
+CAFFE_GROUPS = {"conv1": 1, "conv2": 2, "conv3": 1, "conv4": 2, "conv5": 2}
+# The known total for this table (with fc8 = 1000 it is the published 60,965,224).
+CAFFE_ALEXNET_PARAMS = 56_880_515
 
 
-def test_reference_count_is_the_known_alexnet_total():
-    # With the original 1000-way fc8 this is the well-known 60,965,224.
-    assert CAFFE_ALEXNET_PARAMS + 4096 * 997 + 997 == 60_965_224
+def caffe_blobs(params):
+    """The model's parameter tree as Caffe blobs: ``{layer: (weight shape, bias shape, groups)}``.
+
+    A grouped convolution is stored as one sub-tree per group (``g0``, ``g1``) of
+    HWIO kernels; Caffe stacks the groups along the output axis of one
+    (out, in / group, kh, kw) blob. Dense kernels are (in, out), Caffe's (out, in).
+    """
+    blobs = {}
+    for name, layer in params.items():
+        if name.startswith("conv"):
+            parts = [layer[g] for g in sorted(layer)] if "kernel" not in layer else [layer]
+            for part in parts:
+                assert set(part) == {"kernel", "bias"}, (name, set(part))
+            shapes = {(p["kernel"].shape, p["bias"].shape) for p in parts}
+            assert len(shapes) == 1, (name, shapes)  # groups are equal halves
+            (kh, kw, cin, cout), (bias,) = shapes.pop()
+            assert bias == cout, name
+            blobs[name] = ((cout * len(parts), cin, kh, kw), (bias * len(parts),), len(parts))
+        else:
+            assert set(layer) == {"kernel", "bias"}, (name, set(layer))
+            fan_in, out = layer["kernel"].shape
+            blobs[name] = ((out, fan_in), layer["bias"].shape, 1)
+    return blobs
+
+
+def caffe_layer_params(shape):
+    """Weights plus one bias per output of a Caffe blob shape."""
+    return int(np.prod(shape)) + shape[0]
 
 
 @pytest.mark.parametrize("size", [227, 224])
-def test_alexnet_parameter_count_and_shapes(size):
+def test_alexnet_parameter_tree_matches_caffe_layer_by_layer(size):
     model = models.create("alexnet", image_size=(size, size))
-    params = jax.eval_shape(model.init, jax.random.key(0))
-    assert models.count_params(params) == CAFFE_ALEXNET_PARAMS == 56_880_515
-    per_layer = {name: models.count_params(params[name]) for name, _, _ in CAFFE_ALEXNET_LAYERS}
-    assert per_layer == {name: fan_in * out + out for name, fan_in, out in CAFFE_ALEXNET_LAYERS}
+    params = jax.eval_shape(model.init, jax.random.key(0))  # the tree init builds, unallocated
+    assert all(leaf.dtype == jnp.float32 for leaf in jax.tree_util.tree_leaves(params))
+    blobs = caffe_blobs(params)
+    assert list(blobs) == list(CAFFE_ALEXNET_BLOBS)  # no missing, extra or renamed layer
+    for name, (weight, bias, groups) in blobs.items():
+        assert weight == CAFFE_ALEXNET_BLOBS[name], name
+        assert bias == (CAFFE_ALEXNET_BLOBS[name][0],), name
+        assert groups == CAFFE_GROUPS.get(name, 1), name
+        assert models.count_params(params[name]) == caffe_layer_params(CAFFE_ALEXNET_BLOBS[name]), name
+    assert models.count_params(params) == CAFFE_ALEXNET_PARAMS
     logits, aux = jax.eval_shape(
         lambda p, x, k: model.apply(p, x, train=True, key=k), params,
         jax.ShapeDtypeStruct((2, size, size, 3), jnp.float32), jax.random.key(1))
     assert logits.shape == (2, 3) and aux["probs"].shape == (2, 3)
     assert aux["features"].shape == (2, 4096) and model.feature_dim == 4096
+
+
+# Known totals: the published ImageNet CaffeNet/AlexNet count, and 3 classes less one fc8 row.
+@pytest.mark.parametrize("num_classes,total", [(1000, 60_965_224), (2, 56_876_418)])
+def test_alexnet_num_classes_changes_only_fc8(num_classes, total):
+    params = jax.eval_shape(models.create("alexnet", num_classes, image_size=(227, 227)).init,
+                            jax.random.key(0))
+    blobs = caffe_blobs(params)
+    assert blobs["fc8"][:2] == ((num_classes, 4096), (num_classes,))
+    for name in CAFFE_ALEXNET_BLOBS:
+        if name != "fc8":
+            assert blobs[name][0] == CAFFE_ALEXNET_BLOBS[name], name
+    assert models.count_params(params) == total
 
 
 def test_caffe_pooling_rounds_up():
