@@ -1130,7 +1130,7 @@ def _section_deviations(results) -> str:
         + (f" = {d['effective_lambda']:.3g} for the {d['n_fusion']} training pairs" if d["n_fusion"] else "")
         + f", and the learning rate {dnn['learning_rate']:g} applies to the mean gradient.",
         "- **Input standardisation.** The DNN standardises each input with the training split's mean and "
-        f"standard deviation (the papers do not say; the {alexnet['feature_dim']:,} FC7 values and the "
+        f"standard deviation (the papers do not say; the {alexnet['feature_dim']} FC7 values and the "
         f"{alexnet['decision_dim']} probabilities have very different scales). The SVM and SOFTMAX see the raw "
         "values.",
         f"- **Eq. 7 smoothing.** The threshold maximises eq. 7 with {d['smoothing']} added to each count, "

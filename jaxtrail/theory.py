@@ -466,8 +466,9 @@ def eq7_choice(confidence, correct, thresholds, *, mask=None, smoothing: float =
     Returns:
       A JSON-ready dict: ``threshold`` (used: the smoothed choice), ``threshold_exact``
       (eq. 7 as written), ``smoothing``, ``thresholds``, ``f`` and ``f_exact`` (the two
-      curves; infinities as None), ``CL``, ``WL``, ``interior`` (bool list), and
-      ``n_interior``, ``n_correct``, ``n_wrong``.
+      curves; infinities as None), ``CL``, ``WL``, ``interior`` (bool list),
+      ``n_interior``, ``n_correct``, ``n_wrong`` and ``share_psi_one`` (the fraction
+      of samples with ``psi >= 1``, which only ``t >= 1`` sends).
     """
     if not smoothing > 0:
         raise ValueError(f"smoothing must be > 0 for the choice that is used, got {smoothing}")
@@ -493,6 +494,7 @@ def eq7_choice(confidence, correct, thresholds, *, mask=None, smoothing: float =
         "WL": _json_floats(wl),
         "interior": [bool(v) for v in np.asarray(interior)],
         "n_interior": int(np.sum(np.asarray(interior))),
+        "share_psi_one": float(np.mean(np.asarray(confidence)[np.asarray(mask)] >= 1.0)) if np.any(mask) else 0.0,
         "n_correct": int(correct_in.sum()),
         "n_wrong": int(np.asarray(mask).sum() - correct_in.sum()),
     }

@@ -50,6 +50,21 @@ def test_reproduce_runs_caches_and_resumes(tmp_path, smoke_preset, monkeypatch):
         png = out / "figures" / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
 
+    # One eq. 7 threshold, chosen on the fusion split, everywhere: the latency run, the analysis, the report.
+    stages = json.loads((out / "stages.json").read_text())["stages"]
+    chosen = json.loads((out / stages["fuse"] / "threshold.json").read_text())
+    assert chosen["split"] == "fusion"
+    assert json.loads((out / stages["latency"] / "summary.json").read_text())["threshold"] == chosen["threshold"]
+    assert json.loads((out / stages["analyze"] / "threshold.json").read_text())["threshold"] == chosen["threshold"]
+    assert results["threshold_choice"]["chosen"] == pytest.approx(chosen["threshold"])
+    assert results["theorem2"]["source"] == "measured"
+    latency_summary = json.loads((out / stages["latency"] / "summary.json").read_text())
+    fig12 = json.loads((out / stages["latency"] / "latency.json").read_text())
+    for kind, row in latency_summary["kinds"].items():
+        always = next(r for r in fig12["runs"] if r["input"] == kind and not r["gated"])["latency_s"]
+        assert row["l_f"] == pytest.approx(sum(always) / len(always))  # Theorem 2's l_f: the ungated mean
+    assert results["theorem1"]["prediction"]  # Theorem 1 predicted from the fusion split
+
     again = pipeline.reproduce(cfg, log=lambda m: None)
     assert again["ran"] == []
     assert (out / "REPORT.md").read_text() == report

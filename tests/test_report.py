@@ -192,13 +192,58 @@ def test_files_written_and_json_strict(run):
     assert not [p for p in os.listdir(out) if p.startswith(".")], "temporary files left behind"
 
 
-def test_every_number_in_report_is_in_results(run):
-    markdown = (run["out"] / "REPORT.md").read_text()
-    values = np.asarray(leaves(json.loads((run["out"] / "results.json").read_text())))
-    tokens = numbers_in(markdown)
-    assert len(tokens) > 200
-    missing = [t for t in tokens if not explained(t, values)]
-    assert not missing, f"numbers in REPORT.md that results.json does not hold: {missing[:20]}"
+# Where each section's numbers may come from: its own part of results.json (plus the figures'
+# captions it embeds). Long curves are left out: 101 values explain almost any number.
+SECTION_SOURCES = {"overview": ("overview",), "table3": ("table3",), "error_overlap": ("error_overlap", "table3"),
+                   "confusion": ("confusion",), "limited_view": ("limited_view",),
+                   "threshold_surface": ("threshold_surface",), "threshold_choice": ("threshold_choice",),
+                   "theorem1": ("theorem1", "overview"), "theorem2": ("theorem2",), "latency": ("latency",),
+                   "samples": ("samples",), "deviations": ("deviations",)}
+
+
+def _short_leaves(payload, limit=12) -> list[float]:
+    if isinstance(payload, list) and len(payload) > limit and not any(isinstance(v, dict) for v in payload):
+        return []  # a curve or a grid, not a list of rows
+    if isinstance(payload, dict):
+        return [x for v in payload.values() for x in _short_leaves(v, limit)]
+    if isinstance(payload, list):
+        return [x for v in payload for x in _short_leaves(v, limit)]
+    return leaves(payload)
+
+
+def test_every_number_in_report_is_in_its_sections_results(run):
+    results = json.loads((run["out"] / "results.json").read_text())
+    assert set(SECTION_SOURCES) == set(report.SECTIONS)
+    figures_pool = _short_leaves(results["figures"])
+    total = 0
+    for name, keys in SECTION_SOURCES.items():
+        tokens = numbers_in(report.render_section(results, name))
+        total += len(tokens)
+        values = np.asarray(figures_pool + [x for k in keys for x in _short_leaves(results[k])] + [0.0])
+        missing = [t for t in tokens if not explained(t, values)]
+        assert not missing, f"section {name}: numbers not in its results: {missing[:20]}"
+    assert total > 200
+
+
+def test_theorem2_sentence_agrees_with_its_numbers():
+    # l_g = 1 ms, l_extra = 3 ms, so always fusing costs l_f = 4 ms; mu = 0.8; the run measured 3.4 ms.
+    row = surface.theorem2_table(1e-3, 4e-3, 0.8, l_extra=3e-3, measured_s=3.4e-3)
+    assert row["bound"] == pytest.approx(0.75) and not row["condition_holds"] and not row["predicted_faster"]
+    assert row["papers_s"] == pytest.approx(4.2e-3) and row["reuse_s"] == pytest.approx(3.4e-3)
+    assert row["measured_faster"] and row["follows"] == "reuse"
+    text = report.render_section({"theorem2": {"threshold": 0.5, "source": "measured",
+                                               "rows": [{"input": "feature", **row}]}}, "theorem2")
+    assert "mu = 0.800 is not below 1 - l_g/l_f = 0.750" in text
+    assert "predicts the gate is not faster than always fusing (4.20 ms against 4.00 ms per decision)" in text
+    assert "the gated run took 3.40 ms per decision, faster than always fusing" in text
+    assert "follows the reuse decomposition l_g + mu l_extra = 3.40 ms" in text
+    assert "(0.80 ms per decision on average)" in text  # mu l_g, counted twice by the papers' formula
+    # The other way round: a measurement on the papers' line is said to be so.
+    row = surface.theorem2_table(1e-3, 4e-3, 0.5, l_extra=3e-3, measured_s=3.0e-3)
+    text = report.render_section({"theorem2": {"threshold": 0.5, "source": "measured",
+                                               "rows": [{"input": "feature", **row}]}}, "theorem2")
+    assert row["condition_holds"] and "predicts the gate is faster" in text
+    assert "nearer the papers' formula" in text
 
 
 def test_no_number_is_typed_in(run):
@@ -225,6 +270,8 @@ def test_table3_values(run):
     assert rows["ground"]["mean"] == pytest.approx(ground, abs=1e-6)
     assert rows["ground"]["paper_mean"] == pytest.approx(0.775)
     assert rows["dnn_feature"]["difference"] == pytest.approx(per_seed.mean() - 0.952, abs=1e-6)
+    # Table 3 ("threshold 1") is the surface's t = 1 column, seed by seed.
+    assert results["table3"]["summary"]["surface_at_one_max_difference"] == pytest.approx(0.0, abs=1e-7)
     # The head's own accuracy equals the analysis' F on the basic set (every sample fused).
     surf = json.loads((run["root"] / "analysis" / "surface.json").read_text())
     f_basic = np.asarray(next(c for c in surf["combos"] if c["name"] == "dnn_feature")["fusion_accuracy"])[:, 0]

@@ -90,7 +90,6 @@ def choose_threshold(split: dict, split_name: str) -> dict:
     correct = np.argmax(split["ground_probs"], axis=-1) == split["label"]
     choice = theory.eq7_choice(split["ground_confidence"], correct, THRESHOLD_GRID)
     choice["split"] = split_name
-    choice["share_psi_one"] = float(np.mean(np.asarray(split["ground_confidence"]) >= 1.0))
     return choice
 
 
