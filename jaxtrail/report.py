@@ -5,7 +5,8 @@ Three layers, each testable alone:
 * :func:`load_inputs` reads the cached stage outputs (docs/CONTRACTS.md): the
   features' ``meta.json``, the predictions' ``manifest.json`` + ``test.npz``, the
   analysis' ``surface.json``, ``theorems.json``, ``threshold.json``
-  (``jaxtrail analyze``) and, when present, the latency JSON. :func:`find_run_paths`
+  (``jaxtrail analyze``), when present the predictions' ``fusion.npz`` (the heads'
+  training split) and the latency JSON. :func:`find_run_paths`
   finds them under a run directory by their contents.
 * :func:`build_results` (pure) turns those into one JSON-ready dict. Every number the
   report prints is computed here, including every difference and count a sentence
@@ -28,9 +29,14 @@ limited-view samples of the first ``k`` limited-view locations (SF-Cooper Fig. 5
 
 Latency JSON read (optional; ``jaxtrail.latency`` writes it)::
 
-    {"ground_latency_s": l_g, "fusion_latency_s": l_f or {"decision": .., "feature": ..},
+    {"ground_latency_s": l_g, "fusion_latency_s": {"decision": l_f, "feature": l_f},
+     "transfer_s": {kind: modelled link seconds} (optional), "payload_bytes": {kind: bytes}
+     (optional), "link": {"bandwidth_bps", "round_trip_s", "value_bytes"} (optional),
      "runs": [{"name": .., "input": "decision"|"feature", "gated": bool,
                "latency_s": [seconds per decision, ...], "fusion_rate": mu (optional)}]}
+
+Theorem 2's numbers come from ``theorems.json`` (the analysis reads the latency stage's
+``summary.json``); the latency JSON gives Fig. 12 and the link model.
 
 ``runs`` may also be a mapping name -> that object or name -> list of seconds (then
 the input and the gate are read from the name: "decision"/"feature", and "gated" /
