@@ -1,10 +1,11 @@
 """PYTHONPATH=. python experiments/bench_latency.py [--model tiny|small|alexnet] [--frames 100] [--threshold 0.75 | --fuse-fraction 0.3] [--head softmax] [--ground-run DIR --aerial-run DIR] [--out DIR]
 
-Measures the papers' latencies (SPEC section 6, SF-Cooper Fig. 12) with
-``jaxtrail.latency``: l_g (ground classifier alone, batch 1), l_f (aerial
-classifier + modelled Wi-Fi transfer + fusion head) for decision and feature
-fusion, and a gated run of one decision per frame pair, then compares the run's
-mean with Theorem 2's l_g + mu l_f. Frames come from the synthetic world; the
+Measures the papers' latencies (docs/METHOD.md, Theorem 2; SF-Cooper Fig. 12) with
+``jaxtrail.latency``: l_g (ground classifier alone, batch 1), l_extra (aerial
+classifier + modelled Wi-Fi transfer + fusion head) and l_f (the always-fusing
+run's mean) for decision and feature fusion, and a gated run of one decision per
+frame pair, then compares the run's mean with the reuse decomposition
+l_g + mu l_extra and with the papers' Theorem 2, l_g + mu l_f. Frames come from the synthetic world; the
 classifiers are random-initialised unless trained runs are given (latency does not
 depend on the weights, the fusion rate mu does: ``--fuse-fraction`` picks the
 threshold as that quantile of the frames' confidences). The head is fitted on the
@@ -89,24 +90,25 @@ def main() -> None:
         reports[kind] = report
         ms = 1e3
         print(f"\n{kind} fusion ({report.payload_values} values, {report.payload_bytes} bytes on the link)")
-        print(f"  l_g {report.l_g * ms:8.3f} ms   l_f {report.l_f * ms:8.3f} ms = aerial "
-              f"{report.aerial_s * ms:.3f} + transfer {report.transfer_s * ms:.3f} + head "
-              f"{report.head_s * ms:.3f}   l_g/l_f {report.l_g / report.l_f:.3f}")
-        print(f"  mu {report.mu:.3f} (Theorem 2 bound {report.max_fusion_rate:.3f})")
-        print(f"  gated mean {report.gated_mean * ms:8.3f} ms vs Theorem 2 l_g + mu l_f "
-              f"{report.theorem2_gated * ms:8.3f} ms: ratio {report.gated_mean / report.theorem2_gated:.3f}")
-        from_means = float(report.curve(np.asarray([report.threshold]))["theorem2"][0])
-        print(f"  Theorem 2 from the run's mean stage times {from_means * ms:8.3f} ms: ratio "
+        print(f"  l_g {report.l_g * ms:8.3f} ms   l_extra {report.l_extra * ms:8.3f} ms = aerial "
+              f"{report.aerial_s * ms:.3f} + transfer (modelled) {report.transfer_s * ms:.3f} + head "
+              f"{report.head_s * ms:.3f}")
+        print(f"  always fusing (the papers' l_f, measured) {report.l_f * ms:8.3f} ms   l_g/l_f "
+              f"{report.l_g / report.l_f:.3f}   mu {report.mu:.3f} (Theorem 2 bound {report.max_fusion_rate:.3f})")
+        print(f"  gated mean {report.gated_mean * ms:8.3f} ms vs reuse l_g + mu l_extra "
+              f"{report.reuse_gated * ms:8.3f} ms: ratio {report.gated_mean / report.reuse_gated:.3f}; vs the "
+              f"papers' l_g + mu l_f {report.theorem2_gated * ms:8.3f} ms: ratio "
+              f"{report.gated_mean / report.theorem2_gated:.3f}")
+        from_means = float(report.curve(np.asarray([report.threshold]))["reuse"][0])
+        print(f"  reuse model from the run's mean stage times {from_means * ms:8.3f} ms: ratio "
               f"{report.gated_mean / from_means:.3f} (medians vs means: the rest is timing noise)")
-        print(f"  ungated mean {report.ungated_mean * ms:8.3f} ms vs l_g + l_f "
-              f"{report.theorem2_ungated * ms:8.3f} ms: ratio {report.ungated_mean / report.theorem2_ungated:.3f}; "
-              f"gated/ungated {report.gated_mean / report.ungated_mean:.3f}")
+        print(f"  gated/ungated {report.gated_mean / report.ungated_mean:.3f}")
         if args.out:
             latency.save_report(report, os.path.join(args.out, f"latency_{kind}.json"))
     if args.out:
         latency.save_fig12(list(reports.values()), os.path.join(args.out, "latency.json"))
     decision, feature = reports["decision"], reports["feature"]
-    print(f"\nfeature / decision: l_f {feature.l_f / decision.l_f:.2f}x, ungated mean "
+    print(f"\nfeature / decision: l_extra {feature.l_extra / decision.l_extra:.2f}x, ungated mean (l_f) "
           f"{feature.ungated_mean / decision.ungated_mean:.2f}x, "
           f"gated mean {feature.gated_mean / decision.gated_mean:.2f}x")
 
