@@ -272,10 +272,15 @@ def theorem2_latency(l_g, mu, l_f):
     Returns:
       ``Float[Array, "..."]`` l_s in seconds.
     """
+    return _ground_plus_fused(l_g, mu, l_f, "l_f")
+
+
+def _ground_plus_fused(l_g, mu, path, path_name: str):
+    """``l_g + mu path``, range-checked; ``path_name`` names ``path`` in errors."""
     _check_range("l_g", l_g, 0.0, None)
     _check_range("mu", mu, 0.0, 1.0)
-    _check_range("l_f", l_f, 0.0, None)
-    return _as_float(l_g) + _as_float(mu) * _as_float(l_f)
+    _check_range(path_name, path, 0.0, None)
+    return _as_float(l_g) + _as_float(mu) * _as_float(path)
 
 
 def theorem2_reuse_latency(l_g, mu, l_extra):
@@ -295,10 +300,7 @@ def theorem2_reuse_latency(l_g, mu, l_extra):
     Returns:
       ``Float[Array, "..."]`` l_s in seconds.
     """
-    _check_range("l_g", l_g, 0.0, None)
-    _check_range("mu", mu, 0.0, 1.0)
-    _check_range("l_extra", l_extra, 0.0, None)
-    return _as_float(l_g) + _as_float(mu) * _as_float(l_extra)
+    return _ground_plus_fused(l_g, mu, l_extra, "l_extra")
 
 
 def theorem2_max_fusion_rate(l_g, l_f):
