@@ -6,7 +6,7 @@ run (the machine is shared: trust the ratios, not the absolute rates).
 1. Reading: examples/s from ``jaxtrail.data.load(...)`` through ``jaxtrail.data.batches``
    (shuffled, streamed from array_record), against fancy-indexing the same split
    already in memory (``load_arrays``, the upper bound).
-2. Augmentation (SPEC section 2: mirror with label swap, affine, Gaussian noise):
+2. Augmentation (docs/METHOD.md, data: mirror with label swap, affine, Gaussian noise):
    ``jax.jit(jaxtrail.augment.augment_batch)`` on a batch of ground+aerial pairs,
    against the same augmentation per image with OpenCV (``cv2.flip``,
    ``cv2.warpAffine`` bilinear with replicated border, NumPy noise), per image size.

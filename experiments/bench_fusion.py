@@ -8,7 +8,7 @@ machine is shared: read the ratios, not the absolute seconds):
   gamma=0.005))`` on synthetic decision-fusion data (6 values) at each size in
   ``--svm-sizes``, and on 8,192-value feature-like data at ``--wide-n`` (there
   also against scikit-learn on a kernel precomputed by NumPy, the fair expert
-  baseline of PERF-NOTES); test accuracy of both and their agreement. With
+  baseline); test accuracy of both and their agreement. With
   ``--ab-shrinking`` also the JAX solver without shrinking (``shrinking=False``),
   as the ratio plain/shrunk.
 * K = ``--seeds`` seeds of SOFTMAX and of the DNN fitted in one vmapped call

@@ -1,4 +1,4 @@
-"""Training-set augmentation as pure, keyed JAX functions (SPEC section 2).
+"""Training-set augmentation as pure, keyed JAX functions (docs/METHOD.md, data).
 
 Everything here is jittable and vmappable and runs inside the training step.
 Images are float32 in ``[0, 1]`` with shape ``[..., H, W, 3]``; leading axes are
@@ -35,7 +35,7 @@ IMAGE_KEYS = ("ground", "aerial", "image")
 
 @dataclasses.dataclass(frozen=True)
 class AugmentConfig:
-    """Which augmentations to apply and how strong (defaults: SPEC section 2).
+    """Which augmentations to apply and how strong (defaults: docs/METHOD.md, data).
 
     Attributes:
       mirror_prob: probability of the label-swapping left/right mirror.
@@ -74,7 +74,7 @@ def mirror_image(image: jax.Array) -> jax.Array:
 
 
 def mirror_pair(ground: jax.Array, aerial: jax.Array, label: jax.Array):
-    """Mirrors a ground/aerial pair together and swaps ML <-> MR (SPEC section 2).
+    """Mirrors a ground/aerial pair together and swaps ML <-> MR (docs/METHOD.md, data).
 
     Args:
       ground: ``Float[Array, "... H W 3"]`` ground image(s).
@@ -212,7 +212,7 @@ def gaussian_noise(key: jax.Array, image: jax.Array, variance: float = 0.01) -> 
     Args:
       key: PRNG key.
       image: ``Float[Array, "... H W C"]`` in ``[0, 1]``.
-      variance: noise variance (SPEC: 0.01, i.e. standard deviation 0.1).
+      variance: noise variance (the papers: 0.01, i.e. standard deviation 0.1).
 
     Returns:
       Noisy image, same shape and dtype, in ``[0, 1]``.

@@ -4,7 +4,7 @@ Class ids are fixed everywhere in jaxtrail: ``ML = 0`` (move left), ``GS = 1``
 (go straight), ``MR = 2`` (move right).
 
 ``alpha`` is the signed horizontal angle, in degrees, from the camera's optical
-axis to the direction the trail leads (SPEC section 1). Negative means the trail
+axis to the direction the trail leads (docs/METHOD.md, labels). Negative means the trail
 heads to the left of the image, so the robot must move left.
 
 Boundary rule (SF-Cooper's, extended to the whole circle):

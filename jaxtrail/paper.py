@@ -1,4 +1,4 @@
-"""The papers' own reference numbers, as data (SPEC section 7).
+"""The papers' own reference numbers, as data (docs/METHOD.md, results).
 
 These are the numbers DL-Cooper (IJCNN 2018) and SF-Cooper (Sensors 2019, 19(4), 823)
 print, measured on their real data and simulator. jaxtrail never reproduces them
@@ -10,7 +10,7 @@ Accuracies are kept exactly as printed, in percent (``*_PCT``);
 fractions in [0, 1], the unit the report uses for its own measurements.
 
 Confusion matrices use the papers' column order (``PAPER_CLASS_ORDER``: ML, MR, GS),
-rows are true labels; limited-view tables have no GS row (SPEC section 1: a
+rows are true labels; limited-view tables have no GS row (docs/METHOD.md, labels: a
 limited-view label is never GS).
 """
 
@@ -147,7 +147,7 @@ def reference() -> dict[str, Any]:
             "row_totals": {true: int(sum(counts)) for true, counts in rows.items()},
         })
     return {
-        "source": "the papers' published numbers (SPEC section 7), not a jaxtrail measurement",
+        "source": "the papers' published numbers (docs/METHOD.md, results), not a jaxtrail measurement",
         "table3": {
             name: {"mean": _fraction(mean), "std": _fraction(std), "runs": TABLE3_RUNS}
             for name, (mean, std) in TABLE3_PCT.items()

@@ -1,9 +1,9 @@
-"""Training the per-robot classifiers (SPEC section 3) as pure JAX functions.
+"""Training the per-robot classifiers (docs/METHOD.md, classifiers) as pure JAX functions.
 
 The recipe is the papers' Caffe solver: SGD with momentum 0.9, weight decay
 5e-4 (on weights, not biases, as the reference prototxt's ``decay_mult``),
 learning rate 0.005 multiplied by 0.95 after every epoch, 90 epochs (the
-"paper" profile). Augmentation (:mod:`jaxtrail.augment`, SPEC section 2) runs
+"paper" profile). Augmentation (:mod:`jaxtrail.augment`, docs/METHOD.md, data) runs
 inside the jitted step.
 
 * :func:`make_train` ``(cfg) -> train(key, data, hparams) -> (params, metrics)``
@@ -45,7 +45,7 @@ VIEWS = ("ground", "aerial")
 
 
 class HParams(NamedTuple):
-    """Swept training values, all float32 arrays (vmappable; SPEC section 3)."""
+    """Swept training values, all float32 arrays (vmappable; docs/METHOD.md, classifiers)."""
 
     learning_rate: jax.Array
     lr_decay: jax.Array
@@ -76,7 +76,7 @@ class TrainConfig:
       model: the classifier to train.
       epochs: number of passes over the training set.
       batch_size: examples per SGD step.
-      augment: augmentation settings (SPEC section 2).
+      augment: augmentation settings (docs/METHOD.md, data).
       chunk_steps: steps per jitted call in :func:`fit` (0 = a whole epoch);
         only changes how often the progress bar moves.
     """

@@ -51,7 +51,7 @@ BUILDER_NAME = "paired_trails"
 VERSION = "1.0.0"
 SUMMARY_FILE = "jaxtrail_summary.json"
 SOURCES = ("synthetic", "folder", "idsia")
-# Real images are rescaled to the papers' 224x224 unless told otherwise (SPEC section 3).
+# Real images are rescaled to the papers' 224x224 unless told otherwise (docs/METHOD.md, classifiers).
 DEFAULT_REAL_IMAGE_SIZE = (224, 224)
 _WORLD_BATCH = 64
 _DECODE_CHUNK = 64
@@ -238,7 +238,7 @@ class PairedTrails(tfds.core.GeneratorBasedBuilder):
             if shared:
                 raise ValueError(
                     f"locations {sorted(shared)[:10]} are in both split {other!r} and split "
-                    f"{split!r}; splits must be disjoint by location (SPEC section 2)"
+                    f"{split!r}; splits must be disjoint by location (docs/METHOD.md, data)"
                 )
         self.tallies[split] = tally
 
@@ -261,7 +261,7 @@ class PairedTrails(tfds.core.GeneratorBasedBuilder):
             labels = check_labels(arrays["label"], where)
             limited = arrays["limited_view"].astype(bool)
             if np.any(limited & (labels == GS)):
-                raise ValueError(f"{where}: a limited-view pair is labelled GS (SPEC section 1)")
+                raise ValueError(f"{where}: a limited-view pair is labelled GS (docs/METHOD.md, labels)")
             for i in range(n):
                 yield {
                     "ground": arrays["ground"][i],

@@ -13,8 +13,8 @@ Layout (one folder per split, one per location inside it)::
   ``move right``, or the ids ``0``/``1``/``2``; case-insensitive); ``limited_view`` is
   ``1``/``0``, ``true``/``false`` or ``yes``/``no`` (empty or missing column: false).
   A limited-view pair carries the aerial robot's instruction, ML or MR, never GS
-  (SPEC section 1).
-* A location is a scene: it must not appear in two splits (SPEC section 2, splits are
+  (docs/METHOD.md, labels).
+* A location is a scene: it must not appear in two splits (docs/METHOD.md, data, splits are
   disjoint by scene). Location ids are the positions of the location names in the
   sorted list of all names, so they are unique across splits.
 
@@ -129,7 +129,7 @@ def _read_labels(csv_path: Path) -> dict[str, tuple[int, bool, str]]:
             if limited and label == GS:
                 raise ValueError(
                     f"{where}: {name!r} is limited_view with label GS; a limited-view pair "
-                    "carries the aerial robot's instruction, ML or MR (SPEC section 1)"
+                    "carries the aerial robot's instruction, ML or MR (docs/METHOD.md, labels)"
                 )
             rows[name] = (label, limited, where)
     return rows

@@ -11,7 +11,7 @@ Layout::
   in the name, not as strings (``frame10`` after ``frame9``). Two frames of one clip
   with the same number are an error.
 * Splits are by run, never by frame (consecutive frames are near copies, and a split by
-  frame would leak the test scenes into training, SPEC section 2). ``test_runs`` and
+  frame would leak the test scenes into training, docs/METHOD.md, data). ``test_runs`` and
   ``fusion_runs`` name runs explicitly; every other run is ``train``. By default (neither
   given) the last quarter of the runs in numeric order, rounded up, is ``test`` and the
   rest ``train``; e.g. with runs ``001``..``012``: train ``001``..``009``, test

@@ -1,4 +1,4 @@
-"""Input checks and view joining shared by the fusion heads (SPEC section 5).
+"""Input checks and view joining shared by the fusion heads (docs/METHOD.md, fusion heads).
 
 Every head takes ``inputs``: a tuple of per-view arrays ``(ground, aerial, ...)``,
 each ``Float[Array, "n d_v"]`` with the same ``n``, and ``labels``
@@ -106,7 +106,7 @@ def check_inputs(inputs, labels=None, where: str = "inputs") -> tuple:
 
 
 def join_views(views: tuple) -> jax.Array:
-    """Concatenates per-view features in view order (SPEC section 5: "spliced in order").
+    """Concatenates per-view features in view order (docs/METHOD.md, fusion heads: "spliced in order").
 
     Args:
       views: tuple of ``Float[Array, "n d_v"]``.
@@ -126,7 +126,7 @@ def first_argmax(values: jax.Array, axis: int = -1) -> jax.Array:
     """Index of the first maximum along ``axis`` (ties -> lowest index, as ``np.argmax``).
 
     "Max, then the first index equal to it": on XLA:CPU this is several times faster
-    than ``jnp.argmax`` (PERF-NOTES, RBF SVM section).
+    than ``jnp.argmax`` (measured with experiments/bench_fusion.py).
 
     Args:
       values: ``Float[Array, "... k ..."]``.

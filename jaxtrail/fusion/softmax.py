@@ -1,4 +1,4 @@
-"""SOFTMAX fusion head: multinomial logistic regression on the joined views (SPEC section 5).
+"""SOFTMAX fusion head: multinomial logistic regression on the joined views (docs/METHOD.md, fusion heads).
 
 SF-Cooper section 3: the per-view vectors are spliced in order and a softmax
 classifier is trained on the result. The papers average over runs because the

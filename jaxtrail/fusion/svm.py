@@ -1,4 +1,4 @@
-"""One-vs-rest RBF SVM fusion head, dual solved by SMO in JAX (SPEC section 5).
+"""One-vs-rest RBF SVM fusion head, dual solved by SMO in JAX (docs/METHOD.md, fusion heads).
 
 SF-Cooper section 3 (and DL-Cooper) fuse with an SVM: the per-view inputs are
 joined in view order, three binary problems "class c against the rest" are
@@ -27,7 +27,7 @@ is Kahan-summed. Even so float32 leaves a floor near 1e-3 on the gap at C = 5e3
 (the "exact" gradient itself carries ~5e-4 of rounding), so ``SVMInfo.gap`` can
 end slightly above ``tol``; predictions still match scikit-learn (tests).
 
-Performance choices (PERF-NOTES, RBF SVM section, measured on this CPU):
+Performance choices (measured on a 2-core CPU with experiments/bench_fusion.py):
 
 * Kernel columns: while the matrix ``K'`` fits in 1 GiB (n <= 16,384) it is
   computed once with a matrix product and each step reads its two rows, for any
@@ -213,7 +213,7 @@ def _make_column_source(x: jax.Array, gamma: jax.Array, precomputed: bool):
     matrix ``K'`` is built once with a matrix product and a column is a (gathered)
     row of it. Otherwise each column is computed from the (gathered) inputs:
     elementwise, laid out [D, m] with the feature sum unrolled for narrow inputs
-    (PERF-NOTES: elementwise beat a mat-vec), by a mat-vec for wide ones; nothing of
+    (elementwise beat a mat-vec on CPU), by a mat-vec for wide ones; nothing of
     size n^2 is stored.
 
     Returns:
@@ -552,7 +552,7 @@ def _solve_ovr(x, labels, hp: SVMHParams, *, precomputed: bool, shrinking: bool)
     branch, until the slowest converges). Batching only the key leaves it unbatched.
     """
     n, dim = x.shape
-    # One-vs-rest targets (SPEC section 5): +1 for class c, -1 for the rest. [3, n]
+    # One-vs-rest targets (docs/METHOD.md, fusion heads): +1 for class c, -1 for the rest. [3, n]
     targets = jnp.where(labels[None, :] == jnp.arange(NUM_CLASSES)[:, None], 1.0, -1.0)
     # The matrix itself when precomputed (a cheap mat-vec per refresh: recomputing
     # it cost seconds per refresh for 8,192-value inputs), else None.
@@ -585,7 +585,7 @@ def _solve_ovr(x, labels, hp: SVMHParams, *, precomputed: bool, shrinking: bool)
         num_sv = jnp.sum(alpha > 0).astype(jnp.int32)
         return alpha * y, -rho, iterations, gap, objective, num_sv, rounds
 
-    # The three binary problems one after another in one compiled call (PERF-NOTES:
+    # The three binary problems one after another in one compiled call (on CPU
     # this beat vmap of the working-set loop; measured again here).
     dual_coef, intercept, iterations, gap, objective, num_sv, rounds = jax.lax.map(solve_one, targets)
     info = SVMInfo(iterations=iterations, gap=gap, dual_objective=objective, num_support=num_sv, rounds=rounds)
@@ -601,7 +601,7 @@ def fit(
     kernel: str = "auto",
     shrinking: bool = True,
 ) -> SVMParams:
-    """Fits the one-vs-rest RBF SVM (SPEC section 5) by SMO.
+    """Fits the one-vs-rest RBF SVM (docs/METHOD.md, fusion heads) by SMO.
 
     Pure and jittable (``kernel`` and ``shrinking`` are static). Works under
     ``jax.vmap`` over keys (the key is unused, so the solver is not batched), over
