@@ -5,13 +5,14 @@ Images are float32 in ``[0, 1]`` with shape ``[..., H, W, 3]``; leading axes are
 treated as one stack that shares a single random draw (use :func:`augment_batch`
 for independent draws per example).
 
-The three augmentations of the papers (SF-Cooper section 4.1):
+The three augmentations of the papers (SF-Cooper section 5.1, DL-Cooper section V.A):
 
 * left/right mirror WITH label swap (ML <-> MR, GS stays GS). The ground image and
   its aerial partner are mirrored together so the pair stays consistent. A mirror
   that keeps the label (Caffe's ``mirror: true``) would teach the network that a
   trail heading left means "move right"; it deliberately does not exist here.
-* mild affine distortion: +-10% translation, +-15 degree rotation, +-10% scale,
+* mild affine distortion: +-10% translation, +-15 degree rotation (the papers print
+  "15%"; degrees is our reading), +-10% scale,
   about the image centre, bilinear sampling with a replicated border (the same
   convention as ``cv2.warpAffine(..., flags=INTER_LINEAR,
   borderMode=BORDER_REPLICATE)``, so :func:`warp_affine` can be checked against

@@ -3,7 +3,7 @@
 SF-Cooper Algorithm 1: ``psi`` is the largest of the ground classifier's three
 softmax probabilities. Rule used everywhere in jaxtrail (docs/CONTRACTS.md):
 fuse where ``psi < threshold`` or ``threshold >= 1``. Below 1 the rule is
-strict: a tie ``psi == threshold`` keeps the ground decision (DL-Cooper writes
+strict: a tie ``psi == threshold`` keeps the ground decision (DL-Cooper's eq. 1 writes
 "<=", we do not); threshold 0 never fuses. A threshold of 1 or more fuses every
 sample, including those with ``psi == 1.0`` exactly, which a confident float32
 softmax does produce: "threshold 1" means "always fuse", as in the papers'

@@ -100,17 +100,17 @@ DL_COOPER_ACCURACY_PCT = {
     "real_world": {"ground": 80.3, "svm": 95.3, "softmax": 94.1},
 }
 
-# DL-Cooper Theorem 1 example: G = 0.775, F = 0.952 gives "H >= G iff p <= 0.852".
+# SF-Cooper section 5.3.1, Theorem 1 example: G = 0.775, F = 0.952 gives "H >= G iff p <= 0.852".
 THEOREM1_EXAMPLE = {"G": 0.775, "F": 0.952, "max_false_positive_rate": 0.852}
 
-# SF-Cooper section 4.4: l_g about 0.18 s, l_f about 1.92 s.
+# SF-Cooper section 5.3.2: l_g about 0.18, l_f about 1.92 (no unit given; seconds is our reading).
 THEOREM2_EXAMPLE = {"ground_latency_s": 0.18, "fusion_latency_s": 1.92}
 
-# SF-Cooper section 4.2: the four-layer DNN's hyperparameters (eq. 2 sums the loss over samples).
+# SF-Cooper section 5.2: the four-layer DNN's hyperparameters (its eq. 2, section 4.2, sums the loss).
 DNN_HPARAMS = {"learning_rate": 0.7, "lambda": 3e-5, "max_epochs": 300, "tol": 1e-5}
 
-# The papers' classifier: AlexNet fine-tuned at 227 x 227, FC7 features of 4,096 values.
-ALEXNET = {"input_size": 227, "feature_dim": 4096, "decision_dim": 3}
+# The papers' classifier: AlexNet on images rescaled to 224 x 224 (SF-Cooper section 5.2), FC7 features.
+ALEXNET = {"input_size": 224, "feature_dim": 4096, "decision_dim": 3}
 
 # SF-Cooper test set: basic pairs per class and limited-view pairs per class.
 TEST_SET = {

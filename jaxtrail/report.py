@@ -1149,7 +1149,7 @@ def _section_deviations(results) -> str:
         "- **Synthetic world.** The images are rendered by jaxtrail's own trail world (trees, canopies, "
         "shadows, lighting and camera geometry after SF-Cooper's setup), not the papers' forest footage; "
         "accuracies compare settings, not implementations.",
-        f"- **Classifiers.** This profile uses {models}; the papers fine-tune AlexNet at "
+        f"- **Classifiers.** This profile uses {models}; the papers train AlexNet on images rescaled to "
         f"{alexnet['input_size']} x {alexnet['input_size']} (the `paper` profile).",
     ]
     return "\n".join(["## Deviations from the papers", "", *items])

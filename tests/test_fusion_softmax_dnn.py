@@ -86,6 +86,16 @@ def test_dnn_shapes_determinism_and_vmapped_seeds():
     assert int(info.epochs) >= 1
 
 
+def test_dnn_early_stop_ignores_two_equal_ends_of_a_moving_window():
+    # Errors that go down and back up: E_10 == E_0, but they moved by 0.2 in between. The
+    # two-ends rule |E_e - E_{e-10}| < tol would stop here; the papers' "stopped decreasing
+    # in the last ten epochs" must not.
+    history = jnp.concatenate([1.0 - 0.04 * jnp.arange(6.0), 0.8 + 0.04 * jnp.arange(1.0, 6.0)])
+    assert abs(float(history[10]) - float(history[0])) < 1e-5
+    assert not bool(dnn.stopped_decreasing(history, 1e-5))
+    assert bool(dnn.stopped_decreasing(jnp.full((11,), 0.3) + 1e-6 * (jnp.arange(11) % 2), 1e-5))
+
+
 def test_dnn_early_stop_fires_by_the_rule():
     train, labels = decision_data(6, 64)
     # Learning rate 0: the training error never changes, so the rule fires at the
@@ -96,12 +106,13 @@ def test_dnn_early_stop_fires_by_the_rule():
     # A negative tolerance never fires: the epoch cap ends training.
     _, info = dnn_fit(jax.random.key(0), train, labels, dnn.default_hparams()._replace(tol=-1.0), config=SMALL)
     assert int(info.epochs) == SMALL.max_epochs and not bool(info.stopped_early)
-    # Default run: the stop epoch is the first e >= window with |E_e - E_{e-10}| < tol.
+    # Default run: the stop epoch is the first e >= window whose last window + 1 errors
+    # E_{e-window} .. E_e lie within tol (max - min), not just the two ends.
     hp = dnn.default_hparams()._replace(tol=0.05)
     _, info = dnn_fit(jax.random.key(1), train, labels, hp, config=SMALL)
     history = np.asarray(info.loss_history)
-    fired = [e for e in range(SMALL.window, SMALL.max_epochs + 1)
-             if abs(history[e] - history[e - SMALL.window]) < 0.05]
+    window = lambda e: history[e - SMALL.window:e + 1]  # noqa: E731
+    fired = [e for e in range(SMALL.window, SMALL.max_epochs + 1) if np.ptp(window(e)) < 0.05]
     expected = fired[0] if fired else SMALL.max_epochs
     assert int(info.epochs) == expected
     assert np.all(np.isnan(history[int(info.epochs) + 1:]))

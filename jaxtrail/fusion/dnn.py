@@ -1,23 +1,27 @@
-"""Four-layer DNN fusion head (SF-Cooper section 3.2, eq. 1-2; docs/METHOD.md, fusion heads).
+"""Four-layer DNN fusion head (SF-Cooper section 4.2, eqs. 1-2; docs/METHOD.md, fusion heads).
 
 Layers: the input layer (one vector per view); a transformation layer of 256
 sigmoid units per view, ``Z_v = sigmoid(W_v x_v + b_v)``; a fusion layer of 256
 units, ``Z_F = sigmoid(sum_v W_F,v Z_v + b_F)`` (eq. 1 with views l = ground,
 h = aerial; any number of views); an output layer of 3 logits.
 
-Loss (eq. 2): mean cross-entropy + ``lambda/2 * sum`` of the squared Frobenius
-norms of every weight matrix (biases not penalised), ``lambda = 3e-5``.
-Training: SGD with learning rate 0.7 on shuffled mini-batches, at most 300
-epochs, stopping when the training error changed by less than 1e-5 over the
-last ten epochs (SF-Cooper section 4.1).
+Loss: eq. 2 with its sum over samples replaced by a mean: mean cross-entropy +
+``lambda/2 * sum`` of the squared Frobenius norms of every weight matrix (biases
+not penalised), ``lambda = 3e-5`` (against eq. 2's sum the effective lambda is
+``lambda * n``). Training: SGD with learning rate 0.7 on shuffled mini-batches,
+at most 300 epochs, stopping when the training error "stops to decrease (with
+difference less than 1e-5) in the last ten epochs" (SF-Cooper section 5.2).
 
 Choices the papers leave open (documented here, used everywhere):
 
 * "Training error" is the training objective (the loss above on the whole
   training set), recorded before training (epoch 0) and after every epoch:
-  ``E_0, E_1, ...``. After epoch ``e >= window`` training stops when
-  ``|E_e - E_{e - window}| < tol``. The classification error rate is not used: it
-  moves in steps of 1/n and would stop on a plateau.
+  ``E_0, E_1, ...``. After epoch ``e >= window`` training stops when the last
+  ``window + 1`` values ``E_{e - window} .. E_e`` lie within ``tol`` of each other
+  (max - min < tol). Comparing only the two ends would stop by chance on a
+  fluctuating plateau, where two noisy SGD losses ten epochs apart happen to meet.
+  The classification error rate is not used: it moves in steps of 1/n and would
+  stop on a plateau.
 * The transformation layer uses the sigmoid too (the papers name only the
   fusion layer's nonlinearity).
 * Each input feature is standardised with the training mean and standard
@@ -123,7 +127,7 @@ class DNNInfo(NamedTuple):
 
 
 def default_hparams() -> DNNHParams:
-    """SF-Cooper section 4.1: learning rate 0.7, lambda = 3e-5, change tolerance 1e-5."""
+    """SF-Cooper section 5.2: learning rate 0.7, lambda = 3e-5, change tolerance 1e-5."""
     return DNNHParams(
         learning_rate=jnp.asarray(0.7, jnp.float32),
         l2=jnp.asarray(3e-5, jnp.float32),
@@ -189,8 +193,22 @@ def _objective(params: DNNParams, views, targets, l2) -> jax.Array:
     return jnp.mean(cross_entropy) + penalty(params, l2)
 
 
+def stopped_decreasing(recent_errors, tol) -> jax.Array:
+    """The early-stop rule: the training errors of the last ``window`` epochs lie within ``tol``.
+
+    Args:
+      recent_errors: ``Float[Array, "window+1"]`` ``E_{e - window} .. E_e``.
+      tol: the tolerance (the papers' 1e-5).
+
+    Returns:
+      ``Bool[Array, ""]``: ``max - min < tol``. Two equal ends of a window that moved
+      in between do not stop training.
+    """
+    return jnp.max(recent_errors) - jnp.min(recent_errors) < tol
+
+
 def loss(params: DNNParams, inputs, labels, l2) -> jax.Array:
-    """The training objective of eq. 2: mean cross-entropy + :func:`penalty`.
+    """The training objective: eq. 2 with a mean over samples, cross-entropy + :func:`penalty`.
 
     Args:
       params: the network.
@@ -247,14 +265,15 @@ def fit_with_info(key, inputs, labels, hparams: DNNHParams | None = None, *, con
         epoch = state.epoch + 1
         error = _objective(p, views, targets, hp.l2)
         history = state.history.at[epoch].set(error)
-        # SF-Cooper 4.1: stop when the training error changed by < tol over `window` epochs.
-        previous = history[jnp.maximum(epoch - config.window, 0)]
-        stopped = (epoch >= config.window) & (jnp.abs(error - previous) < hp.tol)
+        # SF-Cooper 5.2: stop when the training error stayed within tol over the last `window` epochs.
+        recent = jax.lax.dynamic_slice(history, (jnp.maximum(epoch - config.window, 0),), (span,))
+        stopped = (epoch >= config.window) & stopped_decreasing(recent, hp.tol)
         return _TrainState(p, epoch, history, stopped)
 
     def keep_going(state: _TrainState):
         return (~state.stopped) & (state.epoch < config.max_epochs)
 
+    span = min(config.window, config.max_epochs) + 1  # static: E_{e - window} .. E_e
     history = jnp.full((config.max_epochs + 1,), jnp.nan, jnp.float32)
     history = history.at[0].set(_objective(params, views, targets, hp.l2))
     start = _TrainState(params, jnp.zeros((), jnp.int32), history, jnp.zeros((), bool))
@@ -311,6 +330,7 @@ __all__ = [
     "fit_with_info",
     "init",
     "loss",
+    "stopped_decreasing",
     "penalty",
     "predict",
     "predict_labels",

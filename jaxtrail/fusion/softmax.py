@@ -1,6 +1,6 @@
 """SOFTMAX fusion head: multinomial logistic regression on the joined views (docs/METHOD.md, fusion heads).
 
-SF-Cooper section 3: the per-view vectors are spliced in order and a softmax
+SF-Cooper section 4.2 (DL-Cooper section IV.C): the per-view vectors are spliced in order and a softmax
 classifier is trained on the result. The papers average over runs because the
 classifier's random initialisation matters for their (not fully converged)
 training; here the initial weights are drawn from ``key`` too, and the objective

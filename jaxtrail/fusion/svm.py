@@ -1,6 +1,6 @@
 """One-vs-rest RBF SVM fusion head, dual solved by SMO in JAX (docs/METHOD.md, fusion heads).
 
-SF-Cooper section 3 (and DL-Cooper) fuse with an SVM: the per-view inputs are
+SF-Cooper section 4.2 and DL-Cooper sections IV.C and V.C fuse with an SVM: the per-view inputs are
 joined in view order, three binary problems "class c against the rest" are
 trained with an RBF kernel ``K(x, z) = exp(-gamma * |x - z|^2)``, C = 5e3 and
 gamma = 0.005 (the papers' grid-search values), and the class with the largest
@@ -167,7 +167,7 @@ class SVMInfo(NamedTuple):
 
 
 def default_hparams() -> SVMHParams:
-    """The papers' values: C = 5e3, gamma = 0.005 (SF-Cooper section 4), libsvm's tol."""
+    """The papers' values: C = 5e3, gamma = 0.005 (DL-Cooper section V.C), libsvm's tol."""
     return SVMHParams(
         C=jnp.asarray(5e3, jnp.float32),
         gamma=jnp.asarray(0.005, jnp.float32),
