@@ -92,6 +92,9 @@ def main(argv=None):
             preds[s][f"{view}_probs"], preds[s][f"{view}_features"] = predict(run_dir, data[s][view])
 
     test, lv = data["test"], data["test"]["limited_view"]
+    np.savez(os.path.join(out, "test_predictions.npz"), ground_probs=preds["test"]["ground_probs"],
+             aerial_probs=preds["test"]["aerial_probs"], label=test["label"], alpha_deg=test["alpha_deg"],
+             location=test["location"], limited_view=lv)
     label = test["label"]
     g_ok = preds["test"]["ground_probs"].argmax(-1) == label
     a_ok = preds["test"]["aerial_probs"].argmax(-1) == label

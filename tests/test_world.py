@@ -217,6 +217,9 @@ def test_numpy_reference_renders_the_same_images():
     key = jax.random.PRNGKey(11)
     scenes = jax.device_get(pairs._sample_scenes(jax.random.split(key, 2), CONFIG))
     poses, _ = jax.device_get(pairs._sample_poses(jax.random.split(key, 2), scenes, False, jnp.ones(2), CONFIG))
+    # One pair with both occluders, one without: the reference draws them too.
+    poses = poses._replace(bush=np.float32([[1.0, 0.3, 0.7], [0.0, 0.0, 0.0]]),
+                           leaf=np.float32([[0.5, -0.1, 0.4], [0.0, 0.0, 0.0]]))
     noise_keys = jax.random.split(key, 2)
     fast = jax.device_get(world.render_pairs(scenes, poses, noise_keys, CONFIG))
     for i in range(2):
@@ -253,3 +256,36 @@ def test_empty_split_and_unknown_names_raise():
         world.get_preset("huge")
     with pytest.raises(ValueError, match="n must be"):
         world.sample_pairs(jax.random.PRNGKey(0), 0, CONFIG)
+
+
+def test_occluders_are_seen_large_by_one_camera_only():
+    """The bush fills the ground view and is small from above; the foliage by the drone's
+    lens fills the aerial view and is outside the ground camera's field of view."""
+    key = jax.random.PRNGKey(13)
+    scenes = jax.device_get(pairs._sample_scenes(jax.random.split(key, 3), CONFIG))
+    poses, _ = jax.device_get(pairs._sample_poses(jax.random.split(key, 3), scenes, False, jnp.ones(3), CONFIG))
+    noise = np.zeros((2, *SIZE, 3), np.float32)
+    none = np.zeros(3, np.float32)
+    for i in range(3):
+        scene = jax.tree.map(lambda x: np.asarray(x[i]), scenes)
+        pose = jax.tree.map(lambda x: np.asarray(x[i]), poses)._replace(gain=np.ones(2, np.float32))
+        clear = reference.render_pair_numpy(scene, pose._replace(bush=none, leaf=none), noise, CONFIG)
+        bush = reference.render_pair_numpy(scene, pose._replace(bush=np.float32([1.2, 0.0, 0.8]), leaf=none),
+                                           noise, CONFIG)
+        leaf = reference.render_pair_numpy(scene, pose._replace(bush=none, leaf=np.float32([0.6, 0.0, 0.45])),
+                                           noise, CONFIG)
+        changed = lambda a, b: np.mean(np.any(a != b, axis=-1))
+        assert changed(bush["ground"], clear["ground"]) > 0.3
+        assert changed(bush["aerial"], clear["aerial"]) < 0.15
+        assert changed(leaf["aerial"], clear["aerial"]) > 0.3
+        assert changed(leaf["ground"], clear["ground"]) == 0.0
+        assert bush["label"] == leaf["label"] == clear["label"]
+
+
+def test_each_camera_has_its_own_exposure():
+    key = jax.random.PRNGKey(17)
+    scenes = pairs._sample_scenes(jax.random.split(key, 256), CONFIG)
+    poses, _ = jax.device_get(pairs._sample_poses(jax.random.split(key, 256), scenes, False, jnp.ones(256), CONFIG))
+    log_gain = np.log(poses.gain)
+    np.testing.assert_allclose(log_gain.std(axis=0), CONFIG.exposure_sigma, rtol=0.15)
+    assert abs(np.corrcoef(log_gain.T)[0, 1]) < 0.15  # drawn per camera, independently

@@ -5,8 +5,10 @@ from it. The probe (``jaxtrail.world.probe``) is a linear classifier on 8x8 thum
 cross-validated with folds disjoint by location. Measured at 24x24 on the 1,600 pairs
 below: 56.9% with the old corridor of trees along the trail (59.8% on 3,200 pairs of
 another seed; 56.9% at 48x48), 48.4% with the uniform forest (48.4% on 3,200 pairs of
-seed 1, 48.1% at 48x48); on the aerial images of the same pairs, which show the trail,
-97% (old and new). See ``jaxtrail/world/config.py`` (``tree_density``).
+seed 1, 48.1% at 48x48), and with the calibrated world's occluders and exposures 51.7%
+(50.3% on 3,200 pairs of seed 1, 51.1% at 48x48 seed 2). On the aerial images of the same
+pairs, which show the trail: 97% before calibration, 90-92% after (the aerial camera's
+foliage hides some views). See ``jaxtrail/world/config.py`` (``tree_density``).
 """
 
 import dataclasses

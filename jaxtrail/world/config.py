@@ -9,7 +9,9 @@ Difficulty knobs (what each makes harder):
   dirt-on-grass, 0 = invisible trail). Lower hurts both views.
 * ``shadow_density``: fraction of the ground under dappled canopy shadow, on top of the
   trees' own shadows. Shadows draw dark bands across the trail that look like edges;
-  they hurt the low ground view most, which sees them large and close.
+  they hurt the low ground view most, which sees them large and close. 0.2 (was 0.45):
+  the dapple is one pattern on the ground that both cameras see, so it made the two
+  robots fail on the same scenes (strong-sun scenes had the most both-wrong pairs).
 * ``tree_density``: trees per square metre of forest (it used to be trees per metre of
   trail, in a corridor along it). Trunks occlude the ground view; canopies shadow the
   ground. The forest is uniform over a box aligned with the trail's chord that reaches
@@ -17,10 +19,10 @@ Difficulty knobs (what each makes harder):
   (plus a trunk's clearance) are kept free. Uniform on purpose: with trees only near the
   trail, a ground camera turned away from it (limited view) saw trees on the trail's side
   and open land on the other, and a linear probe on 8x8 thumbnails told ML from MR 57-60%
-  of the time (``jaxtrail.world.probe``; chance 50%); with the uniform forest, 48-49%. 0.08 / m^2 matches the old
-  corridor's density within about 4 m of the trail edge. A scene gets
-  ``round(tree_density * box area)`` trees, at most ``max_trees`` (768 covers the largest
-  box of 2,000 sampled scenes at the defaults: 660 trees).
+  of the time (``jaxtrail.world.probe``; chance 50%); with the uniform forest, 48-52%.
+  0.08 / m^2 matches the old corridor's density within about 4 m of the trail edge. A
+  scene gets ``round(tree_density * box area)`` trees, at most ``max_trees`` (768 covers
+  the largest box of 2,000 sampled scenes at the defaults: 660 trees).
 * ``forest_margin_m``: how far the forest box reaches beyond the trail. The renderer
   draws only the ``trees_per_camera`` trees nearest a point 8 m in front of the camera;
   for a limited-view pose that point lies at most about 9 m from the trail, and the 20
@@ -28,13 +30,48 @@ Difficulty knobs (what each makes harder):
   out of every view (``tests/test_world_probe.py`` checks it).
 * ``canopy_base_range``, ``canopy_radius_range``: canopies that hang at the aerial
   camera's altitude hide the trail ahead from it (the ground camera looks under them).
-* ``trail_width_range``: metres, narrow path (0.6) to forest road (3.0).
+* ``trail_width_range``: metres, narrow path to forest road, log-uniform. (1.2, 3.0) (was
+  0.6 to 3.0): at the quick profile's 48x48 a 0.6 m path ten metres ahead is three pixels
+  wide in both views, and narrow paths were the main shared cause of both-wrong pairs.
 * ``branch_probability``: chance that a side branch splits off the trail; the label always
   follows the main trail, so a branch is a distractor for both views.
-* ``brightness_range``, ``fog_range``: lighting (time of day and weather, sampled per scene).
+* ``brightness_range``, ``fog_range``: lighting (time of day and weather, sampled per
+  scene, so shared by both cameras).
 * ``sensor_noise``: standard deviation of per-pixel Gaussian noise on [0, 1] images.
 * ``lookahead_m``: how far along the centreline the hiker's target lies; ``alpha`` points
   there. The aerial view sees well past it, so bends beyond it mislead the aerial view.
+
+View-specific nuisances. The papers' two robots fail on different pairs (77.5% and 78.4%
+alone, 95.2% fused: independent errors would leave 22.5% x 21.6% = 4.9% of pairs both
+wrong, and a 95.2% head needs at most 4.8%). Scene-level difficulty is seen by both cameras and makes their errors coincide,
+so the difficulty here comes mostly from what each camera alone sees, per pair:
+
+* ``exposure_sigma``: each camera's own auto-exposure, a log-normal gain
+  ``exp(exposure_sigma * N(0, 1))`` drawn per camera and pair (two cameras, two exposure
+  loops); 0.45 gives gains of 0.4-2.5 at two sigma: dark or washed-out frames of one robot.
+* ``bush_probability``, ``bush_radius_range``, ``bush_distance_range``,
+  ``bush_lateral_m``: a bush (a sphere of foliage resting on the ground, ``radius``
+  metres) with its near side ``distance`` metres in front of the ground robot, up to
+  ``bush_lateral_m`` to either side. The low ground camera sees it filling most of its
+  image; the aerial camera sees it small, near the robot at the bottom of its image.
+  0.3, (0.6, 1.0) m, (0.2, 0.8) m, 1 m.
+* ``leaf_probability``, ``leaf_radius_range``, ``leaf_distance_range``,
+  ``leaf_lateral_m``: foliage by the drone's lens (a branch tip of a tree it flies
+  beside): a sphere on the aerial camera's optical axis whose near side is ``distance``
+  metres away; it hides much of the aerial image and lies far above the ground camera's
+  field of view. 0.25, (0.35, 0.6) m, (0.05, 0.35) m, 0.6 m.
+
+The occluders are real objects of the scene, rendered in both views (``render.
+pair_occluders``), never a label-dependent edit of an image; they cast no shadows.
+
+Poses: ``yaw_offsets_deg`` (-30, 0, 30) with ``yaw_jitter_deg`` 6, as the papers point
+the robot 30 deg left, straight and 30 deg right. ``yaw_continuum_fraction`` (0; was 0.4)
+of poses take a yaw uniform in +-``yaw_continuum_deg`` instead: the continuum put many
+poses right at the +-15 deg class boundary, where both cameras see the same ambiguous
+alpha, and those pairs were 70% of the both-wrong ones. ``label_margin_deg`` (6): a split
+never takes a pose whose alpha lies within that many degrees of +-``beta_deg`` (trail bends
+still move alpha off the three headings; the papers' three headings keep their samples
+away from the boundaries too). The label is still exact: alpha from the geometry.
 """
 
 from __future__ import annotations
@@ -50,14 +87,25 @@ class WorldConfig:
     image_size: tuple[int, int] = (48, 48)
     # Difficulty knobs (module docstring).
     trail_contrast: float = 0.85
-    shadow_density: float = 0.45
+    shadow_density: float = 0.2
     tree_density: float = 0.08
-    trail_width_range: tuple[float, float] = (0.6, 3.0)
+    trail_width_range: tuple[float, float] = (1.2, 3.0)
     branch_probability: float = 0.3
     brightness_range: tuple[float, float] = (0.55, 1.15)
     fog_range: tuple[float, float] = (0.0, 0.04)
     sensor_noise: float = 0.04
     lookahead_m: float = 5.0
+    # View-specific nuisances (module docstring): each camera's own exposure, and close
+    # occluders that one camera sees large and the other small or not at all.
+    exposure_sigma: float = 0.45
+    bush_probability: float = 0.3
+    bush_radius_range: tuple[float, float] = (0.6, 1.0)
+    bush_distance_range: tuple[float, float] = (0.2, 0.8)
+    bush_lateral_m: float = 1.0
+    leaf_probability: float = 0.25
+    leaf_radius_range: tuple[float, float] = (0.35, 0.6)
+    leaf_distance_range: tuple[float, float] = (0.05, 0.35)
+    leaf_lateral_m: float = 0.6
     # Trees: height of the canopy base and canopy radius. Canopies at the aerial camera's
     # altitude hide the trail ahead from it; the low ground camera looks under them.
     canopy_base_range: tuple[float, float] = (2.6, 5.5)
@@ -73,13 +121,15 @@ class WorldConfig:
     # Row (fraction of the image height from the top) where the ground robot appears in
     # the aerial image, at its horizontal centre.
     aerial_robot_row: float = 0.96
-    # Poses: the papers point the robot 30 deg left, straight and 30 deg right; a fraction
-    # of poses come from a continuum instead.
+    # Poses (module docstring): the papers point the robot 30 deg left, straight and 30
+    # deg right; a fraction of poses may come from a continuum instead.
     yaw_offsets_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
     yaw_jitter_deg: float = 6.0
-    yaw_continuum_fraction: float = 0.4
+    yaw_continuum_fraction: float = 0.0
     yaw_continuum_deg: float = 45.0
     lateral_offset_fraction: float = 0.6
+    # Split poses never have alpha within this many degrees of a class boundary (+-beta).
+    label_margin_deg: float = 6.0
     # Limited view: the ground robot turned this far from the trail direction; a pose is
     # re-drawn until its ground image shows at most ``limited_view_max_trail_pixels``
     # pixels of trail (any trail weight above zero, soft edges included: a count of
@@ -109,11 +159,16 @@ def validate(config: WorldConfig) -> WorldConfig:
     for name in ("trail_contrast", "shadow_density", "branch_probability", "yaw_continuum_fraction"):
         if not 0.0 <= getattr(config, name) <= (1.0 if name != "trail_contrast" else 10.0):
             bad(name, "out of range")
-    for name in ("tree_density", "sensor_noise", "yaw_jitter_deg", "lateral_offset_fraction"):
+    for name in ("bush_probability", "leaf_probability"):
+        if not 0.0 <= getattr(config, name) <= 1.0:
+            bad(name, "must be in [0, 1]")
+    for name in ("tree_density", "sensor_noise", "yaw_jitter_deg", "lateral_offset_fraction",
+                 "exposure_sigma", "bush_lateral_m", "leaf_lateral_m", "label_margin_deg"):
         if getattr(config, name) < 0:
             bad(name, "must be >= 0")
     for name in ("brightness_range", "fog_range", "aerial_height_range", "aerial_back_range",
-                 "limited_view_yaw_deg", "canopy_base_range", "canopy_radius_range"):
+                 "limited_view_yaw_deg", "canopy_base_range", "canopy_radius_range",
+                 "bush_radius_range", "bush_distance_range", "leaf_radius_range", "leaf_distance_range"):
         lo, hi = getattr(config, name)
         if not 0 <= lo <= hi:
             bad(name, "must be a non-negative (min, max) with min <= max")

@@ -25,7 +25,7 @@ import numpy as np
 from jaxtrail.labels import NUM_CLASSES, label_from_angle
 from jaxtrail.world.config import Preset, WorldConfig, get_preset, validate
 from jaxtrail.world.geometry import interpolate_polyline
-from jaxtrail.world.render import pair_cameras, render_view, to_uint8
+from jaxtrail.world.render import pair_cameras, pair_occluders, render_view, to_uint8
 from jaxtrail.world.scene import Scene, sample_scene
 
 _S_MIN = 8.0  # metres of trail kept behind the robot
@@ -47,14 +47,18 @@ class Pose(NamedTuple):
     aerial_height: jax.Array  # m
     aerial_back: jax.Array  # m behind the ground robot
     limited: jax.Array  # bool: sampled as a limited-view (sideways) pose
+    gain: jax.Array  # [..., 2] each camera's own exposure gain (ground, aerial)
+    bush: jax.Array  # [..., 3] a bush in front of the ground robot: forward, right (m), radius (0 = none)
+    leaf: jax.Array  # [..., 3] foliage by the aerial camera: distance along its axis, right (m), radius (0 = none)
 
 
 def sample_pose(key, scene: Scene, config: WorldConfig, limited, side) -> Pose:
     """One pose. ``limited`` (bool) and ``side`` (+1 left / -1 right turn) may be traced."""
     # One uniform and one normal draw (see scene._Draws on compile time).
     k_u, k_n = jax.random.split(key)
-    u = jax.random.uniform(k_u, (8,))
-    jitter = jax.random.normal(k_n, ())
+    u = jax.random.uniform(k_u, (16,))
+    normal = jax.random.normal(k_n, (3,))
+    jitter = normal[0]
     s = config.trail_segments - _S_AHEAD
     s = _S_MIN + (s - _S_MIN) * u[0]
     lateral = (2.0 * u[1] - 1.0) * config.lateral_offset_fraction * scene.half_width
@@ -69,8 +73,19 @@ def sample_pose(key, scene: Scene, config: WorldConfig, limited, side) -> Pose:
     h_lo, h_hi = config.aerial_height_range
     b_lo, b_hi = config.aerial_back_range
     u_h, u_b = u[6], u[7]
+    # Each camera's exposure: its own log-normal gain (config.exposure_sigma).
+    gain = jnp.exp(config.exposure_sigma * normal[1:3])
+    # Close occluders, each seen large by one camera only (config docstring).
+    r_lo, r_hi = config.bush_radius_range
+    bush_r = jnp.where(u[8] < config.bush_probability, r_lo + (r_hi - r_lo) * u[9], 0.0)
+    d_lo, d_hi = config.bush_distance_range
+    bush = jnp.stack([bush_r + d_lo + (d_hi - d_lo) * u[10], config.bush_lateral_m * (2.0 * u[11] - 1.0), bush_r])
+    r_lo, r_hi = config.leaf_radius_range
+    leaf_r = jnp.where(u[12] < config.leaf_probability, r_lo + (r_hi - r_lo) * u[13], 0.0)
+    d_lo, d_hi = config.leaf_distance_range
+    leaf = jnp.stack([leaf_r + d_lo + (d_hi - d_lo) * u[14], config.leaf_lateral_m * (2.0 * u[15] - 1.0), leaf_r])
     return Pose(s, lateral, yaw_offset, h_lo + (h_hi - h_lo) * u_h, b_lo + (b_hi - b_lo) * u_b,
-                jnp.asarray(limited, dtype=bool))
+                jnp.asarray(limited, dtype=bool), gain, bush, leaf)
 
 
 def pose_geometry(scene: Scene, pose: Pose, config: WorldConfig):
@@ -107,10 +122,12 @@ def render_pair(scene: Scene, pose: Pose, noise_key, config: WorldConfig):
     position, yaw, alpha = pose_geometry(scene, pose, config)
     scene = windowed_scene(scene, pose, config)
     ground_cam, aerial_cam = pair_cameras(jnp, position, yaw, pose.aerial_height, pose.aerial_back, config)
+    occluders = pair_occluders(jnp, pose, ground_cam, aerial_cam)
     # Both views through one traced renderer (half the program to compile).
     cameras = jax.tree.map(lambda g, a: jnp.stack([g, a]), ground_cam, aerial_cam)
     noise = jax.random.normal(noise_key, (2, height, width, 3))
-    rgb, trail_pixels = jax.vmap(render_view, in_axes=(None, None, 0, 0, None))(jnp, scene, cameras, noise, config)
+    rgb, trail_pixels = jax.vmap(render_view, in_axes=(None, None, 0, 0, None, 0, None))(
+        jnp, scene, cameras, noise, config, pose.gain, occluders)
     return {
         "ground": to_uint8(jnp, rgb[0]),
         "aerial": to_uint8(jnp, rgb[1]),
@@ -133,10 +150,13 @@ def _sample_scenes(keys, config: WorldConfig) -> Scene:
 
 @functools.partial(jax.jit, static_argnames=("config",))
 def _sample_poses(keys, scenes: Scene, limited, side, config: WorldConfig):
+    """Poses and their labels; a label is -1 where ``alpha`` lies within
+    ``config.label_margin_deg`` of a class boundary (such a pose is never chosen for a split)."""
     limited = jnp.broadcast_to(jnp.asarray(limited, dtype=bool), side.shape)
     poses = jax.vmap(sample_pose, in_axes=(0, 0, None, 0, 0))(keys, scenes, config, limited, side)
     _, _, alpha = jax.vmap(pose_geometry, in_axes=(0, 0, None))(scenes, poses, config)
-    return poses, label_from_angle(alpha, config.beta_deg)
+    near_boundary = jnp.abs(jnp.abs(alpha) - config.beta_deg) < config.label_margin_deg
+    return poses, jnp.where(near_boundary, -1, label_from_angle(alpha, config.beta_deg))
 
 
 def _take(tree, index):
@@ -207,7 +227,10 @@ OUTPUT_KEYS = ("ground", "aerial", "label", "alpha_deg", "location", "limited_vi
 
 
 def _balanced_choice(labels: np.ndarray, n: int, rotate: int) -> np.ndarray:
-    """Indices of ``n`` candidates with classes as equal as the candidates allow, in order."""
+    """Indices of ``n`` candidates with classes as equal as the candidates allow, in order.
+
+    Candidates labelled -1 (near a class boundary) are taken only if too few others remain.
+    """
     quota = np.full(NUM_CLASSES, n // NUM_CLASSES)
     quota[(np.arange(n % NUM_CLASSES) + rotate) % NUM_CLASSES] += 1
     chosen = []
@@ -215,6 +238,7 @@ def _balanced_choice(labels: np.ndarray, n: int, rotate: int) -> np.ndarray:
         chosen.extend(np.flatnonzero(labels == cls)[: quota[cls]].tolist())
     if len(chosen) < n:  # a class ran short: fill with the earliest unused candidates
         rest = np.setdiff1d(np.arange(labels.size), chosen)
+        rest = np.concatenate([rest[labels[rest] >= 0], rest[labels[rest] < 0]])
         chosen.extend(rest[: n - len(chosen)].tolist())
     return np.sort(np.asarray(chosen, dtype=np.int64))
 

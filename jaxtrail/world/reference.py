@@ -13,7 +13,7 @@ from jaxtrail.labels import label_from_angle
 from jaxtrail.world.config import WorldConfig
 from jaxtrail.world.geometry import interpolate_polyline
 from jaxtrail.world.pairs import _WINDOW_SEGMENTS, trail_window_start
-from jaxtrail.world.render import pair_cameras, render_view, to_uint8
+from jaxtrail.world.render import pair_cameras, pair_occluders, render_view, to_uint8
 
 
 def pose_geometry_numpy(scene, pose, config: WorldConfig):
@@ -47,7 +47,9 @@ def render_pair_numpy(scene, pose, noise: np.ndarray, config: WorldConfig) -> di
     scene = scene._replace(centreline=scene.centreline[start:start + _WINDOW_SEGMENTS + 1])
     ground_cam, aerial_cam = pair_cameras(np, position, yaw, np.float32(pose.aerial_height),
                                           np.float32(pose.aerial_back), config)
-    ground, trail_pixels = render_view(np, scene, ground_cam, noise[0], config)
-    aerial, _ = render_view(np, scene, aerial_cam, noise[1], config)
+    occluders = pair_occluders(np, pose, ground_cam, aerial_cam).astype(np.float32)
+    gain = np.asarray(pose.gain, np.float32)
+    ground, trail_pixels = render_view(np, scene, ground_cam, noise[0], config, gain[0], occluders)
+    aerial, _ = render_view(np, scene, aerial_cam, noise[1], config, gain[1], occluders)
     return {"ground": to_uint8(np, ground), "aerial": to_uint8(np, aerial), "alpha_deg": alpha,
             "label": int(label_from_angle(alpha, config.beta_deg)), "ground_trail_pixels": int(trail_pixels)}

@@ -85,7 +85,7 @@ def ground_colour(xp, scene, gx, gy, config: WorldConfig, trees=None):
     return albedo * light[:, None], trail
 
 
-def render_view(xp, scene, camera: Camera, noise, config: WorldConfig):
+def render_view(xp, scene, camera: Camera, noise, config: WorldConfig, gain=1.0, occluders=None):
     """Renders one camera view.
 
     Args:
@@ -94,6 +94,10 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig):
       camera: the ``Camera``.
       noise: ``Float[Array, "h w 3"]`` standard normal sensor noise.
       config: the world config (static).
+      gain: this camera's own exposure gain (multiplies the image before sensor noise).
+      occluders: optional ``Float[Array, "o 4"]`` foliage spheres ``(x, y, z, radius)``
+        near the robots (``pair_occluders``; radius 0 = none), drawn like canopies
+        without trunks. They cast no shadows.
 
     Returns:
       ``(rgb, trail_pixels)``: ``Float[Array, "h w 3"]`` in [0, 1], and the number
@@ -114,6 +118,15 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig):
     top = scene.trunk_height[idx]
     big_r = scene.canopy_radius[idx]
     on = scene.tree_on[idx]
+    trunk_on = on
+    if occluders is not None:  # trunk-less canopies: a unit trunk radius keeps the shading finite
+        n_occ = occluders.shape[0]
+        c = xp.concatenate([c, occluders[:, :2]], axis=0)
+        r = xp.concatenate([r, xp.ones(n_occ, dtype=r.dtype)])
+        top = xp.concatenate([top, occluders[:, 2] - occluders[:, 3]])
+        big_r = xp.concatenate([big_r, xp.maximum(occluders[:, 3], 1e-3)])
+        on = xp.concatenate([on, occluders[:, 3] > 0])
+        trunk_on = xp.concatenate([trunk_on, xp.zeros(n_occ, dtype=bool)])
     ocx, ocy = o[0] - c[:, 0], o[1] - c[:, 1]
     a = dirs[:, 0:1] ** 2 + dirs[:, 1:2] ** 2 + 1e-12
     b = 2.0 * (dirs[:, 0:1] * ocx[None, :] + dirs[:, 1:2] * ocy[None, :])
@@ -121,7 +134,7 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig):
     disc = b * b - 4.0 * a * cc[None, :]
     t_trunk = (-b - xp.sqrt(xp.maximum(disc, 0.0))) / (2.0 * a)
     z_trunk = o[2] + t_trunk * dirs[:, 2:3]
-    trunk_hit = on[None, :] & (disc > 0) & (t_trunk > 0.05) & (z_trunk >= 0) & (z_trunk <= top[None, :] + 0.5 * big_r[None, :])
+    trunk_hit = trunk_on[None, :] & (disc > 0) & (t_trunk > 0.05) & (z_trunk >= 0) & (z_trunk <= top[None, :] + 0.5 * big_r[None, :])
     t_trunk = xp.where(trunk_hit, t_trunk, _INF)
 
     centre = xp.stack([c[:, 0], c[:, 1], top + big_r], axis=-1)  # [K, 3]; canopy base at ``top``
@@ -186,10 +199,31 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig):
     haze = (1.0 - xp.exp(-scene.fog * t_hit))[:, None]
     surface = surface + (scene.horizon_rgb[None, :] - surface) * haze
     rgb = xp.where(is_sky[:, None], sky, surface)
-    rgb = rgb * scene.brightness * scene.tint[None, :]
+    rgb = rgb * (scene.brightness * gain) * scene.tint[None, :]
     rgb = rgb.reshape(height, width, 3) + config.sensor_noise * noise
     trail_pixels = xp.sum((is_ground & (trail > 0.0)).astype(xp.int32))
     return xp.clip(rgb, 0.0, 1.0), trail_pixels
+
+
+def pair_occluders(xp, pose, ground: Camera, aerial: Camera):
+    """The pose's close occluders in world coordinates: ``Float[Array, "2 4"]`` rows
+    ``(x, y, z, radius)``, radius 0 = none.
+
+    Row 0, a bush resting on the ground ``pose.bush[0]`` metres in front of the ground
+    robot and ``pose.bush[1]`` to its right: it fills much of the low ground camera's
+    view, while the aerial camera sees it small, near the robot at the bottom of its image.
+    Row 1, foliage ``pose.leaf[0]`` metres from the aerial camera along its optical axis
+    and ``pose.leaf[1]`` to its right (a branch tip by the drone's lens): it hides much
+    of the aerial view and lies far above the ground camera's field of view.
+    """
+    forward = ground.forward[:2] / xp.sqrt(xp.sum(ground.forward[:2] ** 2))
+    right = ground.right[:2]
+    bush_r = pose.bush[2]
+    bush_xy = ground.origin[:2] + pose.bush[0] * forward + pose.bush[1] * right
+    bush = xp.stack([bush_xy[0], bush_xy[1], 0.8 * bush_r, bush_r])
+    leaf_xyz = aerial.origin + pose.leaf[0] * aerial.forward + pose.leaf[1] * aerial.right
+    leaf = xp.stack([leaf_xyz[0], leaf_xyz[1], leaf_xyz[2], pose.leaf[2]])
+    return xp.stack([bush, leaf])
 
 
 def to_uint8(xp, rgb):
