@@ -10,7 +10,7 @@ does (``jaxtrail.train.fit``), predicts every split, and prints
   would be if the errors were independent) and their ratio,
 * the oracle ceiling (1 - both-wrong: a fusion head can at best be right when one robot is),
 * fusion heads trained on the fusion split (``jaxtrail.fusion.fit_predict``; decision
-  SVM and SOFTMAX by default, ``--feature`` adds the DNN on features),
+  SVM and SOFTMAX by default, ``--all-heads`` fits all six of Table 3, one seed each),
 * the limited-view side probe (``jaxtrail.world.probe``) on the ground and aerial images
   of every limited-view pair of the three splits.
 
@@ -66,7 +66,8 @@ def main(argv=None):
     parser.add_argument("--out", default="/tmp/calib")
     parser.add_argument("--seed", type=int, default=0, help="world seed")
     parser.add_argument("--train-seed", type=int, default=0)
-    parser.add_argument("--feature", action="store_true", help="also fit the DNN on features")
+    parser.add_argument("--all-heads", action="store_true",
+                        help="every head on both inputs, as Table 3 (default: SVM and SOFTMAX on decisions)")
     args = parser.parse_args(argv)
 
     overrides = {}
@@ -111,7 +112,9 @@ def main(argv=None):
     train_split = "fusion"
     fit_data = {**preds[train_split], "label": data[train_split]["label"]}
     test_data = {**preds["test"], "label": label}
-    combos = [("svm", "decision"), ("softmax", "decision")] + ([("dnn", "feature")] if args.feature else [])
+    combos = [("svm", "decision"), ("softmax", "decision")]
+    if args.all_heads:
+        combos = [(h, k) for h in ("svm", "softmax", "dnn") for k in ("decision", "feature")]
     key = jax.random.key(0)
     for head, kind in combos:
         scores, *_ = fusion.fit_predict(key, head, fusion.select_inputs(fit_data, kind), fit_data["label"],
