@@ -70,8 +70,9 @@ of poses take a yaw uniform in +-``yaw_continuum_deg`` instead: the continuum pu
 poses right at the +-15 deg class boundary, where both cameras see the same ambiguous
 alpha, and those pairs were 70% of the both-wrong ones. ``label_margin_deg`` (6): a split
 never takes a pose whose alpha lies within that many degrees of +-``beta_deg`` (trail bends
-still move alpha off the three headings; the papers' three headings keep their samples
-away from the boundaries too). The label is still exact: alpha from the geometry.
+still move alpha off the three headings; that the papers' data had few samples at the
+boundaries is our assumption from their three headings). The label is still exact:
+alpha from the geometry.
 """
 
 from __future__ import annotations
