@@ -43,8 +43,8 @@ Difficulty knobs (what each makes harder):
 
 View-specific nuisances. The papers' two robots fail on different pairs (77.5% and 78.4%
 alone, 95.2% fused: independent errors would leave 22.5% x 21.6% = 4.9% of pairs both
-wrong, and a 95.2% head needs at most 4.8%). Scene-level difficulty is seen by both cameras and makes their errors coincide,
-so the difficulty here comes mostly from what each camera alone sees, per pair:
+wrong, and a 95.2% head needs at most 4.8%). Scene-level difficulty is seen by both cameras
+and makes their errors coincide, so the difficulty here comes mostly from what each camera alone sees, per pair:
 
 * ``exposure_sigma``: each camera's own auto-exposure, a log-normal gain
   ``exp(exposure_sigma * N(0, 1))`` drawn per camera and pair (two cameras, two exposure
@@ -112,7 +112,7 @@ class WorldConfig:
     canopy_base_range: tuple[float, float] = (2.6, 5.5)
     canopy_radius_range: tuple[float, float] = (1.4, 3.2)
     beta_deg: float = 15.0
-    # Cameras (SPEC section 2).
+    # Cameras (docs/METHOD.md, data; SF-Cooper section 5.1: ground 1.7 m, aerial 3.2-4.7 m).
     ground_height: float = 1.7
     ground_pitch_deg: float = 10.0
     ground_hfov_deg: float = 52.0

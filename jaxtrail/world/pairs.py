@@ -7,7 +7,7 @@ the signed angle from its optical axis to the centreline point ``lookahead_m`` f
 ``alpha`` by ``jaxtrail.labels.label_from_angle``. Both robots face the same way, so the
 aerial image carries the same label.
 
-Limited view (SPEC section 1): the robot turned ``limited_view_yaw_deg`` away from the
+Limited view (docs/METHOD.md, labels; SF-Cooper section 1, Fig. 1a): the robot turned ``limited_view_yaw_deg`` away from the
 trail. A limited-view pair is accepted only if its rendered ground image shows at most
 ``limited_view_max_trail_pixels`` pixels of trail (any trail weight above zero, soft
 edges included); otherwise its pose is re-drawn, at most ``_MAX_REDRAWS`` times.
@@ -89,7 +89,7 @@ def sample_pose(key, scene: Scene, config: WorldConfig, limited, side) -> Pose:
 
 
 def pose_geometry(scene: Scene, pose: Pose, config: WorldConfig):
-    """Ground robot position [2], camera yaw, and ``alpha`` in degrees (exact, SPEC section 1)."""
+    """Ground robot position [2], camera yaw, and ``alpha`` in degrees (exact, docs/METHOD.md, labels)."""
     i = jnp.clip(jnp.floor(pose.s).astype(jnp.int32), 0, config.trail_segments - 1)
     trail_dir = scene.heading[i]
     normal = jnp.stack([-jnp.sin(trail_dir), jnp.cos(trail_dir)])

@@ -1,6 +1,6 @@
 """A label-leak probe: can a linear classifier on tiny thumbnails tell ML from MR?
 
-A limited-view ground image (SPEC section 1) shows no trail, so nothing in it should say
+A limited-view ground image (docs/METHOD.md, labels) shows no trail, so nothing in it should say
 which way the aerial robot will tell the ground robot to turn. If the scenery is laid out
 differently on the trail's side (trees only in a corridor along the trail, say), a camera
 turned away from the trail sees a side cue, and a classifier can learn the label from

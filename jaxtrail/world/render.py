@@ -232,7 +232,7 @@ def to_uint8(xp, rgb):
 
 
 def pair_cameras(xp, ground_xy, yaw, aerial_height, aerial_back, config: WorldConfig):
-    """The ground and aerial cameras of one pair (SPEC section 2).
+    """The ground and aerial cameras of one pair (docs/METHOD.md, data).
 
     The ground camera sits at ``ground_height`` over the robot, pitched down
     ``ground_pitch_deg``. The aerial camera flies ``aerial_back`` metres behind the robot
