@@ -45,8 +45,12 @@ def _xp(x: Any):
 def wrap_degrees(angle_deg):
     """Wraps angles to ``(-180, 180]`` degrees (NumPy or JAX)."""
     xp = _xp(angle_deg)
-    wrapped = xp.mod(xp.asarray(angle_deg) + 180.0, 360.0) - 180.0
-    return xp.where(wrapped == -180.0, 180.0, wrapped)
+    angle = xp.asarray(angle_deg)
+    wrapped = xp.mod(angle + 180.0, 360.0) - 180.0
+    wrapped = xp.where(wrapped == -180.0, 180.0, wrapped)
+    # Angles already in range are returned as they are: the shift by 180 would round
+    # away their last bits in float32 (15 + one ulp would become 15, a boundary value).
+    return xp.where((angle > -180.0) & (angle <= 180.0), angle, wrapped)
 
 
 def label_from_angle(alpha_deg, beta_deg=DEFAULT_BETA_DEG):

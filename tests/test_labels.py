@@ -40,3 +40,13 @@ def test_mirrored_angle_gives_mirrored_label(alpha):
 def test_check_labels_names_the_bad_value():
     with pytest.raises(ValueError, match="label 3 is outside"):
         labels.check_labels(np.array([0, 1, 3]), where="labels.csv")
+
+
+def test_one_float_step_past_beta_is_not_go_straight():
+    for xp in (np, jnp):
+        above = np.nextafter(np.float32(15.0), np.float32(90.0))
+        below = np.nextafter(np.float32(-15.0), np.float32(-90.0))
+        got = labels.label_from_angle(xp.asarray([below, -15.0, 15.0, above], xp.float32))
+        np.testing.assert_array_equal(np.asarray(got), [labels.ML, labels.GS, labels.GS, labels.MR])
+    np.testing.assert_array_equal(labels.wrap_degrees(np.array([190.0, -190.0, -180.0, 180.0], np.float32)),
+                                  [-170.0, 170.0, 180.0, 180.0])
