@@ -680,7 +680,8 @@ def _theorem1(theorems, choice, combos, n_locations, ref) -> dict:
         prediction.append({
             "combo": row["combo"], "label": _combo_label(wanted[row["combo"]]), "subset": row["subset"],
             "threshold": _num(row["threshold"]), "n_fusion": int(row["n_fusion"]), "n_test": int(row["n_test"]),
-            **{k: _num(row[k]) for k in ("G", "mu", "p_c", "p_w", "F", "F_c", "F_w", "H_predicted", "H_papers",
+            **{k: _num(row[k]) for k in ("G", "G_fusion", "mu", "p_c", "p_w", "F", "F_c", "F_w", "H_predicted",
+                                          "H_papers",
                                           "H_measured", "se_measured", "se_predicted", "error", "papers_error")},
             "z": _num(row["z"]) if row.get("z") is not None else None,
             "within_2se": bool(row.get("z") is not None and abs(row["z"]) <= 2.0),
@@ -701,6 +702,7 @@ def _theorem1(theorems, choice, combos, n_locations, ref) -> dict:
             "max_two_rate_error": _num(max(two)) if two else None,
             "n_predicted": len(prediction),
             "n_within_2se": sum(r["within_2se"] for r in prediction),
+            "n_below": sum(r["error"] is not None and r["error"] < 0 for r in prediction),
             "max_prediction_error": _num(max(errors)) if errors else None,
             "mean_prediction_error": _num(np.mean(errors)) if errors else None,
             "mean_papers_prediction_error": _num(np.mean(papers_pred)) if papers_pred else None,
@@ -1329,7 +1331,8 @@ def _section_theorem1(results) -> str:
         f"{_frac(chk['paper_max_false_positive_rate'])} in the paper.",
     ]
     if t1["prediction"]:
-        prows = [[r["label"], r["subset"], _frac(r["G"]), _frac(r["p_c"]), _frac(r["p_w"]), _frac(r["F_c"]),
+        prows = [[r["label"], r["subset"], _frac(r["G"]), _frac(r["G_fusion"]), _frac(r["p_c"]), _frac(r["p_w"]),
+                  _frac(r["F_c"]),
                   _frac(r["F_w"]), _frac(r["H_predicted"]), _frac(r["H_papers"]), _frac(r["H_measured"]),
                   _frac(r["se_measured"]), _frac(r["error"], 4, sign=True),
                   _frac(r["z"], 2, sign=True) if r["z"] is not None else "n/a"] for r in t1["prediction"]]
@@ -1337,20 +1340,23 @@ def _section_theorem1(results) -> str:
             "",
             "### Theorem 1 as a prediction",
             "",
-            f"The rates and the fusion accuracies are estimated on the split the heads train on "
-            f"({max(r['n_fusion'] for r in t1['prediction'])} pairs in all; "
-            "the heads' decisions there are out-of-fold: each location's pairs are predicted by a head fitted "
-            "on the other half of the locations, one seed), then H is predicted for the test split at the same "
-            "threshold and compared with the H measured there (mean over seeds). se: the binomial standard "
-            "error of the measured H; z: the error over the combined standard error of both.",
+            "The gate's rates p_c, p_w and the fusion accuracies F_c, F_w (and F for the papers' form) are "
+            f"estimated on the split the heads train on ({max(r['n_fusion'] for r in t1['prediction'])} pairs in "
+            "all; the heads' decisions there are out-of-fold: each location's pairs are predicted by a head "
+            "fitted on the other half of the locations, one seed). With the ground accuracy G measured on the "
+            "test split, Theorem 1 then predicts H on the test split at the same threshold, compared with the H "
+            "measured there (mean over seeds). G on the fusion split is shown for comparison. se: the binomial "
+            "standard error of the measured H; z: the error over the combined binomial standard error of both "
+            "(pairs of one location are alike, so binomial errors understate the spread between splits).",
             "",
-            _table(["method", "subset", "G", "p_c", "p_w", "F_c", "F_w", "H predicted (two rates)",
+            _table(["method", "subset", "G (test)", "G (fusion)", "p_c", "p_w", "F_c", "F_w", "H predicted (two rates)",
                     "H predicted (Theorem 1)", "H measured", "se", "error", "z"], prows),
             "",
             "**What this shows.** "
-            f"The two-rate prediction from the fusion split is within two standard errors of the measured H in "
+            f"The two-rate prediction is within two standard errors of the measured H in "
             f"{s['n_within_2se']} of {s['n_predicted']} rows (mean absolute error "
-            f"{_frac(s['mean_prediction_error'], 4)}, largest {_frac(s['max_prediction_error'], 4)}); the "
+            f"{_frac(s['mean_prediction_error'], 4)}, largest {_frac(s['max_prediction_error'], 4)}) and below it "
+            f"in {s['n_below']} of {s['n_predicted']}; the "
             f"papers' single-rate formula with the same estimates is off by {_frac(s['mean_papers_prediction_error'], 4)} "
             "on average.",
         ]

@@ -502,8 +502,9 @@ def _binomial_se(p: float, n: float) -> float:
 
 
 def _theorem1_prediction(fusion_arrays, arrays, combos, threshold: float, limited_location) -> list[dict]:
-    """Theorem 1 as a prediction: rates and fusion accuracies on the fusion split
-    (out-of-fold), H predicted for the test split, against H measured there."""
+    """Theorem 1 as a prediction: the gate's rates and the fusion accuracies on the
+    fusion split (out-of-fold), with the ground accuracy G measured on the test split
+    (the theorem gives H from G), predict H on the test split; against H measured there."""
     f_label = np.asarray(fusion_arrays["label"])
     f_conf = np.asarray(fusion_arrays["ground_confidence"], np.float32)
     f_ground_correct = _first_argmax(np.asarray(fusion_arrays["ground_probs"])) == f_label
@@ -522,8 +523,9 @@ def _theorem1_prediction(fusion_arrays, arrays, combos, threshold: float, limite
                                                    threshold, f_mask))
             measured = jax.device_get(theory.gate_rates(t_conf, t_ground_correct, combo["pred"] == t_label[None],
                                                         threshold, t_mask))
-            predicted = float(theory.theorem1_two_rate(est.G, est.p_c, est.p_w, est.F_c, est.F_w))
-            papers = float(theory.theorem1_accuracy(est.G, est.p_w, est.F))
+            G = float(measured.G)
+            predicted = float(theory.theorem1_two_rate(G, est.p_c, est.p_w, est.F_c, est.F_w))
+            papers = float(theory.theorem1_accuracy(G, est.p_w, est.F))
             h = float(np.mean(measured.H))
             se_measured = _binomial_se(h, float(measured.n))
             se_predicted = _binomial_se(predicted, float(est.n))
@@ -531,7 +533,8 @@ def _theorem1_prediction(fusion_arrays, arrays, combos, threshold: float, limite
             rows.append({
                 "combo": combo["name"], "subset": subset, "threshold": float(threshold),
                 "n_fusion": int(est.n), "n_test": int(measured.n),
-                "G": float(est.G), "mu": float(est.mu), "p_c": float(est.p_c), "p_w": float(est.p_w),
+                "G": G, "G_fusion": float(est.G), "mu": float(est.mu), "p_c": float(est.p_c),
+                "p_w": float(est.p_w),
                 "F": float(est.F), "F_c": float(est.F_c), "F_w": float(est.F_w),
                 "H_predicted": predicted, "H_papers": papers, "H_measured": h,
                 "H_measured_seeds": _tolist(measured.H),

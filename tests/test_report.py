@@ -317,7 +317,11 @@ def test_theorems_and_latency(run):
     est = theory.gate_rates(fusion["ground_confidence"], ground_correct, fusion["oof__svm_decision"] == fusion["label"],
                             t, ~fusion["limited_view"])
     row = next(r for r in t1["prediction"] if r["combo"] == "svm_decision" and r["subset"] == "basic")
-    assert row["H_predicted"] == pytest.approx(float(theory.theorem1_two_rate(est.G, est.p_c, est.p_w, est.F_c,
+    arrays, label = run["arrays"], run["label"]
+    basic = ~arrays["limited_view"]
+    test_G = float(np.mean((arrays["ground_probs"].argmax(1) == label)[basic]))  # G is the test split's own
+    assert row["G"] == pytest.approx(test_G, abs=1e-6) and row["G_fusion"] == pytest.approx(float(est.G), abs=1e-6)
+    assert row["H_predicted"] == pytest.approx(float(theory.theorem1_two_rate(test_G, est.p_c, est.p_w, est.F_c,
                                                                                 est.F_w)), abs=1e-6)
     assert row["n_fusion"] == 2 * N_BASIC and row["n_test"] == N_BASIC
     assert row["se_measured"] == pytest.approx(math.sqrt(row["H_measured"] * (1 - row["H_measured"]) / N_BASIC),
