@@ -23,7 +23,7 @@ import jax
 import numpy as np
 
 from jaxtrail import gate, latency, models, train, world
-from jaxtrail.fusion import HEADS, INPUT_KEYS
+from jaxtrail.fusion import HEADS, INPUT_KEYS, make
 
 
 def build_models(args):
@@ -74,7 +74,7 @@ def main() -> None:
     if args.fuse_fraction is not None:
         threshold = float(np.quantile(np.asarray(gate.confidence(outputs["ground_probs"])), args.fuse_fraction))
     link = latency.WifiLink(bandwidth_bps=args.bandwidth_mbps * 1e6, round_trip_s=args.rtt_ms * 1e-3)
-    head = HEADS[args.head]
+    head = make(args.head)
     print(f"{ground_model.name} {ground_model.image_size}, frames {frame_side}px, {args.frames} decisions, "
           f"head {args.head}, threshold {threshold:.4f}, link {args.bandwidth_mbps} Mbit/s + {args.rtt_ms} ms, "
           f"device {jax.devices()[0].platform}")

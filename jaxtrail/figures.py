@@ -31,6 +31,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
 from jaxtrail import atomic
+from jaxtrail.sample_pairs import SAMPLES_PER_CATEGORY
 
 __all__ = [
     "FIGURES",
@@ -205,7 +206,6 @@ def plot_samples(results: Mapping[str, Any], images: Mapping[str, np.ndarray], p
     Raises:
       ValueError: the images do not match the sample rows.
     """
-    from jaxtrail.report import SAMPLES_PER_CATEGORY
     from jaxtrail.world import preview
 
     s = results["samples"]

@@ -239,15 +239,11 @@ def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, feat
         aerial_frames = np.stack([f["aerial"] for f in frames])
         summary = {"threshold": threshold, "threshold_split": split, "decisions": n, "kinds": {}}
         reports = []
+        static = {"dnn": {"config": dnn.DNNConfig(max_epochs=cfg.dnn_max_epochs, batch_size=cfg.dnn_batch_size)}}
         for kind, head_name in LATENCY_HEADS.items():
-            head = getattr(fusion, head_name)  # the head's module: fit / predict
+            head = fusion.make(head_name, **static.get(head_name, {}))
             inputs = fusion.select_inputs(fit_split, kind)
-            key = jax.random.key(cfg.seed)
-            if head_name == "dnn":
-                dnn_config = dnn.DNNConfig(max_epochs=cfg.dnn_max_epochs, batch_size=cfg.dnn_batch_size)
-                params = head.fit(key, inputs, fit_split["label"], config=dnn_config)
-            else:
-                params = head.fit(key, inputs, fit_split["label"])
+            params = jax.jit(head.fit)(jax.random.key(cfg.seed), inputs, fit_split["label"])
             report = latency.measure_latency(ground_model, ground_params, aerial_model, aerial_params,
                                              head.predict, params, ground_frames, aerial_frames,
                                              input_kind=kind, threshold=threshold)

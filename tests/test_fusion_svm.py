@@ -115,7 +115,7 @@ def _top_level_primitives(jaxpr):
 
 
 def test_unused_key_under_vmap_is_one_unbatched_fit(decision_case):
-    # Contract (module doc, and fusion.DETERMINISTIC_HEADS relies on it: one fit serves
+    # Contract (module doc, and Head.uses_key = False relies on it: one fit serves
     # every seed): fit ignores the key, so vmap over keys leaves the solver unbatched.
     train, labels, _, _, params, info = decision_case
     keys = jax.random.split(jax.random.key(3), 3)

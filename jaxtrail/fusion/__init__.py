@@ -1,11 +1,15 @@
 """Fusion heads (docs/METHOD.md, the fusion heads) and the orchestration ``jaxtrail fuse`` runs.
 
-Heads, each a module of pure functions ``fit(key, inputs, labels, hparams)``,
-``predict(params, inputs) -> scores [n, 3]`` and ``default_hparams()``:
+Heads share one interface, :class:`jaxtrail.fusion.head.Head` (pure ``init``,
+``fit``, ``fit_with_info``, ``predict``, ``predict_proba``, ``predict_labels``,
+``default_hparams``), made by each module's ``head(**static)`` factory or by
+:func:`make` from a name:
 
 * :mod:`jaxtrail.fusion.svm`      one-vs-rest RBF SVM (SMO), scores = decision values.
 * :mod:`jaxtrail.fusion.softmax`  multinomial logistic regression, scores = probabilities.
 * :mod:`jaxtrail.fusion.dnn`      the four-layer DNN, scores = probabilities.
+
+The modules' own ``fit`` / ``predict`` functions stay available for direct use.
 
 ``inputs`` is a tuple of per-view arrays. :data:`INPUT_KEYS` names the arrays of a
 features split (docs/CONTRACTS.md) that form each input kind: "decision" = the
@@ -25,10 +29,31 @@ import numpy as np
 
 from jaxtrail.fusion import dnn, softmax, svm
 from jaxtrail.fusion._common import check_inputs, first_argmax, join_views
+from jaxtrail.fusion.head import Head
 
-HEADS = {"svm": svm, "softmax": softmax, "dnn": dnn}
-# Heads whose fit ignores the key: one fit serves every seed.
-DETERMINISTIC_HEADS = frozenset({"svm"})
+#: Head name -> factory ``head(**static) -> Head``.
+HEADS = {"svm": svm.head, "softmax": softmax.head, "dnn": dnn.head}
+
+
+def make(name: str, **static) -> Head:
+    """The head called ``name`` with its static options (``svm``: ``kernel``,
+    ``shrinking``; ``dnn``: ``config``; ``softmax``: none).
+
+    Raises:
+      ValueError: an unknown name, or an option the head does not take.
+    """
+    if name not in HEADS:
+        raise ValueError(f"head {name!r} is not one of {sorted(HEADS)}")
+    try:
+        return HEADS[name](**static)
+    except TypeError as err:
+        raise ValueError(f"head {name!r}: {err}") from None
+
+
+def _head(head: str | Head, static: Mapping[str, Mapping] | None) -> Head:
+    if isinstance(head, Head):
+        return head
+    return make(head, **dict((static or {}).get(head, {})))
 INPUT_KEYS = {
     "decision": ("ground_probs", "aerial_probs"),
     "feature": ("ground_features", "aerial_features"),
@@ -83,16 +108,9 @@ def select_inputs(split: Mapping[str, np.ndarray], kind: str, where: str = "spli
     return tuple(np.asarray(split[k], np.float32) for k in INPUT_KEYS[kind])
 
 
-def _fit_fn(head: str, hparams, dnn_config):
-    module = HEADS[head]
-    if head == "dnn":
-        return functools.partial(module.fit, hparams=hparams, config=dnn_config)
-    return functools.partial(module.fit, hparams=hparams)
-
-
 def fit_predict(
     key,
-    head: str,
+    head: str | Head,
     train_inputs: tuple,
     train_labels,
     test_inputs: tuple,
@@ -105,18 +123,19 @@ def fit_predict(
     """Fits one head for ``num_seeds`` seeds in one compiled call, predicts the test inputs.
 
     The seeds' keys are ``jax.random.split(key, num_seeds)``; the fit is
-    ``jit(vmap(fit))`` over them (a deterministic head is fitted once and its
-    output repeated).
+    ``jit(vmap(fit))`` over them (a head whose fit ignores the key, ``uses_key``
+    False, is fitted once and its output repeated).
 
     Args:
       key: root PRNG key.
-      head: ``"svm"``, ``"softmax"`` or ``"dnn"``.
+      head: a :class:`Head`, or a name (``"svm"``, ``"softmax"``, ``"dnn"``; the DNN
+        then gets ``dnn_config``).
       train_inputs: tuple of per-view ``[n, d_v]``.
       train_labels: ``[n]`` class ids.
       test_inputs: tuple of per-view ``[m, d_v]``.
       num_seeds: S >= 1.
       hparams: the head's hparams (``None``: its defaults).
-      dnn_config: static DNN choices.
+      dnn_config: static DNN choices (for a head given by name).
       clock: timer (seconds).
 
     Returns:
@@ -125,8 +144,7 @@ def fit_predict(
     Raises:
       ValueError: unknown head, ``num_seeds < 1``, bad inputs.
     """
-    if head not in HEADS:
-        raise ValueError(f"head {head!r} is not one of {sorted(HEADS)}")
+    head = _head(head, {"dnn": {"config": dnn_config}})
     if int(num_seeds) < 1:
         raise ValueError(f"num_seeds: must be >= 1, got {num_seeds}")
     check_inputs(train_inputs, train_labels, where="train inputs")
@@ -135,19 +153,18 @@ def fit_predict(
     test_widths = [np.shape(v)[1] for v in test_inputs]
     if train_widths != test_widths:
         raise ValueError(f"test inputs: view widths {test_widths} differ from the training ones {train_widths}")
-    module = HEADS[head]
-    fit = _fit_fn(head, hparams, dnn_config)
+    fit = functools.partial(head.fit, hparams=hparams)
     keys = jax.random.split(key, int(num_seeds))
     labels = jnp.asarray(train_labels, jnp.int32)
-    shared = head in DETERMINISTIC_HEADS
+    shared = not head.uses_key
     if shared:
         fit_call = jax.jit(fit)
         args = (keys[0], train_inputs, labels)
-        predict_call = jax.jit(module.predict)
+        predict_call = jax.jit(head.predict)
     else:
         fit_call = jax.jit(jax.vmap(fit, in_axes=(0, None, None)))
         args = (keys, train_inputs, labels)
-        predict_call = jax.jit(jax.vmap(module.predict, in_axes=(0, None)))
+        predict_call = jax.jit(jax.vmap(head.predict, in_axes=(0, None)))
     start = clock()
     compiled = fit_call.lower(*args).compile()
     compile_seconds = clock() - start
@@ -270,8 +287,8 @@ def out_of_fold_predictions(key, head: str, inputs: tuple, labels, groups, *, n_
 
 
 __all__ = [
-    "DETERMINISTIC_HEADS",
     "HEADS",
+    "Head",
     "INPUT_KEYS",
     "ComboResult",
     "dnn",
@@ -279,6 +296,7 @@ __all__ = [
     "fit_predict_all",
     "fold_of_groups",
     "join_views",
+    "make",
     "out_of_fold_predictions",
     "select_inputs",
     "softmax",

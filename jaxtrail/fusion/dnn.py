@@ -39,6 +39,7 @@ has stopped is frozen while the others train.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -46,6 +47,7 @@ import jax.numpy as jnp
 import optax
 
 from jaxtrail.fusion._common import check_inputs, check_views, first_argmax, one_hot
+from jaxtrail.fusion.head import Head, make_head
 from jaxtrail.labels import NUM_CLASSES
 
 
@@ -320,6 +322,15 @@ def predict_labels(params: DNNParams, inputs) -> jax.Array:
     return first_argmax(predict(params, inputs))
 
 
+def head(config: DNNConfig = DNNConfig()) -> Head:
+    """The DNN as a :class:`jaxtrail.fusion.head.Head` with its static ``config`` bound."""
+    if not isinstance(config, DNNConfig):
+        raise ValueError(f"config must be a DNNConfig, got {type(config).__name__}")
+    return make_head("dnn", init=functools.partial(init, config=config),
+                     fit_with_info=functools.partial(fit_with_info, config=config), predict=predict,
+                     default_hparams=default_hparams, uses_key=True, scores_are_probabilities=True)
+
+
 __all__ = [
     "DNNConfig",
     "DNNHParams",
@@ -328,6 +339,7 @@ __all__ = [
     "default_hparams",
     "fit",
     "fit_with_info",
+    "head",
     "init",
     "loss",
     "stopped_decreasing",

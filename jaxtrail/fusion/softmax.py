@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import optax
 
 from jaxtrail.fusion._common import check_inputs, check_views, first_argmax, join_views, one_hot
+from jaxtrail.fusion.head import Head, make_head
 from jaxtrail.labels import NUM_CLASSES
 
 
@@ -196,6 +197,12 @@ def predict_labels(params: SoftmaxParams, inputs) -> jax.Array:
     return first_argmax(predict(params, inputs))
 
 
+def head() -> Head:
+    """SOFTMAX as a :class:`jaxtrail.fusion.head.Head` (it has no static options)."""
+    return make_head("softmax", init=init, fit_with_info=fit_with_info, predict=predict,
+                     default_hparams=default_hparams, uses_key=True, scores_are_probabilities=True)
+
+
 __all__ = [
     "SoftmaxHParams",
     "SoftmaxInfo",
@@ -203,6 +210,7 @@ __all__ = [
     "default_hparams",
     "fit",
     "fit_with_info",
+    "head",
     "init",
     "loss",
     "predict",

@@ -89,6 +89,7 @@ from jaxtrail.fusion._common import (
     first_argmin,
     join_views,
 )
+from jaxtrail.fusion.head import Head, make_head
 from jaxtrail.labels import NUM_CLASSES
 
 # libsvm's TAU: floor for the curvature a_ij of a working pair.
@@ -667,6 +668,40 @@ def predict_labels(params: SVMParams, inputs) -> jax.Array:
     return first_argmax(predict(params, inputs))
 
 
+def init(key, input_dims, hparams: SVMHParams | None = None) -> SVMParams:
+    """An untrained SVM for views of widths ``input_dims``: no support vectors, scores 0.
+
+    Args:
+      key: unused (the interface of every head).
+      input_dims: the width of each view.
+      hparams: gives ``gamma`` (:func:`default_hparams` when ``None``).
+
+    Returns:
+      :class:`SVMParams` with ``support_inputs`` of shape ``[0, sum(input_dims)]``.
+    """
+    del key
+    hp = _as_arrays(default_hparams() if hparams is None else hparams)
+    dim = int(sum(int(d) for d in input_dims))
+    return SVMParams(support_inputs=jnp.zeros((0, dim), jnp.float32),
+                     dual_coef=jnp.zeros((NUM_CLASSES, 0), jnp.float32),
+                     intercept=jnp.zeros((NUM_CLASSES,), jnp.float32), gamma=hp.gamma)
+
+
+def head(*, kernel: str = "auto", shrinking: bool = True) -> Head:
+    """The SVM as a :class:`jaxtrail.fusion.head.Head` with its static options bound.
+
+    Args:
+      kernel: see :func:`fit`.
+      shrinking: see :func:`fit`.
+    """
+    if kernel not in ("auto", "precomputed", "columns"):
+        raise ValueError(f"kernel must be 'auto', 'precomputed' or 'columns', got {kernel!r}")
+    return make_head("svm", init=init,
+                     fit_with_info=functools.partial(fit_with_info, kernel=kernel, shrinking=bool(shrinking)),
+                     predict=predict, default_hparams=default_hparams, uses_key=False,
+                     scores_are_probabilities=False)
+
+
 __all__ = [
     "SVMHParams",
     "SVMInfo",
@@ -674,6 +709,8 @@ __all__ = [
     "default_hparams",
     "fit",
     "fit_with_info",
+    "head",
+    "init",
     "predict",
     "predict_labels",
 ]

@@ -1,0 +1,75 @@
+"""The one interface of every fusion head: a ``Head`` of pure functions.
+
+In the shape of optax's ``GradientTransformation``: a NamedTuple of pure functions
+made by a factory that closes over the head's static options, so that
+``jax.jit(head.fit)`` and ``jax.jit(jax.vmap(head.fit, (0, None, None)))`` work for
+every head the same way, with no branch on the head's name. Each head module
+(:mod:`jaxtrail.fusion.svm`, :mod:`~jaxtrail.fusion.softmax`, :mod:`~jaxtrail.fusion.dnn`)
+exports ``head(**static) -> Head``; :func:`jaxtrail.fusion.make` looks one up by name.
+
+``inputs`` is always a tuple of per-view arrays ``Float[Array, "n d_v"]`` (any number
+of views), checked the same way by every head (``jaxtrail.fusion._common``).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax
+
+from jaxtrail.fusion._common import first_argmax
+
+
+class Head(NamedTuple):
+    """A fusion head as pure functions (static options already bound).
+
+    Attributes:
+      name: ``"svm"``, ``"softmax"`` or ``"dnn"``.
+      init: ``(key, input_dims, hparams=None) -> params``: an untrained head for views
+        of widths ``input_dims`` (for the SVM: no support vectors, every score 0).
+      fit: ``(key, inputs, labels, hparams=None) -> params``.
+      fit_with_info: ``(key, inputs, labels, hparams=None) -> (params, info)`` with the
+        solver's diagnostics (steps, final gap or loss).
+      predict: ``(params, inputs) -> Float[Array, "m 3"]`` class scores whose first
+        argmax is the decision: probabilities for SOFTMAX and the DNN, one-vs-rest
+        decision values for the SVM (see ``scores_are_probabilities``).
+      predict_proba: ``(params, inputs) -> Float[Array, "m 3"]`` probabilities; for the
+        SVM the softmax of its decision values (same argmax, not calibrated).
+      predict_labels: ``(params, inputs) -> Int[Array, "m"]`` the first argmax.
+      default_hparams: ``() -> hparams``, the papers' values (a NamedTuple of arrays).
+      uses_key: False when ``fit`` ignores the key (the SVM): one fit serves every seed.
+      scores_are_probabilities: whether ``predict`` returns probabilities.
+    """
+
+    name: str
+    init: Callable
+    fit: Callable
+    fit_with_info: Callable
+    predict: Callable
+    predict_proba: Callable
+    predict_labels: Callable
+    default_hparams: Callable
+    uses_key: bool
+    scores_are_probabilities: bool
+
+
+def make_head(name: str, *, init, fit_with_info, predict, default_hparams, uses_key: bool,
+              scores_are_probabilities: bool) -> Head:
+    """Builds a :class:`Head` from a module's functions (static options already bound)."""
+
+    def fit(key, inputs, labels, hparams=None):
+        return fit_with_info(key, inputs, labels, hparams)[0]
+
+    def predict_proba(params, inputs):
+        scores = predict(params, inputs)
+        return scores if scores_are_probabilities else jax.nn.softmax(scores, axis=-1)
+
+    def predict_labels(params, inputs):
+        return first_argmax(predict(params, inputs))
+
+    return Head(name=name, init=init, fit=fit, fit_with_info=fit_with_info, predict=predict,
+                predict_proba=predict_proba, predict_labels=predict_labels, default_hparams=default_hparams,
+                uses_key=uses_key, scores_are_probabilities=scores_are_probabilities)
+
+
+__all__ = ["Head", "make_head"]

@@ -1,0 +1,184 @@
+"""Finding a run's stage outputs and loading them: RunPaths, find_run_paths, ReportInputs, load_inputs.
+
+Needs ``jaxtrail.atomic`` (the npz reader) and, for one-kind latency files,
+``jaxtrail.latency``; the file formats are in docs/CONTRACTS.md and the latency JSON's
+in the ``jaxtrail.report`` docstring.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from typing import Any, Mapping, NamedTuple
+
+import numpy as np
+
+from jaxtrail import atomic
+
+
+ANALYSIS_FILES = ("surface.json", "theorems.json", "threshold.json")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunPaths:
+    """Where a run's stage outputs are.
+
+    Attributes:
+      predictions_dir: PRED_DIR of ``jaxtrail fuse`` (``manifest.json``, ``test.npz``).
+      analysis_dir: output of ``jaxtrail analyze`` (``surface.json``, ...).
+      features_dir: FEATURES_DIR of ``jaxtrail extract`` (for ``meta.json``), or None.
+      latency_file: the latency JSON, or None (the latency parts say it is missing).
+      data_dir: the data dir of the test split (for the sample mosaic), or None
+        (then ``meta.json``'s ``data_dir`` is tried).
+    """
+
+    predictions_dir: str
+    analysis_dir: str
+    features_dir: str | None = None
+    latency_file: str | None = None
+    data_dir: str | None = None
+
+
+def _walk(root: str, max_depth: int = 4):
+    root = os.path.abspath(root)
+    base_depth = root.rstrip(os.sep).count(os.sep)
+    for folder, subdirs, files in os.walk(root):
+        subdirs[:] = sorted(d for d in subdirs if not d.startswith("."))
+        if folder.count(os.sep) - base_depth >= max_depth:
+            subdirs[:] = []
+        yield folder, set(files)
+
+
+def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis_dir: str | None = None,
+                   features_dir: str | None = None, latency_file: str | None = None,
+                   data_dir: str | None = None) -> RunPaths:
+    """Finds the stage outputs under ``run_dir`` by their files; arguments override.
+
+    A predictions dir holds ``manifest.json`` and ``test.npz``; an analysis dir the
+    three ``jaxtrail analyze`` files; a features dir ``meta.json`` and ``test.npz``;
+    the latency file is a ``latency*.json`` or ``fig12*.json`` (a file with every input
+    kind before one kind's ``latency_<kind>.json``). Hidden folders (a stage's temporary
+    output) are skipped; with several candidates the most recently written wins.
+
+    Raises:
+      ValueError: ``run_dir`` is not a folder, or no predictions / analysis dir.
+    """
+    if not os.path.isdir(run_dir):
+        raise ValueError(f"run dir {run_dir!r} is not a folder")
+    found: dict[str, list[tuple[float, str]]] = {"predictions": [], "analysis": [], "features": [], "latency": []}
+    for folder, files in _walk(run_dir):
+        if {"manifest.json", "test.npz"} <= files:
+            found["predictions"].append((os.path.getmtime(os.path.join(folder, "manifest.json")), folder))
+        if set(ANALYSIS_FILES) <= files:
+            found["analysis"].append((os.path.getmtime(os.path.join(folder, "surface.json")), folder))
+        if {"meta.json", "test.npz"} <= files and "manifest.json" not in files:
+            found["features"].append((os.path.getmtime(os.path.join(folder, "meta.json")), folder))
+        for name in sorted(files):
+            if name.startswith(("latency", "fig12")) and name.endswith(".json"):
+                path = os.path.join(folder, name)
+                # A combined file (every input kind) wins over one kind's report.
+                combined = not name.startswith("latency_")
+                found["latency"].append((combined, os.path.getmtime(path), path))
+
+    def newest(kind):
+        return max(found[kind])[-1] if found[kind] else None
+
+    predictions_dir = predictions_dir or newest("predictions")
+    analysis_dir = analysis_dir or newest("analysis")
+    if predictions_dir is None:
+        raise ValueError(f"{run_dir}: no predictions dir (manifest.json + test.npz from `jaxtrail fuse`) found; "
+                         "pass it explicitly")
+    if analysis_dir is None:
+        raise ValueError(f"{run_dir}: no analysis dir ({', '.join(ANALYSIS_FILES)} from `jaxtrail analyze`) "
+                         "found; pass it explicitly")
+    return RunPaths(predictions_dir=predictions_dir, analysis_dir=analysis_dir,
+                    features_dir=features_dir or newest("features"),
+                    latency_file=latency_file or newest("latency"), data_dir=data_dir)
+
+
+class ReportInputs(NamedTuple):
+    """Everything :func:`build_results` reads, already loaded.
+
+    Attributes:
+      predictions: arrays of ``PRED_DIR/test.npz``: ``pred__<name>`` int [S, N],
+        ``scores__<name>`` [S, N, 3], ``label`` [N], ``location`` [N],
+        ``limited_view`` [N], ``ground_probs`` / ``aerial_probs`` [N, 3],
+        ``ground_confidence`` [N], ``index`` [N].
+      manifest: ``PRED_DIR/manifest.json`` or None (combos are then found from keys).
+      surface: ``surface.json``. theorems: ``theorems.json``. threshold: ``threshold.json``.
+      meta: the features' ``meta.json`` or None.
+      latency: the latency JSON or None.
+      paths: where each came from (strings or None), recorded in the results.
+      fusion_split: arrays of ``PRED_DIR/fusion.npz`` (the heads' training split:
+        ``label``, ``limited_view``, ``ground_probs``, ``aerial_probs``, ...) or None.
+    """
+
+    predictions: Mapping[str, np.ndarray]
+    manifest: Mapping[str, Any] | None
+    surface: Mapping[str, Any]
+    theorems: Mapping[str, Any]
+    threshold: Mapping[str, Any]
+    meta: Mapping[str, Any] | None = None
+    latency: Mapping[str, Any] | None = None
+    paths: Mapping[str, str | None] | None = None
+    fusion_split: Mapping[str, np.ndarray] | None = None
+
+
+def _read_json(path: str) -> Any:
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such file")
+    try:
+        with open(path) as handle:
+            return json.load(handle)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON ({err})") from None
+
+
+def _load_latency(path: str) -> dict:
+    """The latency JSON in the form the report reads (the ``jaxtrail.report`` docstring).
+
+    ``path`` may also be one ``jaxtrail.latency.save_report`` file (one input kind):
+    then every ``latency_*.json`` report beside it is read too and the set is turned
+    into that form with ``jaxtrail.latency.fig12_summary``.
+    """
+    payload = _read_json(path)
+    if not (isinstance(payload, Mapping) and "runs" not in payload and "series" not in payload
+            and "input_kind" in payload):
+        return payload
+    from jaxtrail import latency as latency_module
+
+    folder = os.path.dirname(os.path.abspath(path))
+    reports = {}
+    for name in sorted(os.listdir(folder)):
+        candidate = os.path.join(folder, name)
+        if not (name.startswith("latency_") and name.endswith(".json")) and candidate != os.path.abspath(path):
+            continue
+        sibling = _read_json(candidate)
+        if isinstance(sibling, Mapping) and sibling.get("format") == payload.get("format"):
+            loaded = latency_module.load_report(candidate)
+            reports.setdefault(loaded.input_kind, loaded)
+    return latency_module.fig12_summary(list(reports.values()))
+
+
+def load_inputs(paths: RunPaths) -> ReportInputs:
+    """Reads every stage output :func:`build_results` needs (no pickles).
+
+    Raises:
+      FileNotFoundError: a required file is missing.
+      ValueError: a file cannot be read.
+    """
+    npz_path = os.path.join(paths.predictions_dir, "test.npz")
+    predictions = atomic.read_npz(npz_path)
+    manifest_path = os.path.join(paths.predictions_dir, "manifest.json")
+    manifest = _read_json(manifest_path) if os.path.isfile(manifest_path) else None
+    surface, theorems, threshold = (_read_json(os.path.join(paths.analysis_dir, n)) for n in ANALYSIS_FILES)
+    meta = None
+    if paths.features_dir is not None:
+        meta_path = os.path.join(paths.features_dir, "meta.json")
+        meta = _read_json(meta_path) if os.path.isfile(meta_path) else None
+    latency = _load_latency(paths.latency_file) if paths.latency_file else None
+    recorded = {k: (os.path.abspath(v) if v else None) for k, v in dataclasses.asdict(paths).items()}
+    fusion_path = os.path.join(paths.predictions_dir, "fusion.npz")
+    fusion_split = atomic.read_npz(fusion_path) if os.path.isfile(fusion_path) else None
+    return ReportInputs(predictions, manifest, surface, theorems, threshold, meta, latency, recorded, fusion_split)

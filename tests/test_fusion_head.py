@@ -1,0 +1,80 @@
+"""The one head interface (jaxtrail.fusion.head.Head): every head jits, vmaps and predicts alike."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxtrail import fusion
+from jaxtrail.fusion import dnn
+
+STATIC = {"dnn": {"config": dnn.DNNConfig(max_epochs=80, batch_size=30)}}
+
+
+def _case(seed=0, n=90):
+    rng = np.random.default_rng(seed)
+    labels = rng.integers(0, 3, n).astype(np.int32)
+    ground = (np.eye(3)[labels] * 0.6 + rng.random((n, 3)) * 0.4).astype(np.float32)
+    aerial = (np.eye(3)[labels] * 0.5 + rng.random((n, 3)) * 0.5).astype(np.float32)
+    return (ground, aerial), labels
+
+
+@pytest.mark.parametrize("name", sorted(fusion.HEADS))
+def test_every_head_jits_vmaps_and_predicts_the_same_way(name):
+    chex.clear_trace_counter()  # every head's fit shares one code object (make_head)
+    head = fusion.make(name, **STATIC.get(name, {}))
+    assert isinstance(head, fusion.Head) and head.name == name
+    inputs, labels = _case()
+    fit = jax.jit(chex.assert_max_traces(head.fit, n=1))
+    params = fit(jax.random.key(0), inputs, labels)
+    again = fit(jax.random.key(0), tuple(v + 0.0 for v in inputs), labels)  # same shapes: no new trace
+    chex.assert_trees_all_close(params, again)
+    proba = head.predict_proba(params, inputs)
+    chex.assert_shape(proba, (90, 3))
+    np.testing.assert_allclose(np.asarray(proba).sum(-1), 1.0, rtol=1e-5)
+    scores = np.asarray(head.predict(params, inputs))
+    np.testing.assert_array_equal(np.asarray(head.predict_labels(params, inputs)), scores.argmax(-1))
+    np.testing.assert_array_equal(np.asarray(proba).argmax(-1), scores.argmax(-1))
+    assert head.scores_are_probabilities == bool(np.allclose(scores.sum(-1), 1.0, atol=1e-5) and scores.min() >= 0)
+    # Learned something: better than a third on its own training data.
+    assert float(np.mean(scores.argmax(-1) == labels)) > 0.5
+    # Seeds vmapped in one call; a head that ignores the key gives one fit for every seed.
+    keys = jax.random.split(jax.random.key(1), 3)
+    batched = jax.jit(jax.vmap(head.fit, in_axes=(0, None, None)))(keys, inputs, labels)
+    first = jax.tree.map(lambda x: x[0], batched)
+    alone = jax.jit(head.fit)(keys[0], inputs, labels)
+    chex.assert_trees_all_close(first, alone, atol=1e-3)  # batched float32 arithmetic rounds apart
+    np.testing.assert_array_equal(np.asarray(head.predict_labels(first, inputs)),
+                                  np.asarray(head.predict_labels(alone, inputs)))
+    if not head.uses_key:
+        chex.assert_trees_all_close(jax.tree.map(lambda x: x[2], batched), first)
+    # An untrained head has the fitted one's interface.
+    untrained = head.init(jax.random.key(2), (3, 3))
+    chex.assert_shape(head.predict(untrained, inputs), (90, 3))
+    fitted, info = head.fit_with_info(jax.random.key(0), inputs, labels)
+    # Eager vs jitted arithmetic rounds apart (the SVM's duals reach hundreds at C = 5e3).
+    agree = np.mean(np.asarray(head.predict_labels(fitted, inputs)) == scores.argmax(-1))
+    assert agree >= 0.98
+    assert info is not None
+
+
+def test_hparams_are_arrays_and_swept_by_vmap():
+    head = fusion.make("softmax")
+    inputs, labels = _case(1)
+    grid = head.default_hparams()._replace(l2=jnp.asarray([1e-4, 1e-1]))
+    axes = jax.tree.map(lambda _: None, head.default_hparams())._replace(l2=0)
+    fits = jax.jit(jax.vmap(head.fit, in_axes=(None, None, None, axes)))(jax.random.key(0), inputs, labels, grid)
+    weights = np.asarray(fits.weights)
+    assert np.linalg.norm(weights[1]) < np.linalg.norm(weights[0])  # the stronger penalty shrinks
+
+
+def test_make_names_the_bad_argument():
+    with pytest.raises(ValueError, match="'forest'"):
+        fusion.make("forest")
+    with pytest.raises(ValueError, match="svm"):
+        fusion.make("svm", config=dnn.DNNConfig())
+    with pytest.raises(ValueError, match="kernel"):
+        fusion.make("svm", kernel="dense")
+    with pytest.raises(ValueError, match="DNNConfig"):
+        fusion.make("dnn", config={"max_epochs": 3})

@@ -1,0 +1,124 @@
+"""The report package's layers only import downwards, and jaxtrail.figures imports none of it.
+
+Read from the sources with ``ast`` (every ``import`` and ``from ... import``, inside
+functions too), so a lazy import inside a function counts like one at the top.
+"""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE_ROOT = Path(__file__).resolve().parents[1] / "jaxtrail"
+
+# Lower ranks are imported by higher ones, never the other way; modules of one rank do
+# not import each other (no section reads another section's module).
+RANKS = {
+    "jaxtrail.report.format": 0,
+    "jaxtrail.report.inputs": 0,
+    "jaxtrail.report.context": 1,
+    "jaxtrail.report.sections": 2,  # the package and each section module
+    "jaxtrail.report.build": 3,
+    "jaxtrail.report.write": 4,
+    "jaxtrail.report.experiment": 5,
+    "jaxtrail.report": 6,
+}
+# Only the modules that write files may draw (jaxtrail.figures pulls in matplotlib).
+MAY_IMPORT_FIGURES = {"jaxtrail.report.write", "jaxtrail.report.experiment"}
+# The report is read by the pipeline and the CLI, never the other way round.
+NEVER_IMPORTED = ("jaxtrail.pipeline", "jaxtrail.commands", "jaxtrail.cli")
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE_ROOT.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def is_module(name: str) -> bool:
+    base = PACKAGE_ROOT.parent.joinpath(*name.split("."))
+    return base.with_suffix(".py").is_file() or (base / "__init__.py").is_file()
+
+
+def imported_modules(source: str, name: str, is_package: bool) -> set[str]:
+    """The ``jaxtrail`` modules that ``source`` (module ``name``) imports."""
+    package = name if is_package else name.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                origin = ".".join(base + ([node.module] if node.module else []))
+            else:
+                origin = node.module
+            for alias in node.names:
+                candidate = f"{origin}.{alias.name}"
+                found.add(candidate if is_module(candidate) else origin)
+    return {m for m in found if m == "jaxtrail" or m.startswith("jaxtrail.")}
+
+
+def rank(name: str) -> int | None:
+    for prefix in sorted(RANKS, key=len, reverse=True):
+        if name == prefix or name.startswith(prefix + "."):
+            return RANKS[prefix]
+    return None
+
+
+def layer_violations(name: str, imports: set[str]) -> list[str]:
+    own = rank(name)
+    out = []
+    for target in sorted(imports):
+        if target == name:
+            continue
+        if target == "jaxtrail.figures" and name not in MAY_IMPORT_FIGURES:
+            out.append(f"{name} imports jaxtrail.figures")
+        if any(target == n or target.startswith(n + ".") for n in NEVER_IMPORTED):
+            out.append(f"{name} imports {target}")
+        other = rank(target)
+        if other is not None and other >= own:
+            out.append(f"{name} (layer {own}) imports {target} (layer {other})")
+    return out
+
+
+def report_modules() -> dict[str, Path]:
+    return {module_name(p): p for p in sorted((PACKAGE_ROOT / "report").rglob("*.py"))}
+
+
+def test_every_report_module_has_a_layer():
+    modules = report_modules()
+    assert "jaxtrail.report.sections.table3" in modules and "jaxtrail.report.build" in modules
+    assert not [m for m in modules if rank(m) is None]
+
+
+def test_report_layers_only_point_down():
+    problems = []
+    for name, path in report_modules().items():
+        problems += layer_violations(name, imported_modules(path.read_text(), name, path.name == "__init__.py"))
+    assert not problems, "\n".join(problems)
+
+
+def test_figures_imports_no_report():
+    imports = imported_modules((PACKAGE_ROOT / "figures.py").read_text(), "jaxtrail.figures", False)
+    assert "jaxtrail.atomic" in imports  # the walk sees figures' own imports
+    assert not [m for m in imports if m == "jaxtrail.report" or m.startswith("jaxtrail.report.")]
+
+
+@pytest.mark.parametrize("name, source, expected", [
+    ("jaxtrail.report.sections.table3", "from jaxtrail.report import build", "layer 3"),
+    ("jaxtrail.report.sections.table3", "def f():\n    from jaxtrail.report.sections import samples", "layer 2"),
+    ("jaxtrail.report.sections.table3", "from .. import write", "layer 4"),
+    ("jaxtrail.report.format", "from jaxtrail import figures", "imports jaxtrail.figures"),
+    ("jaxtrail.report.build", "import jaxtrail.commands.analyze", "imports jaxtrail.commands.analyze"),
+])
+def test_the_check_sees_upward_imports(name, source, expected):
+    problems = layer_violations(name, imported_modules(source, name, False))
+    assert any(expected in p for p in problems), problems
+
+
+def test_report_imports_without_matplotlib():
+    code = "import sys, jaxtrail.report; sys.exit('matplotlib' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
