@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 
 import jaxtrail
 from jaxtrail import atomic
@@ -184,7 +183,7 @@ def _extract_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run) -> P
 
 
 def _fuse_stage(stages, cfg, features) -> Path:
-    from jaxtrail.commands.fuse import fuse_features
+    from jaxtrail.stages.fuse import fuse_features
     from jaxtrail.fusion import dnn
 
     dnn_config = dnn.DNNConfig(max_epochs=cfg.dnn_max_epochs, batch_size=cfg.dnn_batch_size)
@@ -197,7 +196,7 @@ def _fuse_stage(stages, cfg, features) -> Path:
 
 
 def _analyze_stage(stages, cfg, predictions, latency) -> Path:
-    from jaxtrail.commands.analyze import analyze_dir
+    from jaxtrail.stages.analyze import analyze_dir
 
     def fn(folder: Path):
         analyze_dir(str(predictions), str(folder), latency_summary=str(latency / "summary.json"), log=stages.log)
@@ -205,61 +204,21 @@ def _analyze_stage(stages, cfg, predictions, latency) -> Path:
     return stages.run("analyze", {}, [predictions, latency], fn)
 
 
-LATENCY_HEADS = {"decision": "svm", "feature": "dnn"}  # the papers' best head per input (Table 3)
-
-
 def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, features, predictions) -> Path:
-    """Times l_g, l_extra, l_f and a gated run (Fig. 12) with the trained classifiers and heads.
+    """Times l_g, l_extra, l_f and a gated run (Fig. 12): :func:`jaxtrail.stages.latency.run_latency`.
 
-    The heads are fitted here (one seed) on the features the fuse stage trains on; the
-    gate threshold is the run's one eq. 7 threshold, which the fuse stage chose on that
-    split (``threshold.json``), unless ``latency_threshold`` is given.
+    The gate threshold is the run's one eq. 7 threshold, which the fuse stage chose on
+    the heads' training split (``threshold.json``), unless ``latency_threshold`` is given.
     """
+    from jaxtrail.fusion import dnn
+    from jaxtrail.stages.latency import LATENCY_HEADS, run_latency
+
     conf = {"threshold": cfg.latency_threshold, "decisions": cfg.latency_decisions, "seed": cfg.seed,
             "heads": LATENCY_HEADS, "dnn": [cfg.dnn_max_epochs, cfg.dnn_batch_size]}
-
-    def fn(folder: Path):
-        import jax
-
-        from jaxtrail import data, fusion, latency, train
-        from jaxtrail.commands.fuse import load_split
-        from jaxtrail.fusion import dnn
-
-        ground_model, ground_params = train.load_params(str(ground_run))
-        aerial_model, aerial_params = train.load_params(str(aerial_run))
-        split = "fusion" if (features / "fusion.npz").is_file() else "train"
-        fit_split = load_split(str(features), split)
-        threshold = cfg.latency_threshold
-        if threshold is None:
-            threshold = float(json.loads((predictions / "threshold.json").read_text())["threshold"])
-        test = data.load(str(data_dir), "test")
-        n = min(cfg.latency_decisions, len(test))
-        frames = [test[i] for i in range(n)]
-        ground_frames = np.stack([f["ground"] for f in frames])
-        aerial_frames = np.stack([f["aerial"] for f in frames])
-        summary = {"threshold": threshold, "threshold_split": split, "decisions": n, "kinds": {}}
-        reports = []
-        static = {"dnn": {"config": dnn.DNNConfig(max_epochs=cfg.dnn_max_epochs, batch_size=cfg.dnn_batch_size)}}
-        for kind, head_name in LATENCY_HEADS.items():
-            head = fusion.make(head_name, **static.get(head_name, {}))
-            inputs = fusion.select_inputs(fit_split, kind)
-            params = jax.jit(head.fit)(jax.random.key(cfg.seed), inputs, fit_split["label"])
-            report = latency.measure_latency(ground_model, ground_params, aerial_model, aerial_params,
-                                             head.predict, params, ground_frames, aerial_frames,
-                                             input_kind=kind, threshold=threshold)
-            latency.save_report(report, folder / f"latency_{kind}.json")
-            reports.append(report)
-            summary["kinds"][kind] = {"head": head_name, "l_g": report.l_g, "l_extra": report.l_extra,
-                                      "l_f": report.l_f, "mu": report.mu, "gated_mean": report.gated_mean,
-                                      "theorem2_gated": report.theorem2_gated, "reuse_gated": report.reuse_gated,
-                                      "transfer_s": report.transfer_s, "link": report.link}
-            stages.log(f"[latency] {kind} fusion ({head_name}): l_g {report.l_g * 1e3:.2f} ms, "
-                       f"l_extra {report.l_extra * 1e3:.2f} ms, always fusing (l_f) {report.l_f * 1e3:.2f} ms, "
-                       f"mu {report.mu:.2f}, gated mean {report.gated_mean * 1e3:.2f} ms vs Theorem 2 "
-                       f"{report.theorem2_gated * 1e3:.2f} ms, reuse {report.reuse_gated * 1e3:.2f} ms")
-        _write_json(folder / "summary.json", summary)
-        latency.save_fig12(reports, folder / "latency.json")  # what the report reads (Fig. 12)
-
+    static = {"dnn": {"config": dnn.DNNConfig(max_epochs=cfg.dnn_max_epochs, batch_size=cfg.dnn_batch_size)}}
+    fn = lambda folder: run_latency(folder, features_dir=features, predictions_dir=predictions, data_dir=data_dir,
+                                    ground_run=ground_run, aerial_run=aerial_run, threshold=cfg.latency_threshold,
+                                    decisions=cfg.latency_decisions, seed=cfg.seed, static=static, log=stages.log)
     return stages.run("latency", conf, [data_key, ground_run, aerial_run, features, predictions], fn)
 
 

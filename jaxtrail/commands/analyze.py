@@ -1,29 +1,21 @@
-"""``jaxtrail analyze``: the accuracy/threshold surface, the theorem tables, eq. 7.
+"""``jaxtrail analyze``: the accuracy/threshold surface, the theorem tables, the threshold.
 
-Reads a fusion stage's output (``PRED_DIR/manifest.json``, ``test.npz``, and where
-present ``fusion.npz`` and ``threshold.json``, docs/CONTRACTS.md) and, optionally, the
-latency stage's ``summary.json``, and writes, atomically, into ``--out``:
-
-* ``surface.json``: accuracy over thresholds x limited-view locations for every combo
-  and seed, and the gate's and Theorem 1's quantities (``jaxtrail.surface.Surface``);
-* ``theorems.json``: the Theorem 1 table (basic set and all locations), Theorem 1 as
-  a prediction from the fusion split, and the Theorem 2 table;
-* ``threshold.json``: the run's eq. 7 threshold (chosen by ``jaxtrail fuse`` on the
-  heads' training split) with its curves.
-
-The work is ``jaxtrail.surface.analyze_predictions``; this file only does I/O.
+Parses the arguments and calls :func:`jaxtrail.stages.analyze.analyze_dir` (the stage and
+its files: that module's docstring and docs/CONTRACTS.md).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-from pathlib import Path
 
 import numpy as np
 
-OUTPUT_FILES = ("surface.json", "theorems.json", "threshold.json")
+from jaxtrail.stages.analyze import (  # noqa: F401  (re-exported for callers of the CLI module)
+    OUTPUT_FILES,
+    analyze_dir,
+    load_predictions,
+    write_json_atomic,
+)
 
 
 def parse_thresholds(text: str) -> np.ndarray:
@@ -44,76 +36,6 @@ def parse_thresholds(text: str) -> np.ndarray:
             f"--thresholds: expected START:STOP:STEP with STEP > 0 and STOP >= START, or a list "
             f"like 0.7,0.8,0.9; got {text!r}"
         ) from None
-
-
-def load_predictions(pred_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict | None]:
-    """Loads ``test.npz`` (no pickles) and ``manifest.json`` (None if absent)."""
-    pred_dir = Path(pred_dir)
-    from jaxtrail import atomic
-
-    npz_path = pred_dir / "test.npz"
-    if not npz_path.is_file():
-        raise FileNotFoundError(f"--predictions: {npz_path} does not exist")
-    arrays = atomic.read_npz(npz_path)
-    manifest_path = pred_dir / "manifest.json"
-    manifest = None
-    if manifest_path.is_file():
-        try:
-            manifest = json.loads(manifest_path.read_text())
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{manifest_path}: not valid JSON ({err})") from None
-        if not isinstance(manifest, dict) or not isinstance(manifest.get("combos", []), list):
-            raise ValueError(f"{manifest_path}: expected an object with a 'combos' list")
-    return arrays, manifest
-
-
-def write_json_atomic(path: Path, payload) -> None:
-    """Writes compact strict JSON atomically (temporary file beside ``path``, then rename)."""
-    from jaxtrail import atomic
-
-    atomic.write_json(path, payload, allow_nan=False, separators=(",", ":"))
-
-
-def _read_json(path: Path, what: str):
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{what} {path}: not valid JSON ({err})") from None
-
-
-def analyze_dir(pred_dir, out_dir, *, thresholds=None, latency_summary=None, log=print) -> dict:
-    """Analyses ``pred_dir`` and writes the three JSON files into ``out_dir``; returns them.
-
-    ``latency_summary`` is the latency stage's ``summary.json`` path (None: Theorem 2
-    with the papers' latencies).
-    """
-    from jaxtrail import atomic, surface  # imported here so `jaxtrail --help` stays fast
-
-    arrays, manifest = load_predictions(pred_dir)
-    fusion_path, threshold_path = Path(pred_dir) / "fusion.npz", Path(pred_dir) / "threshold.json"
-    fusion_arrays = atomic.read_npz(fusion_path) if fusion_path.is_file() else None
-    choice = _read_json(threshold_path, "--predictions") if threshold_path.is_file() else None
-    latency = None
-    if latency_summary is not None:
-        path = Path(latency_summary)
-        if not path.is_file():
-            raise FileNotFoundError(f"--latency: {path} does not exist")
-        latency = _read_json(path, "--latency")
-    result = surface.analyze_predictions(arrays, manifest, thresholds=thresholds, fusion_arrays=fusion_arrays,
-                                         threshold_choice=choice, latency=latency)
-    out = Path(out_dir)
-    for name, key in zip(OUTPUT_FILES, ("surface", "theorems", "threshold")):
-        write_json_atomic(out / name, result[key])
-    combos = result["surface"]["combos"]
-    n_locations = result["surface"]["n_locations"]
-    log(f"analyze: {len(combos)} combos, {len(result['surface']['thresholds'])} thresholds, "
-        f"{n_locations} limited-view locations -> {out}")
-    for combo in combos:
-        mean = np.asarray(combo["accuracy_mean"], dtype=float)
-        log(f"  {combo['name']}: accuracy at the largest threshold {mean[-1, 0]:.4f} (basic), "
-            f"{mean[-1, -1]:.4f} (basic + {n_locations} locations)")
-    log(f"  eq. 7 threshold (chosen on {result['threshold']['split']}): {result['threshold']['threshold']:.2f}")
-    return result
 
 
 def run(args: argparse.Namespace) -> int:
@@ -138,3 +60,7 @@ def register(subparsers) -> None:
                         help="the latency stage's summary.json for Theorem 2 (default: the papers' "
                         "l_g = 0.18 s, l_f = 1.92 s)")
     parser.set_defaults(func=run)
+
+
+__all__ = ["OUTPUT_FILES", "analyze_dir", "load_predictions", "parse_thresholds", "register", "run",
+           "write_json_atomic"]

@@ -2,110 +2,23 @@
 
     jaxtrail fuse --features DIR --heads svm,softmax,dnn --inputs decision,feature --seeds 5 --out DIR
 
-Reads ``FEATURES_DIR/<split>.npz`` (docs/CONTRACTS.md), trains on the ``fusion``
-split (falls back to ``train`` when absent, and says so), predicts ``test`` and
-writes, atomically, ``PRED_DIR/test.npz``, ``PRED_DIR/manifest.json``, and from the
-split the heads train on: ``PRED_DIR/fusion.npz`` (each head's out-of-fold
-predictions, for Theorem 1's prediction) and ``PRED_DIR/threshold.json`` (the
-run's one gate threshold, DL-Cooper's eq. 7, :func:`jaxtrail.theory.eq7_choice`).
-The work is :func:`jaxtrail.fusion.fit_predict_all`.
+Parses the arguments and calls :func:`jaxtrail.stages.fuse.fuse_features` (the stage and
+its files: that module's docstring and docs/CONTRACTS.md).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
 
-import jax
-import numpy as np
-
-from jaxtrail import atomic, fusion, theory
+from jaxtrail import fusion
 from jaxtrail.fusion import dnn
-
-#: Candidate thresholds of the eq. 7 choice: 0.00, 0.01, ..., 1.00.
-THRESHOLD_GRID = np.round(np.linspace(0.0, 1.0, 101), 6)
-#: Location folds of the out-of-fold predictions on the heads' training split.
-OUT_OF_FOLD_FOLDS = 2
-
-# Arrays every features split carries (docs/CONTRACTS.md, extraction -> fusion).
-SPLIT_KEYS = (
-    "ground_probs", "aerial_probs", "ground_confidence", "ground_features",
-    "aerial_features", "label", "location", "limited_view", "index",
+from jaxtrail.stages.fuse import (  # noqa: F401  (re-exported for callers of the CLI module)
+    COPIED_KEYS,
+    SPLIT_KEYS,
+    fuse_features,
+    load_split,
+    write_predictions,
 )
-# Copied from the features' test split into PRED_DIR/test.npz.
-COPIED_KEYS = ("label", "location", "limited_view", "ground_probs", "aerial_probs", "ground_confidence", "index")
-
-
-def load_split(features_dir: str, split: str) -> dict:
-    """Loads ``features_dir/<split>.npz`` without pickles and checks its arrays.
-
-    Raises:
-      FileNotFoundError: the file is missing.
-      ValueError: a key is missing or the arrays' lengths disagree.
-    """
-    path = os.path.join(features_dir, f"{split}.npz")
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"{path}: no such features file")
-    arrays = atomic.read_npz(path)
-    missing = [k for k in SPLIT_KEYS if k not in arrays]
-    if missing:
-        raise ValueError(f"{path}: missing key(s) {missing}")
-    n = arrays["label"].shape[0]
-    for k in SPLIT_KEYS:
-        if arrays[k].shape[:1] != (n,):
-            raise ValueError(f"{path}: '{k}' has {arrays[k].shape[:1]} rows, 'label' has {n}")
-    return arrays
-
-
-def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -> None:
-    """Writes ``test.npz`` then ``manifest.json`` (each atomically) into ``out_dir``."""
-    os.makedirs(out_dir, exist_ok=True)
-    arrays = {k: test[k] for k in COPIED_KEYS}
-    for r in results:
-        arrays[f"scores__{r.name}"] = r.scores.astype(np.float32)
-        arrays[f"pred__{r.name}"] = r.pred.astype(np.int32)
-    atomic.write_with(os.path.join(out_dir, "test.npz"), lambda f: np.savez(f, **arrays))
-    combos = []
-    for r in results:
-        seeds = int(r.scores.shape[0])
-        combos.append({
-            "name": r.name,
-            "head": r.head,
-            "input": r.input,
-            "seeds": seeds,
-            # One compiled call fits all seeds (vmapped); each seed is given its share.
-            "fit_seconds": [r.fit_seconds / seeds] * seeds,
-            "fit_seconds_total": r.fit_seconds,
-            "compile_seconds": r.compile_seconds,
-            "fit_mode": "shared" if r.shared_fit else "vmapped",
-        })
-    manifest = {"combos": combos, **manifest_extra}
-    text = json.dumps(manifest, indent=2).encode()
-    atomic.write_with(os.path.join(out_dir, "manifest.json"), lambda f: f.write(text))
-
-
-def choose_threshold(split: dict, split_name: str) -> dict:
-    """The run's gate threshold: eq. 7 on every pair of the split the heads train on."""
-    correct = np.argmax(split["ground_probs"], axis=-1) == split["label"]
-    choice = theory.eq7_choice(split["ground_confidence"], correct, THRESHOLD_GRID)
-    choice["split"] = split_name
-    return choice
-
-
-def write_fusion_split(out_dir: str, train: dict, train_split: str, heads, kinds, *, seed: int,
-                       dnn_config: dnn.DNNConfig, log=print) -> None:
-    """Writes ``fusion.npz``: the training split's copied keys and ``oof__<name>`` [N]."""
-    arrays = {k: train[k] for k in COPIED_KEYS}
-    for head in heads:
-        for kind in kinds:
-            inputs = fusion.select_inputs(train, kind, f"{train_split} split")
-            arrays[f"oof__{head}_{kind}"] = fusion.out_of_fold_predictions(
-                jax.random.key(seed), head, inputs, train["label"], train["location"],
-                n_folds=OUT_OF_FOLD_FOLDS, dnn_config=dnn_config)
-            correct = np.mean(arrays[f"oof__{head}_{kind}"] == train["label"])
-            log(f"fuse: {head}_{kind} out-of-fold accuracy on {train_split}: {correct:.4f}")
-    atomic.write_with(os.path.join(out_dir, "fusion.npz"), lambda f: np.savez(f, **arrays))
 
 
 def _names(text: str, allowed, what: str) -> list[str]:
@@ -114,40 +27,6 @@ def _names(text: str, allowed, what: str) -> list[str]:
     if not names or bad:
         raise ValueError(f"--{what}: {bad or text!r} not in {sorted(allowed)}")
     return names
-
-
-def fuse_features(features_dir: str, out_dir: str, *, heads, kinds, seeds: int = 5, seed: int = 0,
-                  dnn_config: dnn.DNNConfig = dnn.DNNConfig(), log=print) -> dict:
-    """Trains the heads on ``features_dir``'s fusion split, predicts its test split, writes
-    ``out_dir`` (the predictions contract) and returns the manifest's extra fields."""
-    train_split = "fusion"
-    if not os.path.isfile(os.path.join(features_dir, "fusion.npz")):
-        train_split = "train"
-        log(f"fuse: {features_dir}/fusion.npz not found; training the heads on the 'train' split instead")
-    train = load_split(features_dir, train_split)
-    test = load_split(features_dir, "test")
-    results = fusion.fit_predict_all(
-        jax.random.key(seed), train, test, heads=heads, input_kinds=kinds,
-        num_seeds=seeds, dnn_config=dnn_config, log=lambda m: log(f"fuse: {m}"),
-    )
-    extra = {
-        "features_dir": os.path.abspath(features_dir),
-        "train_split": train_split,
-        "test_split": "test",
-        "root_seed": seed,
-        "dnn_config": {"max_epochs": dnn_config.max_epochs, "batch_size": dnn_config.batch_size},
-    }
-    choice = choose_threshold(train, train_split)
-    extra["threshold"] = choice["threshold"]
-    extra["out_of_fold_folds"] = OUT_OF_FOLD_FOLDS
-    os.makedirs(out_dir, exist_ok=True)
-    write_fusion_split(out_dir, train, train_split, heads, kinds, seed=seed, dnn_config=dnn_config, log=log)
-    atomic.write_json(os.path.join(out_dir, "threshold.json"), choice, indent=1, allow_nan=False)
-    write_predictions(out_dir, results, test, extra)
-    log(f"fuse: eq. 7 threshold on {train_split}: {choice['threshold']:.2f} (exact eq. 7: "
-        f"{choice['threshold_exact']:.2f}); wrote {out_dir}/test.npz, fusion.npz, threshold.json, manifest.json "
-        f"({len(results)} combos)")
-    return extra
 
 
 def run(args: argparse.Namespace) -> int:
@@ -164,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "fuse", help="train the fusion heads and predict the test split",
-        description=__doc__.split("\n\n")[0],
+        description="Train the fusion heads on extracted features, predict the test split.",
     )
     parser.add_argument("--features", required=True, help="FEATURES_DIR written by `jaxtrail extract`")
     parser.add_argument("--out", required=True, help="PRED_DIR to write")
@@ -175,3 +54,6 @@ def register(subparsers) -> None:
     parser.add_argument("--dnn-max-epochs", type=int, default=300, help="DNN epoch cap (paper: 300)")
     parser.add_argument("--dnn-batch-size", type=int, default=128, help="DNN mini-batch size")
     parser.set_defaults(func=run)
+
+
+__all__ = ["COPIED_KEYS", "SPLIT_KEYS", "fuse_features", "load_split", "register", "run", "write_predictions"]

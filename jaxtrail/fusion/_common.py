@@ -140,8 +140,3 @@ def first_argmax(values: jax.Array, axis: int = -1) -> jax.Array:
     top = jnp.max(values, axis=axis, keepdims=True)
     iota = jax.lax.broadcasted_iota(jnp.int32, values.shape, axis)
     return jnp.min(jnp.where(values == top, iota, size), axis=axis).astype(jnp.int32)
-
-
-def first_argmin(values: jax.Array, axis: int = -1) -> jax.Array:
-    """Index of the first minimum along ``axis``; see :func:`first_argmax`."""
-    return first_argmax(-values, axis)

@@ -86,7 +86,6 @@ from jaxtrail.fusion._common import (
     check_inputs,
     check_views,
     first_argmax,
-    first_argmin,
     join_views,
 )
 from jaxtrail.fusion.head import Head, make_head

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxtrail.world.config import WorldConfig
-from jaxtrail.world.geometry import interpolate_polyline, polyline_distance
+from jaxtrail.world.geometry import polyline_distance
 
 _CHUNK = 8  # metres of trail that share one curvature pattern
 
