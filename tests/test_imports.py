@@ -122,3 +122,69 @@ def test_the_check_sees_upward_imports(name, source, expected):
 def test_report_imports_without_matplotlib():
     code = "import sys, jaxtrail.report; sys.exit('matplotlib' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+# The whole package: kernels at the bottom, then stages, the pipeline, the command line.
+ABOVE_KERNELS = ("jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.commands", "jaxtrail.cli", "jaxtrail.report")
+LAYER_RULES = {
+    # module prefix: prefixes it must never import
+    "jaxtrail.stages": ("jaxtrail.pipeline", "jaxtrail.commands", "jaxtrail.cli"),
+    "jaxtrail.pipeline": ("jaxtrail.commands", "jaxtrail.cli"),
+    "jaxtrail.report": ("jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.commands", "jaxtrail.cli"),
+}
+
+
+def package_imports() -> dict[str, set[str]]:
+    graph = {}
+    for path in sorted(PACKAGE_ROOT.rglob("*.py")):
+        name = module_name(path)
+        graph[name] = imported_modules(path.read_text(), name, path.name == "__init__.py") - {"jaxtrail", name}
+    return graph
+
+
+def _under(name: str, prefixes) -> bool:
+    return any(name == p or name.startswith(p + ".") for p in prefixes)
+
+
+def test_kernels_stages_pipeline_cli_only_point_down():
+    problems = []
+    for name, imports in package_imports().items():
+        if name == "jaxtrail":
+            continue  # the package's lazy re-exports
+        rules = next((v for k, v in LAYER_RULES.items() if _under(name, (k,))), None)
+        forbidden = rules if rules is not None else (() if _under(name, ABOVE_KERNELS) else ABOVE_KERNELS)
+        problems += [f"{name} imports {t}" for t in sorted(imports) if _under(t, forbidden)]
+    assert not problems, "\n".join(problems)
+
+
+def find_cycles(edges: dict[str, set[str]]) -> list[list[str]]:
+    state, cycles = {}, []
+
+    def visit(node, stack):
+        state[node] = "open"
+        for target in sorted(edges.get(node, ())):
+            if state.get(target) == "open":
+                cycles.append(stack[stack.index(target):] + [target])
+            elif target not in state:
+                visit(target, stack + [target])
+        state[node] = "done"
+
+    for node in sorted(edges):
+        if node not in state:
+            visit(node, [node])
+    return cycles
+
+
+def test_the_cycle_check_finds_a_cycle():
+    assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]
+    assert find_cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycles():
+    graph = package_imports()
+    # A package's __init__ re-exporting its submodules is not a cycle with them.
+    edges = {n: {t for t in ts if t in graph and not n.startswith(t + ".")} for n, ts in graph.items()
+             if n != "jaxtrail"}
+    assert sum(len(v) for v in edges.values()) > 50  # the walk sees the package's imports
+    cycles = find_cycles(edges)
+    assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
