@@ -29,7 +29,12 @@ import importlib
 from jaxtrail import labels
 from jaxtrail.labels import CLASS_NAMES, GS, ML, MR, NUM_CLASSES, label_from_angle, mirror_label
 
-__version__ = "0.1.0"
+try:  # one version source: the package metadata (pyproject.toml)
+    from importlib.metadata import PackageNotFoundError, version as _version
+
+    __version__ = _version("jaxtrail")
+except PackageNotFoundError:  # running from a source tree that was never installed
+    __version__ = "0.0.0+unknown"
 
 _SUBMODULES = ("world", "data", "augment", "models", "train", "checkpoint", "extract", "fusion", "gate",
                "surface", "theory", "latency", "pipeline", "report", "figures", "paper")

@@ -23,10 +23,13 @@ COMMAND_MODULES = (
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from jaxtrail import __version__
+
     parser = argparse.ArgumentParser(
         prog="jaxtrail",
         description="Cooperative ground/aerial trail following (DL-Cooper, SF-Cooper) in JAX.",
     )
+    parser.add_argument("--version", action="version", version=f"jaxtrail {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
     for module_name in COMMAND_MODULES:

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import atomic, labels, models, train
+from jaxtrail import labels, models, train
 
 SPLITS = ("train", "fusion", "test")
 META_FILE = "meta.json"
@@ -215,8 +215,3 @@ def extract(ground_run: str, aerial_run: str, sources: dict, out_dir: str, *, ba
     }
     train.write_json(os.path.join(out_dir, META_FILE), meta)
     return meta
-
-
-def load_features(path: str) -> dict:
-    """Reads one ``<split>.npz`` without pickle into a dict of NumPy arrays."""
-    return atomic.read_npz(path)

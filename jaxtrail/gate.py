@@ -159,22 +159,8 @@ def accuracy_curve(
     return correct / total, weight_prefix[num_fused] / total
 
 
-def accuracy_curve_dense(ground_probs, fused_pred, labels, thresholds, sample_mask=None):
-    """Reference for :func:`accuracy_curve` by the direct [T, n] rule (tests, small n)."""
-    labels = jnp.asarray(labels)
-    n = labels.shape[0]
-    weight = jnp.ones((n,), jnp.float32) if sample_mask is None else jnp.asarray(sample_mask, jnp.float32)
-    final = gated_predictions(ground_probs, fused_pred, thresholds)  # [..., T, n]
-    total = jnp.maximum(jnp.sum(weight), 1.0)
-    hits = (final == jnp.broadcast_to(labels, final.shape)).astype(jnp.float32)
-    accuracy = jnp.sum(hits * jnp.broadcast_to(weight, final.shape), axis=-1) / total
-    mask = fuse_mask(confidence(ground_probs), jnp.atleast_1d(jnp.asarray(thresholds, jnp.float32)))
-    return accuracy, jnp.sum(mask.astype(jnp.float32) * weight[None, :], axis=-1) / total
-
-
 __all__ = [
     "accuracy_curve",
-    "accuracy_curve_dense",
     "confidence",
     "fuse_mask",
     "gate_confidence",

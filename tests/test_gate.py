@@ -8,6 +8,19 @@ import pytest
 from jaxtrail import gate
 
 
+def accuracy_curve_dense(ground_probs, fused_pred, labels, thresholds, sample_mask=None):
+    """Reference for ``gate.accuracy_curve`` by the direct [T, n] rule (small n)."""
+    labels = jnp.asarray(labels)
+    n = labels.shape[0]
+    weight = jnp.ones((n,), jnp.float32) if sample_mask is None else jnp.asarray(sample_mask, jnp.float32)
+    final = gate.gated_predictions(ground_probs, fused_pred, thresholds)  # [..., T, n]
+    total = jnp.maximum(jnp.sum(weight), 1.0)
+    hits = (final == jnp.broadcast_to(labels, final.shape)).astype(jnp.float32)
+    accuracy = jnp.sum(hits * jnp.broadcast_to(weight, final.shape), axis=-1) / total
+    mask = gate.fuse_mask(gate.confidence(ground_probs), jnp.atleast_1d(jnp.asarray(thresholds, jnp.float32)))
+    return accuracy, jnp.sum(mask.astype(jnp.float32) * weight[None, :], axis=-1) / total
+
+
 def test_tie_is_not_fused_and_threshold_one_fuses_everything():
     # psi = 0.75 exactly (representable), and psi = 1.0 exactly, as a confident float32 softmax gives.
     ground_probs = jnp.asarray([[0.75, 0.125, 0.125], [1.0, 0.0, 0.0], [0.5, 0.25, 0.25]], jnp.float32)
@@ -60,7 +73,7 @@ def test_sorted_curve_equals_dense_rule_with_ties(with_mask):
     thresholds = jnp.asarray(np.arange(0, 9) / 8.0, jnp.float32)
     mask = rng.random(n) < 0.6 if with_mask else None
     accuracy, mu = gate.accuracy_curve(probs, fused, labels, thresholds, mask)
-    dense_accuracy, dense_mu = gate.accuracy_curve_dense(probs, fused, labels, thresholds, mask)
+    dense_accuracy, dense_mu = accuracy_curve_dense(probs, fused, labels, thresholds, mask)
     np.testing.assert_allclose(accuracy, dense_accuracy, atol=1e-6)
     np.testing.assert_allclose(mu, dense_mu, atol=1e-6)
     psi = probs.max(1)
