@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxtrail import paper, theory
+from jaxtrail import contracts, paper, theory
 from jaxtrail.gate import gate_confidence
 
 __all__ = [
@@ -466,28 +466,6 @@ def _tolist(x) -> Any:
     return arr.tolist()
 
 
-def _combos(arrays: Mapping[str, np.ndarray], manifest: Mapping[str, Any] | None) -> list[dict]:
-    if manifest is not None and "combos" in manifest:
-        combos = [dict(c) for c in manifest["combos"]]
-    else:
-        combos = [{"name": k[len("pred__"):]} for k in sorted(arrays) if k.startswith("pred__")]
-    if not combos:
-        raise ValueError("predictions: no combo found (no 'pred__<name>' array and no manifest combos)")
-    for combo in combos:
-        key = f"pred__{combo.get('name')}"
-        if key not in arrays:
-            raise ValueError(f"predictions: manifest names combo {combo.get('name')!r} but test.npz has no {key!r}")
-        pred = np.asarray(arrays[key])
-        if pred.ndim == 1:
-            pred = pred[None]
-        if pred.ndim != 2:
-            raise ValueError(f"predictions: {key} must have shape [S, N], got {pred.shape}")
-        if "seeds" in combo and int(combo["seeds"]) != pred.shape[0]:
-            raise ValueError(f"predictions: manifest says {combo['seeds']} seeds for {key}, array has {pred.shape[0]}")
-        combo["pred"] = pred
-    return combos
-
-
 def _fused_rows(arrays: Mapping[str, np.ndarray], prefix: str, combos: list[dict], where: str) -> dict:
     out = {}
     for combo in combos:
@@ -633,7 +611,7 @@ def analyze_predictions(
     limited_location, n_locations = limited_location_index(arrays["location"], arrays["limited_view"])
     location_ids = np.unique(np.asarray(arrays["location"])[np.asarray(arrays["limited_view"], bool)])
     ground_pred = _first_argmax(ground_probs)
-    combos = _combos(arrays, manifest)
+    combos = contracts.prediction_combos(arrays, manifest)
     rows = np.concatenate([c["pred"] for c in combos], axis=0).astype(np.int32)
 
     # The run's one threshold (DL-Cooper eq. 7), chosen on the heads' training split.

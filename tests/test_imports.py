@@ -125,7 +125,8 @@ def test_report_imports_without_matplotlib():
 
 
 # The whole package: kernels at the bottom, then stages, the pipeline, the command line.
-ABOVE_KERNELS = ("jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.commands", "jaxtrail.cli", "jaxtrail.report")
+ABOVE_KERNELS = ("jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.commands", "jaxtrail.cli", "jaxtrail.report",
+                 "jaxtrail.__main__")
 LAYER_RULES = {
     # module prefix: prefixes it must never import
     "jaxtrail.stages": ("jaxtrail.pipeline", "jaxtrail.commands", "jaxtrail.cli"),

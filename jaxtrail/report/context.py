@@ -10,7 +10,7 @@ from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from jaxtrail import labels, paper
+from jaxtrail import contracts, labels, paper
 from jaxtrail.report.inputs import ReportInputs
 
 
@@ -30,32 +30,17 @@ def median_seed(accuracy_per_seed: np.ndarray) -> int:
 
 def _combos(predictions: Mapping[str, np.ndarray], manifest: Mapping[str, Any] | None) -> list[dict]:
     """``[{name, head, input, seeds, deterministic, pred [S, N]}]`` in the manifest's order."""
-    if manifest is not None and manifest.get("combos"):
-        entries = [dict(c) for c in manifest["combos"]]
-    else:
-        entries = [{"name": k[len("pred__"):]} for k in sorted(predictions) if k.startswith("pred__")]
-    if not entries:
-        raise ValueError("predictions: no combo (no 'pred__<name>' array in test.npz and no manifest combos)")
-    n = predictions["label"].shape[0]
     combos = []
-    for entry in entries:
-        name = entry.get("name")
-        key = f"pred__{name}"
-        if key not in predictions:
-            raise ValueError(f"predictions: manifest names combo {name!r} but test.npz has no {key!r}")
-        pred = np.asarray(predictions[key])
-        if pred.ndim == 1:
-            pred = pred[None]
-        if pred.ndim != 2 or pred.shape[1] != n or not np.issubdtype(pred.dtype, np.integer):
-            raise ValueError(f"predictions: {key} must be integer [S, {n}], got {pred.dtype} {pred.shape}")
+    for entry in contracts.prediction_combos(predictions, manifest):
+        name = entry["name"]
         head, _, kind = name.partition("_")
         combos.append({
             "name": name,
             "head": entry.get("head", head),
             "input": entry.get("input", kind),
-            "seeds": int(pred.shape[0]),
+            "seeds": int(entry["pred"].shape[0]),
             "deterministic": entry.get("fit_mode") == "shared",
-            "pred": labels.check_labels(pred, where=f"predictions {key}"),
+            "pred": entry["pred"],
         })
     return combos
 
