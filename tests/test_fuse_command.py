@@ -8,7 +8,6 @@ predictions, so the manifest's ``train_split`` can be checked against what happe
 
 import json
 
-import jax
 import numpy as np
 import pytest
 
@@ -16,13 +15,7 @@ from jaxtrail import cli
 from jaxtrail.commands import fuse
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _fast_compile():
-    # Compile time dominates these tiny fits; restored so other modules keep XLA's passes.
-    previous = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", True)
-    yield
-    jax.config.update("jax_disable_most_optimizations", previous)
+pytestmark = pytest.mark.usefixtures("fast_compile")  # compile time dominates these tiny fits
 
 
 WIDTH = 4  # feature-vector width (unused by --inputs decision, but part of the contract)

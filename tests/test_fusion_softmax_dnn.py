@@ -15,13 +15,7 @@ from jaxtrail.fusion import dnn, softmax
 
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _fast_compile():
-    # Compile time dominates these tiny fits; restored so other modules keep XLA's passes.
-    previous = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", True)
-    yield
-    jax.config.update("jax_disable_most_optimizations", previous)
+pytestmark = pytest.mark.usefixtures("fast_compile")  # compile time dominates these tiny fits
 
 
 SMALL = dnn.DNNConfig(transform_units=8, fusion_units=8, max_epochs=25, batch_size=32)
