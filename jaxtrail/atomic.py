@@ -13,8 +13,19 @@ import tempfile
 from typing import Any, BinaryIO, Callable
 
 
+def file_mode() -> int:
+    """The mode ``open`` gives a new file under the current umask (0644 under umask 022)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 def write_with(path: str | os.PathLike, write: Callable[[BinaryIO], Any]) -> str:
-    """Calls ``write(handle)`` on a binary temporary file, then renames it to ``path``."""
+    """Calls ``write(handle)`` on a binary temporary file, then renames it to ``path``.
+
+    The file gets the mode the umask allows (:func:`file_mode`), like any file ``open``
+    creates, not the private 0600 of a temporary file: others can read what a run writes.
+    """
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
@@ -22,6 +33,7 @@ def write_with(path: str | os.PathLike, write: Callable[[BinaryIO], Any]) -> str
     try:
         with os.fdopen(fd, "wb") as handle:
             write(handle)
+        os.chmod(tmp, file_mode())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

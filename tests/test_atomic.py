@@ -1,8 +1,12 @@
-"""npz reads never unpickle: a user's file is data only."""
+"""npz reads never unpickle: a user's file is data only; writes are readable as the umask allows."""
+
+import os
+import stat
 
 import numpy as np
 import pytest
 
+from jaxtrail import atomic
 from jaxtrail.atomic import read_npz
 
 
@@ -28,3 +32,18 @@ def test_read_npz_names_a_missing_or_broken_file(tmp_path):
     broken.write_bytes(b"not a zip archive")
     with pytest.raises(ValueError, match="broken.npz"):
         read_npz(broken)
+
+
+@pytest.mark.parametrize("umask, expected", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_written_files_get_the_mode_the_umask_allows(tmp_path, umask, expected):
+    previous = os.umask(umask)
+    try:
+        written = [atomic.write_json(tmp_path / "a.json", {"x": 1}), atomic.write_bytes(tmp_path / "b.bin", b"x"),
+                   atomic.write_with(tmp_path / "c.npz", lambda f: np.savez(f, x=np.zeros(2)))]
+        plain = tmp_path / "plain.txt"
+        plain.write_text("x")  # what open() gives, for comparison
+    finally:
+        os.umask(previous)
+    assert stat.S_IMODE(plain.stat().st_mode) == expected
+    for path in written:
+        assert stat.S_IMODE(os.stat(path).st_mode) == expected, path

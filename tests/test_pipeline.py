@@ -1,6 +1,8 @@
 """Smoke run of `jaxtrail reproduce` on a tiny world: every stage, caching, resume."""
 
 import json
+import os
+import stat
 
 import pytest
 
@@ -26,6 +28,28 @@ def _config(out):
 
 
 def test_reproduce_runs_caches_and_resumes(tmp_path, smoke_preset, monkeypatch):
+    previous_umask = os.umask(0o022)  # outputs must be readable by others (0644 files, 0755 folders)
+    try:
+        _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch)
+    finally:
+        os.umask(previous_umask)
+
+
+def _unreadable(root) -> list[str]:
+    bad = []
+    for folder, dirs, files in os.walk(root):
+        for name in files:
+            mode = stat.S_IMODE(os.stat(os.path.join(folder, name)).st_mode)
+            if mode & 0o044 != 0o044:
+                bad.append(f"{os.path.join(folder, name)} {oct(mode)}")
+        for name in dirs:
+            mode = stat.S_IMODE(os.stat(os.path.join(folder, name)).st_mode)
+            if mode & 0o055 != 0o055:
+                bad.append(f"{os.path.join(folder, name)}/ {oct(mode)}")
+    return bad
+
+
+def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     cfg = _config(tmp_path / "run")
     real_fuse = pipeline._fuse_stage
 
@@ -64,6 +88,9 @@ def test_reproduce_runs_caches_and_resumes(tmp_path, smoke_preset, monkeypatch):
         always = next(r for r in fig12["runs"] if r["input"] == kind and not r["gated"])["latency_s"]
         assert row["l_f"] == pytest.approx(sum(always) / len(always))  # Theorem 2's l_f: the ungated mean
     assert results["theorem1"]["prediction"]  # Theorem 1 predicted from the fusion split
+
+    unreadable = [p for p in _unreadable(out) if "/.xla-cache" not in p]  # XLA's private cache aside
+    assert not unreadable, unreadable[:10]
 
     again = pipeline.reproduce(cfg, log=lambda m: None)
     assert again["ran"] == []
