@@ -3,8 +3,9 @@
 dataset -> ground and aerial classifiers -> extraction -> fusion heads (SVM, SOFTMAX,
 DNN x decision, feature x seeds) -> latency -> surface and theorems -> report.
 
-Each stage writes into ``<out>/<stage>-<key>/`` where ``key`` hashes the stage's config
-and the keys of the stages it reads, and marks completion with ``DONE.json`` (written
+Each stage writes into ``<out>/<stage>-<key>/`` where ``key`` hashes the stage's config,
+the keys of the stages it reads and the package's source (:func:`code_fingerprint`), and
+marks completion with ``DONE.json`` (written
 last, atomically). A completed stage is skipped; a stage interrupted midway is rerun in
 its folder (training resumes from its last orbax checkpoint), so an interrupted
 reproduction, rerun, continues where it stopped and gives the same numbers.
@@ -13,6 +14,7 @@ reproduction, rerun, continues where it stopped and gives the same numbers.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -21,7 +23,6 @@ from pathlib import Path
 from typing import Callable
 
 
-import jaxtrail
 from jaxtrail import atomic
 
 DONE = "DONE.json"
@@ -67,6 +68,20 @@ def profile_config(profile: str = "quick", **overrides) -> ReproduceConfig:
     return ReproduceConfig(**values)
 
 
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """A hash of the package's own source (every ``.py`` file under ``jaxtrail/``).
+
+    Part of every stage's cache key: a changed line of code reruns the stages, where a
+    constant version string would serve stale results computed by older code.
+    """
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
 def _key(payload: dict) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
@@ -86,7 +101,7 @@ class Stages:
 
     def run(self, name: str, config: dict, inputs: list[Path], fn: Callable[[Path], None]) -> Path:
         key = _key({"stage": name, "config": config, "inputs": [p.name for p in inputs],
-                    "version": jaxtrail.__version__})
+                    "code": code_fingerprint()})
         folder = self.root / f"{name}-{key}"
         if (folder / DONE).is_file():
             self.log(f"[{name}] cached: {folder}")

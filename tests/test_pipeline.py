@@ -96,6 +96,17 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     assert again["ran"] == []
     assert (out / "REPORT.md").read_text() == report
 
+    # Changed code is never served from the cache: every stage's key holds the source's hash.
+    probe = pipeline.Stages(tmp_path / "keys", log=lambda m: None)
+    ran = []
+    first = probe.run("analyze", {"x": 1}, [out], ran.append)
+    assert probe.run("analyze", {"x": 1}, [out], ran.append) == first and len(ran) == 1  # cached
+    real_fingerprint = pipeline.code_fingerprint
+    monkeypatch.setattr(pipeline, "code_fingerprint", lambda: "changed-" + real_fingerprint())
+    assert probe.run("analyze", {"x": 1}, [out], ran.append) != first and len(ran) == 2  # rerun
+    monkeypatch.setattr(pipeline, "code_fingerprint", real_fingerprint)
+    assert len(pipeline.code_fingerprint()) == 16
+
     # The interrupted-and-resumed run gives the numbers of an uninterrupted one (latency is
     # wall-clock, so only the accuracy sections are compared).
     straight = tmp_path / "straight"
