@@ -119,27 +119,58 @@ class Stages:
         return folder
 
 
+def content_fingerprint(root: str | os.PathLike) -> dict:
+    """Names, sizes and content hashes of every file under ``root`` (hidden folders, such as
+    an unfinished build's scratch, left out), as ``{"files", "bytes", "sha256"}``.
+
+    Part of the data stage's key: an edited image, a changed label, an added location or
+    a rebuilt dataset is never served from the cache. Reads every byte once per run.
+    """
+    root = Path(root)
+    digest, count, total = hashlib.sha256(), 0, 0
+    for folder, dirs, files in os.walk(root):
+        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+        for name in sorted(files):
+            path = Path(folder) / name
+            payload = path.read_bytes()
+            relative = path.relative_to(root).as_posix()
+            digest.update(f"{relative}\0{len(payload)}\0".encode() + hashlib.sha256(payload).digest())
+            count, total = count + 1, total + len(payload)
+    return {"files": count, "bytes": total, "sha256": digest.hexdigest()[:16]}
+
+
+def data_stage_config(cfg: ReproduceConfig) -> dict:
+    """What the data stage's cache key hashes: the source, its settings and its content."""
+    if cfg.data_dir:
+        from jaxtrail import data
+
+        summary = data.info(cfg.data_dir)  # raises a clear error for a bad or unfinished dataset
+        return {"source": "data_dir", "summary": summary, "content": content_fingerprint(cfg.data_dir)}
+    if cfg.manual_dir:
+        return {"source": "folder", "manual_dir": os.path.abspath(cfg.manual_dir),
+                "image_size": list(cfg.image_size or _train_image_size(cfg)),
+                "content": content_fingerprint(cfg.manual_dir)}
+    from jaxtrail import world
+
+    preset = world.get_preset(cfg.preset)
+    # The world's knobs and splits are part of the key: a changed world is rebuilt.
+    return {"source": "synthetic", "preset": cfg.preset, "seed": cfg.world_seed,
+            "world": dataclasses.asdict(preset.world),
+            "splits": {k: dataclasses.asdict(v) for k, v in preset.splits.items()}}
+
+
 def _data_stage(stages: Stages, cfg: ReproduceConfig) -> tuple[Path, Path]:
     """Returns (data_dir, key_path): an existing dataset, or one built here."""
     from jaxtrail import data
 
+    conf = data_stage_config(cfg)
     if cfg.data_dir:
-        summary = data.info(cfg.data_dir)  # raises a clear error for a bad or unfinished dataset
-        key_path = Path(f"data-{_key(summary)}")
-        stages.log(f"[data] using {cfg.data_dir}")
+        key_path = Path(f"data-{_key(conf)}")
+        stages.log(f"[data] using {cfg.data_dir} (content {conf['content']['sha256']})")
         return Path(cfg.data_dir), key_path
     if cfg.manual_dir:
-        conf = {"source": "folder", "manual_dir": os.path.abspath(cfg.manual_dir),
-                "image_size": list(cfg.image_size or _train_image_size(cfg))}
         build = lambda d: data.build("folder", d, manual_dir=cfg.manual_dir, image_size=tuple(conf["image_size"]))
     else:
-        from jaxtrail import world
-
-        preset = world.get_preset(cfg.preset)
-        # The world's knobs and splits are part of the key: a changed world is rebuilt.
-        conf = {"source": "synthetic", "preset": cfg.preset, "seed": cfg.world_seed,
-                "world": dataclasses.asdict(preset.world),
-                "splits": {k: dataclasses.asdict(v) for k, v in preset.splits.items()}}
         build = lambda d: data.build("synthetic", d, preset=cfg.preset, seed=cfg.world_seed)
 
     def fn(folder: Path):
