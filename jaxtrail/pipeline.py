@@ -120,8 +120,9 @@ class Stages:
 
 
 def content_fingerprint(root: str | os.PathLike) -> dict:
-    """Names, sizes and content hashes of every file under ``root`` (hidden folders, such as
-    an unfinished build's scratch, left out), as ``{"files", "bytes", "sha256"}``.
+    """Names, sizes and content hashes of every file under ``root`` (hidden files and
+    folders, such as a build's lock or an unfinished build's scratch, left out), as
+    ``{"files", "bytes", "sha256"}``.
 
     Part of the data stage's key: an edited image, a changed label, an added location or
     a rebuilt dataset is never served from the cache. Reads every byte once per run.
@@ -130,7 +131,7 @@ def content_fingerprint(root: str | os.PathLike) -> dict:
     digest, count, total = hashlib.sha256(), 0, 0
     for folder, dirs, files in os.walk(root):
         dirs[:] = sorted(d for d in dirs if not d.startswith("."))
-        for name in sorted(files):
+        for name in sorted(f for f in files if not f.startswith(".")):
             path = Path(folder) / name
             payload = path.read_bytes()
             relative = path.relative_to(root).as_posix()

@@ -332,6 +332,40 @@ def dataset_path(data_dir: str | os.PathLike, name: str) -> Path:
     return Path(data_dir) / BUILDER_NAME / name / VERSION
 
 
+class DatasetBusyError(FileExistsError):
+    """Another build of the same dataset is running (it holds the build's lock file)."""
+
+
+def _lock_path(data_dir: Path, name: str) -> Path:
+    return data_dir / f".{BUILDER_NAME}-{name}.lock"
+
+
+@contextlib.contextmanager
+def _build_lock(data_dir: Path, name: str):
+    """An exclusive lock on ``<data_dir>/.paired_trails-<name>.lock`` for one build of one dataset.
+
+    ``fcntl.flock``: released by the kernel when the process ends, so a killed build never
+    leaves a stale lock behind. The (empty, hidden) lock file stays, so that two builds
+    always lock the same file.
+    """
+    import fcntl
+
+    path = _lock_path(data_dir, name)
+    handle = open(path, "a+b")
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise DatasetBusyError(f"{dataset_path(data_dir, name)}: another build of this dataset is running "
+                                   f"(it holds {path}); wait for it to finish") from None
+        try:
+            yield path
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+    finally:
+        handle.close()
+
+
 def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", seed: int = 0,
           manual_dir: str | os.PathLike | None = None, image_size=None, test_runs=None,
           fusion_runs=None, compress: bool = False, overwrite: bool = False,
@@ -356,7 +390,9 @@ def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", se
 
     Raises:
       ValueError: bad arguments, or any bad input (naming the file and the problem).
-      FileExistsError: the dataset exists and ``overwrite`` is False.
+      FileExistsError: the dataset exists, or appeared while this build ran, and
+        ``overwrite`` is False.
+      DatasetBusyError: another build of the same dataset is running (a lock).
     """
     config = make_config(source, preset=preset, seed=seed, image_size=image_size,
                          test_runs=test_runs, fusion_runs=fusion_runs, compress=compress,
@@ -377,7 +413,23 @@ def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", se
     if manual_dir is not None and (data_dir == manual_dir or manual_dir in data_dir.parents):
         raise ValueError(f"data_dir {data_dir} is inside manual_dir {manual_dir}; "
                          "the source folder is never written to")
+    created = not data_dir.exists()
     data_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        with _build_lock(data_dir, config.name):
+            return _build_locked(config, data_dir, final, manual_dir, overwrite)
+    except BaseException:
+        lock = _lock_path(data_dir, config.name)
+        if created and data_dir.is_dir() and all(p == lock for p in data_dir.iterdir()):
+            lock.unlink(missing_ok=True)
+            data_dir.rmdir()  # a failed build into a new folder leaves no folder behind
+        raise
+
+
+def _build_locked(config, data_dir: Path, final: Path, manual_dir, overwrite: bool) -> Path:
+    """The build itself, under the dataset's lock (:func:`build`)."""
+    if final.exists() and not overwrite:  # finished while this build waited for nothing
+        raise FileExistsError(f"{final}: dataset exists; pass overwrite=True (--overwrite) to replace it")
     scratch = Path(tempfile.mkdtemp(prefix=f".{BUILDER_NAME}-build-", dir=data_dir))
     try:
         with quiet_tfds_logs():
@@ -408,6 +460,9 @@ def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", se
         # Readers require this file, so it is written last, before the rename.
         _write_json_atomic(built / SUMMARY_FILE, summary)
         final.parent.mkdir(parents=True, exist_ok=True)
+        if final.exists() and not overwrite:
+            raise FileExistsError(f"{final}: a dataset appeared there while this build ran; it is kept. Pass "
+                                  "overwrite=True (--overwrite) to replace it")
         if final.exists():
             os.replace(final, scratch / "replaced")
         os.replace(built, final)
