@@ -99,10 +99,14 @@ class Stages:
         self.ran: list[str] = []
         self.skipped: list[str] = []
 
-    def run(self, name: str, config: dict, inputs: list[Path], fn: Callable[[Path], None]) -> Path:
+    def folder(self, name: str, config: dict, inputs: list[Path]) -> Path:
+        """The folder of a stage: ``<root>/<name>-<key>``."""
         key = _key({"stage": name, "config": config, "inputs": [p.name for p in inputs],
                     "code": code_fingerprint()})
-        folder = self.root / f"{name}-{key}"
+        return self.root / f"{name}-{key}"
+
+    def run(self, name: str, config: dict, inputs: list[Path], fn: Callable[[Path], None]) -> Path:
+        folder = self.folder(name, config, inputs)
         if (folder / DONE).is_file():
             self.log(f"[{name}] cached: {folder}")
             self.skipped.append(name)
@@ -272,7 +276,7 @@ def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, feat
 def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analysis, latency) -> Path:
     from jaxtrail import report
 
-    outputs = [out / "REPORT.md", out / "results.json"]
+    inputs = [features, predictions, analysis, latency]
 
     def fn(folder: Path):
         paths = report.RunPaths(predictions_dir=str(predictions), analysis_dir=str(analysis),
@@ -281,11 +285,19 @@ def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analy
         written = report.write_report(paths, str(out))
         _write_json(folder / "written.json", written)
 
-    if not all(p.is_file() for p in outputs):  # the report was deleted: write it again
-        done = next(iter(sorted(out.glob("report-*/" + DONE))), None)
-        if done is not None:
-            done.unlink()
-    return stages.run("report", {}, [features, predictions, analysis, latency], fn)
+    # A deleted output (the report, results.json or a figure it links) is written again.
+    folder = stages.folder("report", {}, inputs)
+    if (folder / DONE).is_file():
+        try:
+            written = json.loads((folder / "written.json").read_text())
+            # Paths as written (relative to where the run started): look for them under ``out``.
+            outputs = [out / "REPORT.md", out / "results.json",
+                       *(out / "figures" / Path(f).name for f in written["figures"])]
+        except (OSError, ValueError, KeyError, TypeError):
+            outputs = [None]
+        if not all(p and Path(p).is_file() for p in outputs):
+            (folder / DONE).unlink()
+    return stages.run("report", {}, inputs, fn)
 
 
 def _use_compilation_cache(folder: Path) -> None:

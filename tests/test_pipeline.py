@@ -96,6 +96,11 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     assert again["ran"] == []
     assert (out / "REPORT.md").read_text() == report
 
+    # A deleted figure the report links is drawn again (the report stage reruns, nothing else).
+    (out / "figures" / "fig7_threshold_surface.png").unlink()
+    redrawn = pipeline.reproduce(cfg, log=lambda m: None)
+    assert redrawn["ran"] == ["report"] and (out / "figures" / "fig7_threshold_surface.png").is_file()
+
     # Changed code is never served from the cache: every stage's key holds the source's hash.
     probe = pipeline.Stages(tmp_path / "keys", log=lambda m: None)
     ran = []
