@@ -51,4 +51,16 @@ def prediction_combos(arrays: Mapping[str, np.ndarray], manifest: Mapping[str, A
     return entries
 
 
-__all__ = ["prediction_combos"]
+def check_probabilities(probs, where: str) -> np.ndarray:
+    """``Float[Array, "n 3"]`` class probabilities in [0, 1]; raises ``ValueError`` naming ``where``."""
+    probs = np.asarray(probs)
+    if probs.ndim != 2 or probs.shape[1] != labels.NUM_CLASSES:
+        raise ValueError(f"{where} must have shape [{probs.shape[0] if probs.ndim else 'n'}, "
+                         f"{labels.NUM_CLASSES}], got {probs.shape}")
+    if probs.size and (not np.all(np.isfinite(probs)) or probs.min() < 0 or probs.max() > 1):
+        raise ValueError(f"{where} must hold probabilities in [0, 1] (found NaN, inf or a value outside; "
+                         f"min {np.nanmin(probs)!r}, max {np.nanmax(probs)!r})")
+    return probs
+
+
+__all__ = ["check_probabilities", "prediction_combos"]

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxtrail import contracts, paper, theory
+from jaxtrail import contracts, labels, paper, theory
 from jaxtrail.gate import gate_confidence
 
 __all__ = [
@@ -607,6 +607,13 @@ def analyze_predictions(
     confidence = np.asarray(arrays["ground_confidence"], np.float32)
     if confidence.shape != (n,):
         raise ValueError(f"predictions: ground_confidence must have shape [{n}], got {confidence.shape}")
+    labels.check_labels(label, where="predictions: test.npz 'label'")
+    contracts.check_probabilities(ground_probs, "predictions: test.npz 'ground_probs'")
+    if not np.all(np.isfinite(confidence)):
+        raise ValueError("predictions: test.npz 'ground_confidence' holds NaN or inf")
+    if fusion_arrays is not None:
+        labels.check_labels(fusion_arrays["label"], where="predictions: fusion.npz 'label'")
+        contracts.check_probabilities(fusion_arrays["ground_probs"], "predictions: fusion.npz 'ground_probs'")
     thresholds = DEFAULT_THRESHOLDS if thresholds is None else np.asarray(thresholds, np.float64)
     limited_location, n_locations = limited_location_index(arrays["location"], arrays["limited_view"])
     location_ids = np.unique(np.asarray(arrays["location"])[np.asarray(arrays["limited_view"], bool)])

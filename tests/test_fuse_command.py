@@ -107,3 +107,41 @@ def test_cli_falls_back_to_train_without_fusion_and_says_so(features, tmp_path, 
     assert pred.shape == (1, 90)
     assert agreement(pred, (seen + 1) % 3) >= 0.95
     assert agreement(pred, seen) <= 0.05
+
+
+def _corrupt(split, key, change):
+    if change == "label 3":
+        split["label"] = split["label"].copy()
+        split["label"][5] = 3
+    elif change == "nan":
+        split[key] = split[key].copy()
+        split[key][2, 0] = np.nan
+    elif change == "above one":
+        split[key] = split[key] * 1.5
+    elif change == "width 4":
+        split[key] = np.concatenate([split[key], split[key][:, :1]], axis=1)
+    elif change == "one row short":
+        split[key] = split[key][1:]
+    elif change == "one class":
+        split["label"] = np.zeros_like(split["label"])
+    return split
+
+
+@pytest.mark.parametrize("key, change, message", [
+    ("label", "label 3", r"'label': label 3 is outside 0\.\.2"),
+    ("ground_probs", "nan", "'ground_probs' must hold probabilities"),
+    ("aerial_probs", "above one", "'aerial_probs' must hold probabilities"),
+    ("aerial_probs", "width 4", r"'aerial_probs' must have shape \[120, 3\]"),
+    ("ground_features", "nan", "'ground_features' holds NaN"),
+    ("aerial_features", "one row short", "'aerial_features' has"),
+    ("label", "one class", "every training label is ML"),
+])
+def test_bad_features_are_named_by_file_and_key(features, tmp_path, key, change, message):
+    root, _, _ = features
+    split = _corrupt(dict(np.load(root / "fusion.npz")), key, change)
+    np.savez(root / "fusion.npz", **split)
+    with pytest.raises(ValueError, match=message) as err:
+        fuse.fuse_features(str(root), str(tmp_path / "pred"), heads=["svm"], kinds=["decision"], seeds=1,
+                           log=lambda m: None)
+    assert "fusion.npz" in str(err.value)
+    assert not (tmp_path / "pred" / "manifest.json").exists()

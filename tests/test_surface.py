@@ -327,3 +327,19 @@ def test_analyze_command(tmp_path):
         analyze.run(parser.parse_args(["analyze", "--predictions", str(tmp_path), "--out", str(tmp_path / "o")]))
     with pytest.raises(ValueError, match="thresholds"):
         analyze.parse_thresholds("1:0:0.1")
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("label", 3, r"test.npz 'label': label 3 is outside"),
+    ("ground_probs", np.nan, r"test.npz 'ground_probs' must hold probabilities"),
+    ("ground_probs", 1.5, r"test.npz 'ground_probs' must hold probabilities"),
+    ("ground_confidence", np.inf, r"'ground_confidence' holds NaN or inf"),
+    ("pred__svm_decision", 5, r"pred__svm_decision: label 5 is outside"),
+])
+def test_analysis_names_the_bad_key(tmp_path, key, value, message):
+    arrays = _write_predictions(tmp_path / "pred")
+    bad = dict(arrays)
+    bad[key] = np.array(arrays[key], copy=True)
+    bad[key].reshape(-1)[0] = value
+    with pytest.raises(ValueError, match=message):
+        surface.analyze_predictions(bad, None)

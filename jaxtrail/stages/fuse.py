@@ -18,7 +18,7 @@ import os
 import jax
 import numpy as np
 
-from jaxtrail import atomic, fusion, theory
+from jaxtrail import atomic, contracts, fusion, labels, theory
 from jaxtrail.fusion import dnn
 
 #: Candidate thresholds of the eq. 7 choice: 0.00, 0.01, ..., 1.00.
@@ -40,7 +40,9 @@ def load_split(features_dir: str, split: str) -> dict:
 
     Raises:
       FileNotFoundError: the file is missing.
-      ValueError: a key is missing or the arrays' lengths disagree.
+      ValueError: a key is missing, the arrays' lengths disagree, a label is outside
+        0..2, probabilities are not ``[n, 3]`` in [0, 1], or a value is NaN or inf,
+        naming the file and the key.
     """
     path = os.path.join(features_dir, f"{split}.npz")
     if not os.path.isfile(path):
@@ -49,11 +51,27 @@ def load_split(features_dir: str, split: str) -> dict:
     missing = [k for k in SPLIT_KEYS if k not in arrays]
     if missing:
         raise ValueError(f"{path}: missing key(s) {missing}")
-    n = arrays["label"].shape[0]
+    n = arrays["label"].shape[0] if arrays["label"].ndim == 1 else -1
+    if n < 1:
+        raise ValueError(f"{path}: 'label' must be a non-empty vector, got shape {arrays['label'].shape}")
     for k in SPLIT_KEYS:
         if arrays[k].shape[:1] != (n,):
             raise ValueError(f"{path}: '{k}' has {arrays[k].shape[:1]} rows, 'label' has {n}")
+    arrays["label"] = labels.check_labels(arrays["label"], where=f"{path}: 'label'")
+    for k in ("ground_probs", "aerial_probs"):
+        contracts.check_probabilities(arrays[k], f"{path}: '{k}'")
+    for k in ("ground_confidence", "ground_features", "aerial_features"):
+        if not np.all(np.isfinite(arrays[k])):
+            raise ValueError(f"{path}: '{k}' holds NaN or inf")
     return arrays
+
+
+def check_trainable(split: dict, where: str) -> None:
+    """A head needs at least two classes to learn from: raises ``ValueError`` naming ``where``."""
+    present = np.unique(split["label"])
+    if present.size < 2:
+        raise ValueError(f"{where}: every training label is {labels.CLASS_NAMES[int(present[0])]}; "
+                         "the fusion heads need at least two classes")
 
 
 def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -> None:
@@ -115,6 +133,7 @@ def fuse_features(features_dir: str, out_dir: str, *, heads, kinds, seeds: int =
         train_split = "train"
         log(f"fuse: {features_dir}/fusion.npz not found; training the heads on the 'train' split instead")
     train = load_split(features_dir, train_split)
+    check_trainable(train, os.path.join(features_dir, f"{train_split}.npz"))
     test = load_split(features_dir, "test")
     results = fusion.fit_predict_all(
         jax.random.key(seed), train, test, heads=heads, input_kinds=kinds,
@@ -145,6 +164,7 @@ __all__ = [
     "OUT_OF_FOLD_FOLDS",
     "SPLIT_KEYS",
     "THRESHOLD_GRID",
+    "check_trainable",
     "choose_threshold",
     "fuse_features",
     "load_split",
