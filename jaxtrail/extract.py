@@ -1,7 +1,7 @@
-"""Running both trained classifiers over the data splits (docs/METHOD.md, classifiers and fusion heads).
+"""Running both trained classifiers over the data splits (docs/METHOD.md, per-robot classifiers and the fusion heads).
 
 For every sample, the ground and aerial decisions (softmax, 3 values each), the
-ground confidence psi = max ground probability (docs/METHOD.md, classifiers), both feature
+ground confidence psi = max ground probability (docs/METHOD.md, per-robot classifiers), both feature
 vectors (FC7 for AlexNet), and the sample's label, location and limited-view
 flag. Output follows docs/CONTRACTS.md: ``FEATURES_DIR/<split>.npz`` (opened with
 ``allow_pickle=False``) and ``FEATURES_DIR/meta.json``.

@@ -1,4 +1,4 @@
-"""The per-robot classifiers as pure ``init`` / ``apply`` functions (docs/METHOD.md, classifiers).
+"""The per-robot classifiers as pure ``init`` / ``apply`` functions (docs/METHOD.md, per-robot classifiers).
 
 ``create(name, num_classes=3, image_size=(H, W))`` returns a :class:`Model` with
 
@@ -14,7 +14,7 @@ The modules are Flax Linen; users never touch them.
 
 Architectures:
 
-* ``"alexnet"``: the Caffe reference model the papers used (docs/METHOD.md, classifiers):
+* ``"alexnet"``: the Caffe reference model the papers used (docs/METHOD.md, per-robot classifiers):
   conv1 96@11x11/4, LRN, max-pool 3/2; conv2 256@5x5 pad 2 in 2 groups, LRN,
   pool; conv3 384@3x3; conv4 384@3x3 in 2 groups; conv5 256@3x3 in 2 groups;
   pool; fc6 4096 + dropout 0.5; fc7 4096 + dropout 0.5; fc8 with ``num_classes``
@@ -45,7 +45,7 @@ from jaxtrail import labels
 
 MODEL_NAMES = ("alexnet", "small", "tiny")
 
-# Caffe's AlexNet LRN (docs/METHOD.md, classifiers): local_size 5, alpha 1e-4, beta 0.75, k 1.
+# Caffe's AlexNet LRN (docs/METHOD.md, per-robot classifiers): local_size 5, alpha 1e-4, beta 0.75, k 1.
 LRN_SIZE, LRN_ALPHA, LRN_BETA, LRN_K = 5, 1e-4, 0.75, 1.0
 
 
@@ -280,7 +280,7 @@ class _GroupedConv(nn.Module):
 
 
 class AlexNet(nn.Module):
-    """Caffe reference AlexNet with a ``num_classes``-way fc8 (docs/METHOD.md, classifiers)."""
+    """Caffe reference AlexNet with a ``num_classes``-way fc8 (docs/METHOD.md, per-robot classifiers)."""
 
     num_classes: int = 3
     lrn: bool = True

@@ -1,4 +1,4 @@
-"""The papers' own reference numbers, as data (docs/METHOD.md, results).
+"""The papers' own reference numbers, as data (docs/METHOD.md, results the papers report).
 
 These are the numbers DL-Cooper (IJCNN 2018) and SF-Cooper (Sensors 2019, 19(4), 823)
 print, measured on their real data and simulator. jaxtrail never reproduces them
@@ -147,7 +147,7 @@ def reference() -> dict[str, Any]:
             "row_totals": {true: int(sum(counts)) for true, counts in rows.items()},
         })
     return {
-        "source": "the papers' published numbers (docs/METHOD.md, results), not a jaxtrail measurement",
+        "source": "the papers' published numbers (docs/METHOD.md, results the papers report), not a jaxtrail measurement",
         "table3": {
             name: {"mean": _fraction(mean), "std": _fraction(std), "runs": TABLE3_RUNS}
             for name, (mean, std) in TABLE3_PCT.items()

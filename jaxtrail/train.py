@@ -1,4 +1,4 @@
-"""Training the per-robot classifiers (docs/METHOD.md, classifiers) as pure JAX functions.
+"""Training the per-robot classifiers (docs/METHOD.md, per-robot classifiers) as pure JAX functions.
 
 The recipe is the papers' Caffe solver: SGD with momentum 0.9, weight decay
 5e-4 (on weights, not biases, as the reference prototxt's ``decay_mult``),
@@ -45,7 +45,7 @@ VIEWS = ("ground", "aerial")
 
 
 class HParams(NamedTuple):
-    """Swept training values, all float32 arrays (vmappable; docs/METHOD.md, classifiers)."""
+    """Swept training values, all float32 arrays (vmappable; docs/METHOD.md, per-robot classifiers)."""
 
     learning_rate: jax.Array
     lr_decay: jax.Array

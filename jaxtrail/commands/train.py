@@ -1,4 +1,4 @@
-"""``jaxtrail train`` and ``jaxtrail extract``: the per-robot classifiers (docs/METHOD.md, classifiers).
+"""``jaxtrail train`` and ``jaxtrail extract``: the per-robot classifiers (docs/METHOD.md, per-robot classifiers).
 
     jaxtrail train --view ground --profile quick --data-dir DATA --out runs/ground
     jaxtrail train --view aerial --profile quick --data-dir DATA --out runs/aerial

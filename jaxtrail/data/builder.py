@@ -51,7 +51,7 @@ BUILDER_NAME = "paired_trails"
 VERSION = "1.0.0"
 SUMMARY_FILE = "jaxtrail_summary.json"
 SOURCES = ("synthetic", "folder", "idsia")
-# Real images are rescaled to the papers' 224x224 unless told otherwise (docs/METHOD.md, classifiers).
+# Real images are rescaled to the papers' 224x224 unless told otherwise (docs/METHOD.md, per-robot classifiers).
 DEFAULT_REAL_IMAGE_SIZE = (224, 224)
 _WORLD_BATCH = 64
 _DECODE_CHUNK = 64

@@ -2,7 +2,7 @@
 
 Real images (the paired folder layout and the IDSIA frames) come in any size; they
 are decoded once at build time and stored as ``uint8 [H, W, 3]`` RGB at the configured
-size (docs/METHOD.md, classifiers rescales every input to a fixed size). The resize stretches:
+size (the papers rescale every input to a fixed size: docs/METHOD.md, per-robot classifiers). The resize stretches:
 the aspect ratio is not kept, as the papers rescale their 1920x1080 frames to
 224x224.
 

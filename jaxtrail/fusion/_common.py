@@ -1,4 +1,4 @@
-"""Input checks and view joining shared by the fusion heads (docs/METHOD.md, fusion heads).
+"""Input checks and view joining shared by the fusion heads (docs/METHOD.md, the fusion heads).
 
 Every head takes ``inputs``: a tuple of per-view arrays ``(ground, aerial, ...)``,
 each ``Float[Array, "n d_v"]`` with the same ``n``, and ``labels``
@@ -106,7 +106,7 @@ def check_inputs(inputs, labels=None, where: str = "inputs") -> tuple:
 
 
 def join_views(views: tuple) -> jax.Array:
-    """Concatenates per-view features in view order (docs/METHOD.md, fusion heads: "spliced in order").
+    """Concatenates per-view features in view order (docs/METHOD.md, the fusion heads: "spliced in order").
 
     Args:
       views: tuple of ``Float[Array, "n d_v"]``.

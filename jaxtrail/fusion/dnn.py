@@ -1,4 +1,4 @@
-"""Four-layer DNN fusion head (SF-Cooper section 4.2, eqs. 1-2; docs/METHOD.md, fusion heads).
+"""Four-layer DNN fusion head (SF-Cooper section 4.2, eqs. 1-2; docs/METHOD.md, the fusion heads).
 
 Layers: the input layer (one vector per view); a transformation layer of 256
 sigmoid units per view, ``Z_v = sigmoid(W_v x_v + b_v)``; a fusion layer of 256

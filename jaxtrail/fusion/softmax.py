@@ -1,4 +1,4 @@
-"""SOFTMAX fusion head: multinomial logistic regression on the joined views (docs/METHOD.md, fusion heads).
+"""SOFTMAX fusion head: multinomial logistic regression on the joined views (docs/METHOD.md, the fusion heads).
 
 SF-Cooper section 4.2 (DL-Cooper section IV.C): the per-view vectors are spliced in order and a softmax
 classifier is trained on the result. The papers average over runs because the

@@ -1,4 +1,4 @@
-"""One-vs-rest RBF SVM fusion head, dual solved by SMO in JAX (docs/METHOD.md, fusion heads).
+"""One-vs-rest RBF SVM fusion head, dual solved by SMO in JAX (docs/METHOD.md, the fusion heads).
 
 SF-Cooper section 4.2 and DL-Cooper sections IV.C and V.C fuse with an SVM: the per-view inputs are
 joined in view order, three binary problems "class c against the rest" are
@@ -552,7 +552,7 @@ def _solve_ovr(x, labels, hp: SVMHParams, *, precomputed: bool, shrinking: bool)
     branch, until the slowest converges). Batching only the key leaves it unbatched.
     """
     n, dim = x.shape
-    # One-vs-rest targets (docs/METHOD.md, fusion heads): +1 for class c, -1 for the rest. [3, n]
+    # One-vs-rest targets (docs/METHOD.md, the fusion heads): +1 for class c, -1 for the rest. [3, n]
     targets = jnp.where(labels[None, :] == jnp.arange(NUM_CLASSES)[:, None], 1.0, -1.0)
     # The matrix itself when precomputed (a cheap mat-vec per refresh: recomputing
     # it cost seconds per refresh for 8,192-value inputs), else None.
@@ -601,7 +601,7 @@ def fit(
     kernel: str = "auto",
     shrinking: bool = True,
 ) -> SVMParams:
-    """Fits the one-vs-rest RBF SVM (docs/METHOD.md, fusion heads) by SMO.
+    """Fits the one-vs-rest RBF SVM (docs/METHOD.md, the fusion heads) by SMO.
 
     Pure and jittable (``kernel`` and ``shrinking`` are static). Works under
     ``jax.vmap`` over keys (the key is unused, so the solver is not batched), over
