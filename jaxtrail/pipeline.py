@@ -233,11 +233,17 @@ def _extract_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run) -> P
     return stages.run("extract", {}, [data_key, ground_run, aerial_run], fn)
 
 
-def _fuse_stage(stages, cfg, features) -> Path:
-    from jaxtrail.stages.fuse import fuse_features
+def _dnn_config(cfg: ReproduceConfig):
+    """The DNN head's static options from the run's config (the fuse and latency stages)."""
     from jaxtrail.fusion import dnn
 
-    dnn_config = dnn.DNNConfig(max_epochs=cfg.dnn_max_epochs, batch_size=cfg.dnn_batch_size)
+    return dnn.DNNConfig(max_epochs=cfg.dnn_max_epochs, batch_size=cfg.dnn_batch_size)
+
+
+def _fuse_stage(stages, cfg, features) -> Path:
+    from jaxtrail.stages.fuse import fuse_features
+
+    dnn_config = _dnn_config(cfg)
     conf = {"heads": list(cfg.heads), "inputs": list(cfg.inputs), "seeds": cfg.fusion_seeds, "seed": cfg.seed,
             "dnn": [cfg.dnn_max_epochs, cfg.dnn_batch_size]}
     fn = lambda folder: fuse_features(str(features), str(folder), heads=list(cfg.heads), kinds=list(cfg.inputs),
@@ -261,12 +267,11 @@ def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, feat
     The gate threshold is the run's one eq. 7 threshold, which the fuse stage chose on
     the heads' training split (``threshold.json``), unless ``latency_threshold`` is given.
     """
-    from jaxtrail.fusion import dnn
     from jaxtrail.stages.latency import LATENCY_HEADS, run_latency
 
     conf = {"threshold": cfg.latency_threshold, "decisions": cfg.latency_decisions, "seed": cfg.seed,
             "heads": LATENCY_HEADS, "dnn": [cfg.dnn_max_epochs, cfg.dnn_batch_size]}
-    static = {"dnn": {"config": dnn.DNNConfig(max_epochs=cfg.dnn_max_epochs, batch_size=cfg.dnn_batch_size)}}
+    static = {"dnn": {"config": _dnn_config(cfg)}}
     fn = lambda folder: run_latency(folder, features_dir=features, predictions_dir=predictions, data_dir=data_dir,
                                     ground_run=ground_run, aerial_run=aerial_run, threshold=cfg.latency_threshold,
                                     decisions=cfg.latency_decisions, seed=cfg.seed, static=static, log=stages.log)

@@ -39,6 +39,7 @@ __all__ = [
     "Surface",
     "accuracy_surface",
     "analyze_predictions",
+    "choose_threshold",
     "gated_surface",
     "theorem2_table",
     "limited_location_index",
@@ -447,7 +448,24 @@ def accuracy_surface(
 # ---------------------------------------------------------------------------------
 # The analysis of a fusion stage's predictions (``jaxtrail analyze``).
 
+#: The gate thresholds of the surface and the candidates of the eq. 7 choice: 0.00, 0.01, ..., 1.00.
 DEFAULT_THRESHOLDS = np.round(np.linspace(0.0, 1.0, 101), 6)
+
+
+def choose_threshold(split: Mapping[str, np.ndarray], split_name: str) -> dict:
+    """The run's gate threshold: :func:`jaxtrail.theory.eq7_choice` on every pair of a split.
+
+    Args:
+      split: arrays with ``ground_probs`` ``[n, 3]``, ``ground_confidence`` ``[n]``, ``label`` ``[n]``.
+      split_name: recorded as ``"split"`` in the result.
+
+    Returns:
+      The JSON-ready choice (``threshold.json``), candidates :data:`DEFAULT_THRESHOLDS`.
+    """
+    correct = _first_argmax(np.asarray(split["ground_probs"])) == np.asarray(split["label"])
+    choice = theory.eq7_choice(split["ground_confidence"], correct, DEFAULT_THRESHOLDS)
+    choice["split"] = split_name
+    return choice
 
 _REQUIRED_KEYS = ("label", "location", "limited_view", "ground_probs", "ground_confidence")
 
@@ -623,10 +641,8 @@ def analyze_predictions(
 
     # The run's one threshold (DL-Cooper eq. 7), chosen on the heads' training split.
     if threshold_choice is None:
-        source = fusion_arrays if fusion_arrays is not None else arrays
-        correct = _first_argmax(np.asarray(source["ground_probs"])) == np.asarray(source["label"])
-        threshold_choice = dict(theory.eq7_choice(source["ground_confidence"], correct, DEFAULT_THRESHOLDS),
-                                split="fusion" if fusion_arrays is not None else "test")
+        threshold_choice = (choose_threshold(fusion_arrays, "fusion") if fusion_arrays is not None
+                            else choose_threshold(arrays, "test"))
     chosen = float(threshold_choice["threshold"])
     # The surface always holds the chosen threshold and 1 (Table 3: every pair fused).
     thresholds = np.unique(np.concatenate([thresholds, [chosen, 1.0]]))

@@ -18,11 +18,9 @@ import os
 import jax
 import numpy as np
 
-from jaxtrail import atomic, contracts, fusion, labels, theory
+from jaxtrail import atomic, contracts, fusion, labels, surface
 from jaxtrail.fusion import dnn
 
-#: Candidate thresholds of the eq. 7 choice: 0.00, 0.01, ..., 1.00.
-THRESHOLD_GRID = np.round(np.linspace(0.0, 1.0, 101), 6)
 #: Location folds of the out-of-fold predictions on the heads' training split.
 OUT_OF_FOLD_FOLDS = 2
 
@@ -101,14 +99,6 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
     atomic.write_with(os.path.join(out_dir, "manifest.json"), lambda f: f.write(text))
 
 
-def choose_threshold(split: dict, split_name: str) -> dict:
-    """The run's gate threshold: eq. 7 on every pair of the split the heads train on."""
-    correct = np.argmax(split["ground_probs"], axis=-1) == split["label"]
-    choice = theory.eq7_choice(split["ground_confidence"], correct, THRESHOLD_GRID)
-    choice["split"] = split_name
-    return choice
-
-
 def write_fusion_split(out_dir: str, train: dict, train_split: str, heads, kinds, *, seed: int,
                        dnn_config: dnn.DNNConfig, log=print) -> None:
     """Writes ``fusion.npz``: the training split's copied keys and ``oof__<name>`` [N]."""
@@ -146,7 +136,7 @@ def fuse_features(features_dir: str, out_dir: str, *, heads, kinds, seeds: int =
         "root_seed": seed,
         "dnn_config": {"max_epochs": dnn_config.max_epochs, "batch_size": dnn_config.batch_size},
     }
-    choice = choose_threshold(train, train_split)
+    choice = surface.choose_threshold(train, train_split)
     extra["threshold"] = choice["threshold"]
     extra["out_of_fold_folds"] = OUT_OF_FOLD_FOLDS
     os.makedirs(out_dir, exist_ok=True)
@@ -163,9 +153,7 @@ __all__ = [
     "COPIED_KEYS",
     "OUT_OF_FOLD_FOLDS",
     "SPLIT_KEYS",
-    "THRESHOLD_GRID",
     "check_trainable",
-    "choose_threshold",
     "fuse_features",
     "load_split",
     "write_fusion_split",
