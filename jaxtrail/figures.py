@@ -30,7 +30,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
-from jaxtrail import atomic
+from jaxtrail import io
 from jaxtrail.sample_pairs import SAMPLES_PER_CATEGORY
 
 __all__ = [
@@ -52,7 +52,7 @@ _SINGLE_COLOUR = {"ground": "tab:gray", "aerial": "tab:brown"}
 def _save(figure: Figure, path: str, dpi: int = 100) -> str:
     """Renders ``figure`` to a PNG at ``path`` atomically (tight box: no label is cut off)."""
     FigureCanvasAgg(figure)
-    return atomic.write_with(path, lambda handle: figure.savefig(handle, format="png", dpi=dpi,
+    return io.write_with(path, lambda handle: figure.savefig(handle, format="png", dpi=dpi,
                                                                  bbox_inches="tight", pad_inches=0.15))
 
 

@@ -66,7 +66,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import atomic, gate, models, theory
+from jaxtrail import gate, io, models, theory
 from jaxtrail.fusion._common import first_argmax
 
 __all__ = [
@@ -395,7 +395,7 @@ def fig12_summary(reports: Sequence[LatencyReport]) -> dict:
 
 
 def _write_json_atomic(path, payload: dict) -> None:
-    atomic.write_json(path, payload, indent=2, allow_nan=False)
+    io.write_json(path, payload)
 
 
 def save_fig12(reports: Sequence[LatencyReport], path: str | os.PathLike) -> None:

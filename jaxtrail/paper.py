@@ -28,6 +28,8 @@ __all__ = [
     "FIG5_FIG6_END_POINTS_PCT",
     "FIG7",
     "PAPER_CLASS_ORDER",
+    "SOLVER",
+    "SVM_HPARAMS",
     "SF_COOPER_RECOMMENDED_THRESHOLDS",
     "TABLE3_PCT",
     "TEST_SET",
@@ -105,6 +107,13 @@ THEOREM1_EXAMPLE = {"G": 0.775, "F": 0.952, "max_false_positive_rate": 0.852}
 
 # SF-Cooper section 5.3.2: l_g about 0.18, l_f about 1.92 (no unit given; seconds is our reading).
 THEOREM2_EXAMPLE = {"ground_latency_s": 0.18, "fusion_latency_s": 1.92}
+
+# DL-Cooper section V.C: the SVM's grid-search values (RBF kernel).
+SVM_HPARAMS = {"C": 5e3, "gamma": 0.005}
+
+# The classifiers' solver (SF-Cooper section 5.2): SGD, learning rate 0.005 x 0.95 per epoch,
+# momentum 0.9, weight decay 5e-4, 90 epochs.
+SOLVER = {"learning_rate": 0.005, "lr_decay": 0.95, "momentum": 0.9, "weight_decay": 5e-4, "epochs": 90}
 
 # SF-Cooper section 5.2: the four-layer DNN's hyperparameters (its eq. 2, section 4.2, sums the loss).
 DNN_HPARAMS = {"learning_rate": 0.7, "lambda": 3e-5, "max_epochs": 300, "tol": 1e-5}

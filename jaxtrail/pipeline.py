@@ -17,55 +17,21 @@ import dataclasses
 import functools
 import hashlib
 import json
+import logging
 import os
 import time
 from pathlib import Path
 from typing import Callable
 
 
-from jaxtrail import atomic
+from jaxtrail import configs, io
+from jaxtrail.configs import RunConfig
 
 DONE = "DONE.json"
-
-
-@dataclasses.dataclass(frozen=True)
-class ReproduceConfig:
-    """What ``jaxtrail reproduce`` runs. Profiles set the defaults (``profile_config``)."""
-
-    profile: str = "quick"
-    out: str = "runs/quick"
-    data_dir: str | None = None  # an existing dataset (any source); skips the data stage
-    manual_dir: str | None = None  # real pairs in the paired folder layout, built here
-    preset: str = "quick"  # synthetic world preset when neither of the above is given
-    world_seed: int = 0
-    seed: int = 0  # classifiers' and heads' root seed
-    fusion_seeds: int = 5
-    heads: tuple[str, ...] = ("svm", "softmax", "dnn")
-    inputs: tuple[str, ...] = ("decision", "feature")
-    dnn_max_epochs: int = 300
-    dnn_batch_size: int = 128
-    train_epochs: int | None = None  # None: the training profile's
-    latency_threshold: float | None = None  # None: the run's eq. 7 threshold (fusion split)
-    latency_decisions: int = 300  # decisions in the Fig. 12 run (one per metre)
-    image_size: tuple[int, int] | None = None  # real data only; None: the profile's
-    progress: bool = True
-
-
-PROFILE_DEFAULTS = {
-    "quick": {"preset": "quick"},
-    "paper": {"preset": "paper"},
-}
-
-
-def profile_config(profile: str = "quick", **overrides) -> ReproduceConfig:
-    """The config of a profile, with overrides (``None`` values are ignored)."""
-    if profile not in PROFILE_DEFAULTS:
-        raise ValueError(f"unknown profile {profile!r}; choose one of {sorted(PROFILE_DEFAULTS)}")
-    values = {"profile": profile, "out": f"runs/{profile}", **PROFILE_DEFAULTS[profile]}
-    values.update({k: v for k, v in overrides.items() if v is not None})
-    if values.get("data_dir") and values.get("manual_dir"):
-        raise ValueError("give --data-dir or --manual-dir, not both")
-    return ReproduceConfig(**values)
+CONFIG_FILE = "config.json"
+#: The stages of a reproduction, in the order they run.
+STAGE_NAMES = ("data", "train_ground", "train_aerial", "extract", "fuse", "latency", "analyze", "report")
+_log = logging.getLogger("jaxtrail.pipeline")
 
 
 @functools.lru_cache(maxsize=1)
@@ -87,13 +53,13 @@ def _key(payload: dict) -> str:
 
 
 def _write_json(path: Path, payload: dict) -> None:
-    atomic.write_json(path, payload, indent=2, sort_keys=True, default=str)
+    io.write_json(path, payload)
 
 
 class Stages:
     """Runs named stages under ``root``, each cached by a key of its config and inputs."""
 
-    def __init__(self, root: Path, log: Callable[[str], None] = print):
+    def __init__(self, root: Path, log: Callable[[str], None] = _log.info):
         self.root = root
         self.log = log
         self.ran: list[str] = []
@@ -111,8 +77,11 @@ class Stages:
             self.log(f"[{name}] cached: {folder}")
             self.skipped.append(name)
             return folder
+        if folder.is_dir() and any(folder.iterdir()):
+            self.log(f"[{name}] running again in {folder} (an earlier run stopped before it finished)")
+        else:
+            self.log(f"[{name}] running -> {folder}")
         folder.mkdir(parents=True, exist_ok=True)
-        self.log(f"[{name}] running -> {folder}")
         start = time.perf_counter()
         fn(folder)
         seconds = time.perf_counter() - start
@@ -144,39 +113,52 @@ def content_fingerprint(root: str | os.PathLike) -> dict:
     return {"files": count, "bytes": total, "sha256": digest.hexdigest()[:16]}
 
 
-def data_stage_config(cfg: ReproduceConfig) -> dict:
+def data_stage_config(cfg: RunConfig) -> dict:
     """What the data stage's cache key hashes: the source, its settings and its content."""
-    if cfg.data_dir:
+    data_cfg = cfg.data
+    if data_cfg.data_dir:
         from jaxtrail import data
 
-        summary = data.info(cfg.data_dir)  # raises a clear error for a bad or unfinished dataset
-        return {"source": "data_dir", "summary": summary, "content": content_fingerprint(cfg.data_dir)}
-    if cfg.manual_dir:
-        return {"source": "folder", "manual_dir": os.path.abspath(cfg.manual_dir),
-                "image_size": list(cfg.image_size or _train_image_size(cfg)),
-                "content": content_fingerprint(cfg.manual_dir)}
+        summary = data.info(data_cfg.data_dir)  # raises a clear error for a bad or unfinished dataset
+        return {"source": "data_dir", "summary": summary, "content": content_fingerprint(data_cfg.data_dir)}
+    if data_cfg.manual_dir:
+        return {"source": "folder", "manual_dir": os.path.abspath(data_cfg.manual_dir),
+                "image_size": list(data_cfg.image_size or cfg.classifier.train.model.image_size),
+                "content": content_fingerprint(data_cfg.manual_dir)}
     from jaxtrail import world
 
-    preset = world.get_preset(cfg.preset)
+    preset = world.get_preset(data_cfg.preset)
     # The world's knobs and splits are part of the key: a changed world is rebuilt.
-    return {"source": "synthetic", "preset": cfg.preset, "seed": cfg.world_seed,
-            "world": dataclasses.asdict(preset.world),
+    return {"source": "synthetic", "preset": data_cfg.preset, "seed": data_cfg.seed,
+            "world": dataclasses.asdict(cfg.world),
             "splits": {k: dataclasses.asdict(v) for k, v in preset.splits.items()}}
 
 
-def _data_stage(stages: Stages, cfg: ReproduceConfig) -> tuple[Path, Path]:
+def world_overrides(cfg: RunConfig) -> dict:
+    """The world section's fields that differ from the data preset's world."""
+    from jaxtrail import world
+
+    base = world.get_preset(cfg.data.preset).world
+    return {f.name: getattr(cfg.world, f.name) for f in dataclasses.fields(cfg.world)
+            if getattr(cfg.world, f.name) != getattr(base, f.name)}
+
+
+def _data_stage(stages: Stages, cfg: RunConfig) -> tuple[Path, Path]:
     """Returns (data_dir, key_path): an existing dataset, or one built here."""
     from jaxtrail import data
 
     conf = data_stage_config(cfg)
-    if cfg.data_dir:
+    data_cfg = cfg.data
+    if data_cfg.data_dir:
         key_path = Path(f"data-{_key(conf)}")
-        stages.log(f"[data] using {cfg.data_dir} (content {conf['content']['sha256']})")
-        return Path(cfg.data_dir), key_path
-    if cfg.manual_dir:
-        build = lambda d: data.build("folder", d, manual_dir=cfg.manual_dir, image_size=tuple(conf["image_size"]))
+        stages.log(f"[data] using {data_cfg.data_dir} (content {conf['content']['sha256']})")
+        return Path(data_cfg.data_dir), key_path
+    if data_cfg.manual_dir:
+        build = lambda d: data.build("folder", d, manual_dir=data_cfg.manual_dir, image_size=tuple(conf["image_size"]))
     else:
-        build = lambda d: data.build("synthetic", d, preset=cfg.preset, seed=cfg.world_seed)
+        overrides = world_overrides(cfg)
+        extra = {"world": overrides} if overrides else {}
+        build = lambda d: data.build("synthetic", d, preset=data_cfg.preset, seed=data_cfg.seed, **extra)
 
     def fn(folder: Path):
         target = folder / "data"
@@ -192,27 +174,43 @@ def _data_stage(stages: Stages, cfg: ReproduceConfig) -> tuple[Path, Path]:
     return folder / "data", folder
 
 
-def _train_image_size(cfg: ReproduceConfig) -> tuple[int, int]:
-    from jaxtrail import train
+def stage_config(cfg: RunConfig, name: str) -> dict:
+    """What stage ``name``'s cache key hashes of the config: its own sections only
+    (with the keys of the stages it reads and the code's hash, :meth:`Stages.folder`).
 
-    return tuple(train.profile(cfg.profile)[0].model.image_size)
+    ``data`` is :func:`data_stage_config` (it also reads the input's content).
+    """
+    from jaxtrail.stages.latency import LATENCY_HEADS
+
+    if name in ("train_ground", "train_aerial"):
+        return {"view": name.removeprefix("train_"), "classifier": configs.section_key(cfg.classifier),
+                "seed": cfg.seed}
+    if name == "fuse":
+        return {"fusion": configs.section_key(cfg.fusion), "analysis": configs.section_key(cfg.analysis),
+                "seed": cfg.seed}
+    if name == "latency":
+        timed = [cfg.fusion.section(head) for head in LATENCY_HEADS.values()]
+        return {"latency": configs.section_key(cfg.latency), "heads": LATENCY_HEADS,
+                "head_options": configs.section_key(*timed), "seed": cfg.seed}
+    if name == "analyze":
+        return {"analysis": configs.section_key(cfg.analysis)}
+    if name in ("extract", "report"):
+        return {}
+    raise ValueError(f"stage: unknown stage {name!r}; known: {list(STAGE_NAMES)}")
 
 
-def _train_stage(stages: Stages, cfg: ReproduceConfig, data_dir: Path, data_key: Path, view: str,
+def _train_stage(stages: Stages, cfg: RunConfig, data_dir: Path, data_key: Path, view: str,
                  arrays_cache: dict) -> Path:
     from jaxtrail import data, train
 
-    train_cfg, hparams = train.profile(cfg.profile)
-    if cfg.train_epochs is not None:
-        train_cfg = dataclasses.replace(train_cfg, epochs=cfg.train_epochs)
-    conf = {"view": view, "train": train_cfg.to_dict(), "seed": cfg.seed,
-            "hparams": {k: float(v) for k, v in hparams._asdict().items()}}
+    train_cfg, hparams = cfg.classifier.train, cfg.classifier.hparams()
+    conf = stage_config(cfg, f"train_{view}")
 
     def fn(folder: Path):
         if "train" not in arrays_cache:
             arrays_cache["train"] = data.load_arrays(str(data_dir), "train")
         train.fit(train_cfg, train.view_data(arrays_cache["train"], view), str(folder), seed=cfg.seed,
-                  hparams=hparams, view=view, progress=cfg.progress)
+                  hparams=hparams, view=view, progress=cfg.progress, log=stages.log)
 
     return stages.run(f"train_{view}", conf, [data_key], fn)
 
@@ -230,51 +228,40 @@ def _extract_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run) -> P
         extract.extract(str(ground_run), str(aerial_run), sources, str(folder), data_dir=str(data_dir),
                         progress=cfg.progress)
 
-    return stages.run("extract", {}, [data_key, ground_run, aerial_run], fn)
+    return stages.run("extract", stage_config(cfg, "extract"), [data_key, ground_run, aerial_run], fn)
 
 
-def _dnn_config(cfg: ReproduceConfig):
-    """The DNN head's static options from the run's config (the fuse and latency stages)."""
-    from jaxtrail.fusion import dnn
-
-    return dnn.DNNConfig(max_epochs=cfg.dnn_max_epochs, batch_size=cfg.dnn_batch_size)
-
-
-def _fuse_stage(stages, cfg, features) -> Path:
+def _fuse_stage(stages, cfg: RunConfig, features) -> Path:
     from jaxtrail.stages.fuse import fuse_features
 
-    dnn_config = _dnn_config(cfg)
-    conf = {"heads": list(cfg.heads), "inputs": list(cfg.inputs), "seeds": cfg.fusion_seeds, "seed": cfg.seed,
-            "dnn": [cfg.dnn_max_epochs, cfg.dnn_batch_size]}
-    fn = lambda folder: fuse_features(str(features), str(folder), heads=list(cfg.heads), kinds=list(cfg.inputs),
-                                      seeds=cfg.fusion_seeds, seed=cfg.seed, dnn_config=dnn_config,
+    conf = stage_config(cfg, "fuse")
+    fn = lambda folder: fuse_features(str(features), str(folder), cfg.fusion, cfg.analysis, seed=cfg.seed,
                                       log=stages.log)
     return stages.run("fuse", conf, [features], fn)
 
 
-def _analyze_stage(stages, cfg, predictions, latency) -> Path:
+def _analyze_stage(stages, cfg: RunConfig, predictions, latency) -> Path:
     from jaxtrail.stages.analyze import analyze_dir
 
     def fn(folder: Path):
-        analyze_dir(str(predictions), str(folder), latency_summary=str(latency / "summary.json"), log=stages.log)
+        analyze_dir(str(predictions), str(folder), thresholds=cfg.analysis.thresholds(),
+                    latency_summary=str(latency / "summary.json"), log=stages.log)
 
-    return stages.run("analyze", {}, [predictions, latency], fn)
+    return stages.run("analyze", stage_config(cfg, "analyze"), [predictions, latency], fn)
 
 
-def _latency_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run, features, predictions) -> Path:
+def _latency_stage(stages, cfg: RunConfig, data_dir, data_key, ground_run, aerial_run, features, predictions) -> Path:
     """Times l_g, l_extra, l_f and a gated run (Fig. 12): :func:`jaxtrail.stages.latency.run_latency`.
 
     The gate threshold is the run's one eq. 7 threshold, which the fuse stage chose on
-    the heads' training split (``threshold.json``), unless ``latency_threshold`` is given.
+    the heads' training split (``threshold.json``), unless ``latency.threshold`` is given.
     """
-    from jaxtrail.stages.latency import LATENCY_HEADS, run_latency
+    from jaxtrail.stages.latency import run_latency
 
-    conf = {"threshold": cfg.latency_threshold, "decisions": cfg.latency_decisions, "seed": cfg.seed,
-            "heads": LATENCY_HEADS, "dnn": [cfg.dnn_max_epochs, cfg.dnn_batch_size]}
-    static = {"dnn": {"config": _dnn_config(cfg)}}
+    conf = stage_config(cfg, "latency")
     fn = lambda folder: run_latency(folder, features_dir=features, predictions_dir=predictions, data_dir=data_dir,
-                                    ground_run=ground_run, aerial_run=aerial_run, threshold=cfg.latency_threshold,
-                                    decisions=cfg.latency_decisions, seed=cfg.seed, static=static, log=stages.log)
+                                    ground_run=ground_run, aerial_run=aerial_run, latency_cfg=cfg.latency,
+                                    fusion_cfg=cfg.fusion, seed=cfg.seed, log=stages.log)
     return stages.run("latency", conf, [data_key, ground_run, aerial_run, features, predictions], fn)
 
 
@@ -291,7 +278,7 @@ def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analy
         _write_json(folder / "written.json", written)
 
     # A deleted output (the report, results.json or a figure it links) is written again.
-    folder = stages.folder("report", {}, inputs)
+    folder = stages.folder("report", stage_config(cfg, "report"), inputs)
     if (folder / DONE).is_file():
         try:
             written = json.loads((folder / "written.json").read_text())
@@ -302,7 +289,7 @@ def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analy
             outputs = [None]
         if not all(p and Path(p).is_file() for p in outputs):
             (folder / DONE).unlink()
-    return stages.run("report", {}, inputs, fn)
+    return stages.run("report", stage_config(cfg, "report"), inputs, fn)
 
 
 def _use_compilation_cache(folder: Path) -> None:
@@ -314,20 +301,26 @@ def _use_compilation_cache(folder: Path) -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
-def reproduce(cfg: ReproduceConfig, log: Callable[[str], None] = print) -> dict:
+def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
     """Runs (or reuses) every stage; returns the stage folders and what ran.
 
+    Writes the resolved config as ``OUT/config.json`` first (``jaxtrail reproduce
+    --config OUT/config.json`` runs it again), then the stages, then ``OUT/stages.json``.
+
     Returns:
-      ``{"out": ..., "stages": {name: folder}, "ran": [...], "skipped": [...]}``.
+      ``{"out": ..., "stages": {name: folder}, "ran": [...], "skipped": [...], "config": {...}}``.
     """
     from tqdm.auto import tqdm
 
+    if not isinstance(cfg, RunConfig):
+        raise ValueError(f"cfg: expected a jaxtrail.configs.RunConfig, got {type(cfg).__name__}")
+    log = log or _log.info
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
+    configs.save(cfg, out / CONFIG_FILE)
     _use_compilation_cache(out / ".xla-cache")
     stages = Stages(out, log=log)
-    names = ["data", "train_ground", "train_aerial", "extract", "fuse", "latency", "analyze", "report"]
-    bar = tqdm(total=len(names), desc="reproduce", unit="stage", disable=not cfg.progress, position=0)
+    bar = tqdm(total=len(STAGE_NAMES), desc="reproduce", unit="stage", disable=not cfg.progress, position=0)
     folders: dict[str, Path] = {}
 
     def step(name, value):
@@ -352,7 +345,7 @@ def reproduce(cfg: ReproduceConfig, log: Callable[[str], None] = print) -> dict:
     finally:
         bar.close()
     summary = {"out": str(out), "stages": {k: str(v) for k, v in folders.items()},
-               "ran": stages.ran, "skipped": stages.skipped, "config": dataclasses.asdict(cfg)}
+               "ran": stages.ran, "skipped": stages.skipped, "config": cfg.to_dict()}
     _write_json(out / "stages.json", summary)
     log(f"reproduce: {len(stages.ran)} stage(s) ran, {len(stages.skipped)} cached; report: {out / 'REPORT.md'}")
     return summary

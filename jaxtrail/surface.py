@@ -112,10 +112,6 @@ _BATCHED_FIELDS = (
 )
 
 
-#: Smoothing of DL-Cooper's eq. 7 in the threshold choice (``theory.select_threshold``).
-EQ7_SMOOTHING = 0.5
-
-
 def limited_location_index(location, limited_view) -> tuple[np.ndarray, int]:
     """The ``limited_location`` argument of the surface for a test split.
 
@@ -449,21 +445,33 @@ def accuracy_surface(
 # The analysis of a fusion stage's predictions (``jaxtrail analyze``).
 
 #: The gate thresholds of the surface and the candidates of the eq. 7 choice: 0.00, 0.01, ..., 1.00.
-DEFAULT_THRESHOLDS = np.round(np.linspace(0.0, 1.0, 101), 6)
+def threshold_grid(steps: int = 101) -> np.ndarray:
+    """``steps`` evenly spaced thresholds from 0 to 1, rounded to 6 decimals (101: a step of 0.01)."""
+    if int(steps) != steps or steps < 2:
+        raise ValueError(f"threshold steps: must be an integer >= 2, got {steps!r}")
+    return np.round(np.linspace(0.0, 1.0, int(steps)), 6)
 
 
-def choose_threshold(split: Mapping[str, np.ndarray], split_name: str) -> dict:
+#: The run's threshold grid: 0, 0.01, ..., 1.
+DEFAULT_THRESHOLDS = threshold_grid(101)
+
+
+def choose_threshold(split: Mapping[str, np.ndarray], split_name: str, thresholds=None, *,
+                     smoothing: float = theory.EQ7_SMOOTHING) -> dict:
     """The run's gate threshold: :func:`jaxtrail.theory.eq7_choice` on every pair of a split.
 
     Args:
       split: arrays with ``ground_probs`` ``[n, 3]``, ``ground_confidence`` ``[n]``, ``label`` ``[n]``.
       split_name: recorded as ``"split"`` in the result.
+      thresholds: candidate thresholds (``None``: :data:`DEFAULT_THRESHOLDS`).
+      smoothing: eq. 7's smoothing (docs/METHOD.md, threshold choice).
 
     Returns:
-      The JSON-ready choice (``threshold.json``), candidates :data:`DEFAULT_THRESHOLDS`.
+      The JSON-ready choice (``threshold.json``).
     """
+    thresholds = DEFAULT_THRESHOLDS if thresholds is None else np.asarray(thresholds, np.float64)
     correct = _first_argmax(np.asarray(split["ground_probs"])) == np.asarray(split["label"])
-    choice = theory.eq7_choice(split["ground_confidence"], correct, DEFAULT_THRESHOLDS)
+    choice = theory.eq7_choice(split["ground_confidence"], correct, thresholds, smoothing=smoothing)
     choice["split"] = split_name
     return choice
 

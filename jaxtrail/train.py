@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import logging
 import os
 import time
 from typing import Any, Callable, NamedTuple
@@ -35,8 +36,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxtrail import atomic, augment, checkpoint, labels, models
+from jaxtrail import augment, checkpoint, io, labels, models, paper
 
+_log = logging.getLogger(__name__)
 RUN_FILE = "run.json"
 METRICS_FILE = "metrics.json"
 PARAMS_DIR = "params"
@@ -55,7 +57,7 @@ class HParams(NamedTuple):
 
 def default_hparams(**overrides) -> HParams:
     """The papers' solver: lr 0.005, x0.95 per epoch, momentum 0.9, decay 5e-4."""
-    values = dict(learning_rate=0.005, lr_decay=0.95, momentum=0.9, weight_decay=5e-4)
+    values = {k: v for k, v in paper.SOLVER.items() if k in HParams._fields}
     unknown = set(overrides) - set(values)
     if unknown:
         raise ValueError(f"unknown hyper-parameters {sorted(unknown)}; known: {sorted(values)}")
@@ -121,7 +123,7 @@ class TrainConfig:
 PROFILES: dict[str, tuple[TrainConfig, dict]] = {
     "quick": (TrainConfig(models.ModelConfig("tiny", image_size=(48, 48)), epochs=5, batch_size=64),
               {"learning_rate": 0.02}),
-    "paper": (TrainConfig(models.ModelConfig("alexnet", image_size=(224, 224)), epochs=90, batch_size=64,
+    "paper": (TrainConfig(models.ModelConfig("alexnet", image_size=(224, 224)), epochs=paper.SOLVER["epochs"], batch_size=64,
                           chunk_steps=16),
               {}),
 }
@@ -336,7 +338,7 @@ def view_data(arrays: dict, view: str) -> dict:
 
 def write_json(path: str, payload) -> None:
     """Writes JSON atomically (temporary file in the same folder, then ``os.replace``)."""
-    atomic.write_json(path, payload, indent=2)
+    io.write_json(path, payload)
 
 
 def read_run(run_dir: str) -> dict:
@@ -362,7 +364,7 @@ def load_params(run_dir: str):
 
 
 def fit(cfg: TrainConfig, data: dict, out_dir: str, *, seed: int = 0, hparams: HParams | None = None,
-        view: str = "", max_epochs_this_call: int | None = None, progress: bool = True):
+        view: str = "", max_epochs_this_call: int | None = None, progress: bool = True, log=None):
     """Trains with per-epoch orbax checkpoints, resuming from the latest one.
 
     Writes into ``out_dir``: ``run.json`` (model and training config, seed, view),
@@ -378,6 +380,7 @@ def fit(cfg: TrainConfig, data: dict, out_dir: str, *, seed: int = 0, hparams: H
       view: recorded in ``run.json`` ("ground" or "aerial").
       max_epochs_this_call: stop after this many new epochs (a planned interruption).
       progress: show a tqdm bar per epoch.
+      log: ``str -> None`` for "resumed from epoch k" (default: this module's logger).
 
     Returns:
       ``(params, metrics)`` where ``metrics`` is the list of per-epoch dicts.
@@ -414,6 +417,7 @@ def fit(cfg: TrainConfig, data: dict, out_dir: str, *, seed: int = 0, hparams: H
         if latest is not None:
             state = ckpt.restore(latest, jax.device_get(state))
             done = latest
+            (log or _log.info)(f"[train_{view or 'run'}] resumed from epoch {done} of {cfg.epochs} ({out_dir})")
             metrics_path = os.path.join(out_dir, METRICS_FILE)
             if os.path.exists(metrics_path):
                 with open(metrics_path) as handle:

@@ -8,7 +8,7 @@ import json
 import pytest
 
 import jaxtrail.data as data
-from jaxtrail.commands import data as data_command
+from jaxtrail.cli import data as data_command
 from test_data_fixtures import install_fake_world, make_folder_tree
 
 
@@ -24,7 +24,7 @@ def _run(argv: list[str]) -> int:
 def test_cli_is_registered():
     from jaxtrail import cli
 
-    assert "jaxtrail.commands.data" in cli.COMMAND_MODULES
+    assert "jaxtrail.cli.data" in cli.COMMAND_MODULES
 
 
 def test_build_and_info_synthetic(tmp_path, monkeypatch, capsys):
@@ -51,7 +51,7 @@ def test_build_folder_from_the_command_line(tmp_path, capsys):
     assert data.load(tmp_path / "dd", "train")[0]["ground"].shape == (10, 12, 3)
     assert "folder" in capsys.readouterr().out
     with pytest.raises(SystemExit):
-        _run(["data", "build", "--source", "idsia", "--test-runs", ",", "--data-dir", "x"])
+        _run(["data", "build", "--source", "idsia", "--test-runs", "--data-dir", "x"])
 
 
 def test_cli_errors_are_reported_not_raised(tmp_path, capsys):

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from jaxtrail import cli
-from jaxtrail.commands import fuse
+from jaxtrail import configs
+from jaxtrail.stages import fuse
 
 
 pytestmark = pytest.mark.usefixtures("fast_compile")  # compile time dominates these tiny fits
@@ -75,7 +76,7 @@ def test_fuse_trains_on_the_fusion_split(features, tmp_path):
     out = tmp_path / "pred"
     messages = []
     # The SVM: the cheapest head to compile (SOFTMAX's L-BFGS loop takes twice as long).
-    extra = fuse.fuse_features(str(root), str(out), heads=["svm"], kinds=["decision"], seeds=2,
+    extra = fuse.fuse_features(str(root), str(out), configs.FusionConfig(heads=("svm",), inputs=("decision",), seeds=2),
                                log=messages.append)
     assert extra["train_split"] == "fusion"
     assert not [m for m in messages if "not found" in m or "'train' split" in m], messages
@@ -98,7 +99,7 @@ def test_cli_falls_back_to_train_without_fusion_and_says_so(features, tmp_path, 
     code = cli.main(["fuse", "--features", str(root), "--out", str(out), "--heads", "svm",
                      "--inputs", "decision", "--seeds", "1"])
     assert code == 0
-    printed = capsys.readouterr().out
+    printed = capsys.readouterr().err
     assert "fusion.npz not found" in printed and "training the heads on the 'train' split" in printed
     manifest, arrays = read_outputs(out)
     assert manifest["train_split"] == "train"
@@ -141,7 +142,7 @@ def test_bad_features_are_named_by_file_and_key(features, tmp_path, key, change,
     split = _corrupt(dict(np.load(root / "fusion.npz")), key, change)
     np.savez(root / "fusion.npz", **split)
     with pytest.raises(ValueError, match=message) as err:
-        fuse.fuse_features(str(root), str(tmp_path / "pred"), heads=["svm"], kinds=["decision"], seeds=1,
+        fuse.fuse_features(str(root), str(tmp_path / "pred"), configs.FusionConfig(heads=("svm",), inputs=("decision",), seeds=1),
                            log=lambda m: None)
     assert "fusion.npz" in str(err.value)
     assert not (tmp_path / "pred" / "manifest.json").exists()

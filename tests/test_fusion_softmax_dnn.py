@@ -221,11 +221,11 @@ def test_fuse_command_writes_the_contract(tmp_path, capsys):
     np.savez(features / "train.npz", **_features_split(11, 60))
     np.savez(features / "test.npz", **_features_split(12, 40))
     code = cli.main([
-        "fuse", "--features", str(features), "--out", str(out), "--heads", "svm,softmax,dnn",
-        "--inputs", "decision,feature", "--seeds", "2", "--dnn-max-epochs", "3",
+        "fuse", "--features", str(features), "--out", str(out), "--heads", "svm", "softmax", "dnn",
+        "--inputs", "decision", "feature", "--seeds", "2", "--dnn-max-epochs", "3",
     ])
     assert code == 0
-    assert "training the heads on the 'train' split" in capsys.readouterr().out
+    assert "training the heads on the 'train' split" in capsys.readouterr().err
     manifest = json.loads((out / "manifest.json").read_text())
     names = [c["name"] for c in manifest["combos"]]
     assert names == [f"{h}_{k}" for h in ("svm", "softmax", "dnn") for k in ("decision", "feature")]
@@ -252,7 +252,7 @@ def test_fuse_command_reports_missing_keys(tmp_path, capsys):
 
 
 def fusion_copied():
-    from jaxtrail.commands.fuse import COPIED_KEYS
+    from jaxtrail.stages.fuse import COPIED_KEYS
 
     return COPIED_KEYS
 

@@ -28,7 +28,7 @@ RANKS = {
 # Only the modules that write files may draw (jaxtrail.figures pulls in matplotlib).
 MAY_IMPORT_FIGURES = {"jaxtrail.report.write", "jaxtrail.report.experiment"}
 # The report is read by the pipeline and the CLI, never the other way round.
-NEVER_IMPORTED = ("jaxtrail.pipeline", "jaxtrail.commands", "jaxtrail.cli")
+NEVER_IMPORTED = ("jaxtrail.pipeline", "jaxtrail.cli")
 
 
 def module_name(path: Path) -> str:
@@ -103,7 +103,7 @@ def test_report_layers_only_point_down():
 
 def test_figures_imports_no_report():
     imports = imported_modules((PACKAGE_ROOT / "figures.py").read_text(), "jaxtrail.figures", False)
-    assert "jaxtrail.atomic" in imports  # the walk sees figures' own imports
+    assert "jaxtrail.io" in imports  # the walk sees figures' own imports
     assert not [m for m in imports if m == "jaxtrail.report" or m.startswith("jaxtrail.report.")]
 
 
@@ -112,7 +112,7 @@ def test_figures_imports_no_report():
     ("jaxtrail.report.sections.table3", "def f():\n    from jaxtrail.report.sections import samples", "layer 2"),
     ("jaxtrail.report.sections.table3", "from .. import write", "layer 4"),
     ("jaxtrail.report.format", "from jaxtrail import figures", "imports jaxtrail.figures"),
-    ("jaxtrail.report.build", "import jaxtrail.commands.analyze", "imports jaxtrail.commands.analyze"),
+    ("jaxtrail.report.build", "import jaxtrail.cli.analyze", "imports jaxtrail.cli.analyze"),
 ])
 def test_the_check_sees_upward_imports(name, source, expected):
     problems = layer_violations(name, imported_modules(source, name, False))
@@ -125,13 +125,14 @@ def test_report_imports_without_matplotlib():
 
 
 # The whole package: kernels at the bottom, then stages, the pipeline, the command line.
-ABOVE_KERNELS = ("jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.commands", "jaxtrail.cli", "jaxtrail.report",
+ABOVE_KERNELS = ("jaxtrail.configs", "jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.cli", "jaxtrail.report",
                  "jaxtrail.__main__")
 LAYER_RULES = {
     # module prefix: prefixes it must never import
-    "jaxtrail.stages": ("jaxtrail.pipeline", "jaxtrail.commands", "jaxtrail.cli"),
-    "jaxtrail.pipeline": ("jaxtrail.commands", "jaxtrail.cli"),
-    "jaxtrail.report": ("jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.commands", "jaxtrail.cli"),
+    "jaxtrail.configs": ("jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.cli", "jaxtrail.report"),
+    "jaxtrail.stages": ("jaxtrail.pipeline", "jaxtrail.cli"),
+    "jaxtrail.pipeline": ("jaxtrail.cli",),
+    "jaxtrail.report": ("jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.cli"),
 }
 
 

@@ -6,7 +6,7 @@ import stat
 
 import pytest
 
-from jaxtrail import pipeline, world
+from jaxtrail import configs, pipeline, world
 
 SMOKE = world.Preset(
     name="smoke",
@@ -22,9 +22,9 @@ def smoke_preset(monkeypatch):
 
 
 def _config(out):
-    return pipeline.profile_config("quick", out=str(out), preset="smoke", train_epochs=1, fusion_seeds=2,
-                                   heads=("svm", "dnn"), dnn_max_epochs=4, latency_decisions=6,
-                                   progress=False)
+    return configs.replace(configs.quick(), {
+        "out": str(out), "progress": False, "data.preset": "smoke", "classifier.train.epochs": 1,
+        "fusion.seeds": 2, "fusion.heads": ("svm", "dnn"), "fusion.dnn.max_epochs": 4, "latency.decisions": 6})
 
 
 def test_reproduce_runs_caches_and_resumes(tmp_path, smoke_preset, monkeypatch):

@@ -3,7 +3,7 @@
 import cv2
 import pytest
 
-from jaxtrail import data, pipeline
+from jaxtrail import configs, data, pipeline
 from test_data_fixtures import make_folder_tree
 
 SIZE = (12, 16)
@@ -15,7 +15,8 @@ def tree(tmp_path):
 
 
 def _key(**overrides) -> str:
-    cfg = pipeline.profile_config("quick", image_size=SIZE, progress=False, **overrides)
+    cfg = configs.replace(configs.quick(), {"data.image_size": SIZE, "progress": False,
+                                            **{f"data.{k}": v for k, v in overrides.items()}})
     return pipeline._key(pipeline.data_stage_config(cfg))
 
 

@@ -11,8 +11,8 @@ import jax
 import numpy as np
 import pytest
 
-from jaxtrail import figures, paper, report, surface
-from jaxtrail.commands import analyze
+from jaxtrail import figures, io, paper, report, surface
+from jaxtrail.stages import analyze
 from jaxtrail.labels import GS, ML, MR
 
 jax.config.update("jax_disable_most_optimizations", True)
@@ -99,7 +99,7 @@ def make_run(root: Path, seed: int = 0, *, latency: bool = True) -> dict:
                                            fusion_arrays=fusion_split, latency=LATENCY_SUMMARY if latency else None)
     analysis_dir = root / "analysis"
     for file_name, key in zip(analyze.OUTPUT_FILES, ("surface", "theorems", "threshold")):
-        analyze.write_json_atomic(analysis_dir / file_name, analysis[key])
+        io.write_json(analysis_dir / file_name, analysis[key], compact=True)
     if latency:
         runs = [{"name": f"{kind}_{'gated' if gated else 'always'}", "input": kind, "gated": gated,
                  "latency_s": (rng.random(30) * 0.002 + (0.004 if kind == "feature" else 0.002)).tolist(),

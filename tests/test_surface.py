@@ -16,7 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxtrail import surface
-from jaxtrail.commands import analyze
+from jaxtrail.cli import analyze
+from jaxtrail.stages.analyze import OUTPUT_FILES
 from jaxtrail.labels import GS, ML, MR
 
 jax.config.update("jax_disable_most_optimizations", True)
@@ -301,8 +302,9 @@ def test_analyze_command(tmp_path):
     analyze.register(parser.add_subparsers())
     args = parser.parse_args(["analyze", "--predictions", str(tmp_path / "pred"), "--out", str(tmp_path / "out"),
                               "--thresholds", "0.3:1.0:0.1"])
+    np.testing.assert_allclose(analyze.parse_thresholds(["0.5", "0.7"]), [0.5, 0.7])
     assert args.func(args) == 0
-    out = {name: json.loads((tmp_path / "out" / name).read_text()) for name in analyze.OUTPUT_FILES}
+    out = {name: json.loads((tmp_path / "out" / name).read_text()) for name in OUTPUT_FILES}
     surf = out["surface.json"]
     chosen = out["threshold.json"]["threshold"]
     # Without fusion.npz the threshold is chosen on the test split, and says so.

@@ -29,7 +29,6 @@ import concurrent.futures
 import contextlib
 import dataclasses
 import importlib
-import json
 import logging
 import os
 import shutil
@@ -41,7 +40,7 @@ import numpy as np
 import tensorflow_datasets as tfds
 from etils import epath
 
-from jaxtrail import atomic
+from jaxtrail import io
 from jaxtrail.labels import CLASS_NAMES, GS, NUM_CLASSES, check_labels
 from jaxtrail.data import folder as folder_layout
 from jaxtrail.data import idsia as idsia_layout
@@ -71,6 +70,7 @@ class PairedTrailsConfig(tfds.core.BuilderConfig):
       source: ``"synthetic"``, ``"folder"`` or ``"idsia"``.
       preset: world preset name (synthetic only).
       seed: world seed (synthetic only).
+      world: ``(knob, value)`` pairs overriding the preset's world (synthetic only).
       image_size: ``(H, W)`` stored for real images (synthetic: the preset's size).
       test_runs: IDSIA runs for ``test`` (None: the default split by run).
       fusion_runs: IDSIA runs for ``fusion`` (None: no fusion split).
@@ -81,6 +81,7 @@ class PairedTrailsConfig(tfds.core.BuilderConfig):
     source: str = "synthetic"
     preset: str = "quick"
     seed: int = 0
+    world: tuple[tuple[str, object], ...] = ()
     image_size: tuple[int, int] = DEFAULT_REAL_IMAGE_SIZE
     test_runs: tuple[str, ...] | None = None
     fusion_runs: tuple[str, ...] | None = None
@@ -95,7 +96,7 @@ def config_name(source: str, preset: str | None = None) -> str:
     return source
 
 
-def make_config(source: str, *, preset: str = "quick", seed: int = 0,
+def make_config(source: str, *, preset: str = "quick", seed: int = 0, world=None,
                 image_size=None, test_runs=None, fusion_runs=None,
                 compress: bool = False, num_workers: int | None = None) -> PairedTrailsConfig:
     """Validates build arguments and returns the config; raises ``ValueError`` naming the field."""
@@ -108,8 +109,14 @@ def make_config(source: str, *, preset: str = "quick", seed: int = 0,
         if image_size is not None:
             raise ValueError("image_size: synthetic images have the preset's size; "
                              "choose another preset instead")
-        image_size = tuple(int(v) for v in presets[preset].world.image_size)
+        world = tuple(sorted(dict(world or {}).items()))
+        # Validates the knobs (unknown names, bad values) before anything is built.
+        base = _world().get_preset(preset, **dict(world)) if world else presets[preset]
+        image_size = tuple(int(v) for v in base.world.image_size)
     else:
+        if world:
+            raise ValueError("world: world knobs apply to source 'synthetic' only")
+        world = ()
         image_size = DEFAULT_REAL_IMAGE_SIZE if image_size is None else image_size
     image_size = check_image_size(image_size)
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
@@ -124,7 +131,7 @@ def make_config(source: str, *, preset: str = "quick", seed: int = 0,
     return PairedTrailsConfig(
         name=config_name(source, preset),
         description=f"jaxtrail paired trails from source {source!r}",
-        source=source, preset=preset if source == "synthetic" else "", seed=int(seed),
+        source=source, preset=preset if source == "synthetic" else "", seed=int(seed), world=world,
         image_size=image_size, test_runs=as_runs(test_runs), fusion_runs=as_runs(fusion_runs),
         compress=bool(compress), num_workers=int(num_workers),
     )
@@ -246,7 +253,8 @@ class PairedTrails(tfds.core.GeneratorBasedBuilder):
     def _synthetic_examples(self, split: str) -> Iterator[dict]:
         config: PairedTrailsConfig = self.builder_config
         height, width = config.image_size
-        batches = _world().iter_split(config.preset, split, seed=config.seed, batch_size=_WORLD_BATCH)
+        preset = _world().get_preset(config.preset, **dict(config.world)) if config.world else config.preset
+        batches = _world().iter_split(preset, split, seed=config.seed, batch_size=_WORLD_BATCH)
         for batch_number, batch in enumerate(batches):
             where = f"world preset {config.preset!r} split {split!r} batch {batch_number}"
             missing = [k for k in _WORLD_KEYS if k not in batch]
@@ -304,6 +312,7 @@ def _config_json(config: PairedTrailsConfig) -> dict:
         "source": config.source,
         "preset": config.preset,
         "seed": config.seed,
+        "world": {k: list(v) if isinstance(v, tuple) else v for k, v in config.world},
         "image_size": list(config.image_size),
         "test_runs": None if config.test_runs is None else list(config.test_runs),
         "fusion_runs": None if config.fusion_runs is None else list(config.fusion_runs),
@@ -324,7 +333,7 @@ def quiet_tfds_logs():
 
 
 def _write_json_atomic(path: Path, payload: dict):
-    atomic.write_bytes(path, (json.dumps(payload, indent=2) + "\n").encode())
+    io.write_json(path, payload)
 
 
 def dataset_path(data_dir: str | os.PathLike, name: str) -> Path:
@@ -366,7 +375,7 @@ def _build_lock(data_dir: Path, name: str):
         handle.close()
 
 
-def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", seed: int = 0,
+def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", seed: int = 0, world=None,
           manual_dir: str | os.PathLike | None = None, image_size=None, test_runs=None,
           fusion_runs=None, compress: bool = False, overwrite: bool = False,
           num_workers: int | None = None) -> Path:
@@ -377,6 +386,7 @@ def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", se
       data_dir: where datasets live; created if missing.
       preset: world preset (synthetic).
       seed: world seed (synthetic); the same seed gives a byte-identical dataset.
+      world: ``{knob: value}`` overriding the preset's world knobs (synthetic).
       manual_dir: the layout's root folder (folder, idsia); only ever read.
       image_size: ``(H, W)`` for real images (default 224x224).
       test_runs: IDSIA runs for ``test`` (default: the last quarter of the runs).
@@ -394,7 +404,7 @@ def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", se
         ``overwrite`` is False.
       DatasetBusyError: another build of the same dataset is running (a lock).
     """
-    config = make_config(source, preset=preset, seed=seed, image_size=image_size,
+    config = make_config(source, preset=preset, seed=seed, world=world, image_size=image_size,
                          test_runs=test_runs, fusion_runs=fusion_runs, compress=compress,
                          num_workers=num_workers)
     if source == "synthetic":

@@ -182,7 +182,7 @@ def fit_predict_all(
     train: Mapping[str, np.ndarray],
     test: Mapping[str, np.ndarray],
     *,
-    heads: Sequence[str] = ("svm", "softmax", "dnn"),
+    heads: Sequence[str | Head] = ("svm", "softmax", "dnn"),
     input_kinds: Sequence[str] = ("decision", "feature"),
     num_seeds: int = 5,
     hparams: Mapping[str, object] | None = None,
@@ -196,10 +196,10 @@ def fit_predict_all(
       key: root PRNG key (each pair uses the same seed keys).
       train: features split the heads train on (``label`` and the input arrays).
       test: features split to predict.
-      heads: head names.
+      heads: heads, or head names (a name's head gets ``dnn_config`` for the DNN).
       input_kinds: ``"decision"`` and/or ``"feature"``.
       num_seeds: seeds per pair.
-      hparams: optional ``{head: hparams}`` overrides.
+      hparams: optional ``{head name: hparams}`` overrides.
       dnn_config: static DNN choices.
       clock: timer.
       log: optional ``str -> None`` progress callback.
@@ -211,25 +211,27 @@ def fit_predict_all(
       ValueError: unknown head or kind, missing arrays, bad values.
     """
     hparams = dict(hparams or {})
-    unknown = [h for h in heads if h not in HEADS] + [h for h in hparams if h not in HEADS]
+    names = [h.name if isinstance(h, Head) else h for h in heads]
+    unknown = [h for h in names if h not in HEADS] + [h for h in hparams if h not in HEADS]
     if unknown:
         raise ValueError(f"unknown head(s) {unknown}; choose from {sorted(HEADS)}")
     if "label" not in train:
         raise ValueError("train split: missing array 'label'")
     results = []
-    for head in heads:
+    for head_name, head in zip(names, heads):
+        head = _head(head, {"dnn": {"config": dnn_config}})
         for kind in input_kinds:
-            name = f"{head}_{kind}"
+            name = f"{head_name}_{kind}"
             train_inputs = select_inputs(train, kind, "train split")
             test_inputs = select_inputs(test, kind, "test split")
             scores, fit_s, compile_s, shared = fit_predict(
                 key, head, train_inputs, train["label"], test_inputs,
-                num_seeds=num_seeds, hparams=hparams.get(head), dnn_config=dnn_config, clock=clock,
+                num_seeds=num_seeds, hparams=hparams.get(head_name), clock=clock,
             )
             pred = np.asarray(first_argmax(jnp.asarray(scores)), np.int32)
             if log is not None:
                 log(f"{name}: fit {fit_s:.2f} s for {num_seeds} seed(s) (compile {compile_s:.1f} s)")
-            results.append(ComboResult(name, head, kind, scores, pred, fit_s, compile_s, shared))
+            results.append(ComboResult(name, head_name, kind, scores, pred, fit_s, compile_s, shared))
     return results
 
 
@@ -251,7 +253,7 @@ def fold_of_groups(groups, n_folds: int = 2) -> np.ndarray:
     return (rank.reshape(groups.shape) % int(n_folds)).astype(np.int32)
 
 
-def out_of_fold_predictions(key, head: str, inputs: tuple, labels, groups, *, n_folds: int = 2, hparams=None,
+def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups, *, n_folds: int = 2, hparams=None,
                             dnn_config: dnn.DNNConfig = dnn.DNNConfig()) -> np.ndarray:
     """Predictions for every sample by a head fitted without that sample's group.
 
@@ -262,7 +264,7 @@ def out_of_fold_predictions(key, head: str, inputs: tuple, labels, groups, *, n_
 
     Args:
       key: PRNG key of the fits.
-      head: head name.
+      head: a head, or a head name.
       inputs: tuple of per-view ``[n, d_v]`` arrays.
       labels: ``[n]`` class ids.
       groups: ``[n]`` group ids (locations); a group never spans two folds.

@@ -46,6 +46,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from jaxtrail import paper
 from jaxtrail.fusion._common import check_inputs, check_views, first_argmax, one_hot
 from jaxtrail.fusion.head import Head, make_head
 from jaxtrail.labels import NUM_CLASSES
@@ -128,13 +129,14 @@ class DNNInfo(NamedTuple):
     stopped_early: jax.Array
 
 
+#: :class:`DNNHParams`' defaults as plain numbers (SF-Cooper's: docs/METHOD.md, the fusion heads).
+DEFAULTS = {"learning_rate": paper.DNN_HPARAMS["learning_rate"], "l2": paper.DNN_HPARAMS["lambda"],
+            "tol": paper.DNN_HPARAMS["tol"]}
+
+
 def default_hparams() -> DNNHParams:
-    """SF-Cooper section 5.2: learning rate 0.7, lambda = 3e-5, change tolerance 1e-5."""
-    return DNNHParams(
-        learning_rate=jnp.asarray(0.7, jnp.float32),
-        l2=jnp.asarray(3e-5, jnp.float32),
-        tol=jnp.asarray(1e-5, jnp.float32),
-    )
+    """SF-Cooper's learning rate 0.7, lambda = 3e-5, change tolerance 1e-5 (:data:`DEFAULTS`)."""
+    return _as_arrays(DNNHParams(**DEFAULTS))
 
 
 def _as_arrays(hp: DNNHParams) -> DNNHParams:

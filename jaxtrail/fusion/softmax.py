@@ -61,14 +61,13 @@ class SoftmaxInfo(NamedTuple):
     grad_norm: jax.Array
 
 
+#: :class:`SoftmaxHParams`' defaults as plain numbers (ours; the papers give none).
+DEFAULTS = {"l2": 1e-4, "max_steps": 500, "tol": 1e-5, "init_scale": 0.01}
+
+
 def default_hparams() -> SoftmaxHParams:
-    """Our defaults (the papers give none): l2 = 1e-4, up to 500 L-BFGS steps."""
-    return SoftmaxHParams(
-        l2=jnp.asarray(1e-4, jnp.float32),
-        max_steps=jnp.asarray(500, jnp.int32),
-        tol=jnp.asarray(1e-5, jnp.float32),
-        init_scale=jnp.asarray(0.01, jnp.float32),
-    )
+    """Our defaults (the papers give none): l2 = 1e-4, up to 500 L-BFGS steps (:data:`DEFAULTS`)."""
+    return _as_arrays(SoftmaxHParams(**DEFAULTS))
 
 
 def _as_arrays(hp: SoftmaxHParams) -> SoftmaxHParams:

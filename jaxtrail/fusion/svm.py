@@ -82,6 +82,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxtrail import paper
 from jaxtrail.fusion._common import (
     check_inputs,
     check_views,
@@ -166,15 +167,14 @@ class SVMInfo(NamedTuple):
     rounds: jax.Array
 
 
+#: :class:`SVMHParams`' defaults as plain numbers: the papers' C = 5e3 and gamma = 0.005
+#: (docs/METHOD.md, the fusion heads), libsvm's tol (one home: ``jaxtrail.configs`` reads them).
+DEFAULTS = {"C": paper.SVM_HPARAMS["C"], "gamma": paper.SVM_HPARAMS["gamma"], "tol": 1e-3, "max_iter": 1_000_000, "refreshes": 3}
+
+
 def default_hparams() -> SVMHParams:
-    """The papers' values: C = 5e3, gamma = 0.005 (DL-Cooper section V.C), libsvm's tol."""
-    return SVMHParams(
-        C=jnp.asarray(5e3, jnp.float32),
-        gamma=jnp.asarray(0.005, jnp.float32),
-        tol=jnp.asarray(1e-3, jnp.float32),
-        max_iter=jnp.asarray(1_000_000, jnp.int32),
-        refreshes=jnp.asarray(3, jnp.int32),
-    )
+    """The papers' values: C = 5e3, gamma = 0.005, libsvm's tol (:data:`DEFAULTS`)."""
+    return _as_arrays(SVMHParams(**DEFAULTS))
 
 
 def _as_arrays(hp: SVMHParams) -> SVMHParams:

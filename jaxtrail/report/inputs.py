@@ -1,6 +1,6 @@
 """Finding a run's stage outputs and loading them: RunPaths, find_run_paths, ReportInputs, load_inputs.
 
-Needs ``jaxtrail.atomic`` (the npz reader) and, for one-kind latency files,
+Needs ``jaxtrail.io`` (the npz reader) and, for one-kind latency files,
 ``jaxtrail.latency``; the file formats are in docs/CONTRACTS.md and the latency JSON's
 in the ``jaxtrail.report`` docstring.
 """
@@ -14,7 +14,7 @@ from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
-from jaxtrail import atomic
+from jaxtrail import io
 
 
 ANALYSIS_FILES = ("surface.json", "theorems.json", "threshold.json")
@@ -169,7 +169,7 @@ def load_inputs(paths: RunPaths) -> ReportInputs:
       ValueError: a file cannot be read.
     """
     npz_path = os.path.join(paths.predictions_dir, "test.npz")
-    predictions = atomic.read_npz(npz_path)
+    predictions = io.read_npz(npz_path)
     manifest_path = os.path.join(paths.predictions_dir, "manifest.json")
     manifest = _read_json(manifest_path) if os.path.isfile(manifest_path) else None
     surface, theorems, threshold = (_read_json(os.path.join(paths.analysis_dir, n)) for n in ANALYSIS_FILES)
@@ -180,5 +180,5 @@ def load_inputs(paths: RunPaths) -> ReportInputs:
     latency = _load_latency(paths.latency_file) if paths.latency_file else None
     recorded = {k: (os.path.abspath(v) if v else None) for k, v in dataclasses.asdict(paths).items()}
     fusion_path = os.path.join(paths.predictions_dir, "fusion.npz")
-    fusion_split = atomic.read_npz(fusion_path) if os.path.isfile(fusion_path) else None
+    fusion_split = io.read_npz(fusion_path) if os.path.isfile(fusion_path) else None
     return ReportInputs(predictions, manifest, surface, theorems, threshold, meta, latency, recorded, fusion_split)

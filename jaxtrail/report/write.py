@@ -6,25 +6,24 @@ Needs :mod:`jaxtrail.report.build` and :mod:`jaxtrail.report.inputs`; imports
 
 from __future__ import annotations
 
-import json
 import os
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from jaxtrail import atomic
+from jaxtrail import io
 from jaxtrail.report.build import build_results, render_report
 from jaxtrail.report.inputs import RunPaths, load_inputs
 
 
 def write_text(path: str, text: str) -> str:
     """Writes text atomically (temporary file beside it, then ``os.replace``)."""
-    return atomic.write_bytes(path, text.encode())
+    return io.write_bytes(path, text.encode())
 
 
 def write_json(path: str, payload) -> str:
     """Writes strict JSON (no NaN) atomically."""
-    return atomic.write_bytes(path, json.dumps(payload, indent=1, allow_nan=False).encode())
+    return io.write_json(path, payload)
 
 
 def load_sample_images(source, rows: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:

@@ -3,5 +3,5 @@
 ``fuse`` (:mod:`jaxtrail.stages.fuse`) and ``analyze`` (:mod:`jaxtrail.stages.analyze`);
 the files they pass are described in docs/CONTRACTS.md. Stages import kernels
 (``jaxtrail.fusion``, ``jaxtrail.surface``, ``jaxtrail.theory``, ...) and never the command
-line (``jaxtrail.commands``) or the pipeline.
+line (``jaxtrail.cli``) or the pipeline.
 """

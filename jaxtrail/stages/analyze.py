@@ -1,6 +1,6 @@
 """The analyze stage: the accuracy/threshold surface, the theorem tables, the threshold.
 
-Run by ``jaxtrail analyze`` (:mod:`jaxtrail.commands.analyze`) and by ``jaxtrail reproduce``.
+Run by ``jaxtrail analyze`` (:mod:`jaxtrail.cli.analyze`) and by ``jaxtrail reproduce``.
 Reads a fusion stage's output (``PRED_DIR/manifest.json``, ``test.npz``, and where
 present ``fusion.npz`` and ``threshold.json``, docs/CONTRACTS.md) and, optionally, the
 latency stage's ``summary.json``, and writes, atomically, into ``out_dir``:
@@ -17,11 +17,13 @@ The work is ``jaxtrail.surface.analyze_predictions``; this module does the I/O.
 
 from __future__ import annotations
 
-import json
+import logging
 import os
 from pathlib import Path
 
 import numpy as np
+
+_log = logging.getLogger(__name__)
 
 OUTPUT_FILES = ("surface.json", "theorems.json", "threshold.json")
 
@@ -29,61 +31,45 @@ OUTPUT_FILES = ("surface.json", "theorems.json", "threshold.json")
 def load_predictions(pred_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict | None]:
     """Loads ``test.npz`` (no pickles) and ``manifest.json`` (None if absent)."""
     pred_dir = Path(pred_dir)
-    from jaxtrail import atomic
+    from jaxtrail import io
 
     npz_path = pred_dir / "test.npz"
     if not npz_path.is_file():
         raise FileNotFoundError(f"--predictions: {npz_path} does not exist")
-    arrays = atomic.read_npz(npz_path)
+    arrays = io.read_npz(npz_path)
     manifest_path = pred_dir / "manifest.json"
     manifest = None
     if manifest_path.is_file():
-        try:
-            manifest = json.loads(manifest_path.read_text())
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{manifest_path}: not valid JSON ({err})") from None
+        manifest = io.read_json(manifest_path)
         if not isinstance(manifest, dict) or not isinstance(manifest.get("combos", []), list):
             raise ValueError(f"{manifest_path}: expected an object with a 'combos' list")
     return arrays, manifest
 
 
-def write_json_atomic(path: Path, payload) -> None:
-    """Writes compact strict JSON atomically (temporary file beside ``path``, then rename)."""
-    from jaxtrail import atomic
-
-    atomic.write_json(path, payload, allow_nan=False, separators=(",", ":"))
-
-
-def _read_json(path: Path, what: str):
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{what} {path}: not valid JSON ({err})") from None
-
-
-def analyze_dir(pred_dir, out_dir, *, thresholds=None, latency_summary=None, log=print) -> dict:
+def analyze_dir(pred_dir, out_dir, *, thresholds=None, latency_summary=None, log=None) -> dict:
+    log = log or _log.info
     """Analyses ``pred_dir`` and writes the three JSON files into ``out_dir``; returns them.
 
     ``latency_summary`` is the latency stage's ``summary.json`` path (None: Theorem 2
     with the papers' latencies).
     """
-    from jaxtrail import atomic, surface  # imported here so `jaxtrail --help` stays fast
+    from jaxtrail import io, surface  # imported here so `jaxtrail --help` stays fast
 
     arrays, manifest = load_predictions(pred_dir)
     fusion_path, threshold_path = Path(pred_dir) / "fusion.npz", Path(pred_dir) / "threshold.json"
-    fusion_arrays = atomic.read_npz(fusion_path) if fusion_path.is_file() else None
-    choice = _read_json(threshold_path, "--predictions") if threshold_path.is_file() else None
+    fusion_arrays = io.read_npz(fusion_path) if fusion_path.is_file() else None
+    choice = io.read_json(threshold_path, "--predictions") if threshold_path.is_file() else None
     latency = None
     if latency_summary is not None:
         path = Path(latency_summary)
         if not path.is_file():
             raise FileNotFoundError(f"--latency: {path} does not exist")
-        latency = _read_json(path, "--latency")
+        latency = io.read_json(path, "--latency")
     result = surface.analyze_predictions(arrays, manifest, thresholds=thresholds, fusion_arrays=fusion_arrays,
                                          threshold_choice=choice, latency=latency)
     out = Path(out_dir)
     for name, key in zip(OUTPUT_FILES, ("surface", "theorems", "threshold")):
-        write_json_atomic(out / name, result[key])
+        io.write_json(out / name, result[key], compact=True)
     combos = result["surface"]["combos"]
     n_locations = result["surface"]["n_locations"]
     log(f"analyze: {len(combos)} combos, {len(result['surface']['thresholds'])} thresholds, "
@@ -96,4 +82,4 @@ def analyze_dir(pred_dir, out_dir, *, thresholds=None, latency_summary=None, log
     return result
 
 
-__all__ = ["OUTPUT_FILES", "analyze_dir", "load_predictions", "write_json_atomic"]
+__all__ = ["OUTPUT_FILES", "analyze_dir", "load_predictions"]

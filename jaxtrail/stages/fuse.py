@@ -1,6 +1,6 @@
 """The fuse stage: train the fusion heads on extracted features, predict the test split.
 
-Run by ``jaxtrail fuse`` (:mod:`jaxtrail.commands.fuse`) and by ``jaxtrail reproduce``.
+Run by ``jaxtrail fuse`` (:mod:`jaxtrail.cli.fuse`) and by ``jaxtrail reproduce``.
 Reads ``FEATURES_DIR/<split>.npz`` (docs/CONTRACTS.md), trains on the ``fusion``
 split (falls back to ``train`` when absent, and says so), predicts ``test`` and
 writes, atomically, ``PRED_DIR/test.npz``, ``PRED_DIR/manifest.json``, and from the
@@ -12,17 +12,17 @@ The work is :func:`jaxtrail.fusion.fit_predict_all`.
 
 from __future__ import annotations
 
-import json
+import dataclasses
+import logging
 import os
 
 import jax
 import numpy as np
 
-from jaxtrail import atomic, contracts, fusion, labels, surface
-from jaxtrail.fusion import dnn
+from jaxtrail import contracts, fusion, io, labels, surface
+from jaxtrail.configs import AnalysisConfig, FusionConfig
 
-#: Location folds of the out-of-fold predictions on the heads' training split.
-OUT_OF_FOLD_FOLDS = 2
+_log = logging.getLogger(__name__)
 
 # Arrays every features split carries (docs/CONTRACTS.md, extraction -> fusion).
 SPLIT_KEYS = (
@@ -45,7 +45,7 @@ def load_split(features_dir: str, split: str) -> dict:
     path = os.path.join(features_dir, f"{split}.npz")
     if not os.path.isfile(path):
         raise FileNotFoundError(f"{path}: no such features file")
-    arrays = atomic.read_npz(path)
+    arrays = io.read_npz(path)
     missing = [k for k in SPLIT_KEYS if k not in arrays]
     if missing:
         raise ValueError(f"{path}: missing key(s) {missing}")
@@ -79,7 +79,7 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
     for r in results:
         arrays[f"scores__{r.name}"] = r.scores.astype(np.float32)
         arrays[f"pred__{r.name}"] = r.pred.astype(np.int32)
-    atomic.write_with(os.path.join(out_dir, "test.npz"), lambda f: np.savez(f, **arrays))
+    io.write_with(os.path.join(out_dir, "test.npz"), lambda f: np.savez(f, **arrays))
     combos = []
     for r in results:
         seeds = int(r.scores.shape[0])
@@ -95,29 +95,38 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
             "fit_mode": "shared" if r.shared_fit else "vmapped",
         })
     manifest = {"combos": combos, **manifest_extra}
-    text = json.dumps(manifest, indent=2).encode()
-    atomic.write_with(os.path.join(out_dir, "manifest.json"), lambda f: f.write(text))
+    io.write_json(os.path.join(out_dir, "manifest.json"), manifest)
 
 
-def write_fusion_split(out_dir: str, train: dict, train_split: str, heads, kinds, *, seed: int,
-                       dnn_config: dnn.DNNConfig, log=print) -> None:
+def write_fusion_split(out_dir: str, train: dict, train_split: str, fusion_cfg: FusionConfig, *, seed: int,
+                       log=_log.info) -> None:
     """Writes ``fusion.npz``: the training split's copied keys and ``oof__<name>`` [N]."""
     arrays = {k: train[k] for k in COPIED_KEYS}
-    for head in heads:
-        for kind in kinds:
+    for name in fusion_cfg.heads:
+        section = fusion_cfg.section(name)
+        for kind in fusion_cfg.inputs:
             inputs = fusion.select_inputs(train, kind, f"{train_split} split")
-            arrays[f"oof__{head}_{kind}"] = fusion.out_of_fold_predictions(
-                jax.random.key(seed), head, inputs, train["label"], train["location"],
-                n_folds=OUT_OF_FOLD_FOLDS, dnn_config=dnn_config)
-            correct = np.mean(arrays[f"oof__{head}_{kind}"] == train["label"])
-            log(f"fuse: {head}_{kind} out-of-fold accuracy on {train_split}: {correct:.4f}")
-    atomic.write_with(os.path.join(out_dir, "fusion.npz"), lambda f: np.savez(f, **arrays))
+            arrays[f"oof__{name}_{kind}"] = fusion.out_of_fold_predictions(
+                jax.random.key(seed), section.head(), inputs, train["label"], train["location"],
+                n_folds=fusion_cfg.out_of_fold_folds, hparams=section.hparams())
+            correct = np.mean(arrays[f"oof__{name}_{kind}"] == train["label"])
+            log(f"fuse: {name}_{kind} out-of-fold accuracy on {train_split}: {correct:.4f}")
+    io.write_with(os.path.join(out_dir, "fusion.npz"), lambda f: np.savez(f, **arrays))
 
 
-def fuse_features(features_dir: str, out_dir: str, *, heads, kinds, seeds: int = 5, seed: int = 0,
-                  dnn_config: dnn.DNNConfig = dnn.DNNConfig(), log=print) -> dict:
+def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = FusionConfig(),
+                  analysis_cfg: AnalysisConfig = AnalysisConfig(), *, seed: int = 0, log=_log.info) -> dict:
     """Trains the heads on ``features_dir``'s fusion split, predicts its test split, writes
-    ``out_dir`` (the predictions contract) and returns the manifest's extra fields."""
+    ``out_dir`` (the predictions contract) and returns the manifest's extra fields.
+
+    Args:
+      features_dir: FEATURES_DIR of the extraction.
+      out_dir: PRED_DIR to write.
+      fusion_cfg: heads, inputs, seeds and each head's options.
+      analysis_cfg: the threshold grid and eq. 7's smoothing of the run's threshold choice.
+      seed: root seed of the heads.
+      log: progress messages.
+    """
     train_split = "fusion"
     if not os.path.isfile(os.path.join(features_dir, "fusion.npz")):
         train_split = "train"
@@ -125,23 +134,26 @@ def fuse_features(features_dir: str, out_dir: str, *, heads, kinds, seeds: int =
     train = load_split(features_dir, train_split)
     check_trainable(train, os.path.join(features_dir, f"{train_split}.npz"))
     test = load_split(features_dir, "test")
+    heads = [fusion_cfg.section(name).head() for name in fusion_cfg.heads]
+    hparams = {name: fusion_cfg.section(name).hparams() for name in fusion_cfg.heads}
     results = fusion.fit_predict_all(
-        jax.random.key(seed), train, test, heads=heads, input_kinds=kinds,
-        num_seeds=seeds, dnn_config=dnn_config, log=lambda m: log(f"fuse: {m}"),
+        jax.random.key(seed), train, test, heads=heads, input_kinds=fusion_cfg.inputs,
+        num_seeds=fusion_cfg.seeds, hparams=hparams, log=lambda m: log(f"fuse: {m}"),
     )
     extra = {
         "features_dir": os.path.abspath(features_dir),
         "train_split": train_split,
         "test_split": "test",
         "root_seed": seed,
-        "dnn_config": {"max_epochs": dnn_config.max_epochs, "batch_size": dnn_config.batch_size},
+        "fusion_config": dataclasses.asdict(fusion_cfg),
     }
-    choice = surface.choose_threshold(train, train_split)
+    choice = surface.choose_threshold(train, train_split, analysis_cfg.thresholds(),
+                                      smoothing=analysis_cfg.eq7_smoothing)
     extra["threshold"] = choice["threshold"]
-    extra["out_of_fold_folds"] = OUT_OF_FOLD_FOLDS
+    extra["out_of_fold_folds"] = fusion_cfg.out_of_fold_folds
     os.makedirs(out_dir, exist_ok=True)
-    write_fusion_split(out_dir, train, train_split, heads, kinds, seed=seed, dnn_config=dnn_config, log=log)
-    atomic.write_json(os.path.join(out_dir, "threshold.json"), choice, indent=1, allow_nan=False)
+    write_fusion_split(out_dir, train, train_split, fusion_cfg, seed=seed, log=log)
+    io.write_json(os.path.join(out_dir, "threshold.json"), choice)
     write_predictions(out_dir, results, test, extra)
     log(f"fuse: eq. 7 threshold on {train_split}: {choice['threshold']:.2f} (exact eq. 7: "
         f"{choice['threshold_exact']:.2f}); wrote {out_dir}/test.npz, fusion.npz, threshold.json, manifest.json "
@@ -151,7 +163,6 @@ def fuse_features(features_dir: str, out_dir: str, *, heads, kinds, seeds: int =
 
 __all__ = [
     "COPIED_KEYS",
-    "OUT_OF_FOLD_FOLDS",
     "SPLIT_KEYS",
     "check_trainable",
     "fuse_features",

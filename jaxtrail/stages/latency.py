@@ -12,20 +12,24 @@ report reads) and ``summary.json`` (what the analysis reads: docs/CONTRACTS.md).
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from jaxtrail import atomic
+from jaxtrail import io
+from jaxtrail.configs import FusionConfig, LatencyConfig
+
+_log = logging.getLogger(__name__)
 
 #: The papers' best head per input kind (SF-Cooper Table 3).
 LATENCY_HEADS = {"decision": "svm", "feature": "dnn"}
 
 
 def run_latency(out_dir, *, features_dir, predictions_dir, data_dir, ground_run, aerial_run,
-                threshold: float | None = None, decisions: int = 300, seed: int = 0, static=None,
-                log: Callable[[str], None] = print) -> dict:
+                latency_cfg: LatencyConfig = LatencyConfig(), fusion_cfg: FusionConfig = FusionConfig(),
+                seed: int = 0, log: Callable[[str], None] = _log.info) -> dict:
     """Times every input kind and writes the stage's files into ``out_dir``; returns the summary.
 
     Args:
@@ -34,10 +38,11 @@ def run_latency(out_dir, *, features_dir, predictions_dir, data_dir, ground_run,
       predictions_dir: PRED_DIR of the fuse stage (its ``threshold.json``).
       data_dir: the dataset (its test split gives the frames).
       ground_run, aerial_run: the classifiers' run folders.
-      threshold: the gate threshold; None: the run's eq. 7 threshold from ``threshold.json``.
-      decisions: decisions in the timed run (one per frame pair, the papers' one per metre).
+      latency_cfg: the gate threshold (None: the run's eq. 7 threshold from
+        ``threshold.json``), the decisions in the timed run (one per frame pair, the
+        papers' one per metre) and the link model.
+      fusion_cfg: the heads' options (:data:`LATENCY_HEADS` are timed).
       seed: the heads' seed.
-      static: ``{head name: static options}`` for :func:`jaxtrail.fusion.make`.
       log: progress messages.
 
     Returns:
@@ -53,6 +58,7 @@ def run_latency(out_dir, *, features_dir, predictions_dir, data_dir, ground_run,
     aerial_model, aerial_params = train.load_params(str(aerial_run))
     split = "fusion" if (features_dir / "fusion.npz").is_file() else "train"
     fit_split = load_split(str(features_dir), split)
+    threshold, decisions = latency_cfg.threshold, latency_cfg.decisions
     if threshold is None:
         threshold = float(json.loads((Path(predictions_dir) / "threshold.json").read_text())["threshold"])
     test = data.load(str(data_dir), "test")
@@ -63,12 +69,13 @@ def run_latency(out_dir, *, features_dir, predictions_dir, data_dir, ground_run,
     summary = {"threshold": threshold, "threshold_split": split, "decisions": n, "kinds": {}}
     reports = []
     for kind, head_name in LATENCY_HEADS.items():
-        head = fusion.make(head_name, **dict((static or {}).get(head_name, {})))
+        section = fusion_cfg.section(head_name)
+        head = section.head()
         inputs = fusion.select_inputs(fit_split, kind)
-        params = jax.jit(head.fit)(jax.random.key(seed), inputs, fit_split["label"])
+        params = jax.jit(head.fit)(jax.random.key(seed), inputs, fit_split["label"], section.hparams())
         report = latency.measure_latency(ground_model, ground_params, aerial_model, aerial_params,
                                          head.predict, params, ground_frames, aerial_frames,
-                                         input_kind=kind, threshold=threshold)
+                                         input_kind=kind, threshold=threshold, link=latency_cfg.link())
         latency.save_report(report, out_dir / f"latency_{kind}.json")
         reports.append(report)
         summary["kinds"][kind] = {"head": head_name, "l_g": report.l_g, "l_extra": report.l_extra,
@@ -79,7 +86,7 @@ def run_latency(out_dir, *, features_dir, predictions_dir, data_dir, ground_run,
             f"l_extra {report.l_extra * 1e3:.2f} ms, always fusing (l_f) {report.l_f * 1e3:.2f} ms, "
             f"mu {report.mu:.2f}, gated mean {report.gated_mean * 1e3:.2f} ms vs Theorem 2 "
             f"{report.theorem2_gated * 1e3:.2f} ms, reuse {report.reuse_gated * 1e3:.2f} ms")
-    atomic.write_json(out_dir / "summary.json", summary, indent=2, sort_keys=True, default=str)
+    io.write_json(out_dir / "summary.json", summary)
     latency.save_fig12(reports, out_dir / "latency.json")  # what the report reads (Fig. 12)
     return summary
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from jaxtrail import atomic
+from jaxtrail import io
 from jaxtrail.labels import CLASS_NAMES
 
 _CAPTION_H = 14
@@ -64,4 +64,4 @@ def write_png(path: str, rgb: np.ndarray) -> str:
     ok, encoded = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     if not ok:
         raise ValueError(f"could not encode PNG for {path}")
-    return atomic.write_bytes(path, encoded.tobytes())
+    return io.write_bytes(path, encoded.tobytes())

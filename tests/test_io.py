@@ -6,8 +6,8 @@ import stat
 import numpy as np
 import pytest
 
-from jaxtrail import atomic
-from jaxtrail.atomic import read_npz
+from jaxtrail import io
+from jaxtrail.io import read_npz
 
 
 def test_read_npz_returns_plain_arrays(tmp_path):
@@ -38,8 +38,8 @@ def test_read_npz_names_a_missing_or_broken_file(tmp_path):
 def test_written_files_get_the_mode_the_umask_allows(tmp_path, umask, expected):
     previous = os.umask(umask)
     try:
-        written = [atomic.write_json(tmp_path / "a.json", {"x": 1}), atomic.write_bytes(tmp_path / "b.bin", b"x"),
-                   atomic.write_with(tmp_path / "c.npz", lambda f: np.savez(f, x=np.zeros(2)))]
+        written = [io.write_json(tmp_path / "a.json", {"x": 1}), io.write_bytes(tmp_path / "b.bin", b"x"),
+                   io.write_with(tmp_path / "c.npz", lambda f: np.savez(f, x=np.zeros(2)))]
         plain = tmp_path / "plain.txt"
         plain.write_text("x")  # what open() gives, for comparison
     finally:

@@ -10,31 +10,27 @@ import argparse
 
 import numpy as np
 
-from jaxtrail.stages.analyze import (  # noqa: F401  (re-exported for callers of the CLI module)
-    OUTPUT_FILES,
-    analyze_dir,
-    load_predictions,
-    write_json_atomic,
-)
+from jaxtrail.stages.analyze import analyze_dir
 
 
-def parse_thresholds(text: str) -> np.ndarray:
-    """``"START:STOP:STEP"`` (STOP included) or a comma-separated list of numbers."""
+def parse_thresholds(tokens) -> np.ndarray:
+    """One ``START:STOP:STEP`` range (STOP included), or numbers: ``0.7 0.8 0.9``."""
+    tokens = [tokens] if isinstance(tokens, str) else list(tokens)
     try:
-        if ":" in text:
-            start, stop, step = (float(part) for part in text.split(":"))
+        if len(tokens) == 1 and ":" in tokens[0]:
+            start, stop, step = (float(part) for part in tokens[0].split(":"))
             if step <= 0 or stop < start:
                 raise ValueError
             count = int(np.floor((stop - start) / step + 1e-9)) + 1
             return np.round(start + step * np.arange(count), 9)
-        values = np.asarray([float(part) for part in text.split(",") if part.strip()])
+        values = np.asarray([float(t) for t in tokens])
         if values.size == 0:
             raise ValueError
         return values
     except ValueError:
         raise ValueError(
-            f"--thresholds: expected START:STOP:STEP with STEP > 0 and STOP >= START, or a list "
-            f"like 0.7,0.8,0.9; got {text!r}"
+            f"--thresholds: expected START:STOP:STEP with STEP > 0 and STOP >= START, or numbers "
+            f"like 0.7 0.8 0.9; got {' '.join(tokens)!r}"
         ) from None
 
 
@@ -52,15 +48,14 @@ def register(subparsers) -> None:
         "curve of a fusion stage's test predictions, written as JSON.",
     )
     parser.add_argument("--predictions", required=True, metavar="PRED_DIR",
-                        help="output folder of `jaxtrail fuse` (manifest.json, test.npz)")
+                        help="output folder of jaxtrail fuse (manifest.json, test.npz)")
     parser.add_argument("--out", required=True, metavar="DIR", help="folder for the JSON files")
-    parser.add_argument("--thresholds", default=None, metavar="SPEC",
-                        help="START:STOP:STEP (STOP included) or a list a,b,c; default 0:1:0.01")
+    parser.add_argument("--thresholds", nargs="+", default=None, metavar="T",
+                        help="START:STOP:STEP (STOP included) or numbers T T ...; default 0:1:0.01")
     parser.add_argument("--latency", default=None, metavar="SUMMARY_JSON",
                         help="the latency stage's summary.json for Theorem 2 (default: the papers' "
                         "l_g = 0.18 s, l_f = 1.92 s)")
     parser.set_defaults(func=run)
 
 
-__all__ = ["OUTPUT_FILES", "analyze_dir", "load_predictions", "parse_thresholds", "register", "run",
-           "write_json_atomic"]
+__all__ = ["parse_thresholds", "register", "run"]

@@ -14,7 +14,7 @@ def register(subparsers) -> None:
     preview.add_argument("--out", required=True, help="output PNG file")
     preview.add_argument("--n", type=int, default=16, help="number of pairs (default 16)")
     preview.add_argument("--seed", type=int, default=0)
-    preview.add_argument("--size", type=int, nargs=2, metavar=("H", "W"), default=None,
+    preview.add_argument("--image-size", type=int, nargs=2, metavar=("H", "W"), default=None,
                          help="image size (default: the default world's, 48 48)")
     preview.add_argument("--limited-view-fraction", type=float, default=0.25,
                          help="fraction of pairs drawn as limited-view poses (default 0.25)")
@@ -31,8 +31,8 @@ def run_preview(args: argparse.Namespace) -> int:
     if args.n < 1:
         raise ValueError(f"--n must be >= 1, got {args.n}")
     config = world.default_config()
-    if args.size is not None:
-        config = dataclasses.replace(config, image_size=tuple(args.size))
+    if args.image_size is not None:
+        config = dataclasses.replace(config, image_size=tuple(args.image_size))
     world.validate(config)
     pairs = jax.device_get(world.sample_pairs(jax.random.PRNGKey(args.seed), args.n, config,
                                               pairs_per_location=4,

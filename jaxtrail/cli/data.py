@@ -5,7 +5,7 @@ Examples::
     jaxtrail data build --source synthetic --preset quick --seed 0 --data-dir runs/data
     jaxtrail data build --source folder --manual-dir ~/pairs --data-dir runs/real
     jaxtrail data build --source idsia --manual-dir ~/idsia --data-dir runs/idsia \
-        --test-runs 010,011,012
+        --test-runs 010 011 012
     jaxtrail data info --data-dir runs/data
 """
 
@@ -13,13 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-
-
-def _runs(text: str) -> list[str]:
-    runs = [part.strip() for part in text.split(",") if part.strip()]
-    if not runs:
-        raise argparse.ArgumentTypeError(f"expected run names like 010,011, got {text!r}")
-    return runs
 
 
 def _build(args: argparse.Namespace) -> int:
@@ -62,9 +55,9 @@ def register(subparsers) -> None:
                        help="the real-data layout's root (folder, idsia); never modified")
     build.add_argument("--image-size", type=int, nargs=2, metavar=("H", "W"), default=None,
                        help="stored size of real images (default 224 224)")
-    build.add_argument("--test-runs", type=_runs, default=None,
+    build.add_argument("--test-runs", nargs="+", metavar="RUN", default=None,
                        help="IDSIA runs for test, e.g. 010,011,012 (default: last quarter)")
-    build.add_argument("--fusion-runs", type=_runs, default=None,
+    build.add_argument("--fusion-runs", nargs="+", metavar="RUN", default=None,
                        help="IDSIA runs for the fusion split (default: none)")
     build.add_argument("--compress", action="store_true", help="zlib-compress stored images")
     build.add_argument("--overwrite", action="store_true", help="replace an existing dataset")

@@ -24,7 +24,7 @@ def register(subparsers) -> None:
     p.add_argument("--view", required=True, choices=("ground", "aerial"), help="which robot's images")
     p.add_argument("--profile", default="quick", choices=("quick", "paper"),
                    help="quick: tiny CNN for CPU; paper: AlexNet 224, 90 epochs (default quick)")
-    p.add_argument("--data-dir", required=True, help="folder built by `jaxtrail data build`")
+    p.add_argument("--data-dir", required=True, help="folder built by jaxtrail data build")
     p.add_argument("--out", required=True, help="run folder (checkpoints, metrics.json, params)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--model", choices=models.MODEL_NAMES, help="override the profile's model")
@@ -42,7 +42,7 @@ def register(subparsers) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     e.add_argument("--ground", required=True, help="the ground classifier's run folder")
     e.add_argument("--aerial", required=True, help="the aerial classifier's run folder")
-    e.add_argument("--data-dir", required=True, help="folder built by `jaxtrail data build`")
+    e.add_argument("--data-dir", required=True, help="folder built by jaxtrail data build")
     e.add_argument("--out", required=True, help="FEATURES_DIR: <split>.npz and meta.json")
     e.add_argument("--splits", nargs="+", help="default: every split of train, fusion, test present")
     e.add_argument("--batch-size", type=int, default=64)

@@ -1,5 +1,5 @@
-"""File helpers: atomic writes (a temporary file beside the target, then ``os.replace``)
-and pickle-free npz reads.
+"""The project's file helpers: the one atomic writer (a temporary file beside the target,
+then ``os.replace``), one JSON style, and pickle-free reads.
 
 A reader sees either the old file or the complete new one, never half a file, and a
 write that fails midway leaves the old file as it was (the temporary file is removed).
@@ -47,9 +47,46 @@ def write_bytes(path: str | os.PathLike, payload: bytes) -> str:
     return write_with(path, lambda handle: handle.write(payload))
 
 
-def write_json(path: str | os.PathLike, payload: Any, **dumps_kwargs) -> str:
-    """Writes ``json.dumps(payload, **dumps_kwargs)`` atomically (UTF-8)."""
-    return write_bytes(path, json.dumps(payload, **dumps_kwargs).encode())
+def _json_default(value):
+    """Paths and NumPy scalars and arrays as JSON values; anything else is an error."""
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if hasattr(value, "tolist"):  # NumPy scalars and arrays
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def dumps(payload: Any, *, compact: bool = False) -> str:
+    """The project's one JSON style: 2-space indents (``compact``: none), keys in the
+    order given, no NaN or inf (strict JSON), paths and NumPy values as plain values."""
+    if compact:
+        return json.dumps(payload, allow_nan=False, separators=(",", ":"), default=_json_default)
+    return json.dumps(payload, allow_nan=False, indent=2, default=_json_default) + "\n"
+
+
+def write_json(path: str | os.PathLike, payload: Any, *, compact: bool = False) -> str:
+    """Writes ``payload`` atomically in the project's JSON style (:func:`dumps`), UTF-8."""
+    return write_bytes(path, dumps(payload, compact=compact).encode())
+
+
+def read_json(path: str | os.PathLike, what: str = "") -> Any:
+    """Reads a JSON file.
+
+    Raises:
+      FileNotFoundError: ``path`` does not exist (the message names it, and ``what`` it is).
+      ValueError: the file is not valid UTF-8 JSON, naming the file and the position.
+    """
+    path = os.fspath(path)
+    label = f"{what} {path}" if what else path
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{label}: no such file")
+    try:
+        with open(path, "rb") as handle:
+            return json.loads(handle.read().decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{label}: not UTF-8 ({err})") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{label}: not valid JSON ({err})") from None
 
 
 def read_npz(path: str | os.PathLike) -> dict:

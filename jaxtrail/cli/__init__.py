@@ -1,0 +1,98 @@
+"""The ``jaxtrail`` command line: one subcommand per stage.
+
+Each command lives in ``jaxtrail/cli/<name>.py`` and exposes ``register(subparsers)``,
+which adds its parser and sets ``func`` (called with the parsed
+``argparse.Namespace``; its return value is the exit code). A command parses its
+arguments and makes one call into the library. ``reproduce`` parses its own
+arguments (every config field, through tyro: :mod:`jaxtrail.cli.reproduce`).
+
+Messages go through :mod:`logging` (logger ``jaxtrail``) to stderr, written through
+tqdm so that they never break a progress bar; ``-q/--quiet`` shows warnings only,
+``-v/--verbose`` adds debug messages. Both may stand anywhere on the line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+# Order is the order shown in ``jaxtrail --help``.
+COMMAND_MODULES = (
+    "jaxtrail.cli.reproduce",
+    "jaxtrail.cli.world",
+    "jaxtrail.cli.data",
+    "jaxtrail.cli.train",
+    "jaxtrail.cli.fuse",
+    "jaxtrail.cli.analyze",
+)
+QUIET, VERBOSE = ("-q", "--quiet"), ("-v", "--verbose")
+
+
+class TqdmHandler(logging.Handler):
+    """Writes records with ``tqdm.write`` (to stderr), above any progress bar."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            from tqdm import tqdm
+
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:  # noqa: BLE001  (logging's contract: report, never raise)
+            self.handleError(record)
+
+
+def setup_logging(level: int = logging.INFO) -> None:
+    """Routes the ``jaxtrail`` logger to stderr through tqdm at ``level`` (idempotent)."""
+    logger = logging.getLogger("jaxtrail")
+    logger.setLevel(level)
+    if not any(isinstance(h, TqdmHandler) for h in logger.handlers):
+        handler = TqdmHandler()
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        logger.addHandler(handler)
+    logger.propagate = False
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from jaxtrail import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="jaxtrail",
+        description="Cooperative ground/aerial trail following (DL-Cooper, SF-Cooper) in JAX.",
+    )
+    parser.add_argument("--version", action="version", version=f"jaxtrail {__version__}")
+    parser.add_argument(*QUIET, action="store_true", help="warnings and errors only")
+    parser.add_argument(*VERBOSE, action="store_true", help="debug messages too")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    subparsers.required = True
+    for module_name in COMMAND_MODULES:
+        importlib.import_module(module_name).register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    quiet = any(a in QUIET for a in argv)
+    verbose = any(a in VERBOSE for a in argv)
+    argv = [a for a in argv if a not in QUIET + VERBOSE]
+    setup_logging(logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    try:
+        if command == "reproduce":  # every config field is a flag: parsed by tyro
+            from jaxtrail.cli import reproduce
+
+            index = argv.index("reproduce")
+            return int(reproduce.main(argv[index + 1:]) or 0)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        return int(args.func(args) or 0)
+    except (ValueError, FileNotFoundError, FileExistsError) as err:
+        print(f"jaxtrail {command or ''}: error: {err}".replace("  ", " "), file=sys.stderr)
+        return 2
+
+
+__all__ = ["COMMAND_MODULES", "TqdmHandler", "build_parser", "main", "setup_logging"]
+
+
+if __name__ == "__main__":
+    sys.exit(main())

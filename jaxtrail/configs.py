@@ -1,0 +1,388 @@
+"""Nested, frozen run configs: what ``jaxtrail reproduce`` runs, every field settable.
+
+A run is one :class:`RunConfig` made of sections, one per part of the method::
+
+    RunConfig(out, seed, progress,
+              data=DataConfig(...),              where the pairs come from
+              world=world.WorldConfig(...),      the synthetic world's knobs
+              classifier=ClassifierConfig(...),  the per-robot CNNs and their solver
+              fusion=FusionConfig(...),          heads, inputs, seeds, each head's options
+              analysis=AnalysisConfig(...),      threshold grid, eq. 7's smoothing
+              latency=LatencyConfig(...))        the timed gated run and the link model
+
+Profiles are functions returning a whole config (:func:`quick`, :func:`paper`;
+:data:`PROFILES` by name). The command line sets any field by its dotted path
+(``jaxtrail reproduce --config quick --fusion.svm.C 100 --classifier.train.epochs 3``);
+the resolved config is written as ``config.json`` into the run folder, and
+``jaxtrail reproduce --config RUN/config.json`` restarts from it (:func:`load`).
+Each stage's cache key hashes only its own sections (:mod:`jaxtrail.pipeline`).
+
+The command line is made by tyro from these dataclasses (their field comments are the
+help text): typed, nested, frozen dataclasses stay the one source of truth, and tyro
+needs no global flag registry (ml_collections' config flags live in absl's).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Literal
+
+from jaxtrail import io, paper, train, world
+from jaxtrail.fusion import dnn, softmax, svm
+
+HeadName = Literal["svm", "softmax", "dnn"]
+InputKind = Literal["decision", "feature"]
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Where the pairs come from: the synthetic world (default), real pairs, or a built dataset."""
+
+    preset: str = "quick"  # synthetic world preset: its splits' sizes (its world is the world section)
+    seed: int = 0  # synthetic world seed
+    data_dir: str | None = None  # an existing dataset (any source: jaxtrail data build); no data stage
+    manual_dir: str | None = None  # real pairs in the paired folder layout (docs/DATA.md), built here
+    image_size: tuple[int, int] | None = None  # (H, W) stored for real images; None: the classifier's
+
+    def __post_init__(self):
+        if self.data_dir and self.manual_dir:
+            raise ValueError("data: give data_dir or manual_dir, not both")
+        if self.preset not in world.PRESETS:
+            raise ValueError(f"data.preset: unknown world preset {self.preset!r}; choose one of "
+                             f"{sorted(world.PRESETS)}")
+        if self.image_size is not None:
+            size = tuple(int(v) for v in self.image_size)
+            if len(size) != 2 or min(size) < 1:
+                raise ValueError(f"data.image_size: expected two positive ints (H, W), got {self.image_size!r}")
+            object.__setattr__(self, "image_size", size)
+
+
+@dataclass(frozen=True)
+class ClassifierConfig:
+    """The per-robot CNNs (docs/METHOD.md, per-robot classifiers): network, epochs, augmentation, solver."""
+
+    train: train.TrainConfig = train.TrainConfig()
+    learning_rate: float = paper.SOLVER["learning_rate"]  # SGD step size in the first epoch
+    lr_decay: float = paper.SOLVER["lr_decay"]  # learning rate factor per epoch
+    momentum: float = paper.SOLVER["momentum"]
+    weight_decay: float = paper.SOLVER["weight_decay"]
+
+    def hparams(self) -> train.HParams:
+        """The solver's values as :class:`jaxtrail.train.HParams` arrays."""
+        return train.default_hparams(learning_rate=self.learning_rate, lr_decay=self.lr_decay,
+                                     momentum=self.momentum, weight_decay=self.weight_decay)
+
+
+@dataclass(frozen=True)
+class SVMConfig:
+    """The RBF SVM head (docs/METHOD.md, the fusion heads)."""
+
+    C: float = svm.DEFAULTS["C"]  # box constraint
+    gamma: float = svm.DEFAULTS["gamma"]  # RBF width
+    tol: float = svm.DEFAULTS["tol"]  # stop when the largest KKT violation is below this
+    max_iter: int = svm.DEFAULTS["max_iter"]  # SMO steps allowed per binary problem and round
+    refreshes: int = svm.DEFAULTS["refreshes"]  # exact-gradient restarts after the first SMO run
+    kernel: Literal["auto", "precomputed", "columns"] = "auto"  # kernel matrix held or computed per step
+    shrinking: bool = True  # libsvm-style shrinking of bound variables
+
+    def head(self):
+        return svm.head(kernel=self.kernel, shrinking=self.shrinking)
+
+    def hparams(self) -> svm.SVMHParams:
+        return svm.SVMHParams(C=self.C, gamma=self.gamma, tol=self.tol, max_iter=self.max_iter,
+                              refreshes=self.refreshes)
+
+
+@dataclass(frozen=True)
+class SoftmaxConfig:
+    """The SOFTMAX head: multinomial logistic regression fitted by L-BFGS."""
+
+    l2: float = softmax.DEFAULTS["l2"]  # weight penalty lambda of lambda/2 |W|^2
+    max_steps: int = softmax.DEFAULTS["max_steps"]  # L-BFGS iterations allowed
+    tol: float = softmax.DEFAULTS["tol"]  # stop when the gradient norm is below this
+    init_scale: float = softmax.DEFAULTS["init_scale"]  # std of the random initial weights
+
+    def head(self):
+        return softmax.head()
+
+    def hparams(self) -> softmax.SoftmaxHParams:
+        return softmax.SoftmaxHParams(l2=self.l2, max_steps=self.max_steps, tol=self.tol,
+                                      init_scale=self.init_scale)
+
+
+@dataclass(frozen=True)
+class DNNSection:
+    """The four-layer DNN head: its hyperparameters and its static shape and loop choices."""
+
+    learning_rate: float = dnn.DEFAULTS["learning_rate"]  # SGD step size
+    l2: float = dnn.DEFAULTS["l2"]  # lambda of the weight penalty
+    tol: float = dnn.DEFAULTS["tol"]  # early stop when the training error changes less than this
+    transform_units: int = dnn.DNNConfig.transform_units  # units of each view's transformation layer
+    fusion_units: int = dnn.DNNConfig.fusion_units  # units of the fusion layer
+    max_epochs: int = dnn.DNNConfig.max_epochs  # epochs allowed
+    window: int = dnn.DNNConfig.window  # epochs over which the change of the error is measured
+    batch_size: int = dnn.DNNConfig.batch_size  # SGD mini-batch size (clipped to n)
+    standardize: bool = dnn.DNNConfig.standardize  # standardise inputs with the training statistics
+
+    def config(self) -> dnn.DNNConfig:
+        return dnn.DNNConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(dnn.DNNConfig)})
+
+    def head(self):
+        return dnn.head(self.config())
+
+    def hparams(self) -> dnn.DNNHParams:
+        return dnn.DNNHParams(learning_rate=self.learning_rate, l2=self.l2, tol=self.tol)
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """The fusion heads: which are fitted, on which inputs, with how many seeds, and each head's options."""
+
+    heads: tuple[HeadName, ...] = ("svm", "softmax", "dnn")
+    inputs: tuple[InputKind, ...] = ("decision", "feature")  # decision: 3+3 probabilities; feature: both vectors
+    seeds: int = 5  # seeds per (head, input)
+    out_of_fold_folds: int = 2  # location folds of the out-of-fold predictions (Theorem 1's prediction)
+    svm: SVMConfig = SVMConfig()
+    softmax: SoftmaxConfig = SoftmaxConfig()
+    dnn: DNNSection = DNNSection()
+
+    def __post_init__(self):
+        for name in ("heads", "inputs"):
+            values = tuple(getattr(self, name))
+            if not values:
+                raise ValueError(f"fusion.{name}: needs at least one value")
+            if len(set(values)) != len(values):
+                raise ValueError(f"fusion.{name}: repeated value in {list(values)}")
+            object.__setattr__(self, name, values)
+        bad = [h for h in self.heads if h not in typing.get_args(HeadName)]
+        if bad:
+            raise ValueError(f"fusion.heads: unknown head(s) {bad}; choose from {list(typing.get_args(HeadName))}")
+        bad = [k for k in self.inputs if k not in typing.get_args(InputKind)]
+        if bad:
+            raise ValueError(f"fusion.inputs: unknown input(s) {bad}; choose from {list(typing.get_args(InputKind))}")
+        if int(self.seeds) < 1:
+            raise ValueError(f"fusion.seeds: must be >= 1, got {self.seeds}")
+        if int(self.out_of_fold_folds) < 2:
+            raise ValueError(f"fusion.out_of_fold_folds: must be >= 2, got {self.out_of_fold_folds}")
+
+    def section(self, name: str):
+        """The options of head ``name`` (``svm``, ``softmax`` or ``dnn``)."""
+        return {"svm": self.svm, "softmax": self.softmax, "dnn": self.dnn}[name]
+
+    def make_heads(self) -> dict:
+        """``{name: Head}`` for every head name, static options bound."""
+        return {name: self.section(name).head() for name in typing.get_args(HeadName)}
+
+    def hparams(self) -> dict:
+        """``{name: hparams}`` for every head name."""
+        return {name: self.section(name).hparams() for name in typing.get_args(HeadName)}
+
+
+@dataclass(frozen=True)
+class AnalysisConfig:
+    """The accuracy/threshold surface and the run's one threshold choice (eq. 7)."""
+
+    threshold_steps: int = 101  # thresholds 0..1 in this many even steps (101: a step of 0.01)
+    eq7_smoothing: float = 0.5  # pseudo-count added to eq. 7's counts (docs/METHOD.md, threshold choice)
+
+    def __post_init__(self):
+        if int(self.threshold_steps) != self.threshold_steps or self.threshold_steps < 2:
+            raise ValueError(f"analysis.threshold_steps: must be an integer >= 2, got {self.threshold_steps!r}")
+        if not self.eq7_smoothing >= 0:
+            raise ValueError(f"analysis.eq7_smoothing: must be >= 0, got {self.eq7_smoothing!r}")
+
+    def thresholds(self):
+        from jaxtrail import surface
+
+        return surface.threshold_grid(self.threshold_steps)
+
+
+@dataclass(frozen=True)
+class LatencyConfig:
+    """The timed gated run (Fig. 12, Theorem 2) and the modelled ground-aerial link."""
+
+    threshold: float | None = None  # gate threshold; None: the run's eq. 7 threshold
+    decisions: int = 300  # decisions in the timed run (one per metre)
+    bandwidth_bps: float = 20e6  # link throughput, bits per second (an assumption; docs/METHOD.md)
+    round_trip_s: float = 5e-3  # link round trip, seconds
+    value_bytes: int = 4  # bytes per transmitted value
+
+    def __post_init__(self):
+        if int(self.decisions) < 1:
+            raise ValueError(f"latency.decisions: must be >= 1, got {self.decisions}")
+        if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
+            raise ValueError(f"latency.threshold: must be in [0, 1], got {self.threshold}")
+        self.link()  # validates the link's fields
+
+    def link(self):
+        from jaxtrail import latency
+
+        return latency.WifiLink(bandwidth_bps=self.bandwidth_bps, round_trip_s=self.round_trip_s,
+                                value_bytes=self.value_bytes)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What ``jaxtrail reproduce`` runs: every stage's settings, in sections."""
+
+    out: str = "runs/quick"  # run folder: stage folders, REPORT.md, results.json, figures/, config.json
+    seed: int = 0  # root seed of the classifiers and the fusion heads
+    progress: bool = True  # progress bars
+    data: DataConfig = DataConfig()
+    world: world.WorldConfig = field(default_factory=lambda: world.PRESETS["quick"].world)
+    classifier: ClassifierConfig = ClassifierConfig()
+    fusion: FusionConfig = FusionConfig()
+    analysis: AnalysisConfig = AnalysisConfig()
+    latency: LatencyConfig = LatencyConfig()
+
+    def to_dict(self) -> dict:
+        """JSON-ready nested dict (tuples become lists); :func:`from_dict` inverts it."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+
+def quick() -> RunConfig:
+    """CPU minutes: the quick world (48 x 48), the tiny CNN for 5 epochs (learning rate 0.02:
+    the tiny CNN has no pretrained scale), every head and input with 5 seeds."""
+    train_cfg, solver = train.PROFILES["quick"]
+    return RunConfig(out="runs/quick", data=DataConfig(preset="quick"), world=world.PRESETS["quick"].world,
+                     classifier=ClassifierConfig(train=train_cfg, **solver))
+
+
+def paper_profile() -> RunConfig:
+    """The papers' sizes and recipe: the paper world (224 x 224), AlexNet for 90 epochs (a GPU)."""
+    train_cfg, solver = train.PROFILES["paper"]
+    return RunConfig(out="runs/paper", data=DataConfig(preset="paper"), world=world.PRESETS["paper"].world,
+                     classifier=ClassifierConfig(train=train_cfg, **solver))
+
+
+#: Profile name -> function returning its config.
+PROFILES = {"quick": quick, "paper": paper_profile}
+
+
+def profile(name: str) -> RunConfig:
+    """The config of a profile by name."""
+    if name not in PROFILES:
+        raise ValueError(f"--config: unknown profile {name!r}; choose one of {sorted(PROFILES)} or a config.json")
+    return PROFILES[name]()
+
+
+def _build(cls, values, where: str):
+    """``cls`` from a nested dict, naming the path of an unknown or bad field."""
+    if not isinstance(values, dict):
+        raise ValueError(f"{where}: expected an object, got {type(values).__name__}")
+    hints = typing.get_type_hints(cls)
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ValueError(f"{where}: unknown field(s) {unknown}; known: {sorted(known)}")
+    kwargs = {}
+    for name, value in values.items():
+        kwargs[name] = _value(hints[name], value, f"{where}.{name}" if where else name)
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{where or 'config'}: {err}") from None
+
+
+def _value(hint, value, where: str):
+    if dataclasses.is_dataclass(hint):
+        return _build(hint, value, where)
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        if value is None:
+            return None
+        options = [a for a in typing.get_args(hint) if a is not type(None)]
+        return _value(options[0], value, where) if len(options) == 1 else value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"{where}: expected a list, got {value!r}")
+        return tuple(value)
+    if hint is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if hint in (int, float, str, bool) and not isinstance(value, hint):
+        raise ValueError(f"{where}: expected {hint.__name__}, got {value!r}")
+    return value
+
+
+def from_dict(values: dict) -> RunConfig:
+    """The :class:`RunConfig` of a nested dict (as :meth:`RunConfig.to_dict` writes)."""
+    return _build(RunConfig, values, "")
+
+
+def load(path: str | os.PathLike) -> RunConfig:
+    """Reads a ``config.json`` (a run's resolved config), naming the file on any error."""
+    try:
+        values = io.read_json(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"--config: {path} does not exist") from None
+    except ValueError as err:
+        raise ValueError(f"--config {path}: {err}") from None
+    try:
+        return from_dict(values)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+
+
+def save(cfg: RunConfig, path: str | os.PathLike) -> None:
+    """Writes ``cfg`` as JSON, atomically."""
+    io.write_json(path, cfg.to_dict())
+
+
+def replace(cfg, changes: dict | None = None, *, _prefix: str = "", **fields):
+    """``cfg`` with fields changed by dotted path: ``replace(quick(), {"fusion.svm.C": 100.0})``.
+
+    Top-level fields may also be given as keywords (``replace(cfg, out="runs/x")``).
+
+    Raises:
+      ValueError: a path that names no field, naming it.
+    """
+    changes = {**dict(changes or {}), **fields}
+    nested: dict[str, dict] = {}
+    direct = {}
+    for path, value in changes.items():
+        head, _, rest = path.partition(".")
+        known = {f.name for f in dataclasses.fields(cfg)}
+        if head not in known:
+            raise ValueError(f"{_prefix}{path}: {type(cfg).__name__} has no field {head!r}; known: {sorted(known)}")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            direct[head] = value
+    for head, sub in nested.items():
+        direct[head] = replace(direct.get(head, getattr(cfg, head)), sub, _prefix=f"{_prefix}{head}.")
+    try:
+        return dataclasses.replace(cfg, **direct)
+    except TypeError as err:
+        raise ValueError(f"{_prefix or 'config'}: {err}") from None
+
+
+def section_key(*sections) -> list:
+    """JSON-ready dicts of config sections, for stage cache keys."""
+    return [json.loads(json.dumps(dataclasses.asdict(s))) for s in sections]
+
+
+__all__ = [
+    "AnalysisConfig",
+    "ClassifierConfig",
+    "DNNSection",
+    "DataConfig",
+    "FusionConfig",
+    "LatencyConfig",
+    "PROFILES",
+    "RunConfig",
+    "SVMConfig",
+    "SoftmaxConfig",
+    "from_dict",
+    "load",
+    "paper_profile",
+    "profile",
+    "quick",
+    "replace",
+    "save",
+    "section_key",
+]

@@ -1,0 +1,123 @@
+"""Nested run configs: profiles, dotted overrides, config.json round trips, the command line."""
+
+import dataclasses
+import json
+
+import pytest
+
+from jaxtrail import configs, pipeline, world
+from jaxtrail.cli import reproduce
+
+
+def dotted_fields(config, prefix=""):
+    """Every leaf field of a nested config, as dotted paths."""
+    paths = []
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        paths += dotted_fields(value, f"{prefix}{f.name}.") if dataclasses.is_dataclass(value) else [prefix + f.name]
+    return paths
+
+
+def test_profiles_round_trip_through_json(tmp_path):
+    for name in configs.PROFILES:
+        cfg = configs.profile(name)
+        assert configs.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+        configs.save(cfg, tmp_path / f"{name}.json")
+        assert configs.load(tmp_path / f"{name}.json") == cfg
+    assert configs.quick().world == world.PRESETS["quick"].world
+    assert configs.paper_profile().classifier.train.model.name == "alexnet"
+    with pytest.raises(ValueError, match="unknown profile 'fast'"):
+        configs.profile("fast")
+
+
+def test_bad_config_files_are_named_by_field(tmp_path):
+    values = configs.quick().to_dict()
+    values["fusion"]["svm"]["c"] = 1.0
+    path = tmp_path / "config.json"
+    path.write_text(json.dumps(values))
+    with pytest.raises(ValueError, match=r"config.json: fusion.svm: unknown field\(s\) \['c'\]"):
+        configs.load(path)
+    values = configs.quick().to_dict()
+    values["fusion"]["seeds"] = "five"
+    path.write_text(json.dumps(values))
+    with pytest.raises(ValueError, match="fusion.seeds: expected int"):
+        configs.load(path)
+    path.write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        configs.load(path)
+    with pytest.raises(FileNotFoundError, match="missing.json"):
+        configs.load(tmp_path / "missing.json")
+
+
+def test_replace_by_dotted_path_and_validation():
+    cfg = configs.replace(configs.quick(), {"fusion.svm.C": 100.0, "classifier.train.epochs": 2}, seed=3)
+    assert cfg.fusion.svm.C == 100.0 and cfg.classifier.train.epochs == 2 and cfg.seed == 3
+    assert cfg.fusion.dnn == configs.quick().fusion.dnn
+    with pytest.raises(ValueError, match="fusion.svm.cc: SVMConfig has no field 'cc'"):
+        configs.replace(cfg, {"fusion.svm.cc": 1.0})
+    with pytest.raises(ValueError, match="fusion.heads: unknown head"):
+        configs.replace(cfg, {"fusion.heads": ("knn",)})
+    with pytest.raises(ValueError, match="data_dir or manual_dir, not both"):
+        configs.DataConfig(data_dir="a", manual_dir="b")
+    with pytest.raises(ValueError, match="data.image_size"):
+        configs.DataConfig(image_size=(0, 3))
+
+
+def test_sections_build_each_head_with_its_options():
+    fusion_cfg = configs.replace(configs.FusionConfig(), {"svm.C": 7.0, "dnn.max_epochs": 3, "softmax.l2": 0.5})
+    heads = fusion_cfg.make_heads()
+    assert sorted(heads) == ["dnn", "softmax", "svm"] and all(h.name == n for n, h in heads.items())
+    hparams = fusion_cfg.hparams()
+    assert float(hparams["svm"].C) == 7.0 and float(hparams["softmax"].l2) == 0.5
+    assert fusion_cfg.dnn.config().max_epochs == 3
+    # The defaults are the head modules' own (one home for each number).
+    from jaxtrail.fusion import dnn, softmax, svm
+    assert configs.SVMConfig().hparams() == svm.SVMHParams(**svm.DEFAULTS)
+    assert configs.SoftmaxConfig().hparams() == softmax.SoftmaxHParams(**softmax.DEFAULTS)
+    assert configs.DNNSection().config() == dnn.DNNConfig()
+
+
+def test_each_stage_key_hashes_only_its_own_sections():
+    base = configs.quick()
+    names = [n for n in pipeline.STAGE_NAMES if n != "data"]
+
+    def changed(change):
+        other = configs.replace(base, change)
+        return [n for n in names if pipeline.stage_config(base, n) != pipeline.stage_config(other, n)]
+
+    assert changed({"fusion.svm.C": 100.0}) == ["fuse", "latency"]  # the SVM is timed (decision fusion)
+    assert changed({"fusion.softmax.l2": 0.1}) == ["fuse"]
+    assert changed({"classifier.train.epochs": 2}) == ["train_ground", "train_aerial"]
+    assert changed({"analysis.eq7_smoothing": 1.0}) == ["fuse", "analyze"]
+    assert changed({"latency.decisions": 10}) == ["latency"]
+    assert changed({"out": "elsewhere", "progress": False}) == []
+
+
+def test_command_line_sets_any_field_and_short_flags():
+    cfg = reproduce.parse(["--fusion.svm.C", "100", "--classifier.train.epochs", "3", "--fusion.heads", "svm",
+                           "dnn", "--no-progress", "--train-epochs", "2", "--world.sensor-noise", "0.1"])
+    assert cfg.fusion.svm.C == 100.0 and cfg.fusion.heads == ("svm", "dnn") and not cfg.progress
+    assert cfg.classifier.train.epochs == 2  # the later flag wins
+    assert cfg.world.sensor_noise == 0.1 and cfg.out == "runs/quick"
+    assert reproduce.parse(["--config", "paper"]).classifier.train.model.name == "alexnet"
+    with pytest.raises(ValueError, match="neither a profile"):
+        reproduce.parse(["--config", "nonsense"])
+
+
+def test_a_run_restarts_from_its_config_json(tmp_path):
+    cfg = configs.replace(configs.quick(), {"out": str(tmp_path / "run"), "fusion.seeds": 2, "fusion.svm.C": 9.0})
+    configs.save(cfg, tmp_path / "config.json")
+    assert reproduce.parse(["--config", str(tmp_path / "config.json")]) == cfg
+    again = reproduce.parse(["--config", str(tmp_path / "config.json"), "--fusion.seeds", "3"])
+    assert again == configs.replace(cfg, {"fusion.seeds": 3})
+
+
+def test_help_lists_every_config_field(capsys):
+    with pytest.raises(SystemExit):
+        reproduce.parse(["--help"])
+    text = capsys.readouterr().out
+    paths = dotted_fields(configs.RunConfig())
+    assert len(paths) > 80
+    missing = [p for p in paths if "--" + p.replace("_", "-") not in text]
+    assert not missing, missing
+    assert "\u2500" not in text and "\x1b[" not in text  # plain text: no box drawing, no colour codes
