@@ -1,4 +1,8 @@
-"""Strict numerics for the whole suite (Equinox-style)."""
+"""Settings for the whole session: strict numerics (Equinox-style) and fast compiles.
+
+XLA's optimisations are off for the whole suite: its fits and trainings are tiny and
+compile-bound, and no test compares timings (benchmarks live in ``experiments/``).
+"""
 
 import os
 
@@ -7,14 +11,4 @@ os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 import jax  # noqa: E402
 
 jax.config.update("jax_numpy_rank_promotion", "raise")
-
-import pytest  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def fast_compile():
-    """XLA's optimisations off for a module whose tiny fits are compile-bound; restored after."""
-    previous = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", True)
-    yield
-    jax.config.update("jax_disable_most_optimizations", previous)
+jax.config.update("jax_disable_most_optimizations", True)

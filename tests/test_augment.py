@@ -10,7 +10,6 @@ import pytest
 
 from jaxtrail import augment, labels
 
-jax.config.update("jax_disable_most_optimizations", True)
 
 
 def _images(seed, shape=(2, 12, 16, 3)):

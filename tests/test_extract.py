@@ -13,7 +13,6 @@ import jaxtrail
 
 from jaxtrail import augment, cli, extract, models, train
 
-jax.config.update("jax_disable_most_optimizations", True)
 
 SIZE = 16
 

@@ -16,7 +16,6 @@ from jaxtrail import configs
 from jaxtrail.stages import fuse
 
 
-pytestmark = pytest.mark.usefixtures("fast_compile")  # compile time dominates these tiny fits
 
 
 WIDTH = 4  # feature-vector width (unused by --inputs decision, but part of the contract)

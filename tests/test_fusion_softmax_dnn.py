@@ -15,7 +15,6 @@ from jaxtrail.fusion import dnn, softmax
 
 
 
-pytestmark = pytest.mark.usefixtures("fast_compile")  # compile time dominates these tiny fits
 
 
 SMALL = dnn.DNNConfig(transform_units=8, fusion_units=8, max_epochs=25, batch_size=32)

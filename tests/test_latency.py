@@ -17,8 +17,6 @@ import pytest
 from jaxtrail import gate, latency, models
 from jaxtrail.fusion import dnn, softmax
 
-# Tiny models: compilation dominates, not the maths.
-jax.config.update("jax_disable_most_optimizations", True)
 
 IMAGE_SIZE = (16, 16)
 N_DECISIONS = 12

@@ -7,7 +7,6 @@ import pytest
 
 from jaxtrail import models
 
-jax.config.update("jax_disable_most_optimizations", True)
 
 # The Caffe reference AlexNet (bvlc_reference_caffenet / the papers' model) with a
 # 3-way fc8, written down independently of jaxtrail.models as Caffe's own blob

@@ -7,7 +7,6 @@ import os
 import re
 from pathlib import Path
 
-import jax
 import numpy as np
 import pytest
 
@@ -15,7 +14,6 @@ from jaxtrail import figures, io, paper, report, surface
 from jaxtrail.stages import analyze
 from jaxtrail.labels import GS, ML, MR
 
-jax.config.update("jax_disable_most_optimizations", True)
 
 REPO = Path(__file__).resolve().parents[1]
 HEADS, INPUTS, SEEDS = ("svm", "softmax", "dnn"), ("decision", "feature"), 3

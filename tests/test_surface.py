@@ -9,7 +9,6 @@ import textwrap
 from pathlib import Path
 
 import chex
-import jax
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -20,7 +19,6 @@ from jaxtrail.cli import analyze
 from jaxtrail.stages.analyze import OUTPUT_FILES
 from jaxtrail.labels import GS, ML, MR
 
-jax.config.update("jax_disable_most_optimizations", True)
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -10,7 +10,6 @@ from hypothesis import strategies as st
 
 from jaxtrail import theory
 
-jax.config.update("jax_disable_most_optimizations", True)
 
 unit = st.floats(0.0, 1.0, allow_nan=False)
 

@@ -12,7 +12,6 @@ import pytest
 
 from jaxtrail import augment, models, train
 
-jax.config.update("jax_disable_most_optimizations", True)
 
 SIZE = 16
 

@@ -27,39 +27,8 @@ is Kahan-summed. Even so float32 leaves a floor near 1e-3 on the gap at C = 5e3
 (the "exact" gradient itself carries ~5e-4 of rounding), so ``SVMInfo.gap`` can
 end slightly above ``tol``; predictions still match scikit-learn (tests).
 
-Performance choices (measured on a 2-core CPU with experiments/bench_fusion.py):
-
-* Kernel columns: while the matrix ``K'`` fits in 1 GiB (n <= 16,384) it is
-  computed once with a matrix product and each step reads its two rows, for any
-  input width (6-value decision fusion: about 1.3x faster per step at n = 6,000
-  than recomputing; 8,192-value feature fusion: far faster). Larger n computes
-  the two columns per step: elementwise from the inputs for narrow inputs,
-  ``expm1(-gamma * sum_d (x_d - x_i,d)^2)``, by a mat-vec for wide ones.
-* Tried and dropped (measured interleaved, no gain): unrolling 4 or 8 SMO steps
-  per ``while_loop`` iteration (the loop itself is not the cost: the ~28 small
-  kernels of a step are), ``vmap`` of the three problems (about 3x the cost of a
-  single step per batched step), a float32-position first-index.
-* The alpha update is elementwise (``where(index == i, ...)``), fused into the
-  gradient pass; a scatter there cost about 35% of a step.
-* "Max, then the first index equal to it" replaces ``argmax``.
-* Fewer kernels per step (same steps, same iterates; A/B in one process against the
-  previous version: 1.2-1.45x at n = 2,000, 1.06-1.25x at n = 6,000): the loop
-  carries ``-y G`` instead of ``G``; m(a) and M(a) come from one reduction over the
-  stacked [2, n]; XLA:CPU splits each long reduction into three kernels, so for
-  n <= 4,096 the reductions run on a padded [n / 128, 128] tiling (two levels;
-  slower at n = 6,000, where the plain reduction is kept).
-* The three binary problems run one after another (``lax.map``) in one compiled
-  call, which beat ``vmap`` of the working-set loop.
-* Shrinking (libsvm's heuristic, on by default as in scikit-learn; see
-  :func:`_solve_binary`): at C = 5e3 most variables end at a bound and leave the
-  active set early, and the rest of the solve runs on a gathered problem of the
-  smallest static size 64, 128, 256, ... that holds them (``lax.switch``), so late
-  steps cost microseconds instead of O(n). The first round stops at 10 tol and
-  unshrinks, as libsvm. ``experiments/bench_fusion.py --ab-shrinking``, one run,
-  6-value inputs: 2.0x, 2.2x, 2.6x faster than without shrinking at n = 2,000,
-  6,000, 15,000 (same steps within 6%, identical predictions), 1.2x, 1.5x, 1.7x
-  faster than scikit-learn; 8,192 values at n = 2,000: no gain (0.92x; few steps,
-  the kernel matrix product is most of the fit there).
+Performance choices (kernel columns, shrinking, the three problems one after another,
+what was tried and dropped) and their measurements: docs/PERF.md, the SVM solver.
 
 ``fit`` takes a key for a uniform head interface; the SVM is deterministic and
 ignores it. Under ``jax.vmap`` over keys the solver is therefore not batched at
