@@ -127,7 +127,10 @@ def test_resume_after_crash_gives_the_same_parameters(tmp_path):
     crashed = str(tmp_path / "crashed")
     _, part = train.fit(cfg, data, crashed, seed=5, hparams=HP, progress=False, max_epochs_this_call=1)
     assert len(part) == 1 and not os.path.exists(os.path.join(crashed, train.PARAMS_DIR))
-    resumed_params, resumed_metrics = train.fit(cfg, data, crashed, seed=5, hparams=HP, progress=False)
+    messages = []
+    resumed_params, resumed_metrics = train.fit(cfg, data, crashed, seed=5, hparams=HP, progress=False,
+                                                log=messages.append)
+    assert any("resumed from epoch 1 of 3" in m for m in messages), messages  # the log says so
     chex.assert_trees_all_equal(full_params, resumed_params)
     assert [m["loss"] for m in resumed_metrics] == [m["loss"] for m in full_metrics]
     with open(os.path.join(crashed, train.METRICS_FILE)) as handle:
