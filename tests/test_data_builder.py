@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import importlib
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +55,34 @@ def test_same_seed_gives_byte_identical_dataset(tmp_path, monkeypatch):
     assert any(name.endswith("array_record-00000-of-00001") for name in files)
     assert files == _files(second)
     assert files != _files(other)
+
+
+_BUILD_IN_A_PROCESS = """
+import sys
+import test_data_fixtures
+sys.modules["jaxtrail.world"] = test_data_fixtures.make_fake_world()
+import jaxtrail.data as data
+data.build("synthetic", sys.argv[1], preset="tiny", seed=5)
+"""
+
+
+def test_same_seed_gives_the_same_bytes_in_another_process(tmp_path):
+    """Every file, record files included, is the same in two builds by two processes.
+
+    (A protobuf map is serialized in an order seeded per process: within one process two
+    builds agree even without the fix, so the builds must run in separate processes.)
+    """
+    tests_dir = Path(__file__).resolve().parent
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(tests_dir.parent), str(tests_dir), os.environ.get("PYTHONPATH", "")]))
+    digests = []
+    for name in ("one", "two"):
+        subprocess.run([sys.executable, "-c", _BUILD_IN_A_PROCESS, str(tmp_path / name)],
+                       check=True, env=env, cwd=tmp_path, capture_output=True)
+        root = data.dataset_path(tmp_path / name, "synthetic_tiny")
+        digests.append({p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.iterdir())})
+    assert sum(".array_record-" in name for name in digests[0]) == 3
+    assert digests[0] == digests[1]
 
 
 def test_summary_counts_match_the_data(tmp_path, monkeypatch):

@@ -40,6 +40,8 @@ from typing import Any, Iterator
 import numpy as np
 import tensorflow_datasets as tfds
 from etils import epath
+from tensorflow_datasets.core import writer as tfds_writer
+from tensorflow_datasets.proto import tf_example_pb2
 
 from jaxtrail import atomic
 from jaxtrail.labels import CLASS_NAMES, GS, NUM_CLASSES, check_labels
@@ -161,6 +163,26 @@ class _SplitTally:
         }
 
 
+def canonical_example_bytes(serialized: bytes) -> bytes:
+    """The same ``tf.train.Example`` serialized with its feature map sorted by key.
+
+    A protobuf map (the Example's ``features.feature``) is serialized in an order that
+    depends on a hash seed chosen per process, so one example serialized by two processes
+    differs in bytes though it decodes equal. Deterministic serialization sorts the map,
+    which makes a build's record files the same bytes for the same config (docs/DATA.md,
+    where it goes).
+    """
+    return tf_example_pb2.Example.FromString(serialized).SerializeToString(deterministic=True)
+
+
+class _CanonicalExampleWriter(tfds_writer.ExampleWriter):
+    """TFDS's example writer, fed each record in :func:`canonical_example_bytes` form."""
+
+    def write(self, path, examples):
+        return super().write(path, ((key, canonical_example_bytes(serialized))
+                                    for key, serialized in examples))
+
+
 class PairedTrails(tfds.core.GeneratorBasedBuilder):
     """Paired ground/aerial trail images (or ground-only IDSIA frames), TensorFlow-free."""
 
@@ -182,6 +204,9 @@ class PairedTrails(tfds.core.GeneratorBasedBuilder):
         self.layout_metadata: dict[str, Any] = {}
 
     # -- TFDS hooks ---------------------------------------------------------------
+    def _example_writer(self) -> tfds_writer.ExampleWriter:
+        return _CanonicalExampleWriter(file_format=self.info.file_format)
+
     def _info(self) -> tfds.core.DatasetInfo:
         config: PairedTrailsConfig = self.builder_config
         height, width = config.image_size
