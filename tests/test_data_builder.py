@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import importlib
+import json
 import os
 import subprocess
 import sys
@@ -219,3 +220,75 @@ def test_real_world_small_quick_preset(tmp_path, monkeypatch):
         for key in ("ground", "aerial", "label", "location", "limited_view", "alpha_deg"):
             np.testing.assert_array_equal(arrays[key], np.asarray(expected[key]), err_msg=f"{split}/{key}")
     assert summary["splits"]["test"]["limited_view"] == 2
+
+
+def _tamper_json(path: Path, change):
+    payload = json.loads(path.read_text())
+    change(payload)
+    path.write_text(json.dumps(payload, indent=4))
+
+
+@pytest.mark.parametrize("tamper, match", [
+    (lambda f: f["featuresDict"]["features"]["ground"].update(pythonClassName="jaxtrail_planted.Tensor"),
+     r"features\.json: field featuresDict\.features\.ground\.pythonClassName is 'jaxtrail_planted\.Tensor'"),
+    (lambda f: f.clear() or f.update(type="jaxtrail_planted.Tensor", content={}),
+     r"features\.json: field content is \{\}, expected <no such field>"),
+    (lambda f: f["featuresDict"]["features"].update(extra=f["featuresDict"]["features"]["ground"]),
+     r"features\.json: field featuresDict\.features\.extra is .*expected <no such field>"),
+    (lambda f: f["featuresDict"]["features"]["ground"]["tensor"].update(dtype="float64"),
+     r"features\.json: field featuresDict\.features\.ground\.tensor\.dtype is 'float64', expected 'uint8'"),
+])
+def test_a_tampered_features_file_is_refused_before_tfds_reads_it(tmp_path, monkeypatch, tamper, match):
+    """A dataset folder from elsewhere cannot make TFDS import a module it names."""
+    install_fake_world(monkeypatch)
+    path = data.build("synthetic", tmp_path / "dd", preset="tiny", seed=0)
+    planted = tmp_path / "planted"
+    planted.mkdir()
+    marker = tmp_path / "IMPORTED"
+    (planted / "jaxtrail_planted.py").write_text(
+        f"open({str(marker)!r}, 'w').write('imported')\nTensor = None\n")
+    monkeypatch.syspath_prepend(str(planted))
+    _tamper_json(path / "features.json", tamper)
+    for read in (lambda: data.load(tmp_path / "dd", "train"), lambda: data.info(tmp_path / "dd"),
+                 lambda: data.load_arrays(tmp_path / "dd", "test")):
+        with pytest.raises(ValueError, match=match):
+            read()
+    assert not marker.exists()
+    assert "jaxtrail_planted" not in sys.modules
+
+
+def test_tampered_dataset_info_labels_and_summary_are_refused(tmp_path, monkeypatch):
+    install_fake_world(monkeypatch)
+    path = data.build("synthetic", tmp_path, preset="tiny", seed=0)
+    pristine = {name: (path / name).read_bytes() for name in
+                ("dataset_info.json", "label.labels.txt", SUMMARY_FILE, "features.json")}
+
+    def restore():
+        for name, content in pristine.items():
+            (path / name).write_bytes(content)
+
+    features = json.loads(pristine["features.json"])["featuresDict"]
+    cases = [
+        ("dataset_info.json", lambda d: d.update(features=features), r"dataset_info\.json: field features"),
+        ("dataset_info.json", lambda d: d.update(fileFormat="tfrecord"), r"dataset_info\.json: field fileFormat is 'tfrecord'"),
+        ("dataset_info.json", lambda d: d["splits"][0].update(filepathTemplate="../../x-{SHARD_X_OF_Y}"),
+         r"dataset_info\.json: field splits\[0\]\.filepathTemplate"),
+        (SUMMARY_FILE, lambda d: d.update(image_size=[6, "8"]), r"jaxtrail_summary\.json: field 'image_size'"),
+        (SUMMARY_FILE, lambda d: d.update(has_aerial=False), r"jaxtrail_summary\.json: field 'has_aerial'"),
+        # The summary says 8x8 images, features.json (untouched) says 6x8.
+        (SUMMARY_FILE, lambda d: d.update(image_size=[8, 8]), r"features\.json: field featuresDict\.features\.aerial"),
+    ]
+    for name, change, match in cases:
+        _tamper_json(path / name, change)
+        with pytest.raises(ValueError, match=match):
+            data.load(tmp_path, "train")
+        restore()
+    (path / "label.labels.txt").write_text("ML\nGS\nMR\nos.system\n")
+    with pytest.raises(ValueError, match=r"label\.labels\.txt: class names"):
+        data.info(tmp_path)
+    restore()
+    (path / "features.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"features\.json: not a JSON file"):
+        data.info(tmp_path)
+    restore()
+    assert len(data.load(tmp_path, "train")) == FAKE_SPLITS["train"]

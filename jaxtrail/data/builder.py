@@ -163,6 +163,29 @@ class _SplitTally:
         }
 
 
+def features_dict(image_size, compress: bool, has_aerial: bool) -> tfds.features.FeaturesDict:
+    """The features of a ``paired_trails`` dataset (what ``features.json`` describes).
+
+    Args:
+      image_size: ``(H, W)`` of the stored images.
+      compress: zlib-compressed images.
+      has_aerial: an ``aerial`` image (False for ground-only IDSIA data).
+    """
+    height, width = (int(v) for v in image_size)
+    encoding = tfds.features.Encoding.ZLIB if compress else tfds.features.Encoding.NONE
+    image = lambda: tfds.features.Tensor(shape=(height, width, 3), dtype=np.uint8, encoding=encoding)
+    features = {
+        "ground": image(),
+        "label": tfds.features.ClassLabel(names=list(CLASS_NAMES)),
+        "location": tfds.features.Scalar(dtype=np.int32),
+        "limited_view": tfds.features.Scalar(dtype=np.bool_),
+        "alpha_deg": tfds.features.Scalar(dtype=np.float32),
+    }
+    if has_aerial:
+        features["aerial"] = image()
+    return tfds.features.FeaturesDict(features)
+
+
 def canonical_example_bytes(serialized: bytes) -> bytes:
     """The same ``tf.train.Example`` serialized with its feature map sorted by key.
 
@@ -209,23 +232,10 @@ class PairedTrails(tfds.core.GeneratorBasedBuilder):
 
     def _info(self) -> tfds.core.DatasetInfo:
         config: PairedTrailsConfig = self.builder_config
-        height, width = config.image_size
-        encoding = tfds.features.Encoding.ZLIB if config.compress else tfds.features.Encoding.NONE
-        image = lambda: tfds.features.Tensor(shape=(height, width, 3), dtype=np.uint8,
-                                             encoding=encoding)
-        features = {
-            "ground": image(),
-            "label": tfds.features.ClassLabel(names=list(CLASS_NAMES)),
-            "location": tfds.features.Scalar(dtype=np.int32),
-            "limited_view": tfds.features.Scalar(dtype=np.bool_),
-            "alpha_deg": tfds.features.Scalar(dtype=np.float32),
-        }
-        if config.source != "idsia":
-            features["aerial"] = image()
         return tfds.core.DatasetInfo(
             builder=self,
             description="Cooperative trail following pairs (DL-Cooper / SF-Cooper), jaxtrail.",
-            features=tfds.features.FeaturesDict(features),
+            features=features_dict(config.image_size, config.compress, config.source != "idsia"),
             # Keep generation order: index i of a split is the i-th generated example.
             disable_shuffling=True,
             metadata=tfds.core.MetadataDict(build_arguments=_config_json(config)),

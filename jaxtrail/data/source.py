@@ -6,6 +6,14 @@
 :func:`jaxtrail.data.build`, so a half-built folder is never picked). If the data dir
 holds one config, that is the one; with several, name it with ``config=``.
 ``data_dir`` may also be a version folder itself.
+
+A dataset folder may come from elsewhere, and TFDS imports the Python module that
+``features.json`` names for each feature (and that a ``features`` field of
+``dataset_info.json`` would name). So before TFDS reads a folder, :func:`check_dataset_files`
+compares ``features.json`` with the features jaxtrail writes for the summary's image size,
+compression and source, exactly, and checks ``dataset_info.json`` and ``label.labels.txt``;
+anything else raises ``ValueError`` naming the file and the field (docs/DATA.md, datasets
+from elsewhere).
 """
 
 from __future__ import annotations
@@ -17,10 +25,16 @@ from typing import Any, Sequence
 
 import numpy as np
 import tensorflow_datasets as tfds
+from google.protobuf import json_format
 
-from jaxtrail.data.builder import BUILDER_NAME, SUMMARY_FILE, quiet_tfds_logs
+from jaxtrail.labels import CLASS_NAMES
+from jaxtrail.data.builder import BUILDER_NAME, SOURCES, SUMMARY_FILE, features_dict, quiet_tfds_logs
 
 _INFO_FILE = "dataset_info.json"
+_FEATURES_FILE = "features.json"
+_LABEL_NAMES_FILE = "label.labels.txt"
+_FILE_FORMAT = "array_record"
+_FILEPATH_TEMPLATE = "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}"
 
 
 def _is_complete(path: Path) -> bool:
@@ -78,10 +92,135 @@ def resolve(data_dir: str | os.PathLike, config: str | None = None) -> Path:
     return next(iter(found.values()))
 
 
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read the file ({err.strerror or err})") from err
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: not a JSON file ({err})") from err
+
+
+def _first_difference(got: Any, expected: Any, where: str = "") -> tuple[str, Any, Any] | None:
+    """``(dotted field, got, expected)`` for the first place two JSON values differ, or None."""
+    if isinstance(expected, dict) and isinstance(got, dict):
+        for key in sorted(set(expected) | set(got)):
+            field = f"{where}.{key}" if where else key
+            if key not in got:
+                return field, "<missing>", expected[key]
+            if key not in expected:
+                return field, got[key], "<no such field>"
+            difference = _first_difference(got[key], expected[key], field)
+            if difference is not None:
+                return difference
+        return None
+    if isinstance(expected, list) and isinstance(got, list) and len(got) == len(expected):
+        for i, (g, e) in enumerate(zip(got, expected)):
+            difference = _first_difference(g, e, f"{where}[{i}]")
+            if difference is not None:
+                return difference
+        return None
+    return None if (type(got) is type(expected) and got == expected) else (where or "<top>", got, expected)
+
+
+def _short(value: Any) -> str:
+    if isinstance(value, str):
+        text = value if value.startswith("<") and value.endswith(">") else repr(value)
+    else:
+        text = json.dumps(value)
+    return text if len(text) <= 120 else text[:117] + "..."
+
+
+def _summary_field(summary: dict, field: str, path: Path, check) -> Any:
+    value = summary.get(field, "<missing>")
+    if not check(value):
+        raise ValueError(f"{path / SUMMARY_FILE}: field {field!r} is {_short(value)}, "
+                         "not what jaxtrail writes")
+    return value
+
+
+def check_dataset_files(path: Path, summary: dict[str, Any]) -> None:
+    """Refuses a dataset folder whose TFDS files are not the ones jaxtrail writes.
+
+    Checked before TFDS reads the folder (TFDS imports the module each feature's
+    ``pythonClassName`` names): ``features.json`` must equal, field for field, the
+    features :func:`jaxtrail.data.builder.features_dict` gives for the summary's
+    ``image_size``, ``compress`` and ``has_aerial``; ``dataset_info.json`` must name the
+    ``paired_trails`` builder, the ``array_record`` format and the summary's config and
+    splits, with the default file names and no ``features`` field; ``label.labels.txt``
+    must hold ML, GS, MR (docs/DATA.md, datasets from elsewhere).
+
+    Raises:
+      ValueError: naming the file and the field that differs.
+    """
+    _summary_field(summary, "source", path, lambda v: v in SOURCES)
+    size = _summary_field(summary, "image_size", path, lambda v: isinstance(v, list) and len(v) == 2 and all(
+        isinstance(x, int) and not isinstance(x, bool) and 0 < x <= 1 << 16 for x in v))
+    compress = _summary_field(summary, "compress", path, lambda v: isinstance(v, bool))
+    has_aerial = _summary_field(summary, "has_aerial", path,
+                                lambda v: v is (summary["source"] != "idsia"))
+    config = _summary_field(summary, "config", path, lambda v: isinstance(v, str) and v)
+    splits = _summary_field(summary, "splits", path, lambda v: isinstance(v, dict) and v and all(
+        isinstance(k, str) and isinstance(x, dict) for k, x in v.items()))
+
+    features_file = path / _FEATURES_FILE
+    expected = json_format.MessageToDict(features_dict(size, compress, has_aerial).to_proto())
+    difference = _first_difference(_read_json(features_file), expected)
+    if difference is not None:
+        field, got, want = difference
+        raise ValueError(
+            f"{features_file}: field {field} is {_short(got)}, expected {_short(want)}; not the "
+            "features jaxtrail writes, so TFDS is not let read it (it would import the modules "
+            "the file names)"
+        )
+
+    info_file = path / _INFO_FILE
+    info = _read_json(info_file)
+    if not isinstance(info, dict):
+        raise ValueError(f"{info_file}: expected a JSON object, got {_short(info)}")
+    if "features" in info:
+        raise ValueError(f"{info_file}: field features is not written by jaxtrail (features "
+                         f"belong in {_FEATURES_FILE}); TFDS would import the modules it names")
+    wanted = {"name": BUILDER_NAME, "fileFormat": _FILE_FORMAT, "configName": config}
+    for field, want in wanted.items():
+        if info.get(field, "<missing>") != want:
+            raise ValueError(f"{info_file}: field {field} is {_short(info.get(field, '<missing>'))}, "
+                             f"expected {_short(want)}")
+    info_splits = info.get("splits")
+    if not isinstance(info_splits, list) or not all(isinstance(x, dict) for x in info_splits):
+        raise ValueError(f"{info_file}: field splits is {_short(info_splits)}, expected a list of splits")
+    names = [x.get("name") for x in info_splits]
+    if sorted(map(str, names)) != sorted(splits):
+        raise ValueError(f"{info_file}: field splits names {_short(names)}, but "
+                         f"{SUMMARY_FILE} has {_short(sorted(splits))}")
+    for i, split in enumerate(info_splits):
+        template = split.get("filepathTemplate", _FILEPATH_TEMPLATE)
+        if template != _FILEPATH_TEMPLATE:
+            raise ValueError(f"{info_file}: field splits[{i}].filepathTemplate is {_short(template)}, "
+                             f"expected {_short(_FILEPATH_TEMPLATE)}")
+
+    labels_file = path / _LABEL_NAMES_FILE
+    try:
+        label_names = [n.strip() for n in labels_file.read_text(encoding="utf-8").split("\n") if n.strip()]
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"{labels_file}: cannot read the class names ({err})") from err
+    if label_names != list(CLASS_NAMES):
+        raise ValueError(f"{labels_file}: class names {_short(label_names)}, expected "
+                         f"{_short(list(CLASS_NAMES))}")
+
+
 def read_summary(data_dir: str | os.PathLike, config: str | None = None) -> dict[str, Any]:
-    """The build summary (arguments, per-split counts) of the dataset in ``data_dir``."""
+    """The build summary (arguments, per-split counts) of the dataset in ``data_dir``.
+
+    Raises:
+      ValueError: no complete dataset, or one whose files are not what jaxtrail writes
+        (:func:`check_dataset_files`), naming the file and the field.
+    """
     path = resolve(data_dir, config)
-    summary = json.loads((path / SUMMARY_FILE).read_text())
+    summary = _read_json(path / SUMMARY_FILE)
+    if not isinstance(summary, dict):
+        raise ValueError(f"{path / SUMMARY_FILE}: expected a JSON object, got {_short(summary)}")
+    check_dataset_files(path, summary)
     summary["path"] = str(path)
     return summary
 
