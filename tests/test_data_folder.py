@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import codecs
 import shutil
 from pathlib import Path
 
@@ -143,3 +144,154 @@ def test_image_checks_accept_good_files_and_name_the_problem(tmp_path):
         images.read_image(tmp_path / "missing.jpg", (4, 4))
     with pytest.raises(ValueError, match="image_size"):
         images.check_image_size((0, 3))
+
+
+# -- issue 13: bad input is named, good input accepted -----------------------------------
+
+def _labels(tmp_path, name="dd"):
+    arrays = data.load_arrays(tmp_path / name, "train")
+    return arrays["label"].tolist(), arrays["limited_view"].tolist()
+
+
+@pytest.mark.parametrize("encode", [
+    lambda text: codecs.BOM_UTF8 + text.encode("utf-8"),                     # Excel "CSV UTF-8"
+    lambda text: codecs.BOM_UTF16_LE + text.encode("utf-16-le"),
+    lambda text: codecs.BOM_UTF16_BE + text.encode("utf-16-be"),
+    lambda text: codecs.BOM_UTF16_LE + text.replace(",", "\t").encode("utf-16-le"),  # "Unicode text"
+    lambda text: text.replace(",", ";").replace("\n", "\r\n").encode("utf-8"),  # ; and CRLF
+    lambda text: (text + ",,\n\n,,\n").encode("utf-8"),                        # trailing empty rows
+    lambda text: text.replace("\n", ",\n").encode("utf-8"),                    # empty trailing cells
+], ids=["utf-8-sig", "utf-16-le", "utf-16-be", "utf-16-tabs", "semicolons-crlf", "empty-rows",
+        "empty-cells"])
+def test_labels_csv_from_a_spreadsheet_is_read(tmp_path, tree, encode):
+    data.build("folder", tmp_path / "plain", manual_dir=tree, image_size=SIZE)
+    for location in ("park", "hill"):
+        path = tree / "train" / location / "labels.csv"
+        path.write_bytes(encode(path.read_text()))
+    data.build("folder", tmp_path / "dd", manual_dir=tree, image_size=SIZE)
+    assert _labels(tmp_path) == _labels(tmp_path, "plain")
+
+
+def test_labels_csv_that_is_not_utf8_is_named(tmp_path, tree):
+    path = tree / "train" / "park" / "labels.csv"
+    text = path.read_text()
+    # Latin-1 (a legacy spreadsheet export): the e-acute is byte 0xE9.
+    path.write_bytes((text + "caf\u00e9,ML,0\n").encode("latin-1"))
+    at = len(text.encode()) + 3
+    _expect_error(tmp_path, tree, rf"park.labels\.csv: not UTF-8 at byte {at} .*save it as UTF-8")
+    path.write_bytes(text.encode("utf-16-le"))  # UTF-16 without its byte-order mark
+    _expect_error(tmp_path, tree, r"park.labels\.csv: a NUL byte at byte 1 .*save it as UTF-8")
+    path.write_bytes(codecs.BOM_UTF16_LE + text.encode("utf-16-le")[:-1])  # odd length
+    _expect_error(tmp_path, tree, r"park.labels\.csv: not valid UTF-16 LE at byte \d+")
+
+
+def test_labels_csv_row_with_extra_cells_is_named(tmp_path, tree):
+    path = tree / "train" / "park" / "labels.csv"
+    path.write_text(path.read_text().replace("a2,GS,0", "a2,GS,0,MR"))
+    _expect_error(tmp_path, tree, r"park.labels\.csv:3: 4 cells but the header has 3 columns "
+                                  r"\(name,label,limited_view\); extra cells \['MR'\]")
+    # Line numbers count blank lines and multi-line quoted cells.
+    path.write_text('name,label,limited_view\n\n"a1\nx",ML,0\na2,GS,0,1\n')
+    _expect_error(tmp_path, tree, r"park.labels\.csv:5: 4 cells")
+    path.write_text("name,label,label\na1,ML,GS\n")
+    _expect_error(tmp_path, tree, r"park.labels\.csv:1: header names column\(s\) \['label'\] twice")
+    path.write_text("\n,,\n")
+    _expect_error(tmp_path, tree, r"park.labels\.csv: empty labels file")
+
+
+def test_symlink_out_of_the_source_folder_is_refused_unless_allowed(tmp_path, tree):
+    outside = write_image(tmp_path / "elsewhere" / "x", 77, ext=".jpg")
+    link = tree / "train" / "park" / "ground" / "a1.jpg"
+    link.unlink()
+    link.symlink_to(outside)
+    _expect_error(tmp_path, tree, rf"ground.a1\.jpg: symlink leaves the source folder .*-> {outside}\).*"
+                                  r"follow_external_links=True \(--follow-external-links\)")
+    data.build("folder", tmp_path / "dd", manual_dir=tree, image_size=SIZE, follow_external_links=True)
+    assert data.info(tmp_path / "dd")["follow_external_links"] is True
+    np.testing.assert_array_equal(data.load_arrays(tmp_path / "dd", "train")["ground"][3],
+                                  images.read_image(outside, SIZE))
+    # A whole location folder linked from elsewhere, through the command line.
+    link.unlink()
+    shutil.copy(outside, link)
+    shutil.move(tree / "test" / "lake", tmp_path / "lake")
+    (tree / "test" / "lake").symlink_to(tmp_path / "lake")
+    _expect_error(tmp_path / "x", tree, r"test.lake: symlink leaves the source folder")
+    from test_data_cli import _run
+
+    assert _run(["data", "build", "--source", "folder", "--manual-dir", str(tree), "--data-dir",
+                 str(tmp_path / "cli"), "--image-size", "4", "4", "--follow-external-links"]) == 0
+
+
+def test_dangling_symlink_is_named_and_links_inside_are_read(tmp_path, tree):
+    ground = tree / "train" / "park" / "ground"
+    shutil.move(ground / "a1.jpg", tree / "train" / "park" / "a1-original.jpg")
+    (ground / "a1.jpg").symlink_to(Path("..") / "a1-original.jpg")  # inside the tree: fine
+    data.build("folder", tmp_path / "ok", manual_dir=tree, image_size=SIZE)
+    assert len(data.load(tmp_path / "ok", "train")) == 6
+    (ground / "a2.png").unlink()
+    (ground / "a2.png").symlink_to(tmp_path / "gone.png")
+    _expect_error(tmp_path, tree, r"ground.a2\.png: dangling symlink \(-> .*gone\.png")
+
+
+def _noise_jpeg(seed=0) -> bytes:
+    rng = np.random.default_rng(seed)
+    ok, encoded = cv2.imencode(".jpg", rng.integers(0, 256, (48, 64, 3), dtype=np.uint8))
+    assert ok
+    return encoded.tobytes()
+
+
+@pytest.mark.parametrize("damage", ["overwrite", "cut", "zeros"])
+def test_jpeg_with_a_corrupt_middle_is_named(tmp_path, tree, capfd, damage):
+    good = _noise_jpeg()
+    start = good.index(b"\xff\xda") + 20  # inside the entropy-coded data
+    middle = (start + len(good)) // 2
+    bad = bytearray(good)
+    if damage == "overwrite":
+        bad[middle:middle + 40] = np.random.default_rng(1).integers(0, 255, 40, dtype=np.uint8).tobytes()
+    elif damage == "cut":
+        del bad[middle:middle + 300]
+    else:
+        bad[middle:middle + 64] = bytes(64)
+    assert bytes(bad).endswith(b"\xff\xd9")  # the end-of-image marker check alone passes it
+    assert images.check_image_bytes(bytes(bad), ".jpg") is None
+    (tree / "train" / "park" / "aerial" / "a2.jpg").write_bytes(bytes(bad))
+    capfd.readouterr()
+    _expect_error(tmp_path, tree, r"aerial.a2\.jpg: corrupt JPEG data \(the decoder says: Corrupt JPEG data")
+    assert "Corrupt JPEG" not in capfd.readouterr().err  # the warning became the error
+    # The same file through read_image, and an intact noise JPEG is fine.
+    with pytest.raises(ValueError, match="corrupt JPEG data"):
+        images.read_image(tree / "train" / "park" / "aerial" / "a2.jpg", SIZE)
+    (tmp_path / "good.jpg").write_bytes(good)
+    assert images.read_image(tmp_path / "good.jpg", SIZE).shape == (*SIZE, 3)
+
+
+def test_png_with_a_corrupt_chunk_is_named(tmp_path, tree):
+    path = tree / "train" / "park" / "ground" / "a2.png"
+    content = bytearray(path.read_bytes())
+    at = content.index(b"IDAT") + 8
+    content[at:at + 4] = b"\x13\x13\x13\x13"
+    path.write_bytes(bytes(content))
+    _expect_error(tmp_path, tree, r"a2\.png: corrupt PNG \(CRC mismatch in chunk b'IDAT' at byte \d+\)")
+    png = cv2.imencode(".png", np.zeros((5, 5, 3), np.uint8))[1].tobytes()
+    assert images.check_image_bytes(png, ".png") is None
+    assert "after the IEND" in images.check_image_bytes(png + b"junk", ".png")
+
+
+def test_stray_files_are_skipped_and_counted(tmp_path, tree, capsys):
+    strays = ["train/park/ground/Thumbs.db", "train/park/aerial/desktop.ini", "train/park/.DS_Store",
+              "test/lake/ground/._c1.jpg", "train/.hidden-notes", ".DS_Store"]
+    for name in strays:
+        (tree / name).write_bytes(b"\x00junk")
+    from test_data_cli import _run
+
+    assert _run(["data", "build", "--source", "folder", "--manual-dir", str(tree),
+                 "--data-dir", str(tmp_path / "dd"), "--image-size", "4", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "skipped 6 stray file(s)" in out and "Thumbs.db" in out
+    summary = data.info(tmp_path / "dd")
+    assert summary["skipped_files"] == 6
+    assert sorted(summary["skipped_examples"]) == sorted(strays)
+    assert len(data.load(tmp_path / "dd", "train")) == 6
+    # A folder inside ground/ is not skipped without a word.
+    (tree / "train" / "park" / "ground" / "more").mkdir()
+    _expect_error(tmp_path / "x", tree, r"ground.more: a folder inside ground/")

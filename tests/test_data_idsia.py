@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -95,3 +96,88 @@ def test_frame_numbers_and_bad_layouts(tmp_path):
     with pytest.raises(ValueError, match=r"frame9\.png: truncated PNG"):
         data.build("idsia", tmp_path / "dd", manual_dir=root, image_size=(8, 8))
     assert data.find_datasets(tmp_path / "dd") == {}
+
+
+# -- issue 13: nothing silently dropped -------------------------------------------------
+
+def test_a_class_missing_in_every_run_is_named_unless_allowed(tmp_path):
+    root = make_idsia_tree(tmp_path / "idsia")
+    for run in ("001", "002", "003"):
+        shutil.rmtree(root / run / "videos" / "rc")
+    with pytest.raises(ValueError, match=r"idsia: no run has frames of class ML \(camera rc\).*"
+                                         r"allow_missing_classes=True \(--allow-missing-classes\)"):
+        data.build("idsia", tmp_path / "dd", manual_dir=root, image_size=(8, 8))
+    assert data.find_datasets(tmp_path / "dd") == {}
+    from test_data_cli import _run
+
+    assert _run(["data", "build", "--source", "idsia", "--manual-dir", str(root), "--data-dir",
+                 str(tmp_path / "dd"), "--image-size", "8", "8", "--allow-missing-classes"]) == 0
+    summary = data.info(tmp_path / "dd")
+    assert summary["allow_missing_classes"] is True
+    assert summary["splits"]["train"]["label_counts"] == {"ML": 0, "GS": 6, "MR": 6}
+    # Only one class left: both missing ones are named.
+    for run in ("001", "002", "003"):
+        shutil.rmtree(root / run / "videos" / "lc")
+    with pytest.raises(ValueError, match=r"class ML \(camera rc\), MR \(camera lc\)"):
+        data.build("idsia", tmp_path / "d2", manual_dir=root, image_size=(8, 8))
+
+
+def test_a_split_of_one_class_is_named(tmp_path):
+    root = make_idsia_tree(tmp_path / "idsia")
+    for camera in ("lc", "rc"):
+        shutil.rmtree(root / "003" / "videos" / camera)  # the test run: sc only
+    with pytest.raises(ValueError, match=r"split 'test' \(runs \['003'\]\) has frames of class GS only; "
+                                         r"missing ML \(rc\), MR \(lc\)"):
+        data.build("idsia", tmp_path / "dd", manual_dir=root, image_size=(8, 8))
+    with pytest.raises(ValueError, match="applies to source 'idsia' only"):
+        data.build("folder", tmp_path / "dd", manual_dir=root, allow_missing_classes=True)
+
+
+def test_frames_directly_in_a_camera_folder_are_read(tmp_path):
+    root = make_idsia_tree(tmp_path / "idsia")
+    reference = make_idsia_tree(tmp_path / "reference")
+    for run in ("001", "002", "003"):
+        clip = root / run / "videos" / "lc" / "clip_a"
+        for frame in clip.iterdir():
+            frame.rename(clip.parent / frame.name)
+        clip.rmdir()
+    data.build("idsia", tmp_path / "dd", manual_dir=root, image_size=(8, 8))
+    data.build("idsia", tmp_path / "ref", manual_dir=reference, image_size=(8, 8))
+    got, want = data.load_arrays(tmp_path / "dd", "train"), data.load_arrays(tmp_path / "ref", "train")
+    for key in ("ground", "label", "location"):
+        np.testing.assert_array_equal(got[key], want[key])
+    # Loose frames are one clip, read before the clip folders.
+    write_image(root / "001" / "videos" / "lc" / "clip_b" / "frame1", 200, (24, 32), ".png")
+    records = idsia.scan_idsia(root)["train"]
+    lc = [(r.clip, r.frame) for r in records if r.run == "001" and r.camera == "lc"]
+    assert lc == [("", 9), ("", 10), ("", 100), ("clip_b", 1)]
+
+
+def test_stray_files_links_and_other_files_in_idsia(tmp_path):
+    root = make_idsia_tree(tmp_path / "idsia")
+    clip = root / "002" / "videos" / "sc" / "clip_a"
+    for name in ("Thumbs.db", ".DS_Store", "desktop.ini"):
+        (clip / name).write_bytes(b"junk")
+    (root / "001" / "videos" / ".hidden").mkdir()
+    data.build("idsia", tmp_path / "dd", manual_dir=root, image_size=(8, 8))
+    summary = data.info(tmp_path / "dd")
+    assert summary["skipped_files"] == 4
+    assert "002/videos/sc/clip_a/Thumbs.db" in summary["skipped_examples"]
+    assert "skipped 4 stray file(s)" in data.format_info(summary)
+    # A frame that is a dangling link, or a frame in another format, is not dropped silently.
+    frame = clip / "00000002.png"
+    frame.unlink()
+    frame.symlink_to(tmp_path / "nowhere.png")
+    with pytest.raises(ValueError, match=r"00000002\.png: dangling symlink"):
+        data.build("idsia", tmp_path / "d2", manual_dir=root, image_size=(8, 8))
+    frame.unlink()
+    write_image(frame, 9, ext=".png")
+    outside = write_image(tmp_path / "elsewhere" / "frame7", 9, ext=".png")
+    (clip / "frame7.png").symlink_to(outside)
+    with pytest.raises(ValueError, match=r"frame7\.png: symlink leaves the source folder"):
+        data.build("idsia", tmp_path / "d2", manual_dir=root, image_size=(8, 8))
+    data.build("idsia", tmp_path / "d3", manual_dir=root, image_size=(8, 8), follow_external_links=True)
+    (clip / "frame7.png").unlink()
+    (clip / "frame8.bmp").write_bytes(b"BM")
+    with pytest.raises(ValueError, match=r"frame8\.bmp: not a frame \(\.jpg, \.jpeg or \.png expected\)"):
+        data.build("idsia", tmp_path / "d4", manual_dir=root, image_size=(8, 8))

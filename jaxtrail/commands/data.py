@@ -31,6 +31,8 @@ def _build(args: argparse.Namespace) -> int:
         image_size=None if args.image_size is None else tuple(args.image_size),
         test_runs=args.test_runs, fusion_runs=args.fusion_runs, compress=args.compress,
         overwrite=args.overwrite, num_workers=args.workers,
+        follow_external_links=args.follow_external_links,
+        allow_missing_classes=args.allow_missing_classes,
     )
     print(f"built {path}")
     print(data.format_info(data.info(path)))
@@ -69,6 +71,11 @@ def register(subparsers) -> None:
     build.add_argument("--compress", action="store_true", help="zlib-compress stored images")
     build.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
     build.add_argument("--workers", type=int, default=None, help="image decoding threads")
+    build.add_argument("--follow-external-links", action="store_true",
+                       help="read symlinks in --manual-dir that point outside it (default: an error)")
+    build.add_argument("--allow-missing-classes", action="store_true",
+                       help="IDSIA: build even if a camera (class) has no frames in any run, "
+                            "or a split has one class")
     build.set_defaults(func=_build)
 
     info = actions.add_parser("info", help="split sizes, class balance, locations, limited view")

@@ -48,6 +48,7 @@ from jaxtrail.labels import CLASS_NAMES, GS, NUM_CLASSES, check_labels
 from jaxtrail.data import folder as folder_layout
 from jaxtrail.data import idsia as idsia_layout
 from jaxtrail.data.images import check_image_size, read_image
+from jaxtrail.data.tree import SourceTree
 
 BUILDER_NAME = "paired_trails"
 VERSION = "1.0.0"
@@ -78,6 +79,10 @@ class PairedTrailsConfig(tfds.core.BuilderConfig):
       fusion_runs: IDSIA runs for ``fusion`` (None: no fusion split).
       compress: zlib-compress the stored images (smaller files, slower reads).
       num_workers: threads decoding real images (OpenCV releases the GIL).
+      follow_external_links: read links in ``manual_dir`` whose target is outside it
+        (real sources; default: such a link is an error, docs/DATA.md).
+      allow_missing_classes: IDSIA only: accept a class with no frames, or a split of
+        one class (default: an error naming the missing class).
     """
 
     source: str = "synthetic"
@@ -88,6 +93,8 @@ class PairedTrailsConfig(tfds.core.BuilderConfig):
     fusion_runs: tuple[str, ...] | None = None
     compress: bool = False
     num_workers: int = 2
+    follow_external_links: bool = False
+    allow_missing_classes: bool = False
 
 
 def config_name(source: str, preset: str | None = None) -> str:
@@ -99,7 +106,9 @@ def config_name(source: str, preset: str | None = None) -> str:
 
 def make_config(source: str, *, preset: str = "quick", seed: int = 0,
                 image_size=None, test_runs=None, fusion_runs=None,
-                compress: bool = False, num_workers: int | None = None) -> PairedTrailsConfig:
+                compress: bool = False, num_workers: int | None = None,
+                follow_external_links: bool = False,
+                allow_missing_classes: bool = False) -> PairedTrailsConfig:
     """Validates build arguments and returns the config; raises ``ValueError`` naming the field."""
     if source not in SOURCES:
         raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
@@ -118,6 +127,10 @@ def make_config(source: str, *, preset: str = "quick", seed: int = 0,
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     if source != "idsia" and (test_runs is not None or fusion_runs is not None):
         raise ValueError("test_runs / fusion_runs apply to source 'idsia' only")
+    if source != "idsia" and allow_missing_classes:
+        raise ValueError("allow_missing_classes applies to source 'idsia' only")
+    if source == "synthetic" and follow_external_links:
+        raise ValueError("follow_external_links applies to sources 'folder' and 'idsia' (they read files)")
     if num_workers is None:
         num_workers = max(1, min(4, os.cpu_count() or 1))
     if int(num_workers) < 1:
@@ -129,6 +142,8 @@ def make_config(source: str, *, preset: str = "quick", seed: int = 0,
         source=source, preset=preset if source == "synthetic" else "", seed=int(seed),
         image_size=image_size, test_runs=as_runs(test_runs), fusion_runs=as_runs(fusion_runs),
         compress=bool(compress), num_workers=int(num_workers),
+        follow_external_links=bool(follow_external_links),
+        allow_missing_classes=bool(allow_missing_classes),
     )
 
 
@@ -193,7 +208,7 @@ def canonical_example_bytes(serialized: bytes) -> bytes:
     depends on a hash seed chosen per process, so one example serialized by two processes
     differs in bytes though it decodes equal. Deterministic serialization sorts the map,
     which makes a build's record files the same bytes for the same config (docs/DATA.md,
-    where it goes).
+    where it goes, and what a failed build leaves).
     """
     return tf_example_pb2.Example.FromString(serialized).SerializeToString(deterministic=True)
 
@@ -247,14 +262,24 @@ class PairedTrails(tfds.core.GeneratorBasedBuilder):
             preset = _world().PRESETS[config.preset]
             return {split: self._generate_examples(split=split) for split in preset.splits}
         manual_dir = Path(dl_manager.manual_dir)
+        tree = SourceTree(manual_dir, config.follow_external_links)
         if config.source == "folder":
-            records, location_names = folder_layout.scan_folder(manual_dir)
+            records, location_names = folder_layout.scan_folder(
+                manual_dir, follow_external_links=config.follow_external_links, skipped=tree.skipped)
             self.layout_metadata = {"location_names": location_names}
         else:
-            records = idsia_layout.scan_idsia(manual_dir, config.test_runs, config.fusion_runs)
+            records = idsia_layout.scan_idsia(
+                manual_dir, config.test_runs, config.fusion_runs,
+                follow_external_links=config.follow_external_links,
+                allow_missing_classes=config.allow_missing_classes, skipped=tree.skipped)
             self.layout_metadata = {
                 "runs": {split: sorted({r.run for r in recs}, key=int) for split, recs in records.items()}
             }
+        self.layout_metadata.update(tree.skipped_summary())
+        if tree.skipped:
+            logging.getLogger(__name__).warning(
+                "%s: skipped %d stray file(s) (Thumbs.db, desktop.ini, .DS_Store, hidden files), e.g. %s",
+                manual_dir, len(tree.skipped), ", ".join(self.layout_metadata["skipped_examples"][:3]))
         return {split: self._generate_examples(split=split, records=recs)
                 for split, recs in records.items()}
 
@@ -343,6 +368,8 @@ def _config_json(config: PairedTrailsConfig) -> dict:
         "test_runs": None if config.test_runs is None else list(config.test_runs),
         "fusion_runs": None if config.fusion_runs is None else list(config.fusion_runs),
         "compress": config.compress,
+        "follow_external_links": config.follow_external_links,
+        "allow_missing_classes": config.allow_missing_classes,
     }
 
 
@@ -404,7 +431,8 @@ def _build_lock(data_dir: Path, name: str):
 def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", seed: int = 0,
           manual_dir: str | os.PathLike | None = None, image_size=None, test_runs=None,
           fusion_runs=None, compress: bool = False, overwrite: bool = False,
-          num_workers: int | None = None) -> Path:
+          num_workers: int | None = None, follow_external_links: bool = False,
+          allow_missing_classes: bool = False) -> Path:
     """Builds a ``paired_trails`` dataset into ``data_dir``, atomically.
 
     Args:
@@ -419,6 +447,10 @@ def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", se
       compress: zlib-compress the stored images.
       overwrite: replace an existing dataset of the same config.
       num_workers: image decoding threads (real data).
+      follow_external_links: read links in ``manual_dir`` that point outside it (default:
+        such a link is an error naming it and its target).
+      allow_missing_classes: IDSIA: accept a camera (class) with no frames in any run, or
+        a split of one class (default: an error naming the missing class).
 
     Returns:
       The finished dataset folder ``<data_dir>/paired_trails/<config>/<version>``.
@@ -431,7 +463,8 @@ def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", se
     """
     config = make_config(source, preset=preset, seed=seed, image_size=image_size,
                          test_runs=test_runs, fusion_runs=fusion_runs, compress=compress,
-                         num_workers=num_workers)
+                         num_workers=num_workers, follow_external_links=follow_external_links,
+                         allow_missing_classes=allow_missing_classes)
     if source == "synthetic":
         if manual_dir is not None:
             raise ValueError("manual_dir: the synthetic source reads no files; leave it out")

@@ -6,16 +6,26 @@ size (the papers rescale every input to a fixed size: docs/METHOD.md, per-robot 
 the aspect ratio is not kept, as the papers rescale their 1920x1080 frames to
 224x224.
 
-OpenCV decodes a truncated JPEG without complaint (it fills the missing rows with
-grey and prints a warning), so before decoding we check the file's structure: a
-JPEG must reach its end-of-image marker after the start of its image data, and a
-PNG must end with its ``IEND`` chunk. A file that fails either check, or that
-OpenCV cannot decode at all, raises ``ValueError`` naming the file.
+OpenCV decodes a truncated or corrupt JPEG without complaint: it fills the missing
+rows with grey (or decodes garbled blocks) and libjpeg prints a warning such as
+"Corrupt JPEG data: 1199 extraneous bytes before marker 0xd9" to the process's standard
+error. So before decoding we check the file's structure: a JPEG must reach its
+end-of-image marker after the start of its image data, and a PNG's chunks must have
+their lengths and CRCs right and end with ``IEND``. While OpenCV decodes a JPEG, the
+standard error (file descriptor 2) is read back, and a libjpeg corruption warning makes
+the image an error; other output is passed on. (Reading file descriptor 2 is one at a
+time for the whole process, so JPEG decoding is serialized; resizing is not.) A file
+that fails a check, or that OpenCV cannot decode at all, raises ``ValueError`` naming
+the file (docs/DATA.md, what the build reads from a source folder).
 """
 
 from __future__ import annotations
 
 import os
+import sys
+import tempfile
+import threading
+import zlib
 from pathlib import Path
 
 import cv2
@@ -78,13 +88,29 @@ def _jpeg_problem(data: bytes) -> str | None:
 
 
 def _png_problem(data: bytes) -> str | None:
-    """Returns why ``data`` is not a complete PNG, or None if it ends with IEND."""
+    """Returns why ``data`` is not a complete, intact PNG, or None.
+
+    Walks the chunks (length, type, data, CRC-32 of type and data) from the signature
+    to ``IEND``, which must end the file.
+    """
     if not data.startswith(_PNG_SIGNATURE):
         return "not a PNG (bad signature)"
-    # The IEND chunk is length 0, type "IEND", CRC: the file's last 12 bytes.
-    if len(data) < len(_PNG_SIGNATURE) + 12 or data[-8:-4] != b"IEND":
-        return "truncated PNG (no IEND chunk at the end)"
-    return None
+    pos = len(_PNG_SIGNATURE)
+    n = len(data)
+    while True:
+        if pos + 12 > n:
+            return "truncated PNG (no IEND chunk at the end)"
+        length = int.from_bytes(data[pos:pos + 4], "big")
+        kind = data[pos + 4:pos + 8]
+        end = pos + 12 + length
+        if end > n:
+            return f"truncated PNG (chunk {kind!r} at byte {pos} runs past the end; no IEND chunk)"
+        crc = int.from_bytes(data[end - 4:end], "big")
+        if zlib.crc32(data[pos + 4:end - 4]) != crc:
+            return f"corrupt PNG (CRC mismatch in chunk {kind!r} at byte {pos})"
+        if kind == b"IEND":
+            return None if end == n else f"corrupt PNG ({n - end} bytes after the IEND chunk)"
+        pos = end
 
 
 def check_image_bytes(data: bytes, suffix: str) -> str | None:
@@ -104,6 +130,44 @@ def check_image_bytes(data: bytes, suffix: str) -> str | None:
     return f"not a JPEG or PNG image (suffix {suffix!r}, unknown content)"
 
 
+# libjpeg's warnings that mean the image data is damaged (libjpeg-turbo's jerror.h).
+_JPEG_CORRUPTION = ("Corrupt JPEG data", "Premature end of JPEG file", "Invalid SOS parameters",
+                    "Inconsistent progression sequence", "Huffman", "Bogus")
+_STDERR_LOCK = threading.Lock()
+_capture_file = None
+
+
+def _imdecode_reading_stderr(buffer: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """``cv2.imdecode`` with what the decoder wrote to file descriptor 2 meanwhile."""
+    global _capture_file
+    with _STDERR_LOCK:
+        try:
+            sys.stderr.flush()
+        except (AttributeError, OSError, ValueError):
+            pass
+        try:
+            saved = os.dup(2)
+        except OSError:  # no standard error to read back
+            return cv2.imdecode(buffer, cv2.IMREAD_COLOR), ""
+        try:
+            if _capture_file is None:
+                _capture_file = tempfile.TemporaryFile()
+            fd = _capture_file.fileno()
+            os.ftruncate(fd, 0)
+            os.lseek(fd, 0, os.SEEK_SET)
+            os.dup2(fd, 2)
+            try:
+                image = cv2.imdecode(buffer, cv2.IMREAD_COLOR)
+            finally:
+                os.dup2(saved, 2)
+            size = os.lseek(fd, 0, os.SEEK_CUR)
+            os.lseek(fd, 0, os.SEEK_SET)
+            written = os.read(fd, size) if size else b""
+        finally:
+            os.close(saved)
+    return image, written.decode("utf-8", "replace")
+
+
 def decode_image(data: bytes, where: str) -> np.ndarray:
     """Decodes JPEG/PNG bytes to RGB ``uint8 [h, w, 3]`` at the file's own size.
 
@@ -118,7 +182,17 @@ def decode_image(data: bytes, where: str) -> np.ndarray:
     if problem is not None:
         raise ValueError(f"{where}: {problem}")
     buffer = np.frombuffer(data, dtype=np.uint8)
-    bgr = cv2.imdecode(buffer, cv2.IMREAD_COLOR)
+    if data.startswith(_JPEG_SOI):
+        bgr, messages = _imdecode_reading_stderr(buffer)
+        corrupt = [line.strip() for line in messages.splitlines()
+                   if any(word in line for word in _JPEG_CORRUPTION)]
+        if corrupt:
+            raise ValueError(f"{where}: corrupt JPEG data (the decoder says: {corrupt[0]}); "
+                             "OpenCV would fill the damaged part with grey or garbled blocks")
+        if messages:
+            os.write(2, messages.encode())  # not ours to keep
+    else:
+        bgr = cv2.imdecode(buffer, cv2.IMREAD_COLOR)
     if bgr is None or bgr.ndim != 3 or bgr.shape[2] != 3 or bgr.size == 0:
         raise ValueError(f"{where}: OpenCV could not decode the image")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)

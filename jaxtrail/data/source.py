@@ -316,7 +316,9 @@ def info(data_dir: str | os.PathLike, config: str | None = None) -> dict[str, An
       ``has_aerial``, ``path`` and ``splits[split]`` with ``num_examples``,
       ``label_counts`` (by class name), ``limited_view``, ``limited_view_label_counts``,
       ``num_locations``, ``locations`` (ids) and ``limited_view_locations``; folder data
-      adds ``location_names``, IDSIA data ``runs`` per split.
+      adds ``location_names``, IDSIA data ``runs`` per split; real data adds
+      ``skipped_files`` (how many stray files the build skipped) and ``skipped_examples``
+      (the first few, relative to the source folder).
     """
     return read_summary(data_dir, config)
 
@@ -349,4 +351,9 @@ def format_info(summary: dict[str, Any]) -> str:
     if "runs" in summary:
         for split, runs in summary["runs"].items():
             lines.append(f"runs {split}: {', '.join(runs)}")
+    if summary.get("skipped_files"):
+        examples = summary.get("skipped_examples", [])
+        more = " ..." if summary["skipped_files"] > len(examples) else ""
+        lines.append(f"skipped {summary['skipped_files']} stray file(s) (Thumbs.db, desktop.ini, "
+                     f".DS_Store, hidden): {', '.join(examples)}{more}")
     return "\n".join(lines)
