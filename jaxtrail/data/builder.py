@@ -78,7 +78,8 @@ class PairedTrailsConfig(tfds.core.BuilderConfig):
       test_runs: IDSIA runs for ``test`` (None: the default split by run).
       fusion_runs: IDSIA runs for ``fusion`` (None: no fusion split).
       compress: zlib-compress the stored images (smaller files, slower reads).
-      num_workers: threads decoding real images (OpenCV releases the GIL).
+      num_workers: threads reading real images (OpenCV releases the GIL; JPEG decoding
+        itself is one at a time, as its warnings are read back, docs/DATA.md).
       follow_external_links: read links in ``manual_dir`` whose target is outside it
         (real sources; default: such a link is an error, docs/DATA.md).
       allow_missing_classes: IDSIA only: accept a class with no frames, or a split of
