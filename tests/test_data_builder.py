@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import importlib
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +56,34 @@ def test_same_seed_gives_byte_identical_dataset(tmp_path, monkeypatch):
     assert any(name.endswith("array_record-00000-of-00001") for name in files)
     assert files == _files(second)
     assert files != _files(other)
+
+
+_BUILD_IN_A_PROCESS = """
+import sys
+import test_data_fixtures
+sys.modules["jaxtrail.world"] = test_data_fixtures.make_fake_world()
+import jaxtrail.data as data
+data.build("synthetic", sys.argv[1], preset="tiny", seed=5)
+"""
+
+
+def test_same_seed_gives_the_same_bytes_in_another_process(tmp_path):
+    """Every file, record files included, is the same in two builds by two processes.
+
+    (A protobuf map is serialized in an order seeded per process: within one process two
+    builds agree even without the fix, so the builds must run in separate processes.)
+    """
+    tests_dir = Path(__file__).resolve().parent
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(tests_dir.parent), str(tests_dir), os.environ.get("PYTHONPATH", "")]))
+    digests = []
+    for name in ("one", "two"):
+        subprocess.run([sys.executable, "-c", _BUILD_IN_A_PROCESS, str(tmp_path / name)],
+                       check=True, env=env, cwd=tmp_path, capture_output=True)
+        root = data.dataset_path(tmp_path / name, "synthetic_tiny")
+        digests.append({p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.iterdir())})
+    assert sum(".array_record-" in name for name in digests[0]) == 3
+    assert digests[0] == digests[1]
 
 
 def test_summary_counts_match_the_data(tmp_path, monkeypatch):
@@ -187,3 +220,75 @@ def test_real_world_small_quick_preset(tmp_path, monkeypatch):
         for key in ("ground", "aerial", "label", "location", "limited_view", "alpha_deg"):
             np.testing.assert_array_equal(arrays[key], np.asarray(expected[key]), err_msg=f"{split}/{key}")
     assert summary["splits"]["test"]["limited_view"] == 2
+
+
+def _tamper_json(path: Path, change):
+    payload = json.loads(path.read_text())
+    change(payload)
+    path.write_text(json.dumps(payload, indent=4))
+
+
+@pytest.mark.parametrize("tamper, match", [
+    (lambda f: f["featuresDict"]["features"]["ground"].update(pythonClassName="jaxtrail_planted.Tensor"),
+     r"features\.json: field featuresDict\.features\.ground\.pythonClassName is 'jaxtrail_planted\.Tensor'"),
+    (lambda f: f.clear() or f.update(type="jaxtrail_planted.Tensor", content={}),
+     r"features\.json: field content is \{\}, expected <no such field>"),
+    (lambda f: f["featuresDict"]["features"].update(extra=f["featuresDict"]["features"]["ground"]),
+     r"features\.json: field featuresDict\.features\.extra is .*expected <no such field>"),
+    (lambda f: f["featuresDict"]["features"]["ground"]["tensor"].update(dtype="float64"),
+     r"features\.json: field featuresDict\.features\.ground\.tensor\.dtype is 'float64', expected 'uint8'"),
+])
+def test_a_tampered_features_file_is_refused_before_tfds_reads_it(tmp_path, monkeypatch, tamper, match):
+    """A dataset folder from elsewhere cannot make TFDS import a module it names."""
+    install_fake_world(monkeypatch)
+    path = data.build("synthetic", tmp_path / "dd", preset="tiny", seed=0)
+    planted = tmp_path / "planted"
+    planted.mkdir()
+    marker = tmp_path / "IMPORTED"
+    (planted / "jaxtrail_planted.py").write_text(
+        f"open({str(marker)!r}, 'w').write('imported')\nTensor = None\n")
+    monkeypatch.syspath_prepend(str(planted))
+    _tamper_json(path / "features.json", tamper)
+    for read in (lambda: data.load(tmp_path / "dd", "train"), lambda: data.info(tmp_path / "dd"),
+                 lambda: data.load_arrays(tmp_path / "dd", "test")):
+        with pytest.raises(ValueError, match=match):
+            read()
+    assert not marker.exists()
+    assert "jaxtrail_planted" not in sys.modules
+
+
+def test_tampered_dataset_info_labels_and_summary_are_refused(tmp_path, monkeypatch):
+    install_fake_world(monkeypatch)
+    path = data.build("synthetic", tmp_path, preset="tiny", seed=0)
+    pristine = {name: (path / name).read_bytes() for name in
+                ("dataset_info.json", "label.labels.txt", SUMMARY_FILE, "features.json")}
+
+    def restore():
+        for name, content in pristine.items():
+            (path / name).write_bytes(content)
+
+    features = json.loads(pristine["features.json"])["featuresDict"]
+    cases = [
+        ("dataset_info.json", lambda d: d.update(features=features), r"dataset_info\.json: field features"),
+        ("dataset_info.json", lambda d: d.update(fileFormat="tfrecord"), r"dataset_info\.json: field fileFormat is 'tfrecord'"),
+        ("dataset_info.json", lambda d: d["splits"][0].update(filepathTemplate="../../x-{SHARD_X_OF_Y}"),
+         r"dataset_info\.json: field splits\[0\]\.filepathTemplate"),
+        (SUMMARY_FILE, lambda d: d.update(image_size=[6, "8"]), r"jaxtrail_summary\.json: field 'image_size'"),
+        (SUMMARY_FILE, lambda d: d.update(has_aerial=False), r"jaxtrail_summary\.json: field 'has_aerial'"),
+        # The summary says 8x8 images, features.json (untouched) says 6x8.
+        (SUMMARY_FILE, lambda d: d.update(image_size=[8, 8]), r"features\.json: field featuresDict\.features\.aerial"),
+    ]
+    for name, change, match in cases:
+        _tamper_json(path / name, change)
+        with pytest.raises(ValueError, match=match):
+            data.load(tmp_path, "train")
+        restore()
+    (path / "label.labels.txt").write_text("ML\nGS\nMR\nos.system\n")
+    with pytest.raises(ValueError, match=r"label\.labels\.txt: class names"):
+        data.info(tmp_path)
+    restore()
+    (path / "features.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"features\.json: not a JSON file"):
+        data.info(tmp_path)
+    restore()
+    assert len(data.load(tmp_path, "train")) == FAKE_SPLITS["train"]

@@ -39,12 +39,15 @@ from typing import Any, Iterator
 import numpy as np
 import tensorflow_datasets as tfds
 from etils import epath
+from tensorflow_datasets.core import writer as tfds_writer
+from tensorflow_datasets.proto import tf_example_pb2
 
 from jaxtrail import io
 from jaxtrail.labels import CLASS_NAMES, GS, NUM_CLASSES, check_labels
 from jaxtrail.data import folder as folder_layout
 from jaxtrail.data import idsia as idsia_layout
 from jaxtrail.data.images import check_image_size, read_image
+from jaxtrail.data.tree import SourceTree
 
 BUILDER_NAME = "paired_trails"
 VERSION = "1.0.0"
@@ -75,7 +78,12 @@ class PairedTrailsConfig(tfds.core.BuilderConfig):
       test_runs: IDSIA runs for ``test`` (None: the default split by run).
       fusion_runs: IDSIA runs for ``fusion`` (None: no fusion split).
       compress: zlib-compress the stored images (smaller files, slower reads).
-      num_workers: threads decoding real images (OpenCV releases the GIL).
+      num_workers: threads reading real images (OpenCV releases the GIL; JPEG decoding
+        itself is one at a time, as its warnings are read back, docs/DATA.md).
+      follow_external_links: read links in ``manual_dir`` whose target is outside it
+        (real sources; default: such a link is an error, docs/DATA.md).
+      allow_missing_classes: IDSIA only: accept a class with no frames, or a split of
+        one class (default: an error naming the missing class).
     """
 
     source: str = "synthetic"
@@ -87,6 +95,8 @@ class PairedTrailsConfig(tfds.core.BuilderConfig):
     fusion_runs: tuple[str, ...] | None = None
     compress: bool = False
     num_workers: int = 2
+    follow_external_links: bool = False
+    allow_missing_classes: bool = False
 
 
 def config_name(source: str, preset: str | None = None) -> str:
@@ -98,7 +108,9 @@ def config_name(source: str, preset: str | None = None) -> str:
 
 def make_config(source: str, *, preset: str = "quick", seed: int = 0, world=None,
                 image_size=None, test_runs=None, fusion_runs=None,
-                compress: bool = False, num_workers: int | None = None) -> PairedTrailsConfig:
+                compress: bool = False, num_workers: int | None = None,
+                follow_external_links: bool = False,
+                allow_missing_classes: bool = False) -> PairedTrailsConfig:
     """Validates build arguments and returns the config; raises ``ValueError`` naming the field."""
     if source not in SOURCES:
         raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
@@ -123,6 +135,10 @@ def make_config(source: str, *, preset: str = "quick", seed: int = 0, world=None
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     if source != "idsia" and (test_runs is not None or fusion_runs is not None):
         raise ValueError("test_runs / fusion_runs apply to source 'idsia' only")
+    if source != "idsia" and allow_missing_classes:
+        raise ValueError("allow_missing_classes applies to source 'idsia' only")
+    if source == "synthetic" and follow_external_links:
+        raise ValueError("follow_external_links applies to sources 'folder' and 'idsia' (they read files)")
     if num_workers is None:
         num_workers = max(1, min(4, os.cpu_count() or 1))
     if int(num_workers) < 1:
@@ -134,6 +150,8 @@ def make_config(source: str, *, preset: str = "quick", seed: int = 0, world=None
         source=source, preset=preset if source == "synthetic" else "", seed=int(seed), world=world,
         image_size=image_size, test_runs=as_runs(test_runs), fusion_runs=as_runs(fusion_runs),
         compress=bool(compress), num_workers=int(num_workers),
+        follow_external_links=bool(follow_external_links),
+        allow_missing_classes=bool(allow_missing_classes),
     )
 
 
@@ -168,6 +186,49 @@ class _SplitTally:
         }
 
 
+def features_dict(image_size, compress: bool, has_aerial: bool) -> tfds.features.FeaturesDict:
+    """The features of a ``paired_trails`` dataset (what ``features.json`` describes).
+
+    Args:
+      image_size: ``(H, W)`` of the stored images.
+      compress: zlib-compressed images.
+      has_aerial: an ``aerial`` image (False for ground-only IDSIA data).
+    """
+    height, width = (int(v) for v in image_size)
+    encoding = tfds.features.Encoding.ZLIB if compress else tfds.features.Encoding.NONE
+    image = lambda: tfds.features.Tensor(shape=(height, width, 3), dtype=np.uint8, encoding=encoding)
+    features = {
+        "ground": image(),
+        "label": tfds.features.ClassLabel(names=list(CLASS_NAMES)),
+        "location": tfds.features.Scalar(dtype=np.int32),
+        "limited_view": tfds.features.Scalar(dtype=np.bool_),
+        "alpha_deg": tfds.features.Scalar(dtype=np.float32),
+    }
+    if has_aerial:
+        features["aerial"] = image()
+    return tfds.features.FeaturesDict(features)
+
+
+def canonical_example_bytes(serialized: bytes) -> bytes:
+    """The same ``tf.train.Example`` serialized with its feature map sorted by key.
+
+    A protobuf map (the Example's ``features.feature``) is serialized in an order that
+    depends on a hash seed chosen per process, so one example serialized by two processes
+    differs in bytes though it decodes equal. Deterministic serialization sorts the map,
+    which makes a build's record files the same bytes for the same config (docs/DATA.md,
+    where it goes, and what a failed build leaves).
+    """
+    return tf_example_pb2.Example.FromString(serialized).SerializeToString(deterministic=True)
+
+
+class _CanonicalExampleWriter(tfds_writer.ExampleWriter):
+    """TFDS's example writer, fed each record in :func:`canonical_example_bytes` form."""
+
+    def write(self, path, examples):
+        return super().write(path, ((key, canonical_example_bytes(serialized))
+                                    for key, serialized in examples))
+
+
 class PairedTrails(tfds.core.GeneratorBasedBuilder):
     """Paired ground/aerial trail images (or ground-only IDSIA frames), TensorFlow-free."""
 
@@ -189,25 +250,15 @@ class PairedTrails(tfds.core.GeneratorBasedBuilder):
         self.layout_metadata: dict[str, Any] = {}
 
     # -- TFDS hooks ---------------------------------------------------------------
+    def _example_writer(self) -> tfds_writer.ExampleWriter:
+        return _CanonicalExampleWriter(file_format=self.info.file_format)
+
     def _info(self) -> tfds.core.DatasetInfo:
         config: PairedTrailsConfig = self.builder_config
-        height, width = config.image_size
-        encoding = tfds.features.Encoding.ZLIB if config.compress else tfds.features.Encoding.NONE
-        image = lambda: tfds.features.Tensor(shape=(height, width, 3), dtype=np.uint8,
-                                             encoding=encoding)
-        features = {
-            "ground": image(),
-            "label": tfds.features.ClassLabel(names=list(CLASS_NAMES)),
-            "location": tfds.features.Scalar(dtype=np.int32),
-            "limited_view": tfds.features.Scalar(dtype=np.bool_),
-            "alpha_deg": tfds.features.Scalar(dtype=np.float32),
-        }
-        if config.source != "idsia":
-            features["aerial"] = image()
         return tfds.core.DatasetInfo(
             builder=self,
             description="Cooperative trail following pairs (DL-Cooper / SF-Cooper), jaxtrail.",
-            features=tfds.features.FeaturesDict(features),
+            features=features_dict(config.image_size, config.compress, config.source != "idsia"),
             # Keep generation order: index i of a split is the i-th generated example.
             disable_shuffling=True,
             metadata=tfds.core.MetadataDict(build_arguments=_config_json(config)),
@@ -219,14 +270,24 @@ class PairedTrails(tfds.core.GeneratorBasedBuilder):
             preset = _world().PRESETS[config.preset]
             return {split: self._generate_examples(split=split) for split in preset.splits}
         manual_dir = Path(dl_manager.manual_dir)
+        tree = SourceTree(manual_dir, config.follow_external_links)
         if config.source == "folder":
-            records, location_names = folder_layout.scan_folder(manual_dir)
+            records, location_names = folder_layout.scan_folder(
+                manual_dir, follow_external_links=config.follow_external_links, skipped=tree.skipped)
             self.layout_metadata = {"location_names": location_names}
         else:
-            records = idsia_layout.scan_idsia(manual_dir, config.test_runs, config.fusion_runs)
+            records = idsia_layout.scan_idsia(
+                manual_dir, config.test_runs, config.fusion_runs,
+                follow_external_links=config.follow_external_links,
+                allow_missing_classes=config.allow_missing_classes, skipped=tree.skipped)
             self.layout_metadata = {
                 "runs": {split: sorted({r.run for r in recs}, key=int) for split, recs in records.items()}
             }
+        self.layout_metadata.update(tree.skipped_summary())
+        if tree.skipped:
+            logging.getLogger(__name__).warning(
+                "%s: skipped %d stray file(s) (Thumbs.db, desktop.ini, .DS_Store, hidden files), e.g. %s",
+                manual_dir, len(tree.skipped), ", ".join(self.layout_metadata["skipped_examples"][:3]))
         return {split: self._generate_examples(split=split, records=recs)
                 for split, recs in records.items()}
 
@@ -317,6 +378,8 @@ def _config_json(config: PairedTrailsConfig) -> dict:
         "test_runs": None if config.test_runs is None else list(config.test_runs),
         "fusion_runs": None if config.fusion_runs is None else list(config.fusion_runs),
         "compress": config.compress,
+        "follow_external_links": config.follow_external_links,
+        "allow_missing_classes": config.allow_missing_classes,
     }
 
 
@@ -378,7 +441,8 @@ def _build_lock(data_dir: Path, name: str):
 def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", seed: int = 0, world=None,
           manual_dir: str | os.PathLike | None = None, image_size=None, test_runs=None,
           fusion_runs=None, compress: bool = False, overwrite: bool = False,
-          num_workers: int | None = None) -> Path:
+          num_workers: int | None = None, follow_external_links: bool = False,
+          allow_missing_classes: bool = False) -> Path:
     """Builds a ``paired_trails`` dataset into ``data_dir``, atomically.
 
     Args:
@@ -394,6 +458,10 @@ def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", se
       compress: zlib-compress the stored images.
       overwrite: replace an existing dataset of the same config.
       num_workers: image decoding threads (real data).
+      follow_external_links: read links in ``manual_dir`` that point outside it (default:
+        such a link is an error naming it and its target).
+      allow_missing_classes: IDSIA: accept a camera (class) with no frames in any run, or
+        a split of one class (default: an error naming the missing class).
 
     Returns:
       The finished dataset folder ``<data_dir>/paired_trails/<config>/<version>``.
@@ -406,7 +474,8 @@ def build(source: str, data_dir: str | os.PathLike, *, preset: str = "quick", se
     """
     config = make_config(source, preset=preset, seed=seed, world=world, image_size=image_size,
                          test_runs=test_runs, fusion_runs=fusion_runs, compress=compress,
-                         num_workers=num_workers)
+                         num_workers=num_workers, follow_external_links=follow_external_links,
+                         allow_missing_classes=allow_missing_classes)
     if source == "synthetic":
         if manual_dir is not None:
             raise ValueError("manual_dir: the synthetic source reads no files; leave it out")
