@@ -197,9 +197,9 @@ class AnalysisConfig:
             raise ValueError(f"analysis.eq7_smoothing: must be >= 0, got {self.eq7_smoothing!r}")
 
     def thresholds(self):
-        from jaxtrail import surface
+        from jaxtrail import analysis
 
-        return surface.threshold_grid(self.threshold_steps)
+        return analysis.threshold_grid(self.threshold_steps)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jaxtrail.data as data
-from test_data_fixtures import FAKE_SPLITS, fake_split_arrays, install_fake_world
+from helpers import FAKE_SPLITS, fake_split_arrays, install_fake_world
 
 
 def _list_source(n: int, size=(4, 5)) -> list[dict]:

@@ -16,7 +16,7 @@ import pytest
 
 import jaxtrail.data as data
 from jaxtrail.data.builder import SUMMARY_FILE
-from test_data_fixtures import FAKE_SPLITS, fake_split_arrays, install_fake_world
+from helpers import FAKE_SPLITS, fake_split_arrays, install_fake_world
 
 
 def _files(root: Path) -> dict[str, bytes]:
@@ -60,8 +60,8 @@ def test_same_seed_gives_byte_identical_dataset(tmp_path, monkeypatch):
 
 _BUILD_IN_A_PROCESS = """
 import sys
-import test_data_fixtures
-sys.modules["jaxtrail.world"] = test_data_fixtures.make_fake_world()
+import helpers
+sys.modules["jaxtrail.world"] = helpers.make_fake_world()
 import jaxtrail.data as data
 data.build("synthetic", sys.argv[1], preset="tiny", seed=5)
 """

@@ -6,7 +6,7 @@ import pytest
 
 import jaxtrail.data as data
 from jaxtrail.data import builder
-from test_data_fixtures import make_folder_tree, tree_digest
+from helpers import make_folder_tree, tree_digest
 
 SIZE = (12, 16)
 

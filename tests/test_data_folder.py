@@ -13,7 +13,7 @@ import pytest
 import jaxtrail.data as data
 from jaxtrail.data import images
 from jaxtrail.labels import GS, ML, MR
-from test_data_fixtures import make_folder_tree, tree_digest, write_image
+from helpers import make_folder_tree, tree_digest, write_image
 
 SIZE = (12, 16)
 
@@ -216,7 +216,7 @@ def test_symlink_out_of_the_source_folder_is_refused_unless_allowed(tmp_path, tr
     shutil.move(tree / "test" / "lake", tmp_path / "lake")
     (tree / "test" / "lake").symlink_to(tmp_path / "lake")
     _expect_error(tmp_path / "x", tree, r"test.lake: symlink leaves the source folder")
-    from test_data_cli import _run
+    from helpers import run_data_command as _run
 
     assert _run(["data", "build", "--source", "folder", "--manual-dir", str(tree), "--data-dir",
                  str(tmp_path / "cli"), "--image-size", "4", "4", "--follow-external-links"]) == 0
@@ -282,7 +282,7 @@ def test_stray_files_are_skipped_and_counted(tmp_path, tree, capsys):
               "test/lake/ground/._c1.jpg", "train/.hidden-notes", ".DS_Store"]
     for name in strays:
         (tree / name).write_bytes(b"\x00junk")
-    from test_data_cli import _run
+    from helpers import run_data_command as _run
 
     assert _run(["data", "build", "--source", "folder", "--manual-dir", str(tree),
                  "--data-dir", str(tmp_path / "dd"), "--image-size", "4", "4"]) == 0

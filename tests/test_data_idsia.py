@@ -11,7 +11,7 @@ import pytest
 import jaxtrail.data as data
 from jaxtrail.data import idsia
 from jaxtrail.labels import GS, ML, MR
-from test_data_fixtures import tree_digest, write_image
+from helpers import tree_digest, write_image
 
 # Frame names in both styles, deliberately out of string order.
 FRAMES = {"lc": ["frame10", "frame9", "frame100"], "sc": ["00000002", "00000010", "00000001"],
@@ -108,7 +108,7 @@ def test_a_class_missing_in_every_run_is_named_unless_allowed(tmp_path):
                                          r"allow_missing_classes=True \(--allow-missing-classes\)"):
         data.build("idsia", tmp_path / "dd", manual_dir=root, image_size=(8, 8))
     assert data.find_datasets(tmp_path / "dd") == {}
-    from test_data_cli import _run
+    from helpers import run_data_command as _run
 
     assert _run(["data", "build", "--source", "idsia", "--manual-dir", str(root), "--data-dir",
                  str(tmp_path / "dd"), "--image-size", "8", "8", "--allow-missing-classes"]) == 0

@@ -4,7 +4,7 @@ import cv2
 import pytest
 
 from jaxtrail import configs, data, pipeline
-from test_data_fixtures import make_folder_tree
+from helpers import make_folder_tree
 
 SIZE = (12, 16)
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jaxtrail import figures, io, paper, report, surface
+from jaxtrail import analysis, figures, io, paper, report
 from jaxtrail.stages import analyze
 from jaxtrail.labels import GS, ML, MR
 
@@ -93,11 +93,11 @@ def make_run(root: Path, seed: int = 0, *, latency: bool = True) -> dict:
     np.savez(pred_dir / "fusion.npz", **fusion_split)
     manifest = {"combos": combos, "features_dir": str(features_dir), "train_split": "fusion"}
     (pred_dir / "manifest.json").write_text(json.dumps(manifest))
-    analysis = surface.analyze_predictions(arrays, manifest, thresholds=np.round(np.linspace(0.3, 1.0, 15), 6),
-                                           fusion_arrays=fusion_split, latency=LATENCY_SUMMARY if latency else None)
+    result = analysis.analyze_predictions(arrays, manifest, thresholds=np.round(np.linspace(0.3, 1.0, 15), 6),
+                                          fusion_arrays=fusion_split, latency=LATENCY_SUMMARY if latency else None)
     analysis_dir = root / "analysis"
     for file_name, key in zip(analyze.OUTPUT_FILES, ("surface", "theorems", "threshold")):
-        io.write_json(analysis_dir / file_name, analysis[key], compact=True)
+        io.write_json(analysis_dir / file_name, result[key], compact=True)
     if latency:
         runs = [{"name": f"{kind}_{'gated' if gated else 'always'}", "input": kind, "gated": gated,
                  "latency_s": (rng.random(30) * 0.002 + (0.004 if kind == "feature" else 0.002)).tolist(),
@@ -225,7 +225,7 @@ def test_every_number_in_report_is_in_its_sections_results(run):
 
 def test_theorem2_sentence_agrees_with_its_numbers():
     # l_g = 1 ms, l_extra = 3 ms, so always fusing costs l_f = 4 ms; mu = 0.8; the run measured 3.4 ms.
-    row = surface.theorem2_table(1e-3, 4e-3, 0.8, l_extra=3e-3, measured_s=3.4e-3)
+    row = analysis.theorem2_table(1e-3, 4e-3, 0.8, l_extra=3e-3, measured_s=3.4e-3)
     assert row["bound"] == pytest.approx(0.75) and not row["condition_holds"] and not row["predicted_faster"]
     assert row["papers_s"] == pytest.approx(4.2e-3) and row["reuse_s"] == pytest.approx(3.4e-3)
     assert row["measured_faster"] and row["follows"] == "reuse"
@@ -237,7 +237,7 @@ def test_theorem2_sentence_agrees_with_its_numbers():
     assert "follows the reuse decomposition l_g + mu l_extra = 3.40 ms" in text
     assert "(0.80 ms per decision on average)" in text  # mu l_g, counted twice by the papers' formula
     # The other way round: a measurement on the papers' line is said to be so.
-    row = surface.theorem2_table(1e-3, 4e-3, 0.5, l_extra=3e-3, measured_s=3.0e-3)
+    row = analysis.theorem2_table(1e-3, 4e-3, 0.5, l_extra=3e-3, measured_s=3.0e-3)
     text = report.render_section({"theorem2": {"threshold": 0.5, "source": "measured",
                                                "rows": [{"input": "feature", **row}]}}, "theorem2")
     assert row["condition_holds"] and "predicts the gate is faster" in text

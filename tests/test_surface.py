@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from jaxtrail import surface
+from jaxtrail import analysis, surface
 from jaxtrail.cli import analyze
 from jaxtrail.stages.analyze import OUTPUT_FILES
 from jaxtrail.labels import GS, ML, MR
@@ -342,4 +342,4 @@ def test_analysis_names_the_bad_key(tmp_path, key, value, message):
     bad[key] = np.array(arrays[key], copy=True)
     bad[key].reshape(-1)[0] = value
     with pytest.raises(ValueError, match=message):
-        surface.analyze_predictions(bad, None)
+        analysis.analyze_predictions(bad, None)

@@ -12,7 +12,7 @@ latency stage's ``summary.json``, and writes, atomically, into ``out_dir``:
 * ``threshold.json``: the run's eq. 7 threshold (chosen by ``jaxtrail fuse`` on the
   heads' training split) with its curves.
 
-The work is ``jaxtrail.surface.analyze_predictions``; this module does the I/O.
+The work is ``jaxtrail.analysis.analyze_predictions``; this module does the I/O.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ def analyze_dir(pred_dir, out_dir, *, thresholds=None, latency_summary=None, log
     ``latency_summary`` is the latency stage's ``summary.json`` path (None: Theorem 2
     with the papers' latencies).
     """
-    from jaxtrail import io, surface  # imported here so `jaxtrail --help` stays fast
+    from jaxtrail import analysis, io  # imported here so `jaxtrail --help` stays fast
 
     arrays, manifest = load_predictions(pred_dir)
     fusion_path, threshold_path = Path(pred_dir) / "fusion.npz", Path(pred_dir) / "threshold.json"
@@ -65,7 +65,7 @@ def analyze_dir(pred_dir, out_dir, *, thresholds=None, latency_summary=None, log
         if not path.is_file():
             raise FileNotFoundError(f"--latency: {path} does not exist")
         latency = io.read_json(path, "--latency")
-    result = surface.analyze_predictions(arrays, manifest, thresholds=thresholds, fusion_arrays=fusion_arrays,
+    result = analysis.analyze_predictions(arrays, manifest, thresholds=thresholds, fusion_arrays=fusion_arrays,
                                          threshold_choice=choice, latency=latency)
     out = Path(out_dir)
     for name, key in zip(OUTPUT_FILES, ("surface", "theorems", "threshold")):

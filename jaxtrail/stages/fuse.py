@@ -19,7 +19,7 @@ import os
 import jax
 import numpy as np
 
-from jaxtrail import contracts, fusion, io, labels, surface
+from jaxtrail import analysis, contracts, fusion, io, labels
 from jaxtrail.configs import AnalysisConfig, FusionConfig
 
 _log = logging.getLogger(__name__)
@@ -147,7 +147,7 @@ def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = Fu
         "root_seed": seed,
         "fusion_config": dataclasses.asdict(fusion_cfg),
     }
-    choice = surface.choose_threshold(train, train_split, analysis_cfg.thresholds(),
+    choice = analysis.choose_threshold(train, train_split, analysis_cfg.thresholds(),
                                       smoothing=analysis_cfg.eq7_smoothing)
     extra["threshold"] = choice["threshold"]
     extra["out_of_fold_folds"] = fusion_cfg.out_of_fold_folds

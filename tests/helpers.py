@@ -114,3 +114,16 @@ def make_folder_tree(root: Path, layout=None) -> Path:
                 value += 7
             (base / "labels.csv").write_text("\n".join(lines) + "\n")
     return root
+
+
+def run_data_command(argv: list[str]) -> int:
+    """Parses with only the data command registered (other stages are not needed)."""
+    import argparse
+
+    from jaxtrail.cli import data as data_command
+
+    parser = argparse.ArgumentParser(prog="jaxtrail")
+    subparsers = parser.add_subparsers(dest="command", required=True)
+    data_command.register(subparsers)
+    args = parser.parse_args(argv)
+    return args.func(args)

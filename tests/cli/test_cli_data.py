@@ -2,23 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import pytest
 
 import jaxtrail.data as data
-from jaxtrail.cli import data as data_command
-from test_data_fixtures import install_fake_world, make_folder_tree
-
-
-def _run(argv: list[str]) -> int:
-    """Parses with only the data command registered (other stages are not needed)."""
-    parser = argparse.ArgumentParser(prog="jaxtrail")
-    subparsers = parser.add_subparsers(dest="command", required=True)
-    data_command.register(subparsers)
-    args = parser.parse_args(argv)
-    return args.func(args)
+from helpers import install_fake_world, make_folder_tree, run_data_command
 
 
 def test_cli_is_registered():
@@ -29,29 +18,29 @@ def test_cli_is_registered():
 
 def test_build_and_info_synthetic(tmp_path, monkeypatch, capsys):
     install_fake_world(monkeypatch)
-    assert _run(["data", "build", "--source", "synthetic", "--preset", "tiny", "--seed", "2",
+    assert run_data_command(["data", "build", "--source", "synthetic", "--preset", "tiny", "--seed", "2",
                  "--data-dir", str(tmp_path)]) == 0
     assert "built" in capsys.readouterr().out
-    assert _run(["data", "info", "--data-dir", str(tmp_path)]) == 0
+    assert run_data_command(["data", "info", "--data-dir", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "synthetic_tiny" in out and "seed 2" in out
     assert any(line.split()[:2] == ["train", "10"] for line in out.splitlines())
-    assert _run(["data", "info", "--data-dir", str(tmp_path), "--json"]) == 0
+    assert run_data_command(["data", "info", "--data-dir", str(tmp_path), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["splits"]["fusion"]["num_examples"] == 5
     with pytest.raises(FileExistsError):
-        _run(["data", "build", "--source", "synthetic", "--preset", "tiny",
+        run_data_command(["data", "build", "--source", "synthetic", "--preset", "tiny",
               "--data-dir", str(tmp_path)])
 
 
 def test_build_folder_from_the_command_line(tmp_path, capsys):
     tree = make_folder_tree(tmp_path / "pairs")
-    assert _run(["data", "build", "--source", "folder", "--manual-dir", str(tree),
+    assert run_data_command(["data", "build", "--source", "folder", "--manual-dir", str(tree),
                  "--data-dir", str(tmp_path / "dd"), "--image-size", "10", "12", "--compress"]) == 0
     assert data.load(tmp_path / "dd", "train")[0]["ground"].shape == (10, 12, 3)
     assert "folder" in capsys.readouterr().out
     with pytest.raises(SystemExit):
-        _run(["data", "build", "--source", "idsia", "--test-runs", "--data-dir", "x"])
+        run_data_command(["data", "build", "--source", "idsia", "--test-runs", "--data-dir", "x"])
 
 
 def test_cli_errors_are_reported_not_raised(tmp_path, capsys):
