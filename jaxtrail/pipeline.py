@@ -344,7 +344,7 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
         step("report", _report_stage(stages, cfg, out, data_dir, features, predictions, analysis, latency))
     finally:
         bar.close()
-    summary = {"out": str(out), "stages": {k: str(v) for k, v in folders.items()},
+    summary = {"out": str(out), "stages": {k: str(v) for k, v in folders.items()}, "data_dir": str(data_dir),
                "ran": stages.ran, "skipped": stages.skipped, "config": cfg.to_dict()}
     _write_json(out / "stages.json", summary)
     log(f"reproduce: {len(stages.ran)} stage(s) ran, {len(stages.skipped)} cached; report: {out / 'REPORT.md'}")

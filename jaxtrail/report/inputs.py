@@ -50,12 +50,39 @@ def _walk(root: str, max_depth: int = 4):
         yield folder, set(files)
 
 
+def _from_stages_json(run_dir: str) -> RunPaths | None:
+    """The stage folders ``stages.json`` records, or None without a usable one."""
+    path = os.path.join(run_dir, "stages.json")
+    if not os.path.isfile(path):
+        return None
+    recorded = io.read_json(path, "stages")
+    stages = recorded.get("stages", {}) if isinstance(recorded, dict) else {}
+    if not isinstance(stages, dict) or not {"fuse", "analyze"} <= set(stages):
+        return None
+
+    out = str(recorded.get("out", ""))
+
+    def local(folder):  # recorded relative to where the run started (under "out"), or absolute
+        if folder is None or os.path.isabs(folder) or os.path.exists(folder):
+            return folder
+        inside = os.path.relpath(folder, out) if out else os.path.basename(folder)
+        return os.path.join(run_dir, inside)
+
+    latency = stages.get("latency")
+    return RunPaths(predictions_dir=local(stages["fuse"]), analysis_dir=local(stages["analyze"]),
+                    features_dir=local(stages.get("extract")),
+                    latency_file=None if latency is None else os.path.join(local(latency), "latency.json"),
+                    data_dir=local(recorded.get("data_dir")))
+
+
 def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis_dir: str | None = None,
                    features_dir: str | None = None, latency_file: str | None = None,
                    data_dir: str | None = None) -> RunPaths:
-    """Finds the stage outputs under ``run_dir`` by their files; arguments override.
+    """Finds the stage outputs of a run; arguments override.
 
-    A predictions dir holds ``manifest.json`` and ``test.npz``; an analysis dir the
+    A ``jaxtrail reproduce`` run is located from its ``stages.json`` (the folder of each
+    stage of the latest reproduction). A folder without one (stages run by hand, e.g.
+    ``jaxtrail fuse`` and ``jaxtrail analyze``) is searched by files: a predictions dir holds ``manifest.json`` and ``test.npz``; an analysis dir the
     three ``jaxtrail analyze`` files; a features dir ``meta.json`` and ``test.npz``;
     the latency file is a ``latency*.json`` or ``fig12*.json`` (a file with every input
     kind before one kind's ``latency_<kind>.json``). Hidden folders (a stage's temporary
@@ -66,6 +93,13 @@ def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis
     """
     if not os.path.isdir(run_dir):
         raise ValueError(f"run dir {run_dir!r} is not a folder")
+    recorded = _from_stages_json(run_dir)
+    if recorded is not None:
+        return RunPaths(predictions_dir=predictions_dir or recorded.predictions_dir,
+                        analysis_dir=analysis_dir or recorded.analysis_dir,
+                        features_dir=features_dir or recorded.features_dir,
+                        latency_file=latency_file or recorded.latency_file,
+                        data_dir=data_dir or recorded.data_dir)
     found: dict[str, list[tuple[float, str]]] = {"predictions": [], "analysis": [], "features": [], "latency": []}
     for folder, files in _walk(run_dir):
         if {"manifest.json", "test.npz"} <= files:

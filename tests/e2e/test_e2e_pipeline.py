@@ -2,11 +2,13 @@
 
 import json
 import os
+import shutil
 import stat
 
 import pytest
 
 from jaxtrail import configs, pipeline, world
+from jaxtrail.report import inputs as report_inputs
 
 SMOKE = world.Preset(
     name="smoke",
@@ -88,6 +90,14 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
         always = next(r for r in fig12["runs"] if r["input"] == kind and not r["gated"])["latency_s"]
         assert row["l_f"] == pytest.approx(sum(always) / len(always))  # Theorem 2's l_f: the ungated mean
     assert results["theorem1"]["prediction"]  # Theorem 1 predicted from the fusion split
+
+    # The resolved config is in the run folder, and the run restarts from it.
+    assert configs.load(out / "config.json") == cfg
+    # The report's run finder follows stages.json, not the newest folder that looks like a stage's.
+    decoy = out / "zz-copy-of-fuse"
+    shutil.copytree(out / stages["fuse"], decoy)
+    assert report_inputs.find_run_paths(str(out)).predictions_dir == str(out / stages["fuse"])
+    shutil.rmtree(decoy)
 
     unreadable = [p for p in _unreadable(out) if "/.xla-cache" not in p]  # XLA's private cache aside
     assert not unreadable, unreadable[:10]
