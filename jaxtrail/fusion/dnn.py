@@ -48,7 +48,7 @@ import optax
 
 from jaxtrail import paper
 from jaxtrail.fusion._common import check_inputs, check_views, first_argmax, one_hot
-from jaxtrail.fusion.head import Head, make_head
+from jaxtrail.fusion.head import Convergence, Head, make_head
 from jaxtrail.labels import NUM_CLASSES
 
 
@@ -324,13 +324,26 @@ def predict_labels(params: DNNParams, inputs) -> jax.Array:
     return first_argmax(predict(params, inputs))
 
 
+def convergence(info: DNNInfo, hparams: DNNHParams | None = None, *, config: DNNConfig = DNNConfig()) -> Convergence:
+    """Epochs, the spread of the training error over the last ``window`` epochs (the early
+    stop's measure), and whether the early stop fired."""
+    window = min(config.window, config.max_epochs)
+    span = window + 1
+    start = jnp.maximum(info.epochs - window, 0)
+    recent = jax.lax.dynamic_slice(info.loss_history, (start,), (span,))
+    recent = jnp.where(jnp.arange(span) + start <= info.epochs, recent, recent[0])
+    return Convergence(steps=info.epochs, residual=jnp.max(recent) - jnp.min(recent),
+                       converged=info.stopped_early)
+
+
 def head(config: DNNConfig = DNNConfig()) -> Head:
     """The DNN as a :class:`jaxtrail.fusion.head.Head` with its static ``config`` bound."""
     if not isinstance(config, DNNConfig):
         raise ValueError(f"config must be a DNNConfig, got {type(config).__name__}")
     return make_head("dnn", init=functools.partial(init, config=config),
                      fit_with_info=functools.partial(fit_with_info, config=config), predict=predict,
-                     default_hparams=default_hparams, uses_key=True, scores_are_probabilities=True)
+                     default_hparams=default_hparams, convergence=functools.partial(convergence, config=config),
+                     uses_key=True, scores_are_probabilities=True)
 
 
 __all__ = [
@@ -338,14 +351,15 @@ __all__ = [
     "DNNHParams",
     "DNNInfo",
     "DNNParams",
+    "convergence",
     "default_hparams",
     "fit",
     "fit_with_info",
     "head",
     "init",
     "loss",
-    "stopped_decreasing",
     "penalty",
     "predict",
     "predict_labels",
+    "stopped_decreasing",
 ]

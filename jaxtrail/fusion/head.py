@@ -20,6 +20,23 @@ import jax
 from jaxtrail.fusion._common import first_argmax
 
 
+class Convergence(NamedTuple):
+    """How a fit ended, the same three numbers for every head (per member under ``vmap``).
+
+    Attributes:
+      steps: ``Int[Array, ""]`` solver steps: SMO steps of the three problems (SVM),
+        L-BFGS iterations (SOFTMAX), epochs (DNN).
+      residual: ``Float[Array, ""]`` what the stopping rule compares with its ``tol``:
+        the largest KKT gap (SVM), the gradient norm (SOFTMAX), the spread of the
+        training error over the last window of epochs (DNN).
+      converged: ``Bool[Array, ""]`` the stopping rule fired (not the step cap).
+    """
+
+    steps: jax.Array
+    residual: jax.Array
+    converged: jax.Array
+
+
 class Head(NamedTuple):
     """A fusion head as pure functions (static options already bound).
 
@@ -37,6 +54,7 @@ class Head(NamedTuple):
         SVM the softmax of its decision values (same argmax, not calibrated).
       predict_labels: ``(params, inputs) -> Int[Array, "m"]`` the first argmax.
       default_hparams: ``() -> hparams``, the papers' values (a NamedTuple of arrays).
+      convergence: ``(info, hparams) -> Convergence`` from ``fit_with_info``'s info.
       uses_key: False when ``fit`` ignores the key (the SVM): one fit serves every seed.
       scores_are_probabilities: whether ``predict`` returns probabilities.
     """
@@ -49,11 +67,12 @@ class Head(NamedTuple):
     predict_proba: Callable
     predict_labels: Callable
     default_hparams: Callable
+    convergence: Callable
     uses_key: bool
     scores_are_probabilities: bool
 
 
-def make_head(name: str, *, init, fit_with_info, predict, default_hparams, uses_key: bool,
+def make_head(name: str, *, init, fit_with_info, predict, default_hparams, convergence, uses_key: bool,
               scores_are_probabilities: bool) -> Head:
     """Builds a :class:`Head` from a module's functions (static options already bound)."""
 
@@ -69,7 +88,7 @@ def make_head(name: str, *, init, fit_with_info, predict, default_hparams, uses_
 
     return Head(name=name, init=init, fit=fit, fit_with_info=fit_with_info, predict=predict,
                 predict_proba=predict_proba, predict_labels=predict_labels, default_hparams=default_hparams,
-                uses_key=uses_key, scores_are_probabilities=scores_are_probabilities)
+                convergence=convergence, uses_key=uses_key, scores_are_probabilities=scores_are_probabilities)
 
 
-__all__ = ["Head", "make_head"]
+__all__ = ["Convergence", "Head", "make_head"]

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import optax
 
 from jaxtrail.fusion._common import check_inputs, check_views, first_argmax, join_views, one_hot
-from jaxtrail.fusion.head import Head, make_head
+from jaxtrail.fusion.head import Convergence, Head, make_head
 from jaxtrail.labels import NUM_CLASSES
 
 
@@ -196,16 +196,27 @@ def predict_labels(params: SoftmaxParams, inputs) -> jax.Array:
     return first_argmax(predict(params, inputs))
 
 
+def convergence(info: SoftmaxInfo, hparams: SoftmaxHParams | None = None) -> Convergence:
+    """L-BFGS iterations, the final gradient norm, and whether the stopping rule fired before
+    ``max_steps`` (the loop stops once the gradient norm at an iterate is below ``tol``; the
+    norm reported is the one after that iterate's last update, which may be slightly above)."""
+    hp = _as_arrays(default_hparams() if hparams is None else hparams)
+    return Convergence(steps=info.steps, residual=info.grad_norm,
+                       converged=(info.steps < hp.max_steps) | (info.grad_norm < hp.tol))
+
+
 def head() -> Head:
     """SOFTMAX as a :class:`jaxtrail.fusion.head.Head` (it has no static options)."""
     return make_head("softmax", init=init, fit_with_info=fit_with_info, predict=predict,
-                     default_hparams=default_hparams, uses_key=True, scores_are_probabilities=True)
+                     default_hparams=default_hparams, convergence=convergence, uses_key=True,
+                     scores_are_probabilities=True)
 
 
 __all__ = [
     "SoftmaxHParams",
     "SoftmaxInfo",
     "SoftmaxParams",
+    "convergence",
     "default_hparams",
     "fit",
     "fit_with_info",

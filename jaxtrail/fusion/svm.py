@@ -58,7 +58,7 @@ from jaxtrail.fusion._common import (
     first_argmax,
     join_views,
 )
-from jaxtrail.fusion.head import Head, make_head
+from jaxtrail.fusion.head import Convergence, Head, make_head
 from jaxtrail.labels import NUM_CLASSES
 
 # libsvm's TAU: floor for the curvature a_ij of a working pair.
@@ -655,6 +655,19 @@ def init(key, input_dims, hparams: SVMHParams | None = None) -> SVMParams:
                      intercept=jnp.zeros((NUM_CLASSES,), jnp.float32), gamma=hp.gamma)
 
 
+#: Slack on ``tol`` in :func:`convergence`: float32 leaves a floor near 1e-3 on the exact
+#: KKT gap at C = 5e3 (module docstring), so a gap up to twice ``tol`` counts as converged.
+GAP_SLACK = 2.0
+
+
+def convergence(info: SVMInfo, hparams: SVMHParams | None = None) -> Convergence:
+    """Steps of the three problems, the largest exact KKT gap, and whether it is within
+    ``GAP_SLACK * tol``."""
+    hp = _as_arrays(default_hparams() if hparams is None else hparams)
+    residual = jnp.max(info.gap)
+    return Convergence(steps=jnp.sum(info.iterations), residual=residual, converged=residual <= GAP_SLACK * hp.tol)
+
+
 def head(*, kernel: str = "auto", shrinking: bool = True) -> Head:
     """The SVM as a :class:`jaxtrail.fusion.head.Head` with its static options bound.
 
@@ -666,7 +679,7 @@ def head(*, kernel: str = "auto", shrinking: bool = True) -> Head:
         raise ValueError(f"kernel must be 'auto', 'precomputed' or 'columns', got {kernel!r}")
     return make_head("svm", init=init,
                      fit_with_info=functools.partial(fit_with_info, kernel=kernel, shrinking=bool(shrinking)),
-                     predict=predict, default_hparams=default_hparams, uses_key=False,
+                     predict=predict, default_hparams=default_hparams, convergence=convergence, uses_key=False,
                      scores_are_probabilities=False)
 
 
@@ -674,6 +687,7 @@ __all__ = [
     "SVMHParams",
     "SVMInfo",
     "SVMParams",
+    "convergence",
     "default_hparams",
     "fit",
     "fit_with_info",
