@@ -39,6 +39,7 @@ __all__ = [
     "plot_latency",
     "plot_limited_view",
     "plot_samples",
+    "plot_sweep",
     "plot_threshold_choice",
     "plot_threshold_surface",
     "write_figures",
@@ -284,6 +285,45 @@ FIGURES: dict[str, FigureSpec] = {
         "Green: right, red: wrong; limited-view pairs are captioned in red.",
         lambda r, i, p: plot_samples(r, i, p), needs="images"),
 }
+
+
+def plot_sweep(summary: Mapping[str, Any], path: str) -> str:
+    """Best-threshold accuracy of a sweep over its grid (mean over seeds), as a heat map.
+
+    ``summary`` is a sweep's ``summary.json`` (:mod:`jaxtrail.stages.sweep`): ``names``
+    (one or two swept hyperparameters; more are shown as a list of points), ``points``
+    (one dict per grid point with the values, ``best_accuracy_mean``).
+    """
+    names, points = list(summary["names"]), summary["points"]
+    accuracy = np.asarray([p["best_accuracy_mean"] for p in points], float) * 100.0
+    figure = Figure(figsize=(6.4, 4.6))
+    ax = figure.add_subplot()
+    if len(names) == 2:
+        rows = sorted({p[names[0]] for p in points})
+        cols = sorted({p[names[1]] for p in points})
+        grid = np.full((len(rows), len(cols)), np.nan)
+        for p, a in zip(points, accuracy):
+            grid[rows.index(p[names[0]]), cols.index(p[names[1]])] = a
+        image = ax.imshow(grid, cmap="viridis", aspect="auto", origin="lower")
+        ax.set_xticks(range(len(cols)), [f"{c:g}" for c in cols])
+        ax.set_yticks(range(len(rows)), [f"{r:g}" for r in rows])
+        ax.set_xlabel(names[1])
+        ax.set_ylabel(names[0])
+        for i in range(len(rows)):
+            for j in range(len(cols)):
+                if np.isfinite(grid[i, j]):
+                    ax.text(j, i, f"{grid[i, j]:.1f}", ha="center", va="center", color="white", fontsize=8)
+    else:
+        labels = [", ".join(f"{n}={p[n]:g}" for n in names) or "defaults" for p in points]
+        image = ax.imshow(accuracy[None, :], cmap="viridis", aspect="auto")
+        ax.set_xticks(range(len(labels)), labels, rotation=45, ha="right")
+        ax.set_yticks([])
+        for j, a in enumerate(accuracy):
+            ax.text(j, 0, f"{a:.1f}", ha="center", va="center", color="white", fontsize=8)
+    figure.colorbar(image, ax=ax, label="accuracy at the best threshold (%)")
+    ax.set_title(f"{summary['head']} on {summary['input']} inputs: {summary['seeds']} seed(s) per point, "
+                 "basic test set", fontsize=9)
+    return _save(figure, path)
 
 
 def write_figures(results: Mapping[str, Any], images: Mapping[str, np.ndarray] | None, out_dir: str) -> dict:

@@ -436,9 +436,3 @@ def accuracy_surface(
         return _accuracy_pass(*args, n_locations=int(n_locations), lead=lead)
     accuracy = _accuracy_pass(*args, n_locations=int(n_locations), lead=None)
     return accuracy[:batch].reshape(lead + accuracy.shape[1:])
-
-
-# ---------------------------------------------------------------------------------
-# The analysis of a fusion stage's predictions (``jaxtrail analyze``).
-
-#: The gate thresholds of the surface and the candidates of the eq. 7 choice: 0.00, 0.01, ..., 1.00.

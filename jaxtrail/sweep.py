@@ -90,7 +90,7 @@ class SweepResult(NamedTuple):
     compile_seconds: float
 
     def not_converged(self) -> list[int]:
-        """Indices of the members whose solver stopped at its step cap."""
+        """Indices of the members whose solver did not converge (it stopped at its cap)."""
         return [int(i) for i in np.flatnonzero(~np.asarray(self.convergence.converged))]
 
     def rows(self) -> list[dict]:
@@ -263,8 +263,8 @@ def sweep(head: Head, key, train_views, train_labels, test_views, test_labels, *
     stuck = out.not_converged()
     if stuck:
         described = ", ".join(_describe(group, i, out.convergence) for i in stuck[:10])
-        _log.warning(f"sweep: {len(stuck)} of {k} {head.name} member(s) stopped at the step cap without "
-                     f"converging: {described}{' ...' if len(stuck) > 10 else ''}")
+        _log.warning(f"sweep: {len(stuck)} of {k} {head.name} member(s) did not converge "
+                     f"(their solver stopped at its step or round cap): {described}{' ...' if len(stuck) > 10 else ''}")
     return out
 
 

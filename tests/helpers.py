@@ -127,3 +127,15 @@ def run_data_command(argv: list[str]) -> int:
     data_command.register(subparsers)
     args = parser.parse_args(argv)
     return args.func(args)
+
+
+def decision_data(seed, n, noise=1.6, views=2):
+    """Per-view probability triples of a noisy classifier (~80% accurate each), and the labels."""
+    rng = np.random.default_rng(seed)
+    labels = rng.integers(0, 3, n).astype(np.int32)
+    out = []
+    for _ in range(views):
+        logits = 2.0 * np.eye(3)[labels] + noise * rng.standard_normal((n, 3))
+        probs = np.exp(logits)
+        out.append((probs / probs.sum(1, keepdims=True)).astype(np.float32))
+    return tuple(out), labels

@@ -12,23 +12,13 @@ from sklearn.linear_model import LogisticRegression
 
 from jaxtrail import cli, fusion
 from jaxtrail.fusion import dnn, softmax
+from helpers import decision_data
 
 
 
 
 
 SMALL = dnn.DNNConfig(transform_units=8, fusion_units=8, max_epochs=25, batch_size=32)
-
-
-def decision_data(seed, n, views=2):
-    rng = np.random.default_rng(seed)
-    labels = rng.integers(0, 3, n).astype(np.int32)
-    out = []
-    for _ in range(views):
-        logits = 2.0 * np.eye(3)[labels] + 1.6 * rng.standard_normal((n, 3))
-        probs = np.exp(logits)
-        out.append((probs / probs.sum(1, keepdims=True)).astype(np.float32))
-    return tuple(out), labels
 
 
 softmax_fit = jax.jit(softmax.fit_with_info)

@@ -9,18 +9,7 @@ from sklearn.multiclass import OneVsRestClassifier
 from sklearn.svm import SVC
 
 from jaxtrail.fusion import svm
-
-
-def decision_data(seed, n, noise=1.6, views=2):
-    """Per-view probability triples of a noisy classifier (~80% accurate each)."""
-    rng = np.random.default_rng(seed)
-    labels = rng.integers(0, 3, n).astype(np.int32)
-    out = []
-    for _ in range(views):
-        logits = 2.0 * np.eye(3)[labels] + noise * rng.standard_normal((n, 3))
-        probs = np.exp(logits)
-        out.append((probs / probs.sum(1, keepdims=True)).astype(np.float32))
-    return tuple(out), labels
+from helpers import decision_data
 
 
 def feature_data(seed, n, dim=48):

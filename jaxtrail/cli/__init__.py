@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "jaxtrail.cli.train",
     "jaxtrail.cli.fuse",
     "jaxtrail.cli.analyze",
+    "jaxtrail.cli.sweep",
 )
 QUIET, VERBOSE = ("-q", "--quiet"), ("-v", "--verbose")
 

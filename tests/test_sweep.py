@@ -1,0 +1,126 @@
+"""Sweeps: every member equals its separate fit, hparams are traced, non-convergence is named."""
+
+import json
+import logging
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from helpers import decision_data
+from jaxtrail import cli, fusion, surface, sweep
+from jaxtrail.fusion import dnn
+
+TRAIN, TEST = decision_data(0, 150), decision_data(1, 90)
+
+
+def _separate(head, members, i):
+    hp = jax.tree.map(lambda a: a[i], members.hparams)
+    params = jax.jit(head.fit)(members.keys[i], TRAIN[0], jnp.asarray(TRAIN[1]), hp)
+    return np.asarray(head.predict(params, TEST[0]))
+
+
+def _sweep(head, **kwargs):
+    return sweep.sweep(head, jax.random.key(3), TRAIN[0], TRAIN[1], TEST[0], TEST[1], ground_probs=TEST[0][0],
+                       **kwargs)
+
+
+@pytest.mark.parametrize("name, grid, seeds", [
+    ("softmax", {"l2": [1e-4, 1e-2]}, 2),
+    ("svm", {"C": [1.0, 100.0], "gamma": [0.005, 0.5]}, 1),
+    ("dnn", {"learning_rate": [0.7, 0.2]}, 2),
+    ("dnn", {"tol": [1e-5, 0.2]}, 2),  # the second stops early: and stays stopped, as alone
+])
+def test_every_member_equals_its_separate_fit(name, grid, seeds):
+    config = dnn.DNNConfig(max_epochs=24, window=4, batch_size=64)
+    head = fusion.make(name, **({"config": config} if name == "dnn" else {}))
+    result = _sweep(head, grid=grid, seeds=seeds, thresholds=[0.5, 0.8, 1.0])
+    k = int(np.prod([len(v) for v in grid.values()])) * seeds
+    assert result.members.size == k and result.scores.shape == (k, 90, 3)
+    for i in range(k):
+        alone = _separate(head, result.members, i)
+        np.testing.assert_array_equal(result.pred[i], alone.argmax(1), err_msg=f"member {i}")
+        # The SVM's decision values agree to its stopping tolerance (KKT gap 1e-3), the others' closely.
+        tol = 2e-3 if name == "svm" else 1e-4
+        np.testing.assert_allclose(result.scores[i], alone, rtol=tol, atol=tol, err_msg=f"member {i}")
+    # The surface of all members is the surface kernel's on their predictions.
+    direct = surface.gated_surface(TEST[0][0].max(1), TEST[0][0].argmax(1).astype(np.int32), result.pred,
+                                   TEST[1], np.full(90, -1, np.int32), np.asarray([0.5, 0.8, 1.0]), 0)
+    np.testing.assert_allclose(result.surface.accuracy, direct.accuracy, atol=1e-6)
+    assert len(result.rows()) == k * 3 * 1
+    if "tol" in grid:
+        steps = np.asarray(result.convergence.steps)
+        assert steps[0] == 24 and steps[-1] < 24 and bool(result.convergence.converged[-1]), steps
+
+
+def test_members_are_grid_points_times_seeds_and_values_are_traced():
+    head = fusion.make("softmax")
+    traced = head._replace(fit_with_info=chex.assert_max_traces(head.fit_with_info, n=1))
+    chex.clear_trace_counter()
+    first = _sweep(traced, grid={"l2": [1e-4, 1e-3]}, seeds=2)
+    np.testing.assert_array_equal(first.members.seed, [0, 1, 0, 1])
+    np.testing.assert_allclose(first.members.values["l2"], [1e-4, 1e-4, 1e-3, 1e-3])
+    # Seed s of every grid point shares one key: the grid points differ only by their values.
+    np.testing.assert_array_equal(jax.random.key_data(first.members.keys[0]),
+                                  jax.random.key_data(first.members.keys[2]))
+    second = _sweep(traced, grid={"l2": [0.05, 0.5]}, seeds=2)  # new values, same shapes: no new trace
+    assert not np.array_equal(first.scores, second.scores)
+
+
+def test_non_convergence_is_named(caplog):
+    head = fusion.make("svm")
+    capped = {"C": [1.0, 5e3]}
+    with caplog.at_level(logging.WARNING, logger="jaxtrail.sweep"):
+        result = sweep.sweep(head, jax.random.key(0), TRAIN[0], TRAIN[1], TEST[0], TEST[1],
+                             ground_probs=TEST[0][0], grid=capped, seeds=1,
+                             thresholds=1.0)  # a scalar threshold is one threshold
+    assert result.thresholds.shape == (1,)
+    assert result.not_converged() == []  # the papers' settings converge on this data
+    tiny = head._replace(default_hparams=lambda: fusion.svm.default_hparams()._replace(
+        max_iter=jnp.asarray(3, jnp.int32), refreshes=jnp.asarray(0, jnp.int32)))
+    with caplog.at_level(logging.WARNING, logger="jaxtrail.sweep"):
+        stuck = _sweep(tiny, grid=capped, seeds=1)
+    assert stuck.not_converged() == [0, 1]
+    assert "2 of 2 svm member(s) did not converge" in caplog.text and "#1 (C=5000" in caplog.text
+
+
+def test_bad_arguments_are_named():
+    head = fusion.make("softmax")
+    with pytest.raises(ValueError, match=r"grid: softmax has no hyperparameter \['C'\]"):
+        _sweep(head, grid={"C": [1.0]})
+    with pytest.raises(ValueError, match="seeds"):
+        _sweep(head, seeds=0)
+    with pytest.raises(ValueError, match="grid: 'l2' needs a non-empty list"):
+        _sweep(head, grid={"l2": []})
+    with pytest.raises(ValueError, match=r"ground_probs: expected shape \(90, 3\)"):
+        sweep.sweep(head, jax.random.key(0), TRAIN[0], TRAIN[1], TEST[0], TEST[1], ground_probs=TRAIN[0][0])
+    with pytest.raises(ValueError, match="n_locations"):
+        _sweep(head, n_locations=-1)
+    assert sweep.parse_grid(["C=1,10", "gamma=0.5"]) == {"C": [1.0, 10.0], "gamma": [0.5]}
+    for bad in (["C"], ["C=a,b"], ["C=1", "C=2"], ["=1"]):
+        with pytest.raises(ValueError, match="--grid"):
+            sweep.parse_grid(bad)
+
+
+def test_sweep_command_writes_its_files(tmp_path):
+    features = tmp_path / "features"
+    features.mkdir()
+    for split, (views, labels) in (("fusion", TRAIN), ("test", TEST)):
+        n = labels.shape[0]
+        np.savez(features / f"{split}.npz", ground_probs=views[0], aerial_probs=views[1],
+                 ground_confidence=views[0].max(1), ground_features=views[0], aerial_features=views[1],
+                 label=labels, location=np.arange(n, dtype=np.int32) // 10, limited_view=np.arange(n) >= n - 20,
+                 index=np.arange(n, dtype=np.int32))
+    out = tmp_path / "sweep"
+    assert cli.main(["sweep", "--features", str(features), "--head", "softmax", "--input", "decision",
+                     "--grid", "l2=1e-4,1e-2", "--seeds", "2", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["members"] == 4 and [p["l2"] for p in summary["points"]] == [1e-4, 1e-2]
+    assert (out / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+    header, *rows = (out / "sweep.csv").read_text().splitlines()
+    assert header.startswith("member,seed,l2,") and len(rows) == 4 * 101 * 3  # 2 limited-view locations
+    assert "| l2 |" in (out / "SWEEP.md").read_text()
+    assert cli.main(["sweep", "--features", str(features), "--head", "svm", "--input", "decision",
+                     "--grid", "nonsense", "--out", str(out)]) == 2
