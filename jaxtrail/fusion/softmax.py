@@ -130,6 +130,17 @@ def fit_with_info(key, inputs, labels, hparams: SoftmaxHParams | None = None):
     x = join_views(views)
     targets = one_hot(jnp.asarray(labels))
     params = init(key, tuple(v.shape[1] for v in views), hp)
+    # Under vmap (seeds, grids) the members are solved one after another in one compiled
+    # call: a batched L-BFGS runs its line search's branches for every member at every
+    # step and was several times slower than a loop (docs/PERF.md, SOFTMAX).
+    params, steps = jax.custom_batching.sequential_vmap(_minimize)(params, x, targets, hp)
+    final_loss, final_grad = jax.value_and_grad(_objective)(params, x, targets, hp.l2)
+    return params, SoftmaxInfo(steps=steps, loss=final_loss, grad_norm=optax.tree.norm(final_grad))
+
+
+def _minimize(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
+    """L-BFGS (optax, zoom line search) from ``params`` until the gradient norm is below
+    ``tol`` or ``max_steps``; returns ``(params, steps)``."""
 
     def objective(p):
         return _objective(p, x, targets, hp.l2)
@@ -151,8 +162,7 @@ def fit_with_info(key, inputs, labels, hparams: SoftmaxHParams | None = None):
     start = (params, solver.init(params), jnp.zeros((), jnp.int32),
              jnp.asarray(jnp.inf, jnp.float32), jnp.asarray(jnp.inf, jnp.float32))
     params, _, steps, _, _ = jax.lax.while_loop(keep_going, body, start)
-    final_loss, final_grad = jax.value_and_grad(objective)(params)
-    return params, SoftmaxInfo(steps=steps, loss=final_loss, grad_norm=optax.tree.norm(final_grad))
+    return params, steps
 
 
 def fit(key, inputs, labels, hparams: SoftmaxHParams | None = None) -> SoftmaxParams:

@@ -1,0 +1,124 @@
+"""python experiments/bench_sweep.py --run runs/quick [--members 5,16] [--heads svm,softmax,dnn] [--inputs decision,feature]
+
+One sweep call (jaxtrail.sweep: every member fitted, predicted and surfaced in one compiled
+call) against the same members fitted one after another by a jitted single fit plus a
+jitted predict (the loop a user would write), for each head x input kind, at K members,
+on the finished run's fusion split (train) and test split. Members: K seeds at the
+defaults for SOFTMAX and the DNN, a C x gamma grid of K points for the SVM (its fit
+ignores the key). Also the surface kernel for all K members (every threshold and every
+limited-view subset, on device arrays) against K NumPy passes of one member's sort +
+cumulative sums on the basic set only (the direct baseline; it does less work).
+
+Compilation is excluded from both sides (each is compiled ahead of time first). The
+machine is shared: read the ratios, not the seconds. Prints NumPy's BLAS (threadpoolctl).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxtrail import fusion, surface, sweep
+from jaxtrail.stages.fuse import load_split
+
+
+def svm_grid(k):
+    cs = [1.0, 10.0, 100.0, 1000.0, 5e3]
+    gammas = [0.005, 0.05, 0.5, 5.0]
+    if k <= len(cs):
+        return {"C": cs[:k]}, 1
+    side = int(round(k ** 0.5))
+    return {"C": cs[:side] if side <= len(cs) else cs, "gamma": gammas[: k // side]}, 1
+
+
+def numpy_surface(confidence, ground_correct, fused_correct, thresholds):
+    """One member's gated accuracy over thresholds by sort + cumulative sums (basic set)."""
+    order = np.argsort(confidence, kind="stable")
+    gain = np.concatenate([[0.0], np.cumsum((fused_correct - ground_correct)[order])])
+    fused = np.searchsorted(confidence[order], thresholds, side="left")
+    return (ground_correct.sum() + gain[fused]) / confidence.shape[0]
+
+
+def best_of(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run", default="runs/quick", help="a finished jaxtrail reproduce folder")
+    parser.add_argument("--members", default="5,16")
+    parser.add_argument("--heads", default="svm,softmax,dnn")
+    parser.add_argument("--inputs", default="decision,feature")
+    parser.add_argument("--repeats", type=int, default=2, help="best of this many timings per side")
+    args = parser.parse_args()
+    try:
+        from threadpoolctl import threadpool_info
+
+        print("NumPy BLAS:", [(i.get("internal_api"), i.get("num_threads")) for i in threadpool_info()])
+    except ImportError:
+        print("NumPy BLAS: threadpoolctl not installed")
+    print(f"JAX {jax.__version__} on {jax.devices()[0].platform}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE')}")
+    from jaxtrail import io
+
+    stages = io.read_json(os.path.join(args.run, "stages.json"), "--run")["stages"]
+    train, test = load_split(stages["extract"], "fusion"), load_split(stages["extract"], "test")
+    limited, n_locations = surface.limited_location_index(test["location"], test["limited_view"])
+    confidence = test["ground_probs"].max(1)
+    ground_correct = (test["ground_probs"].argmax(1) == test["label"]).astype(np.float64)
+    thresholds = np.round(np.linspace(0, 1, 101), 6)
+    print(f"n = {len(train['label'])} training pairs, m = {len(test['label'])} test pairs, "
+          f"feature width {train['ground_features'].shape[1]} + {train['aerial_features'].shape[1]}")
+    print(f"{'head':8} {'input':9} {'K':>3} {'sweep s':>8} {'loop s':>8} {'loop/sweep':>10} "
+          f"{'surface K x NumPy / sweep surface':>34}")
+    for head_name in args.heads.split(","):
+        head = fusion.make(head_name)
+        for kind in args.inputs.split(","):
+            xs, xt = fusion.select_inputs(train, kind), fusion.select_inputs(test, kind)
+            ys = jnp.asarray(train["label"], jnp.int32)
+            for k in (int(v) for v in args.members.split(",")):
+                grid, seeds = svm_grid(k) if head_name == "svm" else (None, k)
+                call = lambda: sweep.sweep(head, jax.random.key(0), xs, train["label"], xt, test["label"],
+                                           ground_probs=test["ground_probs"], grid=grid, seeds=seeds,
+                                           thresholds=thresholds, limited_location=limited,
+                                           n_locations=n_locations)
+                result = call()  # compiles; the timed calls reuse the compiled program
+                sweep_s = min([result.seconds] + [call().seconds for _ in range(args.repeats - 1)])
+                group = result.members
+                fit = jax.jit(head.fit).lower(group.keys[0], xs, ys, jax.tree.map(lambda a: a[0], group.hparams))
+                fit = fit.compile()
+                predict = jax.jit(head.predict)
+
+                def loop():
+                    for i in range(group.size):
+                        params = fit(group.keys[i], xs, ys, jax.tree.map(lambda a: a[i], group.hparams))
+                        np.asarray(predict(params, xt))
+
+                loop()  # compiles predict
+                loop_s = best_of(loop, args.repeats)
+                fused_correct = (result.pred == test["label"][None]).astype(np.float64)
+                numpy_s = best_of(lambda: [numpy_surface(confidence, ground_correct, fused_correct[i], thresholds)
+                                           for i in range(group.size)], args.repeats)
+                # The surface kernel as the sweep runs it: on device arrays, inputs checked once.
+                prepared, lead, _, _ = surface._prepare(
+                    confidence, test["ground_probs"].argmax(1).astype(np.int32), result.pred, test["label"],
+                    limited, thresholds, n_locations, False)
+                kernel = lambda: jax.block_until_ready(surface._accuracy_pass(*prepared, n_locations=n_locations,
+                                                                              lead=lead))
+                kernel()
+                surface_s = best_of(kernel, max(args.repeats, 5))
+                print(f"{head_name:8} {kind:9} {group.size:>3} {sweep_s:8.3f} {loop_s:8.3f} {loop_s / sweep_s:10.2f}x "
+                      f"{numpy_s / surface_s:33.2f}x   converged {int(np.sum(result.convergence.converged))}/{group.size}")
+
+
+if __name__ == "__main__":
+    main()
