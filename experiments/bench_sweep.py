@@ -44,6 +44,31 @@ def numpy_surface(confidence, ground_correct, fused_correct, thresholds):
     return (ground_correct.sum() + gain[fused]) / confidence.shape[0]
 
 
+def dnn_flops(config, widths, n, epochs):
+    """Matmul FLOPs of a DNN fit: SGD steps (forward + backward ~ 3x forward) and the
+    per-epoch error on the whole split (forward)."""
+    t, f = config.transform_units, config.fusion_units
+    per_sample = sum(2 * d * t for d in widths) + 2 * len(widths) * t * f + 2 * f * 3
+    batch = min(config.batch_size, n)
+    steps = n // batch
+    return float(np.sum(epochs)) * (3 * per_sample * batch * steps + per_sample * n)
+
+
+def matmul_rate(config, widths, batch, repeats=200):
+    """GFLOP/s of the DNN's largest matmul shape ([batch, views x T] @ [views x T, F]) alone."""
+    k = len(widths) * config.transform_units
+    a = jnp.ones((batch, k), jnp.float32) * 0.01
+    w = jnp.ones((k, config.fusion_units), jnp.float32) * 0.01
+
+    @jax.jit
+    def many(a, w):  # each step depends on the last: nothing to hoist out of the loop
+        return jax.lax.fori_loop(0, repeats, lambda i, acc: acc + 1e-6 * ((acc @ w) @ w.T), a)
+
+    jax.block_until_ready(many(a, w))
+    seconds = best_of(lambda: jax.block_until_ready(many(a, w)), 3)
+    return 4.0 * batch * k * config.fusion_units * repeats / seconds / 1e9
+
+
 def best_of(fn, repeats):
     times = []
     for _ in range(repeats):
@@ -116,8 +141,16 @@ def main() -> None:
                                                                               lead=lead))
                 kernel()
                 surface_s = best_of(kernel, max(args.repeats, 5))
+                rate = ""
+                if head_name == "dnn":
+                    config = fusion.dnn.DNNConfig()
+                    widths = [v.shape[1] for v in xs]
+                    achieved = dnn_flops(config, widths, len(train["label"]), result.convergence.steps) / sweep_s / 1e9
+                    alone = matmul_rate(config, widths, min(config.batch_size, len(train["label"])))
+                    rate = f"   fit {achieved:.1f} GFLOP/s = {achieved / alone:.2f} x its matmul alone ({alone:.1f})"
                 print(f"{head_name:8} {kind:9} {group.size:>3} {sweep_s:8.3f} {loop_s:8.3f} {loop_s / sweep_s:10.2f}x "
-                      f"{numpy_s / surface_s:33.2f}x   converged {int(np.sum(result.convergence.converged))}/{group.size}")
+                      f"{numpy_s / surface_s:33.2f}x   converged {int(np.sum(result.convergence.converged))}/{group.size}"
+                      + rate)
 
 
 if __name__ == "__main__":

@@ -414,7 +414,8 @@ def run_attempt(command, log_path: Path, *, target: str | None = None, delay: fl
         log.write(f"$ {' '.join(command)}\n".encode())
         log.flush()
         begin = time.monotonic()
-        proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=log, start_new_session=True,
+        # The stage lines are log messages (stderr); progress bars share the stream.
+        proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True,
                                 env=_child_env())
 
         def read():
@@ -422,7 +423,8 @@ def run_attempt(command, log_path: Path, *, target: str | None = None, delay: fl
                 now = time.monotonic() - begin
                 log.write(raw)
                 log.flush()
-                line = raw.decode(errors="replace").rstrip("\n")
+                # A log message written above a progress bar follows the bar's carriage returns.
+                line = raw.decode(errors="replace").rstrip("\n").split("\r")[-1]
                 if echo:
                     print(f"    {line}", flush=True)
                 match = _STAGE_LINE.match(line)

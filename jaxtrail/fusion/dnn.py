@@ -240,9 +240,6 @@ def fit_with_info(key, inputs, labels, hparams: DNNHParams | None = None, *, con
     views, labels = check_inputs(inputs, labels)
     views = tuple(jnp.asarray(v, jnp.float32) for v in views)
     hp = _as_arrays(default_hparams() if hparams is None else hparams)
-    n = views[0].shape[0]
-    batch = min(config.batch_size, n)
-    steps_per_epoch = n // batch
     targets = one_hot(jnp.asarray(labels))
     init_key, shuffle_key = jax.random.split(key)
     params = init(init_key, tuple(v.shape[1] for v in views), config=config)
@@ -252,7 +249,21 @@ def fit_with_info(key, inputs, labels, hparams: DNNHParams | None = None, *, con
             # The floor keeps constant features (std 0) finite: they become 0.
             input_scale=tuple(jnp.maximum(jnp.std(v, axis=0), 1e-6) for v in views),
         )
+    # Under vmap (seeds, grids) the members train one after another in one compiled call:
+    # the fit is matmul-bound, so batching members gains no arithmetic, and a batched
+    # epoch loop ran every member until the slowest stopped (docs/PERF.md, the DNN).
+    train = jax.custom_batching.sequential_vmap(functools.partial(_train, config=config))
+    final_params, epochs, history, stopped = train(jax.random.key_data(shuffle_key), params, views, targets, hp)
+    info = DNNInfo(epochs=epochs, loss_history=history, stopped_early=stopped)
+    return final_params, info
 
+
+def _train(shuffle_key_data, params: DNNParams, views, targets, hp: DNNHParams, *, config: DNNConfig):
+    """The SGD epochs with the early stop; ``(params, epochs, loss history, stopped early)``."""
+    shuffle_key = jax.random.wrap_key_data(shuffle_key_data)
+    n = views[0].shape[0]
+    batch = min(config.batch_size, n)
+    steps_per_epoch = n // batch
     grad_fn = jax.grad(_objective)
 
     def sgd_step(p, batch_index):
@@ -282,8 +293,7 @@ def fit_with_info(key, inputs, labels, hparams: DNNHParams | None = None, *, con
     history = history.at[0].set(_objective(params, views, targets, hp.l2))
     start = _TrainState(params, jnp.zeros((), jnp.int32), history, jnp.zeros((), bool))
     final = jax.lax.while_loop(keep_going, train_epoch, start)
-    info = DNNInfo(epochs=final.epoch, loss_history=final.history, stopped_early=final.stopped)
-    return final.params, info
+    return final.params, final.epoch, final.history, final.stopped
 
 
 def fit(key, inputs, labels, hparams: DNNHParams | None = None, *, config: DNNConfig = DNNConfig()) -> DNNParams:
