@@ -42,6 +42,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxtrail import labels
+from jaxtrail.checks import as_image_size
 
 MODEL_NAMES = ("alexnet", "small", "tiny")
 
@@ -72,9 +73,7 @@ class ModelConfig:
             raise ValueError(f"model name {self.name!r} is not one of {MODEL_NAMES}")
         if self.num_classes < 2:
             raise ValueError(f"num_classes must be >= 2, got {self.num_classes}")
-        size = tuple(int(s) for s in self.image_size)
-        if len(size) != 2 or min(size) < 1:
-            raise ValueError(f"image_size must be (H, W) with positive ints, got {self.image_size}")
+        size = as_image_size(self.image_size)
         object.__setattr__(self, "image_size", size)
         if self.dtype not in ("float32", "bfloat16"):
             raise ValueError(f"dtype must be 'float32' or 'bfloat16', got {self.dtype!r}")
@@ -375,6 +374,9 @@ class Model:
           ``(logits, aux)``: ``Float[Array, "B C"]`` and a dict with ``probs``
           ``Float[Array, "B C"]`` and ``features`` ``Float[Array, "B D"]``.
         """
+        if not jnp.issubdtype(jnp.asarray(images).dtype, jnp.floating):
+            raise ValueError(f"{self.name}: images must be floats in [0, 1], got dtype {jnp.asarray(images).dtype} "
+                             "(uint8 images: divide by 255 first, as jaxtrail.augment and the data batches do)")
         if images.ndim != 4 or tuple(images.shape[1:]) != (*self.config.image_size, 3):
             raise ValueError(
                 f"{self.name}: images must be [B, {self.config.image_size[0]}, "
@@ -409,7 +411,7 @@ def create(name: str = "tiny", num_classes: int = labels.NUM_CLASSES, image_size
     Returns:
       A :class:`Model`.
     """
-    return from_config(ModelConfig(name, num_classes, tuple(image_size), dtype, lrn))
+    return from_config(ModelConfig(name, num_classes, as_image_size(image_size), dtype, lrn))
 
 
 def from_config(config: ModelConfig) -> Model:
@@ -428,19 +430,20 @@ def prepare_images(images: jax.Array, image_size) -> jax.Array:
 
     Args:
       images: ``UInt8[Array, "B H W 3"]`` (0..255) or float in [0, 1].
-      image_size: static ``(H', W')`` the model expects.
+      image_size: static ``(H', W')`` the model expects (an int: a square).
 
     Returns:
       ``Float[Array, "B H' W' 3"]``, bilinearly resized when the sizes differ
       (e.g. the papers rescale their frames to 224x224).
     """
+    images = jnp.asarray(images)
     if images.ndim != 4 or images.shape[-1] != 3:
         raise ValueError(f"images must be [B, H, W, 3], got {tuple(images.shape)}")
     if jnp.issubdtype(images.dtype, jnp.integer):
         images = images.astype(jnp.float32) / 255.0
     else:
         images = images.astype(jnp.float32)
-    size = tuple(image_size)
+    size = as_image_size(image_size)
     if tuple(images.shape[1:3]) != size:
         images = jax.image.resize(images, (images.shape[0], *size, 3), "bilinear", antialias=False)
         images = jnp.clip(images, 0.0, 1.0)

@@ -310,6 +310,12 @@ def _validate(confidence, ground_pred, fused_pred, label, limited_location, thre
     label = _check_int_vector("label", label, n)
     ground_pred = _check_int_vector("ground_pred", ground_pred, n)
     limited_location = _check_int_vector("limited_location", limited_location, n)
+    if np.any(limited_location < -1):
+        raise ValueError(f"limited_location must be -1 (basic) or a location 0..L-1, got "
+                         f"{limited_location[limited_location < -1][0]!r}")
+    if limited_location.size and limited_location.max() >= n_locations:
+        raise ValueError(f"n_locations ({n_locations}) must exceed the largest limited_location "
+                         f"({limited_location.max()}); limited_location_index returns both")
     bad = (limited_location < -1) | (limited_location >= n_locations)
     if np.any(bad):
         raise ValueError(
@@ -320,7 +326,7 @@ def _validate(confidence, ground_pred, fused_pred, label, limited_location, thre
         raise ValueError(f"fused_pred must hold integer class ids, got dtype {fused_pred.dtype}")
     if fused_pred.ndim < 1 or fused_pred.shape[-1] != n:
         raise ValueError(f"fused_pred must have shape [..., {n}], got {fused_pred.shape}")
-    thresholds = np.asarray(thresholds)
+    thresholds = np.atleast_1d(np.asarray(thresholds))  # a scalar is one threshold
     if thresholds.ndim != 1 or thresholds.shape[0] == 0:
         raise ValueError(f"thresholds must be a non-empty vector [T], got shape {thresholds.shape}")
     if not np.issubdtype(thresholds.dtype, np.number) or np.any(np.isnan(thresholds)):

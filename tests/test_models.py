@@ -205,3 +205,20 @@ def test_pooling_gradients_match_reduce_window():
         jax.grad(lambda y: jnp.sum(models.max_pool_2x2(y) ** 2))(y),
         jax.grad(lambda y: jnp.sum(jax.lax.reduce_window(y, -jnp.inf, jax.lax.max, (1, 2, 2, 1), (1, 2, 2, 1),
                                                          "VALID") ** 2))(y), rtol=1e-6)
+
+
+def test_image_sizes_and_dtypes_at_the_boundary():
+    from jaxtrail import world
+
+    assert models.create("tiny", image_size=48).config.image_size == (48, 48)
+    assert models.create("tiny", image_size=[40, 56]).config.image_size == (40, 56)
+    assert world.WorldConfig(image_size=32).image_size == (32, 32)
+    assert world.WorldConfig(yaw_offsets_deg=[-30, 0, 30]).yaw_offsets_deg == (-30, 0, 30)
+    for bad in ((48,), 0, "48", (48, 0), True):
+        with pytest.raises(ValueError, match="image_size"):
+            models.create("tiny", image_size=bad)
+    model = models.create("tiny", image_size=48)
+    params = model.init(jax.random.key(0))
+    with pytest.raises(ValueError, match="floats in \\[0, 1\\], got dtype uint8"):
+        model.apply(params, np.zeros((1, 48, 48, 3), np.uint8))
+    assert models.prepare_images(np.zeros((1, 40, 40, 3), np.uint8), 48).shape == (1, 48, 48, 3)

@@ -209,10 +209,18 @@ def test_no_recompile_on_new_data(monkeypatch):
     chex.clear_trace_counter()
 
 
+def test_a_scalar_threshold_is_one_threshold():
+    case = _random_case(0)
+    one = surface.gated_surface(*case, 0.5, 4)
+    np.testing.assert_array_equal(one.accuracy, surface.gated_surface(*case, np.array([0.5]), 4).accuracy)
+
+
 @pytest.mark.parametrize(
     "change, field",
     [
-        (dict(limited_location=np.full(200, 4, np.int32)), "limited_location"),
+        (dict(limited_location=np.full(200, -2, np.int32)), "limited_location must be -1"),
+        # Too small an L names L, not the locations.
+        (dict(n_locations=2), r"n_locations \(2\) must exceed the largest limited_location \(3\)"),
         (dict(label=np.zeros(200, np.float32)), "label"),
         (dict(fused_pred=np.zeros((3, 199), np.int32)), "fused_pred"),
         (dict(confidence=np.full(200, np.nan, np.float32)), "confidence"),

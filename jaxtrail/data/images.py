@@ -31,6 +31,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from jaxtrail.checks import as_image_size
+
 # Suffixes (lower case) that the real-data layouts accept.
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
 
@@ -212,14 +214,8 @@ def resize_image(image: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
 
 
 def check_image_size(image_size, where: str = "image_size") -> tuple[int, int]:
-    """Validates an ``(H, W)`` pair of positive ints; raises ``ValueError`` naming ``where``."""
-    try:
-        height, width = (int(v) for v in image_size)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where} must be two integers (H, W), got {image_size!r}") from None
-    if height <= 0 or width <= 0 or (height, width) != tuple(image_size):
-        raise ValueError(f"{where} must be two positive integers (H, W), got {image_size!r}")
-    return height, width
+    """``(H, W)`` of an int (a square) or a pair of positive ints; raises ``ValueError`` naming ``where``."""
+    return as_image_size(image_size, where)
 
 
 def read_image(path: str | os.PathLike, image_size: tuple[int, int]) -> np.ndarray:

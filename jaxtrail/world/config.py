@@ -80,6 +80,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from jaxtrail.checks import as_image_size
+
 
 @dataclass(frozen=True)
 class WorldConfig:
@@ -143,6 +145,14 @@ class WorldConfig:
     max_trees: int = 768
     forest_margin_m: float = 25.0
     trees_per_camera: int = 20
+
+    def __post_init__(self):
+        # Values a user would reasonably pass: an int image size (a square), lists for tuples.
+        object.__setattr__(self, "image_size", as_image_size(self.image_size, "WorldConfig.image_size"))
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, list):
+                object.__setattr__(self, f.name, tuple(value))
 
 
 def validate(config: WorldConfig) -> WorldConfig:
