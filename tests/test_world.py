@@ -289,3 +289,25 @@ def test_each_camera_has_its_own_exposure():
     log_gain = np.log(poses.gain)
     np.testing.assert_allclose(log_gain.std(axis=0), CONFIG.exposure_sigma, rtol=0.15)
     assert abs(np.corrcoef(log_gain.T)[0, 1]) < 0.15  # drawn per camera, independently
+
+
+def test_a_grid_of_world_conditions_renders_in_one_call_as_separate_renders():
+    config = world.default_config()
+    knobs = {"sensor_noise": [0.0, 0.12], "trail_contrast": [0.4, 0.85]}
+    grid = world.sample_pairs_over(jax.random.key(4), 6, knobs, config)
+    assert grid["ground"].shape == (4, 6, 48, 48, 3)
+    np.testing.assert_allclose(grid["knobs"]["sensor_noise"], [0.0, 0.0, 0.12, 0.12])
+    for g, (noise, contrast) in enumerate([(0.0, 0.4), (0.0, 0.85), (0.12, 0.4), (0.12, 0.85)]):
+        alone = world.sample_pairs(jax.random.key(4), 6, dataclasses.replace(config, sensor_noise=noise,
+                                                                              trail_contrast=contrast))
+        for key in ("ground", "aerial", "label"):
+            difference = np.abs(np.asarray(alone[key], np.int32) - np.asarray(grid[key][g], np.int32))
+            assert difference.max() <= 1, (g, key)  # a traced value may round one grey level apart
+    compiled = pairs._sample_pairs_over._cache_size()
+    world.sample_pairs_over(jax.random.key(4), 6, {"sensor_noise": [0.05, 0.3], "trail_contrast": [0.5, 0.6]},
+                            config)
+    assert pairs._sample_pairs_over._cache_size() == compiled  # new values: no new compile
+    with pytest.raises(ValueError, match="'image_size'.*cannot be swept"):
+        world.sample_pairs_over(jax.random.key(0), 2, {"image_size": [32]})
+    with pytest.raises(ValueError, match="WorldConfig.sensor_noise"):
+        world.sample_pairs_over(jax.random.key(0), 2, {"sensor_noise": [0.1, -1.0]})

@@ -9,6 +9,7 @@ from jaxtrail.world.config import PRESETS, SPLITS, Preset, SplitSpec, WorldConfi
 from jaxtrail.world.geometry import Camera, make_camera, project, ray_directions
 from jaxtrail.world.pairs import (
     OUTPUT_KEYS,
+    SWEEPABLE_KNOBS,
     Pose,
     default_config,
     iter_split,
@@ -17,6 +18,7 @@ from jaxtrail.world.pairs import (
     render_pair,
     render_pairs,
     sample_pairs,
+    sample_pairs_over,
     sample_pose,
     split_size,
 )
@@ -27,5 +29,5 @@ __all__ = [
     "Camera", "OUTPUT_KEYS", "PRESETS", "Pose", "Preset", "SPLITS", "Scene", "SplitSpec",
     "WorldConfig", "default_config", "get_preset", "iter_split", "labels_from_alpha", "make_camera", "pair_cameras",
     "pose_geometry", "project", "ray_directions", "render_pair", "render_pairs", "render_view",
-    "sample_pairs", "sample_pose", "sample_scene", "split_size", "validate",
+    "SWEEPABLE_KNOBS", "sample_pairs", "sample_pairs_over", "sample_pose", "sample_scene", "split_size", "validate",
 ]

@@ -15,6 +15,7 @@ edges included); otherwise its pose is re-drawn, at most ``_MAX_REDRAWS`` times.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Iterator, NamedTuple
 
@@ -163,8 +164,7 @@ def _take(tree, index):
     return jax.tree.map(lambda leaf: leaf[index], tree)
 
 
-@functools.partial(jax.jit, static_argnames=("n", "config", "pairs_per_location"))
-def _sample_pairs(key, n: int, config: WorldConfig, pairs_per_location: int, limited_view_fraction):
+def _sample_pairs_impl(key, n: int, config: WorldConfig, pairs_per_location: int, limited_view_fraction):
     k_scene, k_pose, k_lv, k_side, k_noise = jax.random.split(key, 5)
     n_locations = -(-n // pairs_per_location)
     scenes = jax.vmap(sample_scene, in_axes=(0, None))(jax.random.split(k_scene, n_locations), config)
@@ -177,6 +177,70 @@ def _sample_pairs(key, n: int, config: WorldConfig, pairs_per_location: int, lim
     out["limited_view"] = limited & (out["ground_trail_pixels"] <= config.limited_view_max_trail_pixels)
     out["location"] = location
     out["pose"] = poses
+    return out
+
+
+_sample_pairs = jax.jit(_sample_pairs_impl, static_argnames=("n", "config", "pairs_per_location"))
+
+#: The continuous knobs a grid of world conditions may sweep in one vmapped render
+#: (:func:`sample_pairs_over`): traced values, so a new value never recompiles. Shapes
+#: (image size, counts) and the knobs that place cameras or occluders stay static.
+SWEEPABLE_KNOBS = ("sensor_noise", "shadow_density", "trail_contrast", "exposure_sigma", "ground_height",
+                   "fog_range", "brightness_range")
+
+
+@functools.partial(jax.jit, static_argnames=("n", "config", "pairs_per_location"))
+def _sample_pairs_over(key, n: int, config: WorldConfig, pairs_per_location: int, limited_view_fraction, knobs):
+    def one(values):
+        return _sample_pairs_impl(key, n, dataclasses.replace(config, **values), pairs_per_location,
+                                  limited_view_fraction)
+
+    return jax.vmap(one)(knobs)
+
+
+def sample_pairs_over(key, n: int, knobs, config: WorldConfig | None = None, *, pairs_per_location: int = 8,
+                      limited_view_fraction: float = 0.0) -> dict:
+    """The same ``n`` pairs (scenes, poses, noise) under every point of a grid of world
+    conditions, rendered in one vmapped call.
+
+    Args:
+      key: a JAX PRNG key (as :func:`sample_pairs`).
+      n: pairs per grid point.
+      knobs: ``{knob: values}`` over :data:`SWEEPABLE_KNOBS` (ranges such as
+        ``fog_range`` take ``(lo, hi)`` pairs); the grid is their Cartesian product, the
+        first knob outermost. Every other knob is ``config``'s.
+      config: the world (``None`` = ``default_config()``).
+      pairs_per_location, limited_view_fraction: as :func:`sample_pairs`.
+
+    Returns:
+      :func:`sample_pairs`' dict with a leading grid axis ``G`` on every array, and
+      ``knobs``: ``{knob: [G, ...] values}``. Grid point ``g`` equals
+      ``sample_pairs(key, n, replace(config, **point_g))`` up to float rounding (a traced
+      value instead of a constant: a pixel may differ by one grey level).
+
+    Raises:
+      ValueError: a knob that cannot be swept, an empty list of values, or a grid point
+        that makes an invalid world (naming the knob).
+    """
+    import itertools
+
+    config = validate(config or default_config())
+    bad = [k for k in knobs if k not in SWEEPABLE_KNOBS]
+    if bad:
+        raise ValueError(f"knobs: {bad} cannot be swept in one call; sweepable: {list(SWEEPABLE_KNOBS)}")
+    names = list(knobs)
+    columns = [list(knobs[k]) for k in names]
+    for name, column in zip(names, columns):
+        if not column:
+            raise ValueError(f"knobs: {name!r} needs at least one value")
+    points = list(itertools.product(*columns))
+    for point in points:  # every grid point is a valid world
+        validate(dataclasses.replace(config, **dict(zip(names, point))))
+    values = {name: jnp.asarray(np.asarray([p[j] for p in points], np.float32)) for j, name in enumerate(names)}
+    # The swept fields' own values must not key the compiled program: a placeholder does.
+    canonical = dataclasses.replace(config, **{k: getattr(WorldConfig(), k) for k in names})
+    out = _sample_pairs_over(key, n, canonical, pairs_per_location, jnp.float32(limited_view_fraction), values)
+    out["knobs"] = {k: np.asarray(v) for k, v in values.items()}
     return out
 
 
