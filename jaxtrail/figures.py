@@ -38,6 +38,7 @@ __all__ = [
     "FigureSpec",
     "plot_latency",
     "plot_limited_view",
+    "plot_robustness",
     "plot_samples",
     "plot_sweep",
     "plot_threshold_choice",
@@ -323,6 +324,43 @@ def plot_sweep(summary: Mapping[str, Any], path: str) -> str:
     figure.colorbar(image, ax=ax, label="accuracy at the best threshold (%)")
     ax.set_title(f"{summary['head']} on {summary['input']} inputs: {summary['seeds']} seed(s) per point, "
                  "basic test set", fontsize=9)
+    return _save(figure, path)
+
+
+def plot_robustness(summary: Mapping[str, Any], path: str) -> str:
+    """Accuracy of ground, aerial and the gated system over a two-knob grid (heat maps), or
+    against one knob (lines); ``summary`` is :func:`jaxtrail.stages.robustness.run_robustness`'s."""
+    names, rows = list(summary["knobs"]), summary["rows"]
+    systems = (("ground", "ground alone"), ("aerial", "aerial alone"), ("gated", "gated fusion"))
+    if len(names) == 2:
+        a = sorted({r[names[0]] for r in rows})
+        b = sorted({r[names[1]] for r in rows})
+        figure = Figure(figsize=(12.0, 3.8), layout="constrained")
+        for i, (key, title) in enumerate(systems):
+            ax = figure.add_subplot(1, 3, i + 1)
+            grid = np.full((len(a), len(b)), np.nan)
+            for r in rows:
+                grid[a.index(r[names[0]]), b.index(r[names[1]])] = r[key] * 100
+            image = ax.imshow(grid, vmin=33, vmax=100, cmap="viridis", origin="lower", aspect="auto")
+            ax.set_xticks(range(len(b)), [f"{v:g}" for v in b])
+            ax.set_yticks(range(len(a)), [f"{v:g}" for v in a])
+            ax.set_xlabel(names[1])
+            if i == 0:
+                ax.set_ylabel(names[0])
+            ax.set_title(title, fontsize=9)
+            for y in range(len(a)):
+                for x in range(len(b)):
+                    ax.text(x, y, f"{grid[y, x]:.0f}", ha="center", va="center", color="white", fontsize=8)
+        figure.colorbar(image, ax=figure.axes, label="accuracy (%)")
+    else:
+        figure = Figure(figsize=(6.4, 4.2))
+        ax = figure.add_subplot()
+        x = [r[names[0]] if not isinstance(r[names[0]], list) else r[names[0]][1] for r in rows]
+        for key, title in systems:
+            ax.plot(x, [r[key] * 100 for r in rows], marker="o", label=title)
+        ax.set_xlabel(names[0])
+        ax.set_ylabel("accuracy (%)")
+        ax.legend()
     return _save(figure, path)
 
 

@@ -9,6 +9,7 @@ import pytest
 
 from jaxtrail import configs, pipeline, world
 from jaxtrail.report import inputs as report_inputs
+from jaxtrail.stages.robustness import run_robustness
 
 SMOKE = world.Preset(
     name="smoke",
@@ -98,6 +99,15 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     shutil.copytree(out / stages["fuse"], decoy)
     assert report_inputs.find_run_paths(str(out)).predictions_dir == str(out / stages["fuse"])
     shutil.rmtree(decoy)
+
+    # A finished run's robustness to world conditions: one grid render, both classifiers, the gate.
+    robust = run_robustness(str(out), str(tmp_path / "robustness"), pairs=6,
+                            knobs={"sensor_noise": [0.0, 0.3], "shadow_density": [0.0, 0.5]})
+    assert [(r["sensor_noise"], r["shadow_density"]) for r in robust["rows"]] == [
+        (0.0, 0.0), (0.0, 0.5), (pytest.approx(0.3), 0.0), (pytest.approx(0.3), 0.5)]
+    assert all(0.0 <= r[k] <= 1.0 for r in robust["rows"] for k in ("ground", "aerial", "gated", "fusion_rate"))
+    assert robust["threshold"] == chosen["threshold"]
+    assert (tmp_path / "robustness" / "robustness.png").read_bytes()[:4] == b"\x89PNG"
 
     unreadable = [p for p in _unreadable(out) if "/.xla-cache" not in p]  # XLA's private cache aside
     assert not unreadable, unreadable[:10]
