@@ -2,6 +2,11 @@
 
 import json
 import logging
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import chex
 import jax
@@ -124,3 +129,34 @@ def test_sweep_command_writes_its_files(tmp_path):
     assert "| l2 |" in (out / "SWEEP.md").read_text()
     assert cli.main(["sweep", "--features", str(features), "--head", "svm", "--input", "decision",
                      "--grid", "nonsense", "--out", str(out)]) == 2
+
+
+SHARDED_SWEEP = textwrap.dedent(
+    """
+    import jax, numpy as np
+    from helpers import decision_data
+    from jaxtrail import fusion, sweep
+    assert jax.device_count() == 4, jax.devices()
+    (train, test) = decision_data(0, 120), decision_data(1, 60)
+    head = fusion.make("softmax")
+    run = lambda shard: sweep.sweep(head, jax.random.key(0), train[0], train[1], test[0], test[1],
+                                    ground_probs=test[0][0], grid={"l2": [1e-4, 1e-2, 1e-1]}, seeds=2,
+                                    thresholds=[0.5, 1.0], shard=shard)
+    sharded, plain = run(True), run(False)  # 6 members over 4 devices: padded to 8, cut back to 6
+    assert sharded.scores.shape == plain.scores.shape == (6, 60, 3)
+    np.testing.assert_array_equal(sharded.pred, plain.pred)
+    np.testing.assert_allclose(sharded.scores, plain.scores, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(sharded.surface.accuracy), np.asarray(plain.surface.accuracy))
+    print("SHARDED_SWEEP_OK")
+    """
+)
+
+
+def test_members_sharded_over_devices_equal_unsharded():
+    root = Path(__file__).resolve().parent
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    env["PYTHONPATH"] = os.pathsep.join([str(root.parent), str(root), env.get("PYTHONPATH", "")])
+    done = subprocess.run([sys.executable, "-c", SHARDED_SWEEP], env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "SHARDED_SWEEP_OK" in done.stdout
