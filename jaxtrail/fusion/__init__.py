@@ -19,9 +19,10 @@ two robots' probabilities (6 values joined), "feature" = their feature vectors.
 from __future__ import annotations
 
 import dataclasses
-import functools
+import logging
 import time
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -29,7 +30,9 @@ import numpy as np
 
 from jaxtrail.fusion import dnn, softmax, svm
 from jaxtrail.fusion._common import check_inputs, first_argmax, join_views
-from jaxtrail.fusion.head import Head
+from jaxtrail.fusion.head import Convergence, Head
+
+_log = logging.getLogger(__name__)
 
 #: Head name -> factory ``head(**static) -> Head``.
 HEADS = {"svm": svm.head, "softmax": softmax.head, "dnn": dnn.head}
@@ -74,6 +77,8 @@ class ComboResult:
         (compilation excluded).
       compile_seconds: seconds spent compiling that call.
       shared_fit: True when the head ignores the key and one fit serves every seed.
+      convergence: ``{"steps", "residual", "converged"}`` lists, one entry per seed
+        (:class:`~jaxtrail.fusion.head.Convergence`).
     """
 
     name: str
@@ -84,6 +89,17 @@ class ComboResult:
     fit_seconds: float
     compile_seconds: float
     shared_fit: bool
+    convergence: dict = dataclasses.field(default_factory=dict)
+
+
+class FitPrediction(NamedTuple):
+    """What :func:`fit_predict` returns."""
+
+    scores: np.ndarray  # float32 [S, m, 3]
+    fit_seconds: float
+    compile_seconds: float
+    shared_fit: bool
+    convergence: Convergence  # [S] arrays: steps, residual, converged
 
 
 def select_inputs(split: Mapping[str, np.ndarray], kind: str, where: str = "split") -> tuple:
@@ -139,7 +155,8 @@ def fit_predict(
       clock: timer (seconds).
 
     Returns:
-      ``(scores [S, m, 3] float32, fit_seconds, compile_seconds, shared_fit)``.
+      A :class:`FitPrediction`: scores ``[S, m, 3]`` float32, the fit's seconds and
+      compile seconds, whether one fit served every seed, and each seed's convergence.
 
     Raises:
       ValueError: unknown head, ``num_seeds < 1``, bad inputs.
@@ -153,7 +170,10 @@ def fit_predict(
     test_widths = [np.shape(v)[1] for v in test_inputs]
     if train_widths != test_widths:
         raise ValueError(f"test inputs: view widths {test_widths} differ from the training ones {train_widths}")
-    fit = functools.partial(head.fit, hparams=hparams)
+    def fit(key, inputs, labels):
+        params, info = head.fit_with_info(key, inputs, labels, hparams)
+        return params, head.convergence(info, hparams)
+
     keys = jax.random.split(key, int(num_seeds))
     labels = jnp.asarray(train_labels, jnp.int32)
     shared = not head.uses_key
@@ -169,12 +189,14 @@ def fit_predict(
     compiled = fit_call.lower(*args).compile()
     compile_seconds = clock() - start
     start = clock()
-    params = jax.block_until_ready(compiled(*args))
+    params, convergence = jax.block_until_ready(compiled(*args))
     fit_seconds = clock() - start
     scores = np.asarray(predict_call(params, test_inputs), np.float32)
+    convergence = Convergence(*(np.atleast_1d(np.asarray(v)) for v in convergence))
     if shared:
         scores = np.repeat(scores[None], int(num_seeds), axis=0)
-    return scores, fit_seconds, compile_seconds, shared
+        convergence = Convergence(*(np.repeat(v, int(num_seeds)) for v in convergence))
+    return FitPrediction(scores, fit_seconds, compile_seconds, shared, convergence)
 
 
 def fit_predict_all(
@@ -224,14 +246,20 @@ def fit_predict_all(
             name = f"{head_name}_{kind}"
             train_inputs = select_inputs(train, kind, "train split")
             test_inputs = select_inputs(test, kind, "test split")
-            scores, fit_s, compile_s, shared = fit_predict(
+            scores, fit_s, compile_s, shared, convergence = fit_predict(
                 key, head, train_inputs, train["label"], test_inputs,
                 num_seeds=num_seeds, hparams=hparams.get(head_name), clock=clock,
             )
             pred = np.asarray(first_argmax(jnp.asarray(scores)), np.int32)
             if log is not None:
                 log(f"{name}: fit {fit_s:.2f} s for {num_seeds} seed(s) (compile {compile_s:.1f} s)")
-            results.append(ComboResult(name, head_name, kind, scores, pred, fit_s, compile_s, shared))
+            stuck = np.flatnonzero(~convergence.converged)
+            if stuck.size:
+                _log.warning(f"{name}: seed(s) {stuck.tolist()} did not converge (their solver stopped at its cap: "
+                             f"steps {convergence.steps[stuck].tolist()}, residual "
+                             f"{[float(f'{r:.3g}') for r in convergence.residual[stuck]]})")
+            results.append(ComboResult(name, head_name, kind, scores, pred, fit_s, compile_s, shared,
+                                       {k: v.tolist() for k, v in convergence._asdict().items()}))
     return results
 
 
@@ -289,6 +317,8 @@ def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups
 
 
 __all__ = [
+    "Convergence",
+    "FitPrediction",
     "HEADS",
     "Head",
     "INPUT_KEYS",

@@ -93,6 +93,7 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
             "fit_seconds_total": r.fit_seconds,
             "compile_seconds": r.compile_seconds,
             "fit_mode": "shared" if r.shared_fit else "vmapped",
+            "convergence": r.convergence,
         })
     manifest = {"combos": combos, **manifest_extra}
     io.write_json(os.path.join(out_dir, "manifest.json"), manifest)
