@@ -29,7 +29,8 @@ import time
 import jax
 import numpy as np
 
-from jaxtrail import extract, fusion, train, world
+from jaxtrail import fusion, train, world
+from jaxtrail.stages import extract
 from jaxtrail.world import probe
 
 

@@ -201,22 +201,21 @@ def stage_config(cfg: RunConfig, name: str) -> dict:
 
 def _train_stage(stages: Stages, cfg: RunConfig, data_dir: Path, data_key: Path, view: str,
                  arrays_cache: dict) -> Path:
-    from jaxtrail import data, train
-
-    train_cfg, hparams = cfg.classifier.train, cfg.classifier.hparams()
-    conf = stage_config(cfg, f"train_{view}")
+    from jaxtrail import data
+    from jaxtrail.stages.classifier import train_classifier
 
     def fn(folder: Path):
         if "train" not in arrays_cache:
             arrays_cache["train"] = data.load_arrays(str(data_dir), "train")
-        train.fit(train_cfg, train.view_data(arrays_cache["train"], view), str(folder), seed=cfg.seed,
-                  hparams=hparams, view=view, progress=cfg.progress, log=stages.log)
+        train_classifier(data_dir, folder, view, cfg.classifier, seed=cfg.seed, progress=cfg.progress,
+                         arrays=arrays_cache["train"], log=stages.log)
 
-    return stages.run(f"train_{view}", conf, [data_key], fn)
+    return stages.run(f"train_{view}", stage_config(cfg, f"train_{view}"), [data_key], fn)
 
 
 def _extract_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run) -> Path:
-    from jaxtrail import data, extract
+    from jaxtrail import data
+    from jaxtrail.stages import extract
 
     def fn(folder: Path):
         sources = {}
@@ -266,29 +265,15 @@ def _latency_stage(stages, cfg: RunConfig, data_dir, data_key, ground_run, aeria
 
 
 def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analysis, latency) -> Path:
-    from jaxtrail import report
+    from jaxtrail.stages.report import outputs_missing, write_run_report
 
     inputs = [features, predictions, analysis, latency]
-
-    def fn(folder: Path):
-        paths = report.RunPaths(predictions_dir=str(predictions), analysis_dir=str(analysis),
-                                features_dir=str(features), latency_file=str(latency / "latency.json"),
-                                data_dir=str(data_dir))
-        written = report.write_report(paths, str(out))
-        _write_json(folder / "written.json", written)
-
+    fn = lambda folder: write_run_report(folder, out, data_dir=data_dir, features=features, predictions=predictions,
+                                         analysis=analysis, latency=latency)
     # A deleted output (the report, results.json or a figure it links) is written again.
     folder = stages.folder("report", stage_config(cfg, "report"), inputs)
-    if (folder / DONE).is_file():
-        try:
-            written = json.loads((folder / "written.json").read_text())
-            # Paths as written (relative to where the run started): look for them under ``out``.
-            outputs = [out / "REPORT.md", out / "results.json",
-                       *(out / "figures" / Path(f).name for f in written["figures"])]
-        except (OSError, ValueError, KeyError, TypeError):
-            outputs = [None]
-        if not all(p and Path(p).is_file() for p in outputs):
-            (folder / DONE).unlink()
+    if (folder / DONE).is_file() and outputs_missing(folder, out):
+        (folder / DONE).unlink()
     return stages.run("report", stage_config(cfg, "report"), inputs, fn)
 
 

@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 
 from jaxtrail import models
@@ -62,31 +61,26 @@ def _use_cache(directory: str) -> None:
 
 
 def run_train(args) -> int:
-    from jaxtrail import data, train  # lazily: data pulls in tensorflow-datasets
+    from jaxtrail import configs
+    from jaxtrail.stages.classifier import train_classifier  # lazily: data pulls in tensorflow-datasets
 
     _use_cache(args.compile_cache)
-    cfg, hparams = train.profile(args.profile)
-    model_cfg = cfg.model
-    if args.model or args.image_size:
-        model_cfg = dataclasses.replace(
-            model_cfg, name=args.model or model_cfg.name,
-            image_size=tuple(args.image_size) if args.image_size else model_cfg.image_size,
-        )
-    cfg = dataclasses.replace(
-        cfg, model=model_cfg,
-        epochs=args.epochs if args.epochs is not None else cfg.epochs,
-        batch_size=args.batch_size if args.batch_size is not None else cfg.batch_size,
-    )
+    changes = {}
+    if args.model:
+        changes["train.model.name"] = args.model
+    if args.image_size:
+        changes["train.model.image_size"] = tuple(args.image_size)
+    if args.epochs is not None:
+        changes["train.epochs"] = args.epochs
+    if args.batch_size is not None:
+        changes["train.batch_size"] = args.batch_size
     if args.learning_rate is not None:
         if not args.learning_rate > 0:
             raise ValueError(f"--learning-rate must be > 0, got {args.learning_rate}")
-        values = {k: float(v) for k, v in hparams._asdict().items()}
-        hparams = train.default_hparams(**{**values, "learning_rate": args.learning_rate})
-    arrays = data.load_arrays(args.data_dir, "train")
-    view_data = train.view_data(arrays, args.view)
-    del arrays
-    _, metrics = train.fit(cfg, view_data, args.out, seed=args.seed, hparams=hparams, view=args.view,
-                           progress=not args.no_progress)
+        changes["learning_rate"] = args.learning_rate
+    classifier = configs.replace(configs.profile(args.profile).classifier, changes)
+    _, metrics = train_classifier(args.data_dir, args.out, args.view, classifier, seed=args.seed,
+                                  progress=not args.no_progress)
     if metrics:
         last = metrics[-1]
         print(f"{args.view}: {len(metrics)} epochs, last loss {last['loss']:.4f}, "
@@ -95,7 +89,8 @@ def run_train(args) -> int:
 
 
 def run_extract(args) -> int:
-    from jaxtrail import data, extract
+    from jaxtrail import data
+    from jaxtrail.stages import extract
 
     _use_cache(args.compile_cache)
     if args.batch_size < 1:

@@ -11,7 +11,8 @@ import pytest
 
 import jaxtrail
 
-from jaxtrail import augment, cli, extract, models, train
+from jaxtrail import augment, cli, models, train
+from jaxtrail.stages import extract
 
 
 SIZE = 16
