@@ -1,4 +1,4 @@
-"""python experiments/bench_sweep.py --run runs/quick [--members 5,16] [--heads svm,softmax,dnn] [--inputs decision,feature]
+"""python experiments/bench_sweep.py --run runs/quick [--members 5,16] [--heads svm,softmax,dnn] [--inputs decision,feature] [--svm-lockstep]
 
 One sweep call (jaxtrail.sweep: every member fitted, predicted and surfaced in one compiled
 call) against the same members fitted one after another by a jitted single fit plus a
@@ -78,6 +78,32 @@ def best_of(fn, repeats):
     return min(times)
 
 
+def svm_lockstep(train, k):
+    """The SVM's K members solved in lockstep (plain vmap of the working-set loop: every member
+    steps until the slowest converges, each masked once done) against one after another
+    (the path a sweep takes), with and without shrinking; prints the ratios."""
+    import functools
+
+    from jaxtrail.fusion import svm
+
+    x = jnp.concatenate([jnp.asarray(train["ground_probs"]), jnp.asarray(train["aerial_probs"])], 1)
+    y = jnp.asarray(train["label"], jnp.int32)
+    grid, _ = svm_grid(k)
+    group = sweep.members(fusion.make("svm"), jax.random.key(0), grid, 1)
+    for shrinking in (True, False):
+        solve = functools.partial(svm._solve_ovr, precomputed=True, shrinking=shrinking)
+        sequential = jax.jit(lambda x, y, hp: jax.lax.map(lambda h: solve(x, y, h), hp))
+        lockstep = jax.jit(jax.vmap(solve, in_axes=(None, None, 0)))
+        seconds = {}
+        for name, f in (("sequential", sequential), ("lockstep", lockstep)):
+            out = jax.block_until_ready(f(x, y, group.hparams))
+            seconds[name] = best_of(lambda: jax.block_until_ready(f(x, y, group.hparams)), 1)
+        steps = np.asarray(out[2].iterations).sum(1)
+        print(f"svm {group.size} members, shrinking={shrinking}: lockstep {seconds['lockstep']:.2f} s, one after "
+              f"another {seconds['sequential']:.2f} s (lockstep/sequential {seconds['lockstep'] / seconds['sequential']:.1f}x); "
+              f"SMO steps per member {steps.min()}..{steps.max()}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", default="runs/quick", help="a finished jaxtrail reproduce folder")
@@ -85,6 +111,8 @@ def main() -> None:
     parser.add_argument("--heads", default="svm,softmax,dnn")
     parser.add_argument("--inputs", default="decision,feature")
     parser.add_argument("--repeats", type=int, default=2, help="best of this many timings per side")
+    parser.add_argument("--svm-lockstep", action="store_true",
+                        help="also: the SVM's members in lockstep (batched SMO) against one after another")
     args = parser.parse_args()
     try:
         from threadpoolctl import threadpool_info
@@ -103,6 +131,8 @@ def main() -> None:
     thresholds = np.round(np.linspace(0, 1, 101), 6)
     print(f"n = {len(train['label'])} training pairs, m = {len(test['label'])} test pairs, "
           f"feature width {train['ground_features'].shape[1]} + {train['aerial_features'].shape[1]}")
+    if args.svm_lockstep:
+        svm_lockstep(train, max(int(v) for v in args.members.split(",")))
     print(f"{'head':8} {'input':9} {'K':>3} {'sweep s':>8} {'loop s':>8} {'loop/sweep':>10} "
           f"{'surface K x NumPy / sweep surface':>34}")
     for head_name in args.heads.split(","):
