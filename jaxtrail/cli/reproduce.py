@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import textwrap
 
 #: Short flags kept for the common settings, and the config field each one sets.
 SHORT_FLAGS = {
@@ -24,14 +25,14 @@ SHORT_FLAGS = {
     "--dnn-max-epochs": "--fusion.dnn.max-epochs",
 }
 
-DESCRIPTION = (
+DESCRIPTION = "\n\n".join([
     "Runs every stage of the papers' experiments (data, classifiers, extraction, fusion heads, latency, "
     "surface and theorems, report), each cached under OUT and skipped when nothing it depends on changed, "
-    "and writes OUT/config.json, OUT/REPORT.md, OUT/results.json and OUT/figures/. "
+    "and writes OUT/config.json, OUT/REPORT.md, OUT/results.json and OUT/figures/.",
     "--config NAME|FILE picks the defaults: a profile (quick: CPU minutes; paper: the papers' sizes, a GPU) "
-    "or a run's config.json, to run it again. Every field below overrides them. Short forms: "
-    + ", ".join(f"{k} = {v}" for k, v in SHORT_FLAGS.items()) + "."
-)
+    "or a run's config.json, to run it again. Every field below overrides them.",
+    "Short forms: " + ", ".join(f"{k} = {v}" for k, v in SHORT_FLAGS.items()) + ".",
+])
 
 
 def _expand(argv: list[str]) -> list[str]:
@@ -60,7 +61,8 @@ def parse(argv: list[str]):
     else:
         raise ValueError(f"--config: {known.config!r} is neither a profile ({', '.join(configs.PROFILES)}) "
                          "nor a config.json")
-    description = DESCRIPTION + f" Defaults shown: --config {known.config}."
+    description = "\n\n".join(textwrap.fill(part, 80) for part in DESCRIPTION.split("\n\n"))
+    description += f"\n\nDefaults shown: --config {known.config}."
     return tyro.cli(configs.RunConfig, default=base, args=_expand(rest), prog="jaxtrail reproduce",
                     description=description)
 
