@@ -83,8 +83,12 @@ def always(label: int, latency_s: float = 0.0) -> Callable:
     return lambda key, view: (jax.nn.one_hot(label, 3), jnp.float32(latency_s))
 
 
-def run_episode(key, course: Course, policy: Callable, config: EpisodeConfig = EpisodeConfig()) -> EpisodeResult:
-    """One episode from the course's start, heading along it (pure; jit and vmap over ``key``)."""
+def make_step(course: Course, policy: Callable, config: EpisodeConfig = EpisodeConfig()):
+    """``(init, step, decisions)``: the episode's start carry, one decision
+    ``step(carry, key) -> (carry, outputs)`` (pure), and the decisions' cap.
+
+    :func:`run_episode` scans ``step``; stepping it from Python gives the same episode.
+    """
     vertices = course.vertices
     length = float(course.length_m)
     steps = int(config.max_decisions or round(1.5 * length))
@@ -116,9 +120,14 @@ def run_episode(key, course: Course, policy: Callable, config: EpisodeConfig = E
         out = (new.position, jnp.where(departed, 0.0, lateral1), departed & active, jnp.where(active, blind, 0.0), active)
         return (new, done, time_s), out
 
+    return (state, jnp.bool_(False), jnp.float32(0.0)), decide, steps
+
+
+def run_episode(key, course: Course, policy: Callable, config: EpisodeConfig = EpisodeConfig()) -> EpisodeResult:
+    """One episode from the course's start, heading along it (pure; jit and vmap over ``key``)."""
+    init, step, steps = make_step(course, policy, config)
     keys = jax.random.split(key, steps)
-    (_, _, time_s), (position, lateral, intervened, blind, active) = jax.lax.scan(
-        decide, (state, jnp.bool_(False), jnp.float32(0.0)), keys)
+    (_, _, time_s), (position, lateral, intervened, blind, active) = jax.lax.scan(step, init, keys)
     return EpisodeResult(position, lateral, intervened, blind, active, jnp.sum(intervened),
                          jnp.sum(active).astype(jnp.float32), time_s)
 
@@ -131,4 +140,4 @@ def run_episodes(key, course: Course, policy: Callable, episodes: int, config: E
     return run(jax.random.split(key, int(episodes)))
 
 
-__all__ = ["EpisodeConfig", "EpisodeResult", "View", "always", "oracle", "run_episode", "run_episodes"]
+__all__ = ["EpisodeConfig", "EpisodeResult", "View", "always", "make_step", "oracle", "run_episode", "run_episodes"]
