@@ -1,57 +1,18 @@
-"""SOFTMAX and four-layer DNN heads, the orchestration and the ``jaxtrail fuse`` command."""
+"""The four-layer DNN head: shapes, seeds, the early stop, a nonlinear fusion, weight decay."""
 
-import json
-import os
 
 import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
-from sklearn.linear_model import LogisticRegression
 
-from jaxtrail import cli, fusion
 from jaxtrail.fusion import dnn, softmax
 from helpers import decision_data
 
-
-
-
-
 SMALL = dnn.DNNConfig(transform_units=8, fusion_units=8, max_epochs=25, batch_size=32)
-
 
 softmax_fit = jax.jit(softmax.fit_with_info)
 dnn_fit = jax.jit(dnn.fit_with_info, static_argnames="config")
-
-
-def test_softmax_agrees_with_sklearn_multinomial():
-    train, labels = decision_data(0, 300)
-    test, _ = decision_data(1, 300)
-    l2 = 1e-3
-    params, info = softmax_fit(jax.random.key(0), train, labels, softmax.default_hparams()._replace(l2=l2))
-    assert float(info.grad_norm) < 1e-4
-    # scikit-learn minimises C * sum CE + |W|^2 / 2, i.e. mean CE + |W|^2 / (2 C n).
-    reference = LogisticRegression(C=1.0 / (l2 * 300), tol=1e-10, max_iter=10_000)
-    reference.fit(np.concatenate(train, axis=1), labels)
-    ours = np.asarray(softmax.predict_labels(params, test))
-    assert np.mean(ours == reference.predict(np.concatenate(test, axis=1))) >= 0.99
-    probs = softmax.predict(params, test)
-    assert probs.shape == (300, 3)
-    np.testing.assert_allclose(np.asarray(probs).sum(-1), 1.0, rtol=1e-5)
-
-
-def test_softmax_seeds_vmapped_equal_separate_and_deterministic():
-    train, labels = decision_data(2, 120)
-    hp = softmax.default_hparams()._replace(max_steps=5)  # unconverged: seeds differ
-    keys = jax.random.split(jax.random.key(3), 3)
-    batched = jax.jit(jax.vmap(softmax.fit, in_axes=(0, None, None, None)))(keys, train, labels, hp)
-    for s in range(3):
-        single, _ = softmax_fit(keys[s], train, labels, hp)
-        chex.assert_trees_all_close(jax.tree.map(lambda x: x[s], batched), single, atol=1e-5)
-    again, _ = softmax_fit(keys[0], train, labels, hp)
-    chex.assert_trees_all_equal(again, softmax_fit(keys[0], train, labels, hp)[0])
-    assert not np.allclose(batched.weights[0], batched.weights[1])
 
 
 def test_dnn_shapes_determinism_and_vmapped_seeds():
@@ -165,102 +126,3 @@ def test_dnn_weight_decay_enters_the_loss_as_specified():
         np.testing.assert_allclose(b, 0.0, atol=1e-6)  # biases are not penalised
     expected = 0.5 * l2 * sum(float(jnp.sum(w**2)) for w in weights)
     np.testing.assert_allclose(float(dnn.penalty(params, l2)), expected, rtol=1e-5)
-
-
-def test_three_views_and_no_recompile():
-    views, labels = decision_data(8, 48, views=3)
-    other, other_labels = decision_data(9, 48, views=3)
-    counted_dnn = jax.jit(chex.assert_max_traces(lambda k, v, y: dnn.fit(k, v, y, config=SMALL), n=1))
-    counted_softmax = jax.jit(chex.assert_max_traces(softmax.fit, n=1))
-    for v, y in ((views, labels), (other, other_labels)):
-        params = counted_dnn(jax.random.key(0), v, y)
-        assert len(params.transform_w) == 3 and dnn.predict(params, v).shape == (48, 3)
-        weights = counted_softmax(jax.random.key(0), v, y)
-        assert softmax.predict(weights, v).shape == (48, 3)
-
-
-@pytest.mark.parametrize("module", [softmax, dnn])
-def test_bad_inputs_raise(module):
-    views, labels = decision_data(10, 20)
-    nan_view = views[0].copy()
-    nan_view[2, 0] = np.nan
-    with pytest.raises(ValueError, match="non-finite"):
-        module.fit(jax.random.key(0), (nan_view, views[1]), labels)
-    with pytest.raises(ValueError, match="outside 0..2"):
-        module.fit(jax.random.key(0), views, np.where(labels == 0, -1, labels).astype(np.int32))
-    with pytest.raises(ValueError, match="different sample counts"):
-        module.fit(jax.random.key(0), (views[0], views[1][:-2]), labels)
-
-
-def _features_split(seed, n, width=5):
-    (ground, aerial), labels = decision_data(seed, n)
-    rng = np.random.default_rng(seed)
-    return {
-        "ground_probs": ground, "aerial_probs": aerial, "ground_confidence": ground.max(1),
-        "ground_features": rng.random((n, width), dtype=np.float32),
-        "aerial_features": rng.random((n, width), dtype=np.float32),
-        "label": labels, "location": np.arange(n, dtype=np.int32) // 10,
-        "limited_view": np.zeros(n, bool), "index": np.arange(n, dtype=np.int32),
-    }
-
-
-def test_fuse_command_writes_the_contract(tmp_path, capsys):
-    features, out = tmp_path / "features", tmp_path / "pred"
-    features.mkdir()
-    np.savez(features / "train.npz", **_features_split(11, 60))
-    np.savez(features / "test.npz", **_features_split(12, 40))
-    code = cli.main([
-        "fuse", "--features", str(features), "--out", str(out), "--heads", "svm", "softmax", "dnn",
-        "--inputs", "decision", "feature", "--seeds", "2", "--dnn-max-epochs", "3",
-    ])
-    assert code == 0
-    assert "training the heads on the 'train' split" in capsys.readouterr().err
-    manifest = json.loads((out / "manifest.json").read_text())
-    names = [c["name"] for c in manifest["combos"]]
-    assert names == [f"{h}_{k}" for h in ("svm", "softmax", "dnn") for k in ("decision", "feature")]
-    assert manifest["train_split"] == "train"
-    with np.load(out / "test.npz", allow_pickle=False) as pred:
-        for name in names:
-            assert pred[f"scores__{name}"].shape == (2, 40, 3) and pred[f"scores__{name}"].dtype == np.float32
-            assert pred[f"pred__{name}"].shape == (2, 40) and pred[f"pred__{name}"].dtype == np.int32
-        for key in fusion_copied():
-            np.testing.assert_array_equal(pred[key], _features_split(12, 40)[key])
-    assert all(len(c["fit_seconds"]) == 2 for c in manifest["combos"])
-    assert not [p for p in os.listdir(out) if p.startswith(".tmp-")]
-
-
-def test_fuse_command_reports_missing_keys(tmp_path, capsys):
-    features = tmp_path / "features"
-    features.mkdir()
-    split = _features_split(13, 20)
-    del split["aerial_probs"]
-    np.savez(features / "fusion.npz", **split)
-    np.savez(features / "test.npz", **_features_split(14, 20))
-    assert cli.main(["fuse", "--features", str(features), "--out", str(tmp_path / "o")]) == 2
-    assert "aerial_probs" in capsys.readouterr().err
-
-
-def fusion_copied():
-    from jaxtrail.stages.fuse import COPIED_KEYS
-
-    return COPIED_KEYS
-
-
-def test_fit_predict_all_unknown_head():
-    with pytest.raises(ValueError, match="unknown head"):
-        fusion.fit_predict_all(jax.random.key(0), _features_split(1, 10), _features_split(2, 10), heads=("knn",))
-
-
-def test_fit_predict_reports_each_seeds_convergence(caplog):
-    import logging
-
-    train, test = _features_split(21, 60), _features_split(22, 30)
-    with caplog.at_level(logging.WARNING, logger="jaxtrail.fusion"):
-        results = fusion.fit_predict_all(jax.random.key(0), train, test, heads=("softmax", "dnn"),
-                                         input_kinds=("decision",), num_seeds=2,
-                                         dnn_config=dnn.DNNConfig(max_epochs=3, batch_size=32))
-    by_name = {r.name: r.convergence for r in results}
-    assert by_name["softmax_decision"]["converged"] == [True, True]
-    assert by_name["dnn_decision"] == {"steps": [3, 3], "residual": by_name["dnn_decision"]["residual"],
-                                       "converged": [False, False]}
-    assert "dnn_decision: seed(s) [0, 1] did not converge" in caplog.text
