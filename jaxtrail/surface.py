@@ -316,11 +316,6 @@ def _validate(confidence, ground_pred, fused_pred, label, limited_location, thre
     if limited_location.size and limited_location.max() >= n_locations:
         raise ValueError(f"n_locations ({n_locations}) must exceed the largest limited_location "
                          f"({limited_location.max()}); limited_location_index returns both")
-    bad = (limited_location < -1) | (limited_location >= n_locations)
-    if np.any(bad):
-        raise ValueError(
-            f"limited_location must be -1 (basic) or 0..{n_locations - 1}, got {limited_location[bad][0]!r}"
-        )
     fused_pred = np.asarray(fused_pred) if not isinstance(fused_pred, jax.Array) else fused_pred
     if not jnp.issubdtype(fused_pred.dtype, jnp.integer):
         raise ValueError(f"fused_pred must hold integer class ids, got dtype {fused_pred.dtype}")
