@@ -121,10 +121,10 @@ def main() -> None:
     except ImportError:
         print("NumPy BLAS: threadpoolctl not installed")
     print(f"JAX {jax.__version__} on {jax.devices()[0].platform}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE')}")
-    from jaxtrail import io
+    from jaxtrail import contracts
 
-    stages = io.read_json(os.path.join(args.run, "stages.json"), "--run")["stages"]
-    train, test = load_split(stages["extract"], "fusion"), load_split(stages["extract"], "test")
+    features = contracts.stage_folder(args.run, "extract")
+    train, test = load_split(features, "fusion"), load_split(features, "test")
     limited, n_locations = surface.limited_location_index(test["location"], test["limited_view"])
     confidence = test["ground_probs"].max(1)
     ground_correct = (test["ground_probs"].argmax(1) == test["label"]).astype(np.float64)

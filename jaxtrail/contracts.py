@@ -1,4 +1,5 @@
-"""Readers of the files passed between stages that more than one stage reads.
+"""Readers of the files passed between stages that more than one stage reads, and of the
+run's record of its stage folders (``stages.json``).
 
 The contracts themselves are documented in docs/CONTRACTS.md; a reader here is the one
 place a contract's checks live, shared by every stage that reads that file.
@@ -6,11 +7,57 @@ place a contract's checks live, shared by every stage that reads that file.
 
 from __future__ import annotations
 
+import os
 from typing import Any, Mapping
 
 import numpy as np
 
-from jaxtrail import labels
+from jaxtrail import io, labels
+
+#: What ``jaxtrail reproduce`` writes last into its run folder: each stage's folder.
+STAGES_FILE = "stages.json"
+
+
+def run_stages(run_dir: str | os.PathLike) -> dict:
+    """The stage folders of a reproduction, from its ``stages.json``.
+
+    Folders are recorded relative to where the run started; one that does not exist as
+    recorded is looked for under ``run_dir`` (the run folder may have been moved or be
+    read from elsewhere).
+
+    Returns:
+      ``{"stages": {name: folder}, "data_dir": folder or None}``; no stages when the file
+      records none (:func:`stage_folder` then names the missing stage).
+
+    Raises:
+      FileNotFoundError: no ``stages.json`` in ``run_dir``.
+      ValueError: the file is not valid JSON, naming it.
+    """
+    path = os.path.join(os.fspath(run_dir), STAGES_FILE)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path} does not exist (not a folder of jaxtrail reproduce)")
+    recorded = io.read_json(path, "stages")
+    recorded = recorded if isinstance(recorded, dict) else {}
+    stages = recorded.get("stages") if isinstance(recorded.get("stages"), dict) else {}
+    out = str(recorded.get("out", ""))
+
+    def local(folder):
+        if folder is None or os.path.isabs(folder) or os.path.exists(folder):
+            return folder
+        inside = os.path.relpath(folder, out) if out else os.path.basename(folder)
+        return os.path.join(os.fspath(run_dir), inside)
+
+    return {"stages": {name: local(folder) for name, folder in stages.items()},
+            "data_dir": local(recorded.get("data_dir"))}
+
+
+def stage_folder(run_dir: str | os.PathLike, name: str) -> str:
+    """The folder of stage ``name`` of a reproduction (:func:`run_stages`); raises
+    ``ValueError`` when the run has no such stage."""
+    stages = run_stages(run_dir)["stages"]
+    if name not in stages:
+        raise ValueError(f"{os.path.join(os.fspath(run_dir), STAGES_FILE)} names no {name} stage")
+    return stages[name]
 
 
 def prediction_combos(arrays: Mapping[str, np.ndarray], manifest: Mapping[str, Any] | None) -> list[dict]:
@@ -63,4 +110,4 @@ def check_probabilities(probs, where: str) -> np.ndarray:
     return probs
 
 
-__all__ = ["check_probabilities", "prediction_combos"]
+__all__ = ["STAGES_FILE", "check_probabilities", "prediction_combos", "run_stages", "stage_folder"]

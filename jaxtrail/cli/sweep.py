@@ -13,17 +13,9 @@ import os
 
 def _features_and_config(run: str):
     """The run's features folder (from its stages.json) and its fusion config (config.json)."""
-    from jaxtrail import configs, io
+    from jaxtrail import configs, contracts
 
-    stages_path = os.path.join(run, "stages.json")
-    if not os.path.isfile(stages_path):
-        raise FileNotFoundError(f"--run: {stages_path} does not exist (a folder of jaxtrail reproduce)")
-    stages = io.read_json(stages_path, "--run").get("stages", {})
-    if "extract" not in stages:
-        raise ValueError(f"--run: {stages_path} names no extract stage")
-    features = stages["extract"]
-    if not os.path.isdir(features):
-        features = os.path.join(run, os.path.basename(features))
+    features = contracts.stage_folder(run, "extract")
     config_path = os.path.join(run, "config.json")
     fusion_cfg = configs.load(config_path).fusion if os.path.isfile(config_path) else configs.FusionConfig()
     return features, fusion_cfg

@@ -14,7 +14,7 @@ from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
-from jaxtrail import io
+from jaxtrail import contracts, io
 
 
 ANALYSIS_FILES = ("surface.json", "theorems.json", "threshold.json")
@@ -52,27 +52,17 @@ def _walk(root: str, max_depth: int = 4):
 
 def _from_stages_json(run_dir: str) -> RunPaths | None:
     """The stage folders ``stages.json`` records, or None without a usable one."""
-    path = os.path.join(run_dir, "stages.json")
-    if not os.path.isfile(path):
+    if not os.path.isfile(os.path.join(run_dir, contracts.STAGES_FILE)):
         return None
-    recorded = io.read_json(path, "stages")
-    stages = recorded.get("stages", {}) if isinstance(recorded, dict) else {}
-    if not isinstance(stages, dict) or not {"fuse", "analyze"} <= set(stages):
+    recorded = contracts.run_stages(run_dir)
+    stages = recorded["stages"]
+    if not {"fuse", "analyze"} <= set(stages):
         return None
-
-    out = str(recorded.get("out", ""))
-
-    def local(folder):  # recorded relative to where the run started (under "out"), or absolute
-        if folder is None or os.path.isabs(folder) or os.path.exists(folder):
-            return folder
-        inside = os.path.relpath(folder, out) if out else os.path.basename(folder)
-        return os.path.join(run_dir, inside)
-
     latency = stages.get("latency")
-    return RunPaths(predictions_dir=local(stages["fuse"]), analysis_dir=local(stages["analyze"]),
-                    features_dir=local(stages.get("extract")),
-                    latency_file=None if latency is None else os.path.join(local(latency), "latency.json"),
-                    data_dir=local(recorded.get("data_dir")))
+    return RunPaths(predictions_dir=stages["fuse"], analysis_dir=stages["analyze"],
+                    features_dir=stages.get("extract"),
+                    latency_file=None if latency is None else os.path.join(latency, "latency.json"),
+                    data_dir=recorded["data_dir"])
 
 
 def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis_dir: str | None = None,

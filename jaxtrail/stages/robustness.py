@@ -17,17 +17,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import configs, fusion, gate, io, models, train, world
+from jaxtrail import configs, contracts, fusion, gate, io, models, train, world
 from jaxtrail.stages.fuse import load_split
 
 _log = logging.getLogger(__name__)
-
-
-def _stage(run: str, stages: dict, name: str) -> str:
-    folder = stages.get(name)
-    if folder is None:
-        raise ValueError(f"{run}/stages.json names no {name} stage")
-    return folder if os.path.isdir(folder) else os.path.join(run, os.path.basename(folder))
 
 
 def run_robustness(run: str, out_dir: str, *, knobs: dict, pairs: int = 400, seed: int = 0,
@@ -35,20 +28,19 @@ def run_robustness(run: str, out_dir: str, *, knobs: dict, pairs: int = 400, see
     """Accuracy of ground, aerial and the gated fused system at every grid point of ``knobs``."""
     from jaxtrail import figures
 
-    stages = io.read_json(os.path.join(run, "stages.json"), "--run").get("stages", {})
     config_path = os.path.join(run, "config.json")
     world_cfg = configs.load(config_path).world if os.path.isfile(config_path) else world.default_config()
-    threshold = float(io.read_json(os.path.join(_stage(run, stages, "fuse"), "threshold.json"))["threshold"])
+    threshold = float(io.read_json(os.path.join(contracts.stage_folder(run, "fuse"), "threshold.json"))["threshold"])
     rendered = world.sample_pairs_over(jax.random.key(seed), pairs, knobs, world_cfg)
     grid_size = int(rendered["label"].shape[0])
     labels = np.asarray(rendered["label"]).reshape(-1)
     probs = {}
     for view in ("ground", "aerial"):
-        model, params = train.load_params(_stage(run, stages, f"train_{view}"))
+        model, params = train.load_params(contracts.stage_folder(run, f"train_{view}"))
         images = jnp.asarray(rendered[view]).reshape((-1,) + rendered[view].shape[2:])
         classify = jax.jit(lambda p, x, m=model: m.apply(p, models.prepare_images(x, m.image_size))[1]["probs"])
         probs[view] = np.asarray(classify(params, images))
-    fit_split = load_split(_stage(run, stages, "extract"), "fusion")
+    fit_split = load_split(contracts.stage_folder(run, "extract"), "fusion")
     head = fusion.make("softmax")
     head_params = jax.jit(head.fit)(jax.random.key(seed), fusion.select_inputs(fit_split, "decision"),
                                     jnp.asarray(fit_split["label"]))
