@@ -15,6 +15,7 @@ direction (to check a course and the controller), :func:`always` says one class.
 
 from __future__ import annotations
 
+import functools
 from typing import Callable, NamedTuple
 
 import jax
@@ -132,12 +133,23 @@ def run_episode(key, course: Course, policy: Callable, config: EpisodeConfig = E
                          jnp.sum(active).astype(jnp.float32), time_s)
 
 
+@functools.partial(jax.jit, static_argnames=("policy", "config"))
+def _episodes(keys, vertices, heights, width_m, *, policy, config):
+    course = Course("", vertices, heights, width_m)
+    return jax.vmap(lambda k: run_episode(k, course, policy, config))(keys)
+
+
 def run_episodes(key, course: Course, policy: Callable, episodes: int, config: EpisodeConfig = EpisodeConfig()):
-    """``episodes`` episodes in one jitted, vmapped call (their keys split from ``key``)."""
+    """``episodes`` episodes in one jitted, vmapped call (their keys split from ``key``).
+
+    The compiled call is kept per (policy, config, course length and episodes): another
+    course of the same length, or new keys, reuse it. ``policy`` is a static argument, so
+    keep one policy object (``oracle()`` builds a new one each call).
+    """
     if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes: expected an int >= 1, got {episodes!r}")
-    run = jax.jit(jax.vmap(lambda k: run_episode(k, course, policy, config)))
-    return run(jax.random.split(key, int(episodes)))
+    return _episodes(jax.random.split(key, int(episodes)), course.vertices, course.heights,
+                     jnp.float32(course.width_m), policy=policy, config=config)
 
 
 __all__ = ["EpisodeConfig", "EpisodeResult", "View", "always", "make_step", "oracle", "run_episode", "run_episodes"]
