@@ -336,7 +336,7 @@ class LatencyReport:
 
 def save_report(report: LatencyReport, path: str | os.PathLike) -> None:
     """Writes ``report.to_json()`` atomically (temporary file, then ``os.replace``)."""
-    _write_json_atomic(path, report.to_dict())
+    io.write_json(path, report.to_dict())
 
 
 def load_report(path: str | os.PathLike) -> LatencyReport:
@@ -394,13 +394,9 @@ def fig12_summary(reports: Sequence[LatencyReport]) -> dict:
     }
 
 
-def _write_json_atomic(path, payload: dict) -> None:
-    io.write_json(path, payload)
-
-
 def save_fig12(reports: Sequence[LatencyReport], path: str | os.PathLike) -> None:
     """Writes :func:`fig12_summary` of ``reports`` to ``path`` atomically."""
-    _write_json_atomic(path, fig12_summary(reports))
+    io.write_json(path, fig12_summary(reports))
 
 
 def _cached(builder):

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Callable
 
 
-from jaxtrail import configs, io
+from jaxtrail import configs, contracts, io
 from jaxtrail.configs import RunConfig
 
 DONE = "DONE.json"
@@ -50,10 +50,6 @@ def code_fingerprint() -> str:
 
 def _key(payload: dict) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:12]
-
-
-def _write_json(path: Path, payload: dict) -> None:
-    io.write_json(path, payload)
 
 
 class Stages:
@@ -85,8 +81,8 @@ class Stages:
         start = time.perf_counter()
         fn(folder)
         seconds = time.perf_counter() - start
-        _write_json(folder / DONE, {"stage": name, "config": config, "inputs": [str(p) for p in inputs],
-                                    "seconds": seconds})
+        io.write_json(folder / DONE, {"stage": name, "config": config, "inputs": [str(p) for p in inputs],
+                                      "seconds": seconds})
         self.log(f"[{name}] done in {seconds:.1f} s")
         self.ran.append(name)
         return folder
@@ -331,6 +327,6 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
         bar.close()
     summary = {"out": str(out), "stages": {k: str(v) for k, v in folders.items()}, "data_dir": str(data_dir),
                "ran": stages.ran, "skipped": stages.skipped, "config": cfg.to_dict()}
-    _write_json(out / "stages.json", summary)
+    io.write_json(out / contracts.STAGES_FILE, summary)
     log(f"reproduce: {len(stages.ran)} stage(s) ran, {len(stages.skipped)} cached; report: {out / 'REPORT.md'}")
     return summary

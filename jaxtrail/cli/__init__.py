@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError, FileExistsError) as err:
-        print(f"jaxtrail {command or ''}: error: {err}".replace("  ", " "), file=sys.stderr)
+        print(f"jaxtrail{' ' + command if command else ''}: error: {err}", file=sys.stderr)
         return 2
 
 
