@@ -8,7 +8,8 @@ A run is one :class:`RunConfig` made of sections, one per part of the method::
               classifier=ClassifierConfig(...),  the per-robot CNNs and their solver
               fusion=FusionConfig(...),          heads, inputs, seeds, each head's options
               analysis=AnalysisConfig(...),      threshold grid, eq. 7's smoothing
-              latency=LatencyConfig(...))        the timed gated run and the link model
+              latency=LatencyConfig(...),        the timed gated run and the link model
+              drive=DriveConfig(...))            the closed loop: courses, policies, robots
 
 Profiles are functions returning a whole config (:func:`quick`, :func:`paper`;
 :data:`PROFILES` by name). The command line sets any field by its dotted path
@@ -227,6 +228,63 @@ class LatencyConfig:
 
 
 @dataclass(frozen=True)
+class DriveConfig:
+    """The closed loop (docs/METHOD.md, closed loop): courses, episodes, policies and robots."""
+
+    enabled: bool = True  # run the drive stage in jaxtrail reproduce
+    courses: tuple[str, ...] = ("straight100", "zigzag300", "zigzag500")  # named courses to drive
+    episodes: int = 2  # episodes per course and policy (mean +- std over them)
+    policies: tuple[str, ...] = ("ground", "aerial", "always", "gated", "grid")  # which policy rows to drive
+    combos: tuple[str, ...] = ()  # head_input combos driven gated and always-fused (empty: all the run fitted)
+    latency: str = "measured"  # latencies of the policies: measured (the latency stage) or papers (0.18 s, 1.92 s)
+    threshold_grid: tuple[float, ...] = (0.7, 0.9)  # extra gate thresholds driven for grid_combos
+    grid_combos: tuple[str, ...] = ("svm_decision",)  # combos driven over the threshold grid
+    grid_latency: str = "papers"  # latencies of the threshold grid's rows: measured or papers
+    width_m: float = 2.0  # trail width of the courses, metres
+    yaw_gain: float = 0.2  # controller: rad/s of turn per unit of P(MR) - P(ML)
+    speed_gain: float = 1.0  # controller: m/s per unit of P(GS)
+    min_speed: float = 0.4  # controller: speed floor, m/s
+    margin_m: float = 0.5  # a departure: beyond half the width plus this margin, metres
+    max_heading_error_deg: float = 60.0  # a departure: heading error beyond this, degrees
+    drone_back_m: float = 0.25  # the aerial robot's station behind its partner, metres
+    drone_height_m: float = 4.0  # its height above the ground, metres
+    drone_time_constant_s: float = 0.5  # its station keeping's first-order time constant, seconds
+    same_command: bool = False  # the drone flies the ground robot's commands instead of keeping station
+    video: bool = True  # write a GIF of one gated episode
+
+    def __post_init__(self):
+        from jaxtrail.drive.courses import COURSES
+        from jaxtrail.drive.policies import LATENCY_PROFILES
+
+        for name in ("courses", "policies", "combos", "threshold_grid", "grid_combos"):
+            value = getattr(self, name)
+            if isinstance(value, str):
+                value = (value,)
+            object.__setattr__(self, name, tuple(value))
+        bad = [c for c in self.courses if c not in COURSES]
+        if bad or not self.courses:
+            raise ValueError(f"drive.courses: unknown or no course(s) {bad}; choose from {list(COURSES)}")
+        known = ("ground", "aerial", "always", "gated", "grid")
+        bad = [p for p in self.policies if p not in known]
+        if bad or not self.policies:
+            raise ValueError(f"drive.policies: unknown or no policy(ies) {bad}; choose from {list(known)}")
+        if isinstance(self.episodes, bool) or int(self.episodes) != self.episodes or self.episodes < 1:
+            raise ValueError(f"drive.episodes: must be an integer >= 1, got {self.episodes!r}")
+        for name in ("latency", "grid_latency"):
+            if getattr(self, name) not in LATENCY_PROFILES:
+                raise ValueError(f"drive.{name}: {getattr(self, name)!r} is not one of {list(LATENCY_PROFILES)}")
+        bad = [t for t in self.threshold_grid if not 0.0 <= t <= 1.0]
+        if bad:
+            raise ValueError(f"drive.threshold_grid: thresholds must be in [0, 1], got {bad}")
+        for name in ("width_m", "yaw_gain", "speed_gain", "min_speed", "drone_height_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"drive.{name}: must be > 0, got {getattr(self, name)!r}")
+        for name in ("margin_m", "drone_back_m", "drone_time_constant_s"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"drive.{name}: must be >= 0, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """What ``jaxtrail reproduce`` runs: every stage's settings, in sections."""
 
@@ -239,6 +297,7 @@ class RunConfig:
     fusion: FusionConfig = FusionConfig()
     analysis: AnalysisConfig = AnalysisConfig()
     latency: LatencyConfig = LatencyConfig()
+    drive: DriveConfig = DriveConfig()
 
     def to_dict(self) -> dict:
         """JSON-ready nested dict (tuples become lists); :func:`from_dict` inverts it."""
@@ -372,6 +431,7 @@ __all__ = [
     "DNNSection",
     "DataConfig",
     "FusionConfig",
+    "DriveConfig",
     "LatencyConfig",
     "PROFILES",
     "RunConfig",

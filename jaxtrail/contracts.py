@@ -14,6 +14,9 @@ import numpy as np
 
 from jaxtrail import io, labels
 
+#: The fuse stage's fitted heads (each combo's first seed), read by the drive stage.
+HEADS_FILE = "heads.npz"
+
 #: What ``jaxtrail reproduce`` writes last into its run folder: each stage's folder.
 STAGES_FILE = "stages.json"
 
@@ -111,3 +114,35 @@ def check_probabilities(probs, where: str) -> np.ndarray:
 
 
 __all__ = ["STAGES_FILE", "check_probabilities", "prediction_combos", "run_stages", "stage_folder"]
+
+
+def head_arrays(name: str, params) -> dict:
+    """The leaves of one head's parameters as ``{"<name>__<i>": array}`` (flattening order)."""
+    import jax
+
+    return {f"{name}__{i}": np.asarray(leaf) for i, leaf in enumerate(jax.tree.leaves(params))}
+
+
+def read_head(arrays: Mapping[str, np.ndarray], name: str, template, where: str):
+    """One head's parameters from :func:`head_arrays`' arrays, in the structure of
+    ``template`` (e.g. ``jax.eval_shape`` of the head's fit on the same training shapes).
+
+    Raises:
+      ValueError: a missing leaf, or a leaf whose shape or dtype differs from the
+        template's, naming ``where`` and the leaf.
+    """
+    import jax
+
+    leaves, treedef = jax.tree.flatten(template)
+    out = []
+    for i, expected in enumerate(leaves):
+        key = f"{name}__{i}"
+        if key not in arrays:
+            raise ValueError(f"{where}: missing {key!r} (the heads of combo {name!r})")
+        leaf = arrays[key]
+        if tuple(leaf.shape) != tuple(expected.shape) or leaf.dtype != expected.dtype:
+            raise ValueError(f"{where}: {key!r} is {leaf.dtype}{list(leaf.shape)}, expected "
+                             f"{expected.dtype}{list(expected.shape)}")
+        out.append(leaf)
+    return jax.tree.unflatten(treedef, out)
+

@@ -36,6 +36,8 @@ from jaxtrail.sample_pairs import SAMPLES_PER_CATEGORY
 __all__ = [
     "FIGURES",
     "FigureSpec",
+    "plot_drive_course",
+    "plot_drive_tradeoff",
     "plot_latency",
     "plot_limited_view",
     "plot_robustness",
@@ -43,6 +45,7 @@ __all__ = [
     "plot_sweep",
     "plot_threshold_choice",
     "plot_threshold_surface",
+    "write_drive_figures",
     "write_figures",
 ]
 
@@ -362,6 +365,111 @@ def plot_robustness(summary: Mapping[str, Any], path: str) -> str:
         ax.set_ylabel("accuracy (%)")
         ax.legend()
     return _save(figure, path)
+
+
+_POLICY_COLOUR = {"ground": "tab:gray", "aerial": "tab:brown", "always": "tab:red", "gated": "tab:blue",
+                  "grid": "tab:purple"}
+
+
+def plot_drive_course(drive: Mapping[str, Any], arrays: Mapping[str, np.ndarray], course: str, path: str,
+                      rows: list[int] | None = None) -> str:
+    """Top-down: the course's centreline and trail, and every drawn policy row's
+    trajectories (all episodes), interventions marked with crosses.
+
+    ``drive`` is the drive stage's ``drive.json`` payload, ``arrays`` its ``trajectories.npz``.
+    """
+    entry = drive["courses"][course]
+    vertices = np.asarray(arrays[f"{course}__vertices"])
+    position = np.asarray(arrays[f"{course}__position"])  # [R, E, T, 2]
+    active = np.asarray(arrays[f"{course}__active"], bool)
+    intervened = np.asarray(arrays[f"{course}__intervened"], bool)
+    rows = list(range(len(entry["rows"]))) if rows is None else rows
+    span = np.ptp(vertices, axis=0)
+    straight = span[1] < 0.15 * span[0]
+    height = 3.2 if straight else max(3.0, min(8.0, 10.0 * (span[1] + 20) / (span[0] + 20)))
+    figure = Figure(figsize=(10.0, height), layout="constrained")
+    ax = figure.add_subplot()
+    width = float(drive["config"]["width_m"])
+    tangent = np.gradient(vertices, axis=0)
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], 1) / np.maximum(np.linalg.norm(tangent, axis=1), 1e-9)[:, None]
+    for side in (-1, 1):
+        edge = vertices + side * (width / 2) * normal
+        ax.plot(edge[:, 0], edge[:, 1], color="sienna", lw=0.8, label=f"trail edge ({width:g} m wide)" if side < 0 else None)
+    ax.plot(vertices[:, 0], vertices[:, 1], color="sienna", lw=0.5, ls=":")
+    handles = {}
+    for r in rows:
+        meta = entry["rows"][r]
+        colour = _POLICY_COLOUR.get(meta["policy"], "black")
+        for e in range(position.shape[1]):
+            keep = active[r, e]
+            line, = ax.plot(position[r, e, keep, 0], position[r, e, keep, 1], color=colour, lw=0.7, alpha=0.6)
+            hits = keep & intervened[r, e]
+            ax.plot(position[r, e, hits, 0], position[r, e, hits, 1], "x", color=colour, ms=5)
+            handles.setdefault(meta["label"], line)
+    if straight:
+        ax.set_ylim(vertices[:, 1].min() - 4 * width, vertices[:, 1].max() + 4 * width)
+    else:
+        ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    edge_handles, edge_labels = ax.get_legend_handles_labels()
+    ax.legend(edge_handles + list(handles.values()), edge_labels + list(handles), fontsize=7, loc="best", ncol=2)
+    ax.set_title(f"{course}: trajectories of {len(rows)} policies x {position.shape[1]} episode(s); "
+                 "x: interventions", fontsize=9)
+    return _save(figure, path)
+
+
+def plot_drive_tradeoff(drive: Mapping[str, Any], path: str) -> str:
+    """Interventions per 100 m against mean latency per decision, for the grid combos'
+    rows over thresholds (ground alone at one end, always fused at the other), per course
+    and latency profile; mean over episodes with their std as error bars."""
+    grid = set(drive["config"]["grid_combos"])
+    figure = Figure(figsize=(7.2, 4.6), layout="constrained")
+    ax = figure.add_subplot()
+    markers = "osd^v<>"
+    for c, (course, entry) in enumerate(drive["courses"].items()):
+        groups: dict = {}
+        for row in entry["rows"]:
+            combo = row["combo"]
+            if row["policy"] == "ground":
+                targets = [(name, row["latency"]) for name in grid]
+            elif combo in grid and row["policy"] in ("gated", "grid", "always"):
+                targets = [(combo, row["latency"])]
+            else:
+                continue
+            for target in targets:
+                groups.setdefault(target, []).append(row)
+        for (combo, profile), rows in sorted(groups.items()):
+            rows = sorted(rows, key=lambda r: r["threshold"] if r["policy"] != "always" else 2.0)
+            x = [r["mean_latency_s"]["mean"] for r in rows]
+            y = [r["interventions_per_100m"]["mean"] for r in rows]
+            yerr = [r["interventions_per_100m"]["std"] for r in rows]
+            ax.errorbar(x, y, yerr=yerr, marker=markers[c % len(markers)], capsize=3,
+                        ls="-" if profile == "papers" else "--", label=f"{course}, {combo}, {profile} latencies")
+            for r, xi, yi in zip(rows, x, y):
+                tag = "ground" if r["policy"] == "ground" else "always" if r["policy"] == "always" else f"{r['threshold']:.2f}"
+                ax.annotate(tag, (xi, yi), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    ax.set_xlabel("mean latency per decision (s)")
+    ax.set_ylabel("interventions per 100 m")
+    ax.legend(fontsize=7)
+    ax.set_title("The gate in the loop: thresholds from ground alone to always fused", fontsize=9)
+    return _save(figure, path)
+
+
+def write_drive_figures(drive: Mapping[str, Any], arrays: Mapping[str, np.ndarray], out_dir: str) -> dict:
+    """The drive stage's figures: ``trajectories_<course>.png`` (the main rows: ground,
+    aerial, and the first combo always fused and gated) and ``drive_tradeoff.png``."""
+    written = {}
+    for course, entry in drive["courses"].items():
+        meta = entry["rows"]
+        main = drive["latencies"]["main"]["profile"]
+        first = next((r["combo"] for r in meta if r["combo"]), None)
+        rows = [i for i, r in enumerate(meta) if r["latency"] == main and r["policy"] != "grid"
+                and (r["combo"] in (None, first))]
+        written[f"trajectories_{course}"] = plot_drive_course(
+            drive, arrays, course, os.path.join(out_dir, f"trajectories_{course}.png"), rows)
+    written["drive_tradeoff"] = plot_drive_tradeoff(drive, os.path.join(out_dir, "drive_tradeoff.png"))
+    return written
 
 
 def write_figures(results: Mapping[str, Any], images: Mapping[str, np.ndarray] | None, out_dir: str) -> dict:

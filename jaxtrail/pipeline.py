@@ -1,7 +1,8 @@
 """``jaxtrail reproduce``: every stage of the papers' experiments, cached and resumable.
 
 dataset -> ground and aerial classifiers -> extraction -> fusion heads (SVM, SOFTMAX,
-DNN x decision, feature x seeds) -> latency -> surface and theorems -> report.
+DNN x decision, feature x seeds) -> latency -> surface and theorems -> the closed loop on the
+papers' courses (drive) -> report.
 
 Each stage writes into ``<out>/<stage>-<key>/`` where ``key`` hashes the stage's config,
 the keys of the stages it reads and the package's source (:func:`code_fingerprint`), and
@@ -30,7 +31,7 @@ from jaxtrail.configs import RunConfig
 DONE = "DONE.json"
 CONFIG_FILE = "config.json"
 #: The stages of a reproduction, in the order they run.
-STAGE_NAMES = ("data", "train_ground", "train_aerial", "extract", "fuse", "latency", "analyze", "report")
+STAGE_NAMES = ("data", "train_ground", "train_aerial", "extract", "fuse", "latency", "analyze", "drive", "report")
 _log = logging.getLogger("jaxtrail.pipeline")
 
 
@@ -190,6 +191,9 @@ def stage_config(cfg: RunConfig, name: str) -> dict:
                 "head_options": configs.section_key(*timed), "seed": cfg.seed}
     if name == "analyze":
         return {"analysis": configs.section_key(cfg.analysis)}
+    if name == "drive":
+        # The heads' and the link's options reach it through the fuse and latency stages' keys.
+        return {"drive": configs.section_key(cfg.drive), "world": configs.section_key(cfg.world), "seed": cfg.seed}
     if name in ("extract", "report"):
         return {}
     raise ValueError(f"stage: unknown stage {name!r}; known: {list(STAGE_NAMES)}")
@@ -260,12 +264,24 @@ def _latency_stage(stages, cfg: RunConfig, data_dir, data_key, ground_run, aeria
     return stages.run("latency", conf, [data_key, ground_run, aerial_run, features, predictions], fn)
 
 
-def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analysis, latency) -> Path:
+def _drive_stage(stages, cfg: RunConfig, ground_run, aerial_run, features, predictions, latency) -> Path:
+    """The closed loop on the papers' courses: :func:`jaxtrail.stages.drive.run_drive`."""
+    from jaxtrail.stages.drive import run_drive
+
+    fn = lambda folder: run_drive(str(folder), features_dir=str(features), predictions_dir=str(predictions),
+                                  latency_dir=str(latency), ground_run=str(ground_run), aerial_run=str(aerial_run),
+                                  fusion_cfg=cfg.fusion, world_cfg=cfg.world, drive_cfg=cfg.drive,
+                                  latency_cfg=cfg.latency, seed=cfg.seed, log=stages.log)
+    return stages.run("drive", stage_config(cfg, "drive"), [ground_run, aerial_run, features, predictions, latency],
+                      fn)
+
+
+def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analysis, latency, drive=None) -> Path:
     from jaxtrail.stages.report import outputs_missing, write_run_report
 
-    inputs = [features, predictions, analysis, latency]
+    inputs = [features, predictions, analysis, latency] + ([drive] if drive is not None else [])
     fn = lambda folder: write_run_report(folder, out, data_dir=data_dir, features=features, predictions=predictions,
-                                         analysis=analysis, latency=latency)
+                                         analysis=analysis, latency=latency, drive=drive)
     # A deleted output (the report, results.json or a figure it links) is written again.
     folder = stages.folder("report", stage_config(cfg, "report"), inputs)
     if (folder / DONE).is_file() and outputs_missing(folder, out):
@@ -301,7 +317,7 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
     configs.save(cfg, out / CONFIG_FILE)
     _use_compilation_cache(out / ".xla-cache")
     stages = Stages(out, log=log)
-    bar = tqdm(total=len(STAGE_NAMES), desc="reproduce", unit="stage", disable=not cfg.progress, position=0)
+    bar = tqdm(total=len(STAGE_NAMES) - (not cfg.drive.enabled), desc="reproduce", unit="stage", disable=not cfg.progress, position=0)
     folders: dict[str, Path] = {}
 
     def step(name, value):
@@ -322,7 +338,10 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
         latency = step("latency", _latency_stage(stages, cfg, data_dir, data_key, ground, aerial, features,
                                                  predictions))
         analysis = step("analyze", _analyze_stage(stages, cfg, predictions, latency))
-        step("report", _report_stage(stages, cfg, out, data_dir, features, predictions, analysis, latency))
+        driven = None
+        if cfg.drive.enabled:
+            driven = step("drive", _drive_stage(stages, cfg, ground, aerial, features, predictions, latency))
+        step("report", _report_stage(stages, cfg, out, data_dir, features, predictions, analysis, latency, driven))
     finally:
         bar.close()
     summary = {"out": str(out), "stages": {k: str(v) for k, v in folders.items()}, "data_dir": str(data_dir),

@@ -90,6 +90,7 @@ def test_each_stage_key_hashes_only_its_own_sections():
     assert changed({"classifier.train.epochs": 2}) == ["train_ground", "train_aerial"]
     assert changed({"analysis.eq7_smoothing": 1.0}) == ["fuse", "analyze"]
     assert changed({"latency.decisions": 10}) == ["latency"]
+    assert changed({"drive.episodes": 3, "drive.latency": "papers"}) == ["drive"]
     assert changed({"out": "elsewhere", "progress": False}) == []
 
 

@@ -1,12 +1,19 @@
-"""Closed loop, first part: courses, the robot's kinematics and latency, episodes, interventions."""
+"""Closed loop: courses, the robot's kinematics and latency, the drone, episodes, interventions."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxtrail import drive
+from jaxtrail import drive, world
 from jaxtrail.drive import robot
+
+GEOMETRY = drive.TrailEnv(world.WorldConfig(image_size=(16, 16)), render=False)
+ORACLE = drive.oracle()
+
+
+def _params(course, **fields):
+    return GEOMETRY.params(course, jax.random.key(0), **fields)
 
 
 @pytest.mark.parametrize("name, length", [("straight100", 100), ("zigzag300", 300), ("zigzag500", 500)])
@@ -14,9 +21,9 @@ def test_the_oracle_completes_each_course_without_intervention(name, length):
     course = drive.course(name)
     steps = np.linalg.norm(np.diff(np.asarray(course.vertices), axis=0), axis=1)
     assert course.length_m == length and np.allclose(steps, 1.0, atol=2e-3)
-    result = drive.run_episodes(jax.random.key(0), course, drive.oracle(), 2)
+    result = drive.run_episodes(jax.random.key(0), GEOMETRY, _params(course), ORACLE, 2)
     assert np.asarray(result.interventions).tolist() == [0, 0]
-    assert np.all(np.asarray(result.metres) >= length - 3)
+    assert np.all(np.asarray(result.finished)) and np.all(np.asarray(result.metres) >= length - 3)
     assert np.abs(np.asarray(result.lateral)).max() < course.width_m / 2 + 0.5
 
 
@@ -25,34 +32,52 @@ def test_the_zigzag_has_four_turns_and_hills_only_on_the_500():
     legs = np.round(heading(drive.course("zigzag300")))
     turns = np.flatnonzero(np.diff(np.sign(legs[np.abs(legs) > 25]))).size
     assert turns == 4
-    assert float(np.max(drive.course("zigzag500").heights)) == pytest.approx(3.0, abs=0.05)
-    assert float(np.max(np.abs(drive.course("zigzag300").heights))) == 0.0
+    hilly = drive.course("zigzag500")
+    assert float(np.max(hilly.heights)) == pytest.approx(3.0, abs=0.05) and hilly.hills.shape == (2, 4)
+    assert drive.course("zigzag300").hills.shape[0] == 0 and float(np.max(np.abs(drive.course("zigzag300").heights))) == 0
 
 
 def test_always_ml_leaves_the_trail_to_the_left_within_a_few_metres():
-    result = drive.run_episode(jax.random.key(0), drive.course("straight100"), drive.always(0),
-                               drive.EpisodeConfig(max_decisions=10))
+    result = drive.run_episode(jax.random.key(0), GEOMETRY, _params(drive.course("straight100"), max_steps_in_episode=10),
+                               drive.always(0))
     first = int(np.argmax(np.asarray(result.intervened)))
     assert 1 <= first <= 4 and bool(result.intervened[first])
     assert np.all(np.asarray(result.lateral)[:first] > 0)  # left of the centreline before the departure
 
 
-def _noisy_oracle(key, view):
-    probs, latency = drive.oracle()(key, view)
-    return jax.nn.softmax(3.0 * probs + jax.random.normal(key, (3,))), latency
+def _noisy_oracle(policy_params, key, obs, state):
+    decision = ORACLE(policy_params, key, obs, state)
+    return decision._replace(probs=jax.nn.softmax(3.0 * decision.probs + jax.random.normal(key, (3,))))
 
 
 def test_same_key_same_trajectory_and_vmapped_episodes_equal_separate_ones():
     course = drive.random_course(jax.random.key(7), 120)
-    config = drive.EpisodeConfig(max_decisions=130)
-    batched = drive.run_episodes(jax.random.key(1), course, _noisy_oracle, 3, config)
+    params = _params(course, max_steps_in_episode=130)
+    batched = drive.run_episodes(jax.random.key(1), GEOMETRY, params, _noisy_oracle, 3)
     keys = jax.random.split(jax.random.key(1), 3)
     for i in range(3):
-        alone = jax.jit(lambda k: drive.run_episode(k, course, _noisy_oracle, config))(keys[i])
+        alone = jax.jit(lambda k: drive.run_episode(k, GEOMETRY, params, _noisy_oracle))(keys[i])
         np.testing.assert_allclose(np.asarray(batched.position[i]), np.asarray(alone.position), atol=1e-5)
         assert int(batched.interventions[i]) == int(alone.interventions)
-    again = drive.run_episodes(jax.random.key(1), course, _noisy_oracle, 3, config)
+    again = drive.run_episodes(jax.random.key(1), GEOMETRY, params, _noisy_oracle, 3)
     np.testing.assert_array_equal(np.asarray(again.position), np.asarray(batched.position))
+
+
+def test_policy_rows_vmap_like_separate_calls():
+    """A leading row axis (here: a latency per row) drives the same episodes as one call per row."""
+    params = _params(drive.course("zigzag300"), max_steps_in_episode=80)
+
+    def late_oracle(latency, key, obs, state):
+        return ORACLE(None, key, obs, state)._replace(latency_s=latency)
+
+    rows = jnp.asarray([0.0, 0.9, 2.5])
+    batched = drive.run_episodes(jax.random.key(3), GEOMETRY, params, late_oracle, 2, rows, row_axes=0)
+    assert batched.position.shape[:2] == (3, 2)
+    for r in range(3):
+        alone = drive.run_episodes(jax.random.key(3), GEOMETRY, params, late_oracle, 2, rows[r])
+        np.testing.assert_allclose(np.asarray(batched.position[r]), np.asarray(alone.position), atol=1e-5)
+    blind = np.asarray(batched.blind_m).sum(axis=(1, 2))
+    assert blind[0] == 0 and blind[0] < blind[1] < blind[2]  # a longer latency, more metres blind
 
 
 def test_a_command_takes_effect_exactly_after_its_latency():
@@ -75,14 +100,55 @@ def test_the_controller_steers_right_for_mr_and_slows_in_turns():
     assert float(yaw_rate) == 0.0 and float(speed) == pytest.approx(1.0)
 
 
+def test_the_drone_keeps_station_or_flies_the_same_commands():
+    station = robot.Station(back_m=0.5, height_m=4.0, time_constant_s=1.0)
+    before = robot.RobotState(jnp.zeros(2), jnp.float32(0.0), jnp.float32(1.0), jnp.float32(0.0))
+    moved = robot.RobotState(jnp.asarray([1.0, 0.0]), jnp.float32(0.0), jnp.float32(1.0), jnp.float32(0.0))
+    drone = robot.station_of(before, station)
+    np.testing.assert_allclose(np.asarray(drone.position), [-0.5, 0.0])
+    followed = robot.follow(drone, before, moved, 1.0, 0.0, station)
+    gain = 1 - np.exp(-1.0)  # one second against a one-second time constant
+    np.testing.assert_allclose(np.asarray(followed.position), [-0.5 + gain * 1.0, 0.0], atol=1e-6)
+    rigid = robot.follow(drone, before, moved, 1.0, 0.0, station._replace(time_constant_s=0.0))
+    np.testing.assert_allclose(np.asarray(rigid.position), [0.5, 0.0], atol=1e-6)  # on its new station
+    # Same command: a turn the ground robot makes is flown from the drone's own pose.
+    turning = moved._replace(yaw_rate=jnp.float32(0.5))
+    same = robot.follow(drone, before, turning, 1.0, 0.0, station._replace(same_command=True))
+    expected, expected_yaw = robot._drive(drone.position, drone.yaw, 1.0, 0.5, 1.0)
+    np.testing.assert_allclose(np.asarray(same.position), np.asarray(expected), atol=1e-6)
+    assert float(same.yaw) == pytest.approx(float(expected_yaw))
+
+
+def test_a_station_keeping_drone_stays_behind_a_same_command_drone_does_not():
+    """Along the zigzag: a following drone stays behind its partner through the turns; one
+    that flies the same commands keeps its starting offset in the world frame, so after a
+    turn it is beside, not behind (the robots' headings stay equal)."""
+    course = drive.course("zigzag300")
+    same_env = drive.TrailEnv(world.WorldConfig(image_size=(16, 16)), render=False, same_command=True)
+    for env in (GEOMETRY, same_env):
+        params = env.params(course, jax.random.key(0), max_steps_in_episode=150)
+        result = jax.device_get(drive.run_episode(jax.random.key(0), env, params, ORACLE))
+        assert int(result.interventions) == 0
+        offset = np.asarray(result.drone) - np.asarray(result.position)
+        yaw = np.asarray(result.yaw)
+        along = offset[:, 0] * np.cos(yaw) + offset[:, 1] * np.sin(yaw)
+        beside = -offset[:, 0] * np.sin(yaw) + offset[:, 1] * np.cos(yaw)
+        if env is GEOMETRY:
+            station = params.station
+            assert np.all(along < -station.back_m + 1e-3) and np.all(along > -station.back_m - station.time_constant_s - 0.05)
+            assert np.abs(beside).max() < 0.05
+        else:
+            np.testing.assert_allclose(offset, np.broadcast_to(offset[0], offset.shape), atol=1e-3)
+            assert np.abs(beside).max() > 0.15  # after the 60-degree turns
+
+
 def test_bad_inputs_are_named():
     with pytest.raises(ValueError, match="unknown course 'loop'"):
         drive.course("loop")
     with pytest.raises(ValueError, match="episodes"):
-        drive.run_episodes(jax.random.key(0), drive.course("straight100"), drive.oracle(), 0)
-    with pytest.raises(ValueError, match="label"):
-        drive.always(5)
-    with pytest.raises(ValueError, match="length_m"):
-        drive.random_course(jax.random.key(0), 3)
+        drive.run_episodes(jax.random.key(0), GEOMETRY, _params(drive.course("straight100")), ORACLE, 0)
     with pytest.raises(ValueError, match="width_m"):
-        drive.course("straight100", width_m=0)
+        drive.course("straight100", width_m=-1)
+    with pytest.raises(ValueError, match="action"):
+        params = _params(drive.course("straight100"))
+        GEOMETRY.step_env(jax.random.key(0), GEOMETRY.reset_env(jax.random.key(0), params)[1], jnp.zeros(5), params)

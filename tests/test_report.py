@@ -60,8 +60,9 @@ LATENCY_SUMMARY = {"kinds": {
 }}
 
 
-def make_run(root: Path, seed: int = 0, *, latency: bool = True) -> dict:
-    """Writes a features dir, a predictions dir (with the fusion split), an analysis dir (and a latency JSON)."""
+def make_run(root: Path, seed: int = 0, *, latency: bool = True, drive: bool = True) -> dict:
+    """Writes a features dir, a predictions dir (with the fusion split), an analysis dir (and a latency
+    JSON, and a drive stage's drive.json)."""
     rng = np.random.default_rng(seed)
     common = _split(rng, N_BASIC, 0)
     fusion_split = _split(rng, 2 * N_BASIC, 1000)
@@ -110,7 +111,45 @@ def make_run(root: Path, seed: int = 0, *, latency: bool = True) -> dict:
                                                                                          "feature": 384},
             "link": {"bandwidth_bps": 20e6, "round_trip_s": 0.005, "value_bytes": 4},
             "threshold": 0.8, "runs": runs}))
+    if drive:
+        write_fake_drive(root / "drive", rng)
     return {"arrays": arrays, "label": label, "fusion": fusion_split}
+
+
+def write_fake_drive(folder: Path, rng) -> dict:
+    """A drive stage's drive.json (docs/CONTRACTS.md, drive) with random episodes."""
+    from jaxtrail.drive import metrics
+
+    rows_meta = [("ground", None, 0.0, "measured"), ("aerial", None, 0.0, "measured"),
+                 ("always", "svm_decision", 1.0, "measured"), ("gated", "svm_decision", 0.81, "measured"),
+                 ("grid", "svm_decision", 0.7, "papers"), ("ground", None, 0.0, "papers"),
+                 ("gated", "svm_decision", 0.81, "papers"), ("always", "svm_decision", 1.0, "papers")]
+    courses = {}
+    for name, length in (("straight100", 100), ("zigzag300", 300)):
+        rows = []
+        for policy, combo, tau, profile in rows_meta:
+            values = {k: rng.random(2) * (10 if k in ("interventions_per_100m", "blind_m") else 1)
+                      for k in metrics.METRICS}
+            values["metres"] = length + rng.integers(0, 5, 2).astype(float)
+            values["finished"] = np.ones(2)
+            stats = metrics.summarize(values)
+            rows.append({"policy": policy, "combo": combo, "threshold": tau, "latency": profile,
+                         "label": f"{policy} {combo}", "episodes": {k: v.tolist() for k, v in values.items()},
+                         **{k: {"mean": stats[k]["mean"], "std": stats[k]["std"]} for k in stats}})
+        courses[name] = {"length_m": length, "hilly": False, "rows": rows, "decisions": 7 * length,
+                         "oracle": {"interventions": [0, 1], "metres": [length, length]}, "seconds": 12.5}
+    payload = {"format": "jaxtrail.drive/1", "threshold": 0.81, "courses": courses, "episodes": 2,
+               "latencies": {"main": {"ground": 0.0008, "aerial": 0.0058, "extra": {"decision": 0.006},
+                                      "profile": "measured"},
+                             "grid": {"ground": 0.18, "aerial": 0.185, "extra": {"decision": 1.74},
+                                      "profile": "papers"}},
+               "head_agreement": {"svm_decision": 1.0}, "steps_cap": 450, "figures": {},
+               "config": {"width_m": 2.0, "margin_m": 0.5, "max_heading_error_deg": 60.0, "yaw_gain": 0.2,
+                          "speed_gain": 1.0, "min_speed": 0.4, "grid_combos": ["svm_decision"]},
+               "seconds": 40.5}
+    folder.mkdir(parents=True, exist_ok=True)
+    io.write_json(folder / "drive.json", payload)
+    return payload
 
 
 def fake_source(label, seed=0):
@@ -131,10 +170,10 @@ def run(tmp_path_factory):
 
 
 # Numbers in the markdown that name a table, figure, equation, theorem or the DNN, or
-# are the constant 1 of a formula ("1 - CL(t)"), not a result.
+# are the constant 1 of a formula ("1 - CL(t)"), or the unit "per 100 m", not a result.
 _STRUCTURAL = re.compile(
     r"\b(?:Tables?|Figs?\.|Figures?|eq\.|Theorems?|sections?)\s+\d+(?:\s*(?:to|and|,|-)\s*\d+)*"
-    r"|\b4-layer\b|(?<![\d.])\b1 - (?=[A-Za-z(])", re.I)
+    r"|\b4-layer\b|(?<![\d.])\b1 - (?=[A-Za-z(])|(?:per|/) 100 m\b", re.I)
 _LINK_TARGET = re.compile(r"\]\([^)]*\)")
 _NUMBER = re.compile(r"(?<![A-Za-z_\d.])[-+]?\d+(?:\.\d+)?(?![A-Za-z_\d])")
 
@@ -196,7 +235,7 @@ SECTION_SOURCES = {"overview": ("overview",), "table3": ("table3",), "error_over
                    "confusion": ("confusion",), "limited_view": ("limited_view",),
                    "threshold_surface": ("threshold_surface",), "threshold_choice": ("threshold_choice",),
                    "theorem1": ("theorem1", "overview"), "theorem2": ("theorem2",), "latency": ("latency",),
-                   "samples": ("samples",), "deviations": ("deviations",)}
+                   "samples": ("samples",), "deviations": ("deviations",), "closed_loop": ("closed_loop",)}
 
 
 def _short_leaves(payload, limit=12) -> list[float]:

@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     "jaxtrail.cli.fuse",
     "jaxtrail.cli.analyze",
     "jaxtrail.cli.sweep",
+    "jaxtrail.cli.drive",
 )
 QUIET, VERBOSE = ("-q", "--quiet"), ("-v", "--verbose")
 

@@ -1,22 +1,29 @@
-"""Closed-loop trail following, the first part: courses, the robot, the controller, episodes.
+"""Closed-loop trail following: courses, robots, scenery, the environment, episodes, policies.
 
 * :mod:`jaxtrail.drive.courses`: the papers' three field courses as named, fixed centrelines
-  (``straight100``, ``zigzag300``, ``zigzag500``) and random courses from a seed.
+  (``straight100``, ``zigzag300``, ``zigzag500`` over two hills) and random courses from a seed.
 * :mod:`jaxtrail.drive.robot`: unicycle kinematics, one decision per metre, a command that
-  takes effect after its latency, and the papers' reactive controller.
-* :mod:`jaxtrail.drive.episodes`: an episode as one ``lax.scan`` over decisions, vmappable
-  over episodes, with interventions (a departure puts the robot back on the centreline).
-
-The policies here steer from the robot's pose (the oracle that follows the true trail
-direction, and constant test policies); policies that look at rendered camera images come
-with the environment (docs/METHOD.md, control and platform).
+  takes effect after its latency, the papers' reactive controller, and the aerial robot's
+  station keeping.
+* :mod:`jaxtrail.drive.scenery`: a course's forest and both cameras' views of a decision.
+* :mod:`jaxtrail.drive.env`: the course as an environment with gymnax's interface.
+* :mod:`jaxtrail.drive.episodes`: episodes as loops over ``TrailEnv.step_env``, vmapped over
+  episodes and policy rows, with interventions.
+* :mod:`jaxtrail.drive.policies`: the papers' policies (ground, aerial, always fuse, gated)
+  from a finished run's classifiers and heads.
+* :mod:`jaxtrail.drive.metrics`: interventions per 100 m and the other per-episode numbers.
 """
 
 from jaxtrail.drive.courses import COURSES, Course, course, random_course
-from jaxtrail.drive.episodes import EpisodeConfig, EpisodeResult, always, oracle, run_episode, run_episodes
-from jaxtrail.drive.robot import Controller, RobotState, advance, command, relative_to_course
+from jaxtrail.drive.env import EnvParams, EnvState, Observation, Rules, TrailEnv, View
+from jaxtrail.drive.episodes import Decision, EpisodeResult, always, oracle, run_episode, run_episodes
+from jaxtrail.drive.robot import (Controller, DroneState, RobotState, Station, advance, command, follow,
+                                  relative_to_course, station_of)
+from jaxtrail.drive.scenery import Scenery, course_scenery, render_views, sceneries
 
 __all__ = [
-    "COURSES", "Controller", "Course", "EpisodeConfig", "EpisodeResult", "RobotState", "advance", "always",
-    "command", "course", "oracle", "random_course", "relative_to_course", "run_episode", "run_episodes",
+    "COURSES", "Controller", "Course", "Decision", "DroneState", "EnvParams", "EnvState", "EpisodeResult",
+    "Observation", "RobotState", "Rules", "Scenery", "Station", "TrailEnv", "View", "advance", "always",
+    "command", "course", "course_scenery", "follow", "oracle", "random_course", "relative_to_course",
+    "render_views", "run_episode", "run_episodes", "sceneries", "station_of",
 ]

@@ -7,8 +7,11 @@ centrelines, built from legs (length, heading) joined by circular arcs:
 * ``zigzag300``: 300 m, five legs of 61 m alternating between +30 and -30 degrees of heading,
   hence four turns of 60 degrees, each an arc of radius 8 m.
 * ``zigzag500``: 500 m, seven legs of 72 m alternating between +25 and -25 degrees (six turns
-  of 50 degrees, radius 10 m) over hilly terrain: ``heights`` holds the ground's height along the
-  course (two hills, 3 m high). The renderer is flat; the heights are data for now.
+  of 50 degrees, radius 10 m) over hilly terrain: two Gaussian hills, 3 m high, centred on
+  the centreline at 140 m (sigma 35 m) and 360 m (sigma 45 m) of the course. ``hills``
+  holds them as the renderer's terrain (:mod:`jaxtrail.world.terrain`), ``heights`` the
+  ground's height at each vertex; the robot's kinematics stay in the ground plane (a slope
+  of at most 3 degrees changes a metre's travel by 0.1%).
 
 ``random_course(key, length_m)`` draws a smooth centreline (heading a random walk with a
 bounded curvature) from a seed. Width: ``width_m`` (2 m by default, inside the synthetic
@@ -24,6 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxtrail.world import terrain
+
 
 class Course(NamedTuple):
     """A centreline of 1 m segments.
@@ -33,12 +38,15 @@ class Course(NamedTuple):
       vertices: ``Float[Array, "S+1 2"]`` the centreline, one vertex per metre from the start.
       heights: ``Float[Array, "S+1"]`` the ground's height at each vertex (0: flat).
       width_m: the trail's width.
+      hills: ``Float[Array, "H 4"]`` the terrain, Gaussian hills ``(x, y, height, sigma)``
+        (``H = 0``: flat).
     """
 
     name: str
     vertices: jax.Array
     heights: jax.Array
     width_m: float
+    hills: jax.Array = np.zeros((0, 4), np.float32)
 
     @property
     def length_m(self) -> int:
@@ -80,19 +88,18 @@ def _legs(legs, radius: float) -> np.ndarray:
 
 
 def _named(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices, hills)`` of a named course."""
+    flat = np.zeros((0, 4))
     if name == "straight100":
-        vertices = _resample(np.array([[0.0, 0.0], [100.0, 0.0]]))
-        return vertices, np.zeros(len(vertices))
+        return _resample(np.array([[0.0, 0.0], [100.0, 0.0]])), flat
     if name == "zigzag300":
         legs = [(61.0, 30.0 if i % 2 == 0 else -30.0) for i in range(5)]
-        vertices = _resample(_legs(legs, radius=8.0))[:301]
-        return vertices, np.zeros(len(vertices))
+        return _resample(_legs(legs, radius=8.0))[:301], flat
     if name == "zigzag500":
         legs = [(72.0, 25.0 if i % 2 == 0 else -25.0) for i in range(7)]
         vertices = _resample(_legs(legs, radius=10.0))[:501]
-        s = np.arange(len(vertices), dtype=np.float64)
-        heights = 3.0 * np.exp(-0.5 * ((s - 140.0) / 35.0) ** 2) + 3.0 * np.exp(-0.5 * ((s - 360.0) / 45.0) ** 2)
-        return vertices, heights
+        hills = np.array([[*vertices[140], 3.0, 35.0], [*vertices[360], 3.0, 45.0]])
+        return vertices, hills
     raise ValueError(f"course: unknown course {name!r}; choose one of {sorted(COURSES)} or random_course()")
 
 
@@ -103,8 +110,10 @@ def course(name: str, width_m: float = 2.0) -> Course:
     """A named course (see the module docstring)."""
     if not (isinstance(width_m, (int, float)) and width_m > 0):
         raise ValueError(f"width_m: must be a positive number of metres, got {width_m!r}")
-    vertices, heights = _named(name)
-    return Course(name, jnp.asarray(vertices, jnp.float32), jnp.asarray(heights, jnp.float32), float(width_m))
+    vertices, hills = _named(name)
+    heights = terrain.height_at(np, hills, vertices)
+    return Course(name, jnp.asarray(vertices, jnp.float32), jnp.asarray(heights, jnp.float32), float(width_m),
+                  jnp.asarray(hills, jnp.float32))
 
 
 def random_course(key, length_m: int = 200, *, max_curvature: float = 0.05, width_m: float = 2.0) -> Course:

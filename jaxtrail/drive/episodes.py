@@ -1,16 +1,23 @@
-"""Episodes: one ``lax.scan`` over decisions, vmappable over episodes, with interventions.
+"""Episodes: decisions in a ``lax.while_loop`` over :class:`jaxtrail.drive.env.TrailEnv`,
+vmapped over episodes and policies.
 
-At each decision the policy gives class probabilities, the controller a command, and the
-robot drives a metre (the command taking effect after the decision's latency:
-:func:`jaxtrail.drive.robot.advance`). A **departure** (lateral offset beyond half the
-trail's width plus ``margin_m``, or a heading error beyond ``max_heading_error_deg``) counts
-as an intervention: the robot is put back on the centreline at its nearest point, heading
-along it, and continues, as human operators do in the trail-following literature. An
-episode ends at the course's end (later decisions leave the state as it is).
+A policy is a pure function ``policy(policy_params, key, obs, state) -> Decision``: the
+class probabilities the controller steers by, the decision's latency, and whether it was
+fused. ``policy_params`` are arrays (a grid of thresholds, say, is a leading axis to vmap
+over); ``state`` is the environment's (:class:`jaxtrail.drive.env.EnvState`), which a
+geometric policy reads and an image policy ignores. :func:`oracle` steers from the true
+trail direction (to check a course and the controller, not the classifiers), :func:`always`
+says one class; :mod:`jaxtrail.drive.policies` builds the papers' policies from a run.
 
-Policies are functions ``policy(key, view) -> (probs [3], latency_s)`` of a
-:class:`View` of the robot against the course; :func:`oracle` steers from the true trail
-direction (to check a course and the controller), :func:`always` says one class.
+Decision ``i`` sees the images rendered with key ``observation_key(key, i)`` (
+:func:`observation_key`) at the pose recorded after decision ``i - 1`` (the start for
+``i = 0``), so any decision's images can be rendered again from the records.
+
+An episode takes at most ``params.max_steps_in_episode`` decisions and stops at the course's end; its
+per-decision records are ``[steps]`` arrays whose entries after the end are inactive
+(``active`` False). The loop is a ``while_loop``, not a scan, so that a batch of episodes
+stops when its last episode finishes rather than at the step cap (under ``vmap``, finished
+episodes wait, unchanged, for the rest).
 """
 
 from __future__ import annotations
@@ -21,58 +28,57 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxtrail.drive.courses import Course
-from jaxtrail.drive.robot import Controller, RobotState, advance, command, relative_to_course
+from jaxtrail.drive.env import EnvParams, TrailEnv
 from jaxtrail.labels import DEFAULT_BETA_DEG, label_from_angle
 
 
-class EpisodeConfig(NamedTuple):
-    """Attributes: the controller, the departure rule (``margin_m`` beyond half the width,
-    ``max_heading_error_deg``), the oracle's ``lookahead_m`` and the decisions' cap
-    (``None``: 1.5 x the course's length)."""
+class Decision(NamedTuple):
+    """A policy's output: ``probs`` [3], ``latency_s`` [], ``fused`` [] bool."""
 
-    controller: Controller = Controller()
-    margin_m: float = 0.5
-    max_heading_error_deg: float = 60.0
-    lookahead_m: float = 5.0
-    max_decisions: int | None = None
-
-
-class View(NamedTuple):
-    """What a geometric policy sees: ``s`` [m], ``lateral`` [m], ``heading_error`` [rad],
-    ``alpha_deg`` (the trail ``lookahead_m`` ahead, labels' convention)."""
-
-    s: jax.Array
-    lateral: jax.Array
-    heading_error: jax.Array
-    alpha_deg: jax.Array
+    probs: jax.Array
+    latency_s: jax.Array
+    fused: jax.Array
 
 
 class EpisodeResult(NamedTuple):
-    """Per decision ``[T]`` arrays, and the totals.
+    """Per decision ``[T]`` arrays (``T`` = the step cap), and the totals.
 
     Attributes:
-      position: ``[T, 2]`` after each decision. lateral: ``[T]``. intervened: ``[T]`` bool.
-      blind_m: ``[T]`` metres travelled under a stale command. active: ``[T]`` bool (before
-      the end). interventions: total. metres: travelled (active decisions). time_s: to
-      finish (or to the last active decision).
+      position: ``[T, 2]`` the robot after each decision, ``yaw`` ``[T]``, ``s`` ``[T]`` its
+      arclength. drone: ``[T, 2]`` its drone, ``drone_yaw`` ``[T]``.
+      lateral: ``[T]`` offset after the metre (0 after an intervention). intervened: ``[T]``.
+      blind_m: ``[T]`` metres under a stale command. latency_s: ``[T]``. fused: ``[T]``.
+      probs: ``[T, 3]`` what the controller steered by. active: ``[T]`` before the end.
+      interventions: total. metres: travelled (one per active decision). progress_m: the
+      arclength reached. time_s: to finish (or to the last decision). finished: reached
+      the end before the step cap.
     """
 
     position: jax.Array
+    yaw: jax.Array
+    drone: jax.Array
+    drone_yaw: jax.Array
+    s: jax.Array
     lateral: jax.Array
     intervened: jax.Array
     blind_m: jax.Array
+    latency_s: jax.Array
+    fused: jax.Array
+    probs: jax.Array
     active: jax.Array
     interventions: jax.Array
     metres: jax.Array
+    progress_m: jax.Array
     time_s: jax.Array
+    finished: jax.Array
 
 
 def oracle(beta_deg: float = DEFAULT_BETA_DEG, latency_s: float = 0.0) -> Callable:
     """The policy a perfect classifier would be: the one-hot label of the true trail angle."""
 
-    def policy(key, view: View):
-        return jax.nn.one_hot(label_from_angle(view.alpha_deg, beta_deg), 3), jnp.float32(latency_s)
+    def policy(policy_params, key, obs, state):
+        probs = jax.nn.one_hot(label_from_angle(state.view.alpha_deg, beta_deg), 3)
+        return Decision(probs, jnp.float32(latency_s), jnp.bool_(False))
 
     return policy
 
@@ -81,75 +87,96 @@ def always(label: int, latency_s: float = 0.0) -> Callable:
     """A policy that always says ``label`` (ML = 0, GS = 1, MR = 2)."""
     if label not in (0, 1, 2):
         raise ValueError(f"label: expected 0 (ML), 1 (GS) or 2 (MR), got {label!r}")
-    return lambda key, view: (jax.nn.one_hot(label, 3), jnp.float32(latency_s))
+    return lambda policy_params, key, obs, state: Decision(jax.nn.one_hot(label, 3), jnp.float32(latency_s),
+                                                           jnp.bool_(False))
 
 
-def make_step(course: Course, policy: Callable, config: EpisodeConfig = EpisodeConfig()):
-    """``(init, step, decisions)``: the episode's start carry, one decision
-    ``step(carry, key) -> (carry, outputs)`` (pure), and the decisions' cap.
+def observation_key(key, i: int):
+    """The key of the images decision ``i`` of the episode of ``key`` sees (see the module
+    docstring): the reset's key for ``i = 0``, else the key of decision ``i - 1``'s step."""
+    k_reset, k_loop = jax.random.split(key)
+    if i == 0:
+        return k_reset
+    return jax.random.split(jax.random.fold_in(k_loop, i - 1))[1]
 
-    :func:`run_episode` scans ``step``; stepping it from Python gives the same episode.
+
+def run_episode(key, env: TrailEnv, params: EnvParams, policy: Callable, policy_params=None,
+                steps: int | None = None) -> EpisodeResult:
+    """One episode from the course's start (pure: jit it, vmap it over keys or parameters).
+
+    Args:
+      key: the episode's key (sensor noise, nuisances, the policy's own draws).
+      env, params: the environment and its parameters.
+      policy, policy_params: the policy (see the module docstring) and its arrays.
+      steps: the records' length (static); ``None``: ``params.max_steps_in_episode``, which must then
+        be a Python int.
     """
-    vertices = course.vertices
-    length = float(course.length_m)
-    steps = int(config.max_decisions or round(1.5 * length))
-    start_dir = vertices[1] - vertices[0]
-    state = RobotState(vertices[0], jnp.arctan2(start_dir[1], start_dir[0]),
-                       jnp.float32(config.controller.min_speed), jnp.float32(0.0))
-    half_width = course.width_m / 2 + config.margin_m
-    max_heading = jnp.deg2rad(config.max_heading_error_deg)
+    steps = int(params.max_steps_in_episode if steps is None else steps)
+    k_reset, k_loop = jax.random.split(key)
+    obs, state = env.reset_env(k_reset, params)
+    zeros = lambda *shape, dtype=jnp.float32: jnp.zeros((steps, *shape), dtype)
+    records = {"position": zeros(2), "yaw": zeros(), "drone": zeros(2), "drone_yaw": zeros(), "s": zeros(),
+               "lateral": zeros(), "intervened": zeros(dtype=bool),
+               "blind_m": zeros(), "latency_s": zeros(), "fused": zeros(dtype=bool), "probs": zeros(3),
+               "active": zeros(dtype=bool)}
 
-    def decide(carry, key):
-        state, done, time_s = carry
-        s, lateral, heading_error, alpha = relative_to_course(vertices, state.position, state.yaw, config.lookahead_m)
-        probs, latency = policy(key, View(s, lateral, heading_error, alpha))
-        speed, yaw_rate = command(probs, config.controller)
-        moved, blind = advance(state, speed, yaw_rate, latency)
-        s1, lateral1, heading1, _ = relative_to_course(vertices, moved.position, moved.yaw, config.lookahead_m)
-        departed = (jnp.abs(lateral1) > half_width) | (jnp.abs(heading1) > max_heading)
-        # An intervention: back on the centreline at the nearest point, heading along it.
-        i = jnp.clip(jnp.floor(s1).astype(jnp.int32), 0, vertices.shape[0] - 2)
-        tangent = vertices[i + 1] - vertices[i]
-        on_line = vertices[i] + (s1 - i) * tangent
-        reset = RobotState(on_line, jnp.arctan2(tangent[1], tangent[0]), moved.speed, jnp.float32(0.0))
-        moved = jax.tree.map(lambda r, m: jnp.where(departed, r, m), reset, moved)
-        active = ~done
-        new = jax.tree.map(lambda m, o: jnp.where(active, m, o), moved, state)
-        time_s = time_s + jnp.where(active, blind / jnp.maximum(state.speed, 1e-6)
-                                    + (1.0 - blind) / jnp.maximum(speed, 1e-6), 0.0)
-        done = done | (s1 >= length - 1.0)
-        out = (new.position, jnp.where(departed, 0.0, lateral1), departed & active, jnp.where(active, blind, 0.0), active)
-        return (new, done, time_s), out
+    def cond(carry):
+        i, _, state, _ = carry
+        return (i < steps) & ~state.done
 
-    return (state, jnp.bool_(False), jnp.float32(0.0)), decide, steps
+    def body(carry):
+        i, obs, state, records = carry
+        k_policy, k_env = jax.random.split(jax.random.fold_in(k_loop, i))
+        decision = policy(policy_params, k_policy, obs, state)
+        action = jnp.concatenate([jnp.asarray(decision.probs, jnp.float32),
+                                  jnp.asarray(decision.latency_s, jnp.float32)[None]])
+        obs, state, _, _, info = env.step_env(k_env, state, action, params)
+        row = {"position": state.robot.position, "yaw": state.robot.yaw, "drone": state.drone.position,
+               "drone_yaw": state.drone.yaw, "s": state.view.s, "lateral": info["lateral"],
+               "intervened": info["intervened"], "blind_m": info["blind_m"], "latency_s": info["latency_s"],
+               "fused": jnp.asarray(decision.fused, bool) & info["active"], "probs": action[:3],
+               "active": info["active"]}
+        records = {k: records[k].at[i].set(row[k]) for k in records}
+        return i + 1, obs, state, records
 
-
-def run_episode(key, course: Course, policy: Callable, config: EpisodeConfig = EpisodeConfig()) -> EpisodeResult:
-    """One episode from the course's start, heading along it (pure; jit and vmap over ``key``)."""
-    init, step, steps = make_step(course, policy, config)
-    keys = jax.random.split(key, steps)
-    (_, _, time_s), (position, lateral, intervened, blind, active) = jax.lax.scan(step, init, keys)
-    return EpisodeResult(position, lateral, intervened, blind, active, jnp.sum(intervened),
-                         jnp.sum(active).astype(jnp.float32), time_s)
+    _, _, state, records = jax.lax.while_loop(cond, body, (jnp.int32(0), obs, state, records))
+    return EpisodeResult(
+        **records, interventions=state.interventions, metres=jnp.sum(records["active"]).astype(jnp.float32),
+        progress_m=state.view.s, time_s=state.time_s,
+        finished=state.view.s >= params.scenery.length_m - 1.0)
 
 
-@functools.partial(jax.jit, static_argnames=("policy", "config"))
-def _episodes(keys, vertices, heights, width_m, *, policy, config):
-    course = Course("", vertices, heights, width_m)
-    return jax.vmap(lambda k: run_episode(k, course, policy, config))(keys)
+@functools.partial(jax.jit, static_argnames=("env", "policy", "steps", "row_axes"))
+def _episodes(keys, params, policy_params, *, env, policy, steps, row_axes):
+    one = lambda k, pp: run_episode(k, env, params, policy, pp, steps)
+    over_keys = jax.vmap(one, in_axes=(0, None))
+    if row_axes is None:
+        return over_keys(keys, policy_params)
+    return jax.vmap(over_keys, in_axes=(None, row_axes))(keys, policy_params)
 
 
-def run_episodes(key, course: Course, policy: Callable, episodes: int, config: EpisodeConfig = EpisodeConfig()):
+def run_episodes(key, env: TrailEnv, params: EnvParams, policy: Callable, episodes: int, policy_params=None, *,
+                 row_axes=None) -> EpisodeResult:
     """``episodes`` episodes in one jitted, vmapped call (their keys split from ``key``).
 
-    The compiled call is kept per (policy, config, course length and episodes): another
-    course of the same length, or new keys, reuse it. ``policy`` is a static argument, so
-    keep one policy object (``oracle()`` builds a new one each call).
+    Args:
+      row_axes: ``None``, or a pytree prefix of ``policy_params`` (as ``jax.vmap``'s
+        ``in_axes``) marking the leaves with a leading axis ``R`` of policy rows (say,
+        thresholds) to vmap over too: the results are then ``[R, episodes, ...]``, else
+        ``[episodes, ...]``. Every row drives the same episodes' keys (common random numbers).
+
+    The compiled call is kept per (env, policy, step cap, row axes) and the shapes of
+    ``params`` and ``policy_params``: other courses padded to the same shapes (see
+    :func:`jaxtrail.drive.scenery.sceneries`), new keys or new parameter values reuse it.
+    ``policy`` and ``env`` are static arguments: keep one object of each (``oracle()``
+    builds a new one each call).
     """
     if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes: expected an int >= 1, got {episodes!r}")
-    return _episodes(jax.random.split(key, int(episodes)), course.vertices, course.heights,
-                     jnp.float32(course.width_m), policy=policy, config=config)
+    steps = int(params.max_steps_in_episode)
+    params = params._replace(max_steps_in_episode=jnp.int32(steps))
+    return _episodes(jax.random.split(key, int(episodes)), params, policy_params, env=env, policy=policy,
+                     steps=steps, row_axes=row_axes)
 
 
-__all__ = ["EpisodeConfig", "EpisodeResult", "View", "always", "make_step", "oracle", "run_episode", "run_episodes"]
+__all__ = ["Decision", "EpisodeResult", "always", "observation_key", "oracle", "run_episode", "run_episodes"]

@@ -13,6 +13,17 @@ Frame: x, y on the ground, yaw counter-clockwise from +x (as :mod:`jaxtrail.worl
   at the end of it, as in the papers' one-decision-per-metre runs.
 * **Kinematics**: constant speed and yaw rate over a stretch of ``d`` metres turn the heading
   by ``yaw_rate d / speed``; positions are integrated in :data:`SUBSTEPS` midpoint steps.
+* **The aerial robot** (:class:`Station`, :func:`follow`): a following drone keeps station
+  ``back_m`` behind its partner along the partner's heading and ``height_m`` above the
+  ground beneath it, facing the partner's heading. Its position and yaw controllers are
+  first order with time constant ``time_constant_s``: over a decision of ``dt`` seconds the
+  drone closes ``1 - exp(-dt / time_constant_s)`` of its gap to the station (0 s: it sits
+  on the station). Without feed-forward such a drone trails its moving station by about
+  ``speed x time_constant_s`` (0.5 s: 0.2 to 0.5 m at 0.4 to 1 m/s, so with ``back_m``
+  0.25 m it flies 0.45 to 0.75 m behind, inside the data's 0 to 1 m). With
+  ``same_command=True`` it instead executes the ground robot's
+  command as its own unicycle (the papers' literal "both take the same command"), so its
+  errors and the ground robot's drift apart.
 """
 
 from __future__ import annotations
@@ -43,6 +54,51 @@ class RobotState(NamedTuple):
     yaw: jax.Array
     speed: jax.Array
     yaw_rate: jax.Array
+
+
+class Station(NamedTuple):
+    """Where the aerial robot flies: ``back_m`` behind its partner, ``height_m`` above the
+    ground, reaching its station with first-order ``time_constant_s``; ``same_command``:
+    it flies the ground robot's command instead (see the module docstring)."""
+
+    back_m: float = 0.25
+    height_m: float = 4.0
+    time_constant_s: float = 0.5
+    same_command: bool = False
+
+
+class DroneState(NamedTuple):
+    """Attributes: ``position`` [2] on the ground plane, ``yaw`` [] (the drone's height is
+    ``Station.height_m`` above the ground beneath it)."""
+
+    position: jax.Array
+    yaw: jax.Array
+
+
+def station_of(state: RobotState, station: Station) -> DroneState:
+    """The drone's station behind ``state``."""
+    back = station.back_m * jnp.stack([jnp.cos(state.yaw), jnp.sin(state.yaw)])
+    return DroneState(state.position - back, state.yaw)
+
+
+def follow(drone: DroneState, before: RobotState, moved: RobotState, dt, latency_s, station: Station) -> DroneState:
+    """The drone after a decision of ``dt`` seconds that took its partner from ``before`` to
+    ``moved`` (``latency_s``: the decision's latency).
+
+    Station keeping moves it ``1 - exp(-dt / time_constant_s)`` of the way to its station
+    behind ``moved`` (position, and yaw along the shorter arc). With
+    ``station.same_command`` it flies the partner's commands as its own unicycle: a metre
+    under the old command for the latency's share, then under the new one
+    (:func:`advance` from its own pose).
+    """
+    if station.same_command:
+        own = RobotState(drone.position, drone.yaw, before.speed, before.yaw_rate)
+        flown, _ = advance(own, moved.speed, moved.yaw_rate, latency_s)
+        return DroneState(flown.position, flown.yaw)
+    target = station_of(moved, station)
+    gain = 1.0 - jnp.exp(-jnp.asarray(dt, jnp.float32) / jnp.maximum(station.time_constant_s, 1e-6))
+    turn = jnp.mod(target.yaw - drone.yaw + jnp.pi, 2 * jnp.pi) - jnp.pi
+    return DroneState(drone.position + gain * (target.position - drone.position), drone.yaw + gain * turn)
 
 
 def command(probs, controller: Controller = Controller()):
@@ -110,4 +166,5 @@ def relative_to_course(vertices, position, yaw, lookahead_m: float = 5.0):
     return s, lateral, heading_error, alpha
 
 
-__all__ = ["Controller", "RobotState", "SUBSTEPS", "advance", "command", "relative_to_course"]
+__all__ = ["Controller", "DroneState", "RobotState", "SUBSTEPS", "Station", "advance", "command", "follow",
+           "relative_to_course", "station_of"]

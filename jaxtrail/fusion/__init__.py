@@ -79,6 +79,7 @@ class ComboResult:
       shared_fit: True when the head ignores the key and one fit serves every seed.
       convergence: ``{"steps", "residual", "converged"}`` lists, one entry per seed
         (:class:`~jaxtrail.fusion.head.Convergence`).
+      params: the first seed's fitted parameters (what the closed loop drives with).
     """
 
     name: str
@@ -90,6 +91,7 @@ class ComboResult:
     compile_seconds: float
     shared_fit: bool
     convergence: dict = dataclasses.field(default_factory=dict)
+    params: object = None
 
 
 class FitPrediction(NamedTuple):
@@ -100,6 +102,7 @@ class FitPrediction(NamedTuple):
     compile_seconds: float
     shared_fit: bool
     convergence: Convergence  # [S] arrays: steps, residual, converged
+    params: object  # the first seed's fitted parameters (NumPy leaves)
 
 
 def select_inputs(split: Mapping[str, np.ndarray], kind: str, where: str = "split") -> tuple:
@@ -156,7 +159,8 @@ def fit_predict(
 
     Returns:
       A :class:`FitPrediction`: scores ``[S, m, 3]`` float32, the fit's seconds and
-      compile seconds, whether one fit served every seed, and each seed's convergence.
+      compile seconds, whether one fit served every seed, each seed's convergence, and
+      the first seed's parameters.
 
     Raises:
       ValueError: unknown head, ``num_seeds < 1``, bad inputs.
@@ -193,10 +197,11 @@ def fit_predict(
     fit_seconds = clock() - start
     scores = np.asarray(predict_call(params, test_inputs), np.float32)
     convergence = Convergence(*(np.atleast_1d(np.asarray(v)) for v in convergence))
+    first = jax.tree.map(np.asarray, jax.device_get(params if shared else jax.tree.map(lambda x: x[0], params)))
     if shared:
         scores = np.repeat(scores[None], int(num_seeds), axis=0)
         convergence = Convergence(*(np.repeat(v, int(num_seeds)) for v in convergence))
-    return FitPrediction(scores, fit_seconds, compile_seconds, shared, convergence)
+    return FitPrediction(scores, fit_seconds, compile_seconds, shared, convergence, first)
 
 
 def fit_predict_all(
@@ -246,10 +251,9 @@ def fit_predict_all(
             name = f"{head_name}_{kind}"
             train_inputs = select_inputs(train, kind, "train split")
             test_inputs = select_inputs(test, kind, "test split")
-            scores, fit_s, compile_s, shared, convergence = fit_predict(
-                key, head, train_inputs, train["label"], test_inputs,
-                num_seeds=num_seeds, hparams=hparams.get(head_name), clock=clock,
-            )
+            fitted = fit_predict(key, head, train_inputs, train["label"], test_inputs,
+                                 num_seeds=num_seeds, hparams=hparams.get(head_name), clock=clock)
+            scores, fit_s, compile_s, shared, convergence = fitted[:5]
             pred = np.asarray(first_argmax(jnp.asarray(scores)), np.int32)
             if log is not None:
                 log(f"{name}: fit {fit_s:.2f} s for {num_seeds} seed(s) (compile {compile_s:.1f} s)")
@@ -259,7 +263,7 @@ def fit_predict_all(
                              f"steps {convergence.steps[stuck].tolist()}, residual "
                              f"{[float(f'{r:.3g}') for r in convergence.residual[stuck]]})")
             results.append(ComboResult(name, head_name, kind, scores, pred, fit_s, compile_s, shared,
-                                       {k: v.tolist() for k, v in convergence._asdict().items()}))
+                                       {k: v.tolist() for k, v in convergence._asdict().items()}, fitted.params))
     return results
 
 

@@ -10,6 +10,7 @@ from typing import Any, Callable, Mapping
 from jaxtrail.report.context import prepare
 from jaxtrail.report.inputs import ReportInputs
 from jaxtrail.report.sections import (
+    closed_loop,
     confusion,
     deviations,
     error_overlap,
@@ -36,6 +37,7 @@ SECTIONS: dict[str, Callable[[Mapping[str, Any]], str]] = {
     "theorem1": theorem1.render,
     "theorem2": theorem2.render,
     "latency": latency.render,
+    "closed_loop": closed_loop.render,
     "samples": samples.render,
     "deviations": deviations.render,
 }
@@ -51,7 +53,7 @@ def build_results(inputs: ReportInputs) -> dict:
       A JSON-serialisable dict (no NaN or inf; missing values are None) with the
       sections ``overview``, ``table3``, ``confusion``, ``limited_view``,
       ``threshold_surface``, ``threshold_choice``, ``theorem1``, ``theorem2``,
-      ``latency``, ``samples`` and ``paper`` (the papers' numbers, ``jaxtrail.paper``);
+      ``latency``, ``closed_loop``, ``samples`` and ``paper`` (the papers' numbers, ``jaxtrail.paper``);
       ``figures`` is filled by :func:`jaxtrail.report.write.write_report`.
 
     Raises:
@@ -74,6 +76,7 @@ def build_results(inputs: ReportInputs) -> dict:
         "theorem2": theorem2_results,
         "latency": latency_results,
         "error_overlap": error_overlap.compute(run),
+        "closed_loop": closed_loop.compute(run),
         "deviations": deviations.compute(run, choice),
         "samples": samples.compute(run, table3_results),
         "paper": run.ref,

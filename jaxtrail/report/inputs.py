@@ -31,6 +31,8 @@ class RunPaths:
       latency_file: the latency JSON, or None (the latency parts say it is missing).
       data_dir: the data dir of the test split (for the sample mosaic), or None
         (then ``meta.json``'s ``data_dir`` is tried).
+      drive_dir: DRIVE_DIR of ``jaxtrail drive`` (``drive.json``, ``figures/``), or None
+        (the closed-loop section says it was not run).
     """
 
     predictions_dir: str
@@ -38,6 +40,7 @@ class RunPaths:
     features_dir: str | None = None
     latency_file: str | None = None
     data_dir: str | None = None
+    drive_dir: str | None = None
 
 
 def _walk(root: str, max_depth: int = 4):
@@ -62,12 +65,12 @@ def _from_stages_json(run_dir: str) -> RunPaths | None:
     return RunPaths(predictions_dir=stages["fuse"], analysis_dir=stages["analyze"],
                     features_dir=stages.get("extract"),
                     latency_file=None if latency is None else os.path.join(latency, "latency.json"),
-                    data_dir=recorded["data_dir"])
+                    data_dir=recorded["data_dir"], drive_dir=stages.get("drive"))
 
 
 def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis_dir: str | None = None,
                    features_dir: str | None = None, latency_file: str | None = None,
-                   data_dir: str | None = None) -> RunPaths:
+                   data_dir: str | None = None, drive_dir: str | None = None) -> RunPaths:
     """Finds the stage outputs of a run; arguments override.
 
     A ``jaxtrail reproduce`` run is located from its ``stages.json`` (the folder of each
@@ -89,13 +92,16 @@ def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis
                         analysis_dir=analysis_dir or recorded.analysis_dir,
                         features_dir=features_dir or recorded.features_dir,
                         latency_file=latency_file or recorded.latency_file,
-                        data_dir=data_dir or recorded.data_dir)
-    found: dict[str, list[tuple[float, str]]] = {"predictions": [], "analysis": [], "features": [], "latency": []}
+                        data_dir=data_dir or recorded.data_dir, drive_dir=drive_dir or recorded.drive_dir)
+    found: dict[str, list[tuple[float, str]]] = {"predictions": [], "analysis": [], "features": [], "latency": [],
+                                                 "drive": []}
     for folder, files in _walk(run_dir):
         if {"manifest.json", "test.npz"} <= files:
             found["predictions"].append((os.path.getmtime(os.path.join(folder, "manifest.json")), folder))
         if set(ANALYSIS_FILES) <= files:
             found["analysis"].append((os.path.getmtime(os.path.join(folder, "surface.json")), folder))
+        if "drive.json" in files:
+            found["drive"].append((os.path.getmtime(os.path.join(folder, "drive.json")), folder))
         if {"meta.json", "test.npz"} <= files and "manifest.json" not in files:
             found["features"].append((os.path.getmtime(os.path.join(folder, "meta.json")), folder))
         for name in sorted(files):
@@ -118,7 +124,8 @@ def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis
                          "found; pass it explicitly")
     return RunPaths(predictions_dir=predictions_dir, analysis_dir=analysis_dir,
                     features_dir=features_dir or newest("features"),
-                    latency_file=latency_file or newest("latency"), data_dir=data_dir)
+                    latency_file=latency_file or newest("latency"), data_dir=data_dir,
+                    drive_dir=drive_dir or newest("drive"))
 
 
 class ReportInputs(NamedTuple):
@@ -136,6 +143,7 @@ class ReportInputs(NamedTuple):
       paths: where each came from (strings or None), recorded in the results.
       fusion_split: arrays of ``PRED_DIR/fusion.npz`` (the heads' training split:
         ``label``, ``limited_view``, ``ground_probs``, ``aerial_probs``, ...) or None.
+      drive: the drive stage's ``drive.json`` or None.
     """
 
     predictions: Mapping[str, np.ndarray]
@@ -147,6 +155,7 @@ class ReportInputs(NamedTuple):
     latency: Mapping[str, Any] | None = None
     paths: Mapping[str, str | None] | None = None
     fusion_split: Mapping[str, np.ndarray] | None = None
+    drive: Mapping[str, Any] | None = None
 
 
 def _read_json(path: str) -> Any:
@@ -205,4 +214,8 @@ def load_inputs(paths: RunPaths) -> ReportInputs:
     recorded = {k: (os.path.abspath(v) if v else None) for k, v in dataclasses.asdict(paths).items()}
     fusion_path = os.path.join(paths.predictions_dir, "fusion.npz")
     fusion_split = io.read_npz(fusion_path) if os.path.isfile(fusion_path) else None
-    return ReportInputs(predictions, manifest, surface, theorems, threshold, meta, latency, recorded, fusion_split)
+    drive = None
+    if paths.drive_dir is not None and os.path.isfile(os.path.join(paths.drive_dir, "drive.json")):
+        drive = _read_json(os.path.join(paths.drive_dir, "drive.json"))
+    return ReportInputs(predictions, manifest, surface, theorems, threshold, meta, latency, recorded, fusion_split,
+                        drive)

@@ -14,6 +14,7 @@ import numpy as np
 from jaxtrail import io
 from jaxtrail.report.build import build_results, render_report
 from jaxtrail.report.inputs import RunPaths, load_inputs
+from jaxtrail.report.sections import closed_loop
 
 
 def write_text(path: str, text: str) -> str:
@@ -95,9 +96,27 @@ def write_report(paths: RunPaths, out_dir: str, *, source=None, figures_subdir: 
          "caption": figures.FIGURES[key].caption}
         for key, path in written.items()
     ]
+    for key, path in _copy_drive_figures(inputs.drive, paths.drive_dir, figure_dir).items():
+        title, caption = closed_loop.figure_meta(key)
+        results["figures"].append({"key": key, "file": os.path.relpath(path, out_dir), "title": title,
+                                   "caption": caption})
+        written[key] = path
     results_path = write_json(os.path.join(out_dir, "results.json"), results)
     report_path = write_text(os.path.join(out_dir, "REPORT.md"), render_report(results))
     return {"report": report_path, "results": results_path, "figures": list(written.values())}
+
+
+def _copy_drive_figures(drive, drive_dir: str | None, figure_dir: str) -> dict:
+    """The drive stage's figures copied (atomically) into the report's figure folder."""
+    if not drive or not drive_dir:
+        return {}
+    copied = {}
+    for key, rel in drive.get("figures", {}).items():
+        source = os.path.join(drive_dir, rel)
+        if os.path.isfile(source):
+            with open(source, "rb") as handle:
+                copied[key] = io.write_bytes(os.path.join(figure_dir, os.path.basename(rel)), handle.read())
+    return copied
 
 
 def open_test_source(data_dir: str):

@@ -3,7 +3,8 @@
 Run by ``jaxtrail fuse`` (:mod:`jaxtrail.cli.fuse`) and by ``jaxtrail reproduce``.
 Reads ``FEATURES_DIR/<split>.npz`` (docs/CONTRACTS.md), trains on the ``fusion``
 split (falls back to ``train`` when absent, and says so), predicts ``test`` and
-writes, atomically, ``PRED_DIR/test.npz``, ``PRED_DIR/manifest.json``, and from the
+writes, atomically, ``PRED_DIR/test.npz``, ``PRED_DIR/manifest.json``,
+``PRED_DIR/heads.npz`` (each head's first seed, for the closed loop), and from the
 split the heads train on: ``PRED_DIR/fusion.npz`` (each head's out-of-fold
 predictions, for Theorem 1's prediction) and ``PRED_DIR/threshold.json`` (the
 run's one gate threshold, DL-Cooper's eq. 7, :func:`jaxtrail.theory.eq7_choice`).
@@ -80,6 +81,11 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
         arrays[f"scores__{r.name}"] = r.scores.astype(np.float32)
         arrays[f"pred__{r.name}"] = r.pred.astype(np.int32)
     io.write_with(os.path.join(out_dir, "test.npz"), lambda f: np.savez(f, **arrays))
+    heads = {}
+    for r in results:
+        if r.params is not None:
+            heads.update(contracts.head_arrays(r.name, r.params))
+    io.write_with(os.path.join(out_dir, contracts.HEADS_FILE), lambda f: np.savez(f, **heads))
     combos = []
     for r in results:
         seeds = int(r.scores.shape[0])

@@ -1,0 +1,72 @@
+"""``jaxtrail drive``: a finished run's classifiers and heads follow the papers' courses.
+
+    jaxtrail drive --run runs/quick --course zigzag300 --policies ground gated always --episodes 4 --out runs/drive
+
+Parses the arguments and calls :func:`jaxtrail.stages.drive.run_drive` with the run's own
+config (its ``config.json``), the drive section changed by the flags given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+
+
+def run(args: argparse.Namespace) -> int:
+    from jaxtrail import configs, contracts
+    from jaxtrail.stages.drive import run_drive
+
+    config_path = os.path.join(args.run, "config.json")
+    stages = {name: contracts.stage_folder(args.run, name)
+              for name in ("train_ground", "train_aerial", "extract", "fuse", "latency")}
+    cfg = configs.load(config_path) if os.path.isfile(config_path) else configs.RunConfig()
+    changes = {name: value for name, value in (
+        ("courses", args.course), ("policies", args.policies), ("episodes", args.episodes),
+        ("combos", args.combos), ("latency", args.latency), ("threshold_grid", args.thresholds),
+        ("grid_combos", args.grid_combos), ("grid_latency", args.grid_latency)) if value is not None}
+    if args.no_video:
+        changes["video"] = False
+    if args.same_command:
+        changes["same_command"] = True
+    drive_cfg = dataclasses.replace(cfg.drive, **changes)
+    run_drive(args.out, features_dir=stages["extract"], predictions_dir=stages["fuse"], latency_dir=stages["latency"],
+              ground_run=stages["train_ground"], aerial_run=stages["train_aerial"], fusion_cfg=cfg.fusion,
+              world_cfg=cfg.world, drive_cfg=drive_cfg, latency_cfg=cfg.latency,
+              seed=cfg.seed if args.seed is None else args.seed)
+    return 0
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "drive", help="drive a finished run's policies on the papers' courses (closed loop)",
+        description="The run's classifiers and fusion heads drive the papers' courses: every policy row x episode of "
+        "a course in one vmapped call. Writes OUT/drive.json, OUT/metrics.csv (course x policy x episode), "
+        "OUT/trajectories.npz and OUT/figures/ (trajectories, interventions against latency over the gate's "
+        "thresholds, a GIF of one gated episode). Settings not given are the run's (its config.json).",
+    )
+    parser.add_argument("--run", required=True, help="a finished jaxtrail reproduce folder (its stages.json)")
+    parser.add_argument("--course", nargs="+", default=None, metavar="NAME",
+                        help="courses: straight100 zigzag300 zigzag500 (default: the run's, all three)")
+    parser.add_argument("--policies", nargs="+", default=None, metavar="NAME",
+                        help="policy rows: ground aerial always gated grid (default: all)")
+    parser.add_argument("--episodes", type=int, default=None, help="episodes per course and policy (default 2)")
+    parser.add_argument("--combos", nargs="+", default=None, metavar="HEAD_INPUT",
+                        help="heads driven always-fused and gated, e.g. svm_decision dnn_feature (default: all)")
+    parser.add_argument("--latency", default=None, choices=("measured", "papers"),
+                        help="latencies: the run's latency stage (measured) or the papers' 0.18 s / 1.92 s")
+    parser.add_argument("--thresholds", nargs="+", type=float, default=None, metavar="T",
+                        help="the threshold grid driven for --grid-combos (default 0.7 0.9)")
+    parser.add_argument("--grid-combos", nargs="+", default=None, metavar="HEAD_INPUT",
+                        help="heads driven over the threshold grid (default svm_decision)")
+    parser.add_argument("--grid-latency", default=None, choices=("measured", "papers"),
+                        help="latencies of the threshold grid's rows (default papers)")
+    parser.add_argument("--same-command", action="store_true",
+                        help="the drone flies the ground robot's commands instead of keeping station")
+    parser.add_argument("--no-video", action="store_true", help="skip the GIF")
+    parser.add_argument("--seed", type=int, default=None, help="scenery and episode seed (default: the run's)")
+    parser.add_argument("--out", required=True, help="folder to write")
+    parser.set_defaults(func=run)
+
+
+__all__ = ["register", "run"]

@@ -1,0 +1,268 @@
+"""The drive stage: a finished run's classifiers and heads follow the papers' courses.
+
+Run by ``jaxtrail drive`` (:mod:`jaxtrail.cli.drive`) and by ``jaxtrail reproduce``.
+Reads the run's two classifier folders, ``FEATURES_DIR`` (the heads' training split),
+``PRED_DIR`` (``threshold.json``, ``manifest.json``, ``test.npz``) and the latency stage's
+``summary.json``, and writes into ``DRIVE_DIR`` (docs/CONTRACTS.md, drive):
+
+* ``drive.json``: per course and policy row the episodes' metrics
+  (:mod:`jaxtrail.drive.metrics`) and their mean and std, the rows, the latencies, the
+  oracle's check, the heads' refit check and the timings;
+* ``metrics.csv``: one row per course x policy x episode;
+* ``trajectories.npz``: per course the robots' positions ``[R, E, T, 2]`` and the
+  decisions' flags, for the figures;
+* ``figures/``: each course's trajectories (interventions marked), the trade-off of
+  interventions per 100 m against mean latency over the threshold grid, and
+  ``episode.gif`` (one gated episode: map, both views, the probabilities, the gate).
+
+The heads are the fuse stage's first seeds (``PRED_DIR/heads.npz``), checked against its
+test predictions (``head_agreement``: the share of test pairs given the same class). Every policy
+row of a course drives in one vmapped call; all courses share one compiled program
+(sceneries padded to common shapes, :func:`jaxtrail.drive.scenery.sceneries`).
+"""
+
+from __future__ import annotations
+
+import csv
+import io as _io
+import logging
+import os
+import time
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxtrail import drive, io, train
+from jaxtrail.configs import DriveConfig, FusionConfig, LatencyConfig
+from jaxtrail.drive import metrics, policies
+from jaxtrail.drive.episodes import run_episodes
+from jaxtrail.world.config import WorldConfig
+
+_log = logging.getLogger(__name__)
+
+DRIVE_FILE = "drive.json"
+
+
+def fit_combos(features_dir: str, predictions_dir: str, names, fusion_cfg: FusionConfig, seed: int,
+               log: Callable = _log.info) -> tuple[list[policies.Combo], dict]:
+    """The heads ``names`` (``<head>_<input>``) as the fuse stage fitted their first seed.
+
+    Read from ``PRED_DIR/heads.npz`` (in the structure of the head's fit on the training
+    split's shapes); a run without that file gets them refitted (same key, data and
+    options as the fuse stage's first seed), which takes as long as the fuse stage did.
+
+    Returns:
+      ``(combos, agreement)``: the fitted :class:`jaxtrail.drive.policies.Combo` list and,
+      per name, the share of test pairs on which they give the fuse stage's class.
+
+    Raises:
+      ValueError: a name the run did not fit, naming the run's combos; a heads file
+        whose arrays do not fit the head.
+    """
+    from jaxtrail import contracts, fusion
+    from jaxtrail.stages.fuse import load_split
+
+    manifest = io.read_json(os.path.join(predictions_dir, "manifest.json"), "fuse manifest")
+    fitted = [c["name"] for c in manifest.get("combos", [])]
+    bad = [n for n in names if n not in fitted]
+    if bad:
+        raise ValueError(f"drive: the run at {predictions_dir} has no head(s) {bad}; it fitted {fitted}")
+    train_split = manifest.get("train_split", "fusion")
+    data = load_split(features_dir, train_split)
+    test = load_split(features_dir, "test")
+    predicted = io.read_npz(os.path.join(predictions_dir, "test.npz"))
+    heads_path = os.path.join(predictions_dir, contracts.HEADS_FILE)
+    stored = io.read_npz(heads_path) if os.path.isfile(heads_path) else None
+    key = jax.random.split(jax.random.key(seed), fusion_cfg.seeds)[0]
+    combos, agreement = [], {}
+    for name in names:
+        head_name, kind = name.rsplit("_", 1)
+        section = fusion_cfg.section(head_name)
+        head = section.head()
+        inputs, labels = fusion.select_inputs(data, kind), jnp.asarray(data["label"], jnp.int32)
+        if stored is not None:
+            template = jax.eval_shape(head.fit, key, inputs, labels, section.hparams())
+            params = contracts.read_head(stored, name, template, heads_path)
+            how = f"read from {heads_path}"
+        else:
+            params = jax.device_get(jax.jit(head.fit)(key, inputs, labels, section.hparams()))
+            how = f"refitted on {train_split} ({heads_path} not found)"
+        classes = np.asarray(jax.jit(head.predict_labels)(params, fusion.select_inputs(test, kind)))
+        reference = np.asarray(predicted[f"pred__{name}"])
+        reference = reference[0] if reference.ndim == 2 else reference
+        agreement[name] = float(np.mean(classes == reference))
+        log(f"drive: {name} {how}; gives the fuse stage's class on {100 * agreement[name]:.1f}% of test pairs")
+        combos.append(policies.Combo(name, head, kind, params))
+    return combos, agreement
+
+
+def policy_rows(combos, threshold: float, cfg: DriveConfig, main: policies.Latencies,
+                grid: policies.Latencies) -> tuple[list[dict], list[policies.PolicyRow]]:
+    """The table of policies (see :mod:`jaxtrail.drive.policies`): ``(meta, rows)``.
+
+    Ground alone and aerial alone, then each combo always fused and gated at ``threshold``
+    (all under ``main``'s latencies); then each grid combo at every grid threshold under
+    ``grid``'s, and, when ``grid`` is another profile, its ground, gated and always rows
+    under it too (the trade-off curve's ends). Only the policies in ``cfg.policies``.
+    """
+    index = {c.name: i for i, c in enumerate(combos)}
+    first = combos[0]
+    meta, rows = [], []
+
+    def add(policy, combo, tau, lat, mode=policies.GATED):
+        if policy not in cfg.policies:
+            return
+        meta.append({"policy": policy, "combo": combo.name if policy not in ("ground", "aerial") else None,
+                     "threshold": float(tau), "latency": lat.profile})
+        rows.append(policies.row(mode, index[combo.name], tau, lat, combo.kind))
+
+    add("ground", first, 0.0, main)
+    add("aerial", first, 0.0, main, mode=policies.AERIAL)
+    for c in combos:
+        if c.name in (cfg.combos or index):
+            add("always", c, 1.0, main)
+            add("gated", c, threshold, main)
+    for name in cfg.grid_combos:
+        c = combos[index[name]]
+        for tau in cfg.threshold_grid:
+            add("grid", c, tau, grid)
+        if grid.profile != main.profile:
+            add("ground", c, 0.0, grid)
+            add("gated", c, threshold, grid)
+            add("always", c, 1.0, grid)
+    if not rows:
+        raise ValueError(f"drive.policies: {list(cfg.policies)} leave no policy row to drive")
+    return meta, rows
+
+
+def _label(m: dict) -> str:
+    combo = f" {m['combo']}" if m["combo"] else ""
+    tau = f" @{m['threshold']:.2f}" if m["policy"] in ("gated", "grid") else ""
+    return f"{m['policy']}{combo}{tau} ({m['latency']})"
+
+
+def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_dir: str, ground_run: str,
+              aerial_run: str, fusion_cfg: FusionConfig, world_cfg: WorldConfig, drive_cfg: DriveConfig,
+              latency_cfg: LatencyConfig = LatencyConfig(), seed: int = 0, log: Callable = _log.info) -> dict:
+    """Drives every course with every policy row; writes ``out_dir`` (module docstring).
+
+    Returns:
+      The ``drive.json`` payload.
+    """
+    from jaxtrail.drive import video
+    from jaxtrail import figures
+
+    start = time.perf_counter()
+    os.makedirs(out_dir, exist_ok=True)
+    ground_model, ground_params = train.load_params(ground_run)
+    aerial_model, aerial_params = train.load_params(aerial_run)
+    threshold = float(io.read_json(os.path.join(predictions_dir, "threshold.json"), "threshold")["threshold"])
+    fitted = [f"{h}_{k}" for h in fusion_cfg.heads for k in fusion_cfg.inputs]
+    names = list(dict.fromkeys([*(drive_cfg.combos or fitted), *drive_cfg.grid_combos]))
+    combos, agreement = fit_combos(features_dir, predictions_dir, names, fusion_cfg, seed, log)
+    summary = io.read_json(os.path.join(latency_dir, "summary.json"), "latency summary")
+    main = policies.latencies(drive_cfg.latency, summary, latency_cfg.link())
+    grid = policies.latencies(drive_cfg.grid_latency, summary, latency_cfg.link())
+    meta, rows = policy_rows(combos, threshold, drive_cfg, main, grid)
+    table = policies.stack_rows(rows)
+    policy = policies.make_policy(ground_model, aerial_model, combos)
+    policy_params = policies.PolicyParams(ground_params, aerial_params, tuple(c.params for c in combos), table)
+
+    courses = [drive.course(name, drive_cfg.width_m) for name in drive_cfg.courses]
+    sceneries = drive.sceneries(jax.random.key(seed), courses, world_cfg)
+    steps = int(round(1.5 * max(c.length_m for c in courses)))
+    fields = dict(
+        controller=drive.Controller(drive_cfg.yaw_gain, drive_cfg.speed_gain, drive_cfg.min_speed),
+        rules=drive.Rules(drive_cfg.margin_m, drive_cfg.max_heading_error_deg),
+        station=drive.Station(drive_cfg.drone_back_m, drive_cfg.drone_height_m, drive_cfg.drone_time_constant_s),
+        max_steps_in_episode=steps)
+    # One compiled program for every course: the hilly renderer if any course has hills.
+    flat = not any(np.any(np.asarray(c.hills)[:, 2] != 0) for c in courses if c.hills.shape[0])
+    env = drive.TrailEnv(world_cfg, render=True, flat=flat, same_command=drive_cfg.same_command)
+    geometric = drive.TrailEnv(world_cfg, render=False, same_command=drive_cfg.same_command)
+    oracle = drive.oracle(world_cfg.beta_deg)
+    log(f"drive: {len(rows)} policy rows x {drive_cfg.episodes} episode(s) on {len(courses)} course(s), "
+        f"eq. 7 threshold {threshold:.2f}, latencies {main.profile} (grid: {grid.profile})")
+
+    results, per_course, arrays = [], {}, {}
+    timings = {}
+    for i, (course, scenery) in enumerate(zip(courses, sceneries)):
+        params = env.params(course, scenery=scenery, **fields)
+        key = jax.random.fold_in(jax.random.key(seed), i)
+        t0 = time.perf_counter()
+        out = jax.device_get(run_episodes(key, env, params, policy, drive_cfg.episodes, policy_params,
+                                          row_axes=policies.ROW_AXES))
+        timings[course.name] = time.perf_counter() - t0
+        check = jax.device_get(run_episodes(key, geometric, params, oracle, drive_cfg.episodes))
+        values = metrics.episode_metrics(out)  # [R, E]
+        stats = metrics.summarize(values)
+        rows_out = []
+        for r, m in enumerate(meta):
+            rows_out.append({**m, "label": _label(m),
+                             "episodes": {k: np.asarray(v[r]).tolist() for k, v in values.items()},
+                             **{k: {"mean": stats[k]["mean"][r], "std": stats[k]["std"][r]} for k in stats}})
+        oracle_values = metrics.episode_metrics(check)
+        per_course[course.name] = {
+            "length_m": course.length_m, "hilly": bool(np.any(np.asarray(course.hills)[:, 2] > 0))
+            if course.hills.shape[0] else False,
+            "rows": rows_out,
+            "oracle": {**{k: np.asarray(v).tolist() for k, v in oracle_values.items()},
+                       "interventions": np.asarray(check.interventions).tolist()},
+            "seconds": timings[course.name],
+            "decisions": int(np.asarray(out.active).sum()),
+        }
+        arrays[f"{course.name}__position"] = np.asarray(out.position, np.float32)
+        arrays[f"{course.name}__active"] = np.asarray(out.active)
+        arrays[f"{course.name}__intervened"] = np.asarray(out.intervened)
+        arrays[f"{course.name}__fused"] = np.asarray(out.fused)
+        arrays[f"{course.name}__vertices"] = np.asarray(course.vertices, np.float32)
+        results.append(out)
+        worst = max(rows_out, key=lambda row: row["interventions_per_100m"]["mean"])
+        log(f"drive: {course.name}: {per_course[course.name]['decisions']} decisions in {timings[course.name]:.1f} s; "
+            f"oracle interventions {np.asarray(check.interventions).tolist()}; most interventions: "
+            f"{worst['label']} {worst['interventions_per_100m']['mean']:.2f} per 100 m")
+
+    payload = {
+        "format": "jaxtrail.drive/1",
+        "threshold": threshold,
+        "courses": per_course,
+        "latencies": {"main": main._asdict(), "grid": grid._asdict()},
+        "head_agreement": agreement,
+        "episodes": drive_cfg.episodes,
+        "steps_cap": steps,
+        "config": {k: list(v) if isinstance(v, tuple) else v for k, v in vars(drive_cfg).items()},
+        "seconds": time.perf_counter() - start,
+    }
+    io.write_with(os.path.join(out_dir, "trajectories.npz"), lambda f: np.savez(f, **arrays))
+    io.write_bytes(os.path.join(out_dir, "metrics.csv"), _csv(per_course).encode())
+    fig_dir = os.path.join(out_dir, "figures")
+    written = figures.write_drive_figures(payload, arrays, fig_dir)
+    if drive_cfg.video:
+        written["video"] = video.write_episode_gif(
+            os.path.join(fig_dir, "episode.gif"), env=env, courses=courses, sceneries=sceneries, fields=fields,
+            policy=policy, policy_params=policy_params, meta=meta, seed=seed, world=world_cfg,
+            episodes=drive_cfg.episodes)
+    payload["figures"] = {k: os.path.relpath(v, out_dir) for k, v in written.items()}
+    payload["seconds"] = time.perf_counter() - start
+    io.write_json(os.path.join(out_dir, DRIVE_FILE), payload)
+    log(f"drive: wrote {out_dir}/{DRIVE_FILE}, metrics.csv, trajectories.npz, figures/ "
+        f"({payload['seconds']:.0f} s)")
+    return payload
+
+
+def _csv(per_course: dict) -> str:
+    buffer = _io.StringIO()
+    names = list(metrics.METRICS)
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["course", "policy", "combo", "threshold", "latency", "episode", *names])
+    for course, entry in per_course.items():
+        for row in entry["rows"]:
+            for e in range(len(row["episodes"][names[0]])):
+                writer.writerow([course, row["policy"], row["combo"] or "", f"{row['threshold']:.4g}", row["latency"], e,
+                                 *(f"{row['episodes'][k][e]:.6g}" for k in names)])
+    return buffer.getvalue()
+
+
+__all__ = ["DRIVE_FILE", "fit_combos", "policy_rows", "run_drive"]
