@@ -16,8 +16,9 @@ import numpy as np
 from jaxtrail.world.config import WorldConfig
 from jaxtrail.world.geometry import Camera, make_camera, polyline_distance, ray_directions
 from jaxtrail.world.noise import fbm, smoothstep, value_noise
+from jaxtrail.world.terrain import _INF, check_hills, height_at, intersect_ground
 
-_INF = 1e9
+_TRUNK_SINK_M = 0.5  # trunks on a terrain reach this far below the ground at their centre
 _SOFT_EDGE_M = 0.12
 
 
@@ -44,6 +45,11 @@ def ground_colour(xp, scene, gx, gy, config: WorldConfig, trees=None):
 
     ``trees`` optionally restricts the canopy shadows to those tree indices (the
     renderer passes the trees nearest the camera's view, which cast the visible shadows).
+    On a terrain (``render_view``'s ``hills``) a tree stands at the terrain's height
+    ``h`` at its centre, and its canopy's shadow is the canopy centre projected along the
+    sun onto the level plane z = h, not onto the terrain itself: the same ground offset
+    as on flat ground, an approximation that shifts a shadow on a slope by the slope
+    times that offset.
     """
     seed = scene.seed
     points = xp.stack([gx, gy], axis=-1)
@@ -85,7 +91,7 @@ def ground_colour(xp, scene, gx, gy, config: WorldConfig, trees=None):
     return albedo * light[:, None], trail
 
 
-def render_view(xp, scene, camera: Camera, noise, config: WorldConfig, gain=1.0, occluders=None):
+def render_view(xp, scene, camera: Camera, noise, config: WorldConfig, gain=1.0, occluders=None, hills=None):
     """Renders one camera view.
 
     Args:
@@ -98,6 +104,12 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig, gain=1.0,
       occluders: optional ``Float[Array, "o 4"]`` foliage spheres ``(x, y, z, radius)``
         near the robots (``pair_occluders``; radius 0 = none), drawn like canopies
         without trunks. They cast no shadows.
+      hills: optional ``Float[Array, "H 4"]`` terrain (``jaxtrail.world.terrain``);
+        ``None`` is the flat z = 0 ground, rendered by exactly the flat program. On a
+        terrain the ground hit is ``terrain.intersect_ground``'s, each tree stands on
+        the terrain at its centre (trunk from ``_TRUNK_SINK_M`` below it, so that no gap
+        opens under the downhill side, canopy raised with it), occluders keep their
+        world z, and canopy shadows fall as described in ``ground_colour``.
 
     Returns:
       ``(rgb, trail_pixels)``: ``Float[Array, "h w 3"]`` in [0, 1], and the number
@@ -109,7 +121,10 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig, gain=1.0,
     dirs = ray_directions(xp, camera, height, width)  # [P, 3]
     o = camera.origin
     dz = dirs[:, 2]
-    t_ground = xp.where(dz < -1e-4, -o[2] / xp.minimum(dz, -1e-4), _INF)
+    if hills is None:
+        t_ground = xp.where(dz < -1e-4, -o[2] / xp.minimum(dz, -1e-4), _INF)
+    else:
+        t_ground = intersect_ground(xp, check_hills(hills), o, dirs)
 
     # Trees: trunks as vertical cylinders, canopies as spheres, the nearest k only.
     idx = _nearest_trees(xp, scene, camera, config.trees_per_camera)
@@ -119,14 +134,23 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig, gain=1.0,
     big_r = scene.canopy_radius[idx]
     on = scene.tree_on[idx]
     trunk_on = on
+    floor = 0  # the trunks' bottoms; ``top``, the canopies' bases, both in world z
+    if hills is not None:
+        base = height_at(xp, hills, c)
+        floor = base - _TRUNK_SINK_M
+        top = base + top
     if occluders is not None:  # trunk-less canopies: a unit trunk radius keeps the shading finite
         n_occ = occluders.shape[0]
         c = xp.concatenate([c, occluders[:, :2]], axis=0)
         r = xp.concatenate([r, xp.ones(n_occ, dtype=r.dtype)])
         top = xp.concatenate([top, occluders[:, 2] - occluders[:, 3]])
+        if hills is not None:  # occluders have no trunk: any floor
+            floor = xp.concatenate([floor, xp.zeros(n_occ, dtype=floor.dtype)])
         big_r = xp.concatenate([big_r, xp.maximum(occluders[:, 3], 1e-3)])
         on = xp.concatenate([on, occluders[:, 3] > 0])
         trunk_on = xp.concatenate([trunk_on, xp.zeros(n_occ, dtype=bool)])
+    if hills is not None:
+        floor = floor[None, :]
     ocx, ocy = o[0] - c[:, 0], o[1] - c[:, 1]
     a = dirs[:, 0:1] ** 2 + dirs[:, 1:2] ** 2 + 1e-12
     b = 2.0 * (dirs[:, 0:1] * ocx[None, :] + dirs[:, 1:2] * ocy[None, :])
@@ -134,7 +158,7 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig, gain=1.0,
     disc = b * b - 4.0 * a * cc[None, :]
     t_trunk = (-b - xp.sqrt(xp.maximum(disc, 0.0))) / (2.0 * a)
     z_trunk = o[2] + t_trunk * dirs[:, 2:3]
-    trunk_hit = trunk_on[None, :] & (disc > 0) & (t_trunk > 0.05) & (z_trunk >= 0) & (z_trunk <= top[None, :] + 0.5 * big_r[None, :])
+    trunk_hit = trunk_on[None, :] & (disc > 0) & (t_trunk > 0.05) & (z_trunk >= floor) & (z_trunk <= top[None, :] + 0.5 * big_r[None, :])
     t_trunk = xp.where(trunk_hit, t_trunk, _INF)
 
     centre = xp.stack([c[:, 0], c[:, 1], top + big_r], axis=-1)  # [K, 3]; canopy base at ``top``
