@@ -102,14 +102,27 @@ def intersect_ground(xp, hills, origin, dirs):
     check_hills(hills)
     if dirs.ndim != 2 or dirs.shape[-1] != 3:
         raise ValueError(f"dirs: expected [P, 3] unit directions, got shape {dirs.shape}")
+    # Along the ray a hill's exponent is a quadratic in t: per hill and ray three
+    # coefficients, then two multiply-adds and one exp per sample. The hills are summed
+    # one after another (H is static and small): that keeps every array [P, n], which
+    # XLA:CPU runs about twice as fast as a trailing hill axis of [P, n, H].
+    dxy = dirs[:, 0:2]
+    terms = []
+    for k in range(hills.shape[0]):
+        cx, cy, amp, sigma = hills[k, 0], hills[k, 1], hills[k, 2], hills[k, 3]
+        g = -0.5 / xp.maximum(sigma, _MIN_SIGMA_M) ** 2
+        ex, ey = origin[0] - cx, origin[1] - cy
+        along = ex * dxy[:, 0:1] + ey * dxy[:, 1:2]  # [P, 1]
+        terms.append((amp, g * (ex * ex + ey * ey), 2.0 * g * along, g * xp.sum(dxy * dxy, axis=-1, keepdims=True)))
+
+    def above(s):  # height (m) above the terrain at distances s [P, n]
+        f = origin[2] + s * dirs[:, 2:3]
+        for amp, c0, c1, c2 in terms:
+            f = f - amp * xp.exp(c0 + s * (c1 + s * c2))
+        return f
+
     t = xp.asarray(_MARCH_T)
-
-    def above(s):  # height above the terrain at distances s [P, n]
-        z = origin[2] + s * dirs[:, 2:3]
-        xy = xp.stack([origin[0] + s * dirs[:, 0:1], origin[1] + s * dirs[:, 1:2]], axis=-1)
-        return z - height_at(xp, hills, xy)
-
-    f = above(xp.broadcast_to(t[None, :], (dirs.shape[0], t.shape[0])))  # [P, N+1]
+    f = above(t[None, :])  # [P, N+1]
     below = f[:, 1:] <= 0.0
     hit = xp.any(below, axis=-1)
     i = xp.argmax(below, axis=-1)[:, None]  # first sample under the terrain is i + 1
