@@ -17,13 +17,18 @@ terrain is ``f(t) = o_z + t d_z - h(o_xy + t d_xy)``, positive at the camera (th
 must lie above the terrain). The ray is marched at ``_MARCH_STEPS`` distances spaced
 geometrically from ``_MARCH_FIRST_M`` to ``_MARCH_MAX_M`` (ratio about 1.23 per step: fine
 near the camera, where a pixel covers centimetres of ground, coarse far off, where it
-covers metres), all evaluated at once (one fused array op, no loop). The first sample
+covers metres), all samples at once (one ``[P, N+1]`` array per hill, no loop). The first sample
 with ``f <= 0`` and its predecessor bracket the hit, which ``_REFINE_STEPS`` steps of the
 Illinois variant of false position (a secant that keeps the bracket and halves a
 stagnant end's value) then refine. Measured against a dense float64 march refined by
-bisection (``tests/test_world_terrain.py``), on rays from ground- and aerial-camera
-positions over hills of 3 m / sigma 35-45 m and 5 m / 15 m, the hit point lies within
-1 cm of the true first hit (a few millimetres typically, float32 rounding on flat ground).
+bisection (``tests/test_world_terrain.py`` asserts 1 cm), on rays from ground- and
+aerial-camera heights over hills of 3 m / sigma 35-45 m and 5 m / 15 m, half of them
+grazing (within 6 deg of level), the hit lies at most 0.8 mm from the true first hit,
+typically a few hundredths of a millimetre. Fewer steps cost accuracy on grazing rays:
+on that set, 3 refinement steps leave 7 % of the rays over 1 cm off, and 24 march steps
+let about 1 in 900 pass through a crest. Cost: 16 pairs at 48x48 over 2 hills render in about 1.25x
+the flat world's time (XLA:CPU, 2 cores).
+
 Two approximations: a ray that only grazes a crest between two samples (in and out of
 the hill within one step) passes through it, and beyond ``_MARCH_MAX_M`` the ground is
 the z = 0 plane (the hills' far field), so a flat terrain (amplitudes 0) hits exactly
@@ -33,6 +38,13 @@ Cameras (``terrain_cameras``): the ground camera rides the terrain and pitches w
 slope along its heading; the aerial camera holds its height above the ground beneath
 itself and is pitched so that the robot's ground point projects to
 ``config.aerial_robot_row``, as ``render.pair_cameras`` does on flat ground.
+
+Rendering (``render.render_view(..., hills=...)``): the ground hit is
+``intersect_ground``'s; a tree stands on the terrain at its centre (trunk from just below
+``h(tree_xy)``, canopy raised by ``h(tree_xy)``); its canopy's shadow is the canopy centre
+projected along the sun onto the level plane at ``h(tree_xy)`` rather than onto the
+terrain (an approximation: on a slope the shadow lands off by about the slope times its
+offset from the tree); occluders keep their world z; the sky is unchanged.
 """
 
 from __future__ import annotations
