@@ -32,6 +32,7 @@ state as it is (reward 0), so a loop of ``step_env`` holds a finished episode st
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -117,6 +118,18 @@ class TrailEnv:
         self.render = bool(render)
         self.flat = bool(flat)
         self.same_command = bool(same_command)
+
+    def _key(self):
+        return (self.world, self.render, self.flat, self.same_command)
+
+    def __eq__(self, other):  # equal settings, one compiled program (the env is a static argument)
+        return isinstance(other, TrailEnv) and self._key() == other._key()
+
+    def __hash__(self):
+        return hash(self._key())
+
+    def __repr__(self):
+        return f"TrailEnv(render={self.render}, flat={self.flat}, same_command={self.same_command})"
 
     # gymnax's names ------------------------------------------------------------------
     @property
@@ -235,9 +248,11 @@ class TrailEnv:
 
     def step(self, key, state: EnvState, action, params: EnvParams | None = None):
         """``step_env``, then gymnax's automatic reset where the episode ended:
-        ``(obs, state, reward, terminated, truncated, info)``."""
-        params = self.default_params if params is None else params
-        key_step, key_reset = jax.random.split(key)
+        ``(obs, state, reward, terminated, truncated, info)`` (jitted, as gymnax's)."""
+        return self._step(key, state, action, self.default_params if params is None else params)
+
+    @functools.partial(jax.jit, static_argnums=0)
+    def _step(self, key, state: EnvState, action, params: EnvParams):        key_step, key_reset = jax.random.split(key)
         obs_step, state_step, reward, terminated, info = self.step_env(key_step, state, action, params)
         truncated = self.is_truncated(state_step, params)
         done = terminated | truncated
@@ -247,7 +262,11 @@ class TrailEnv:
         return pick(obs_reset, obs_step), pick(state_reset, state_step), reward, terminated, truncated, info
 
     def reset(self, key, params: EnvParams | None = None):
-        params = self.default_params if params is None else params
+        """``reset_env`` (jitted, as gymnax's): ``(obs, state)``."""
+        return self._reset(key, self.default_params if params is None else params)
+
+    @functools.partial(jax.jit, static_argnums=0)
+    def _reset(self, key, params: EnvParams):
         return self.reset_env(key, params)
 
 

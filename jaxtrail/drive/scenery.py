@@ -164,14 +164,16 @@ def render_views(scenery: Scenery, robot_xy, robot_yaw, drone_xy, drone_yaw, dro
     scene = window(scenery.scene, s)
     nuisance = sample_pose(k_pose, scene, config, False, 1.0)
     hills = None if flat else scenery.hills
-    ground, aerial = terrain.terrain_cameras(jnp, hills, robot_xy, robot_yaw, drone_xy, drone_yaw, drone_height, config)
+    flat_ground = jnp.zeros((0, 4), jnp.float32)
+    ground, aerial = terrain.terrain_cameras(jnp, flat_ground if flat else hills, robot_xy, robot_yaw, drone_xy,
+                                             drone_yaw, drone_height, config)
     occluders = pair_occluders(jnp, nuisance, ground, aerial)
     if hills is not None:  # occluders rest on the terrain
         lift = jnp.stack([terrain.height_at(jnp, hills, occluders[0, :2]), jnp.float32(0.0)])
         occluders = occluders.at[:, 2].add(lift)
     cameras = jax.tree.map(lambda g, a: jnp.stack([g, a]), ground, aerial)
     noise = jax.random.normal(k_noise, (2, height, width, 3))
-    render = lambda camera, n, gain: render_view(jnp, scene, camera, n, config, gain, occluders, **({} if hills is None else {"hills": hills}))[0]
+    render = lambda camera, n, gain: render_view(jnp, scene, camera, n, config, gain, occluders, hills=hills)[0]
     rgb = jax.vmap(render)(cameras, noise, nuisance.gain)
     return to_uint8(jnp, rgb)
 

@@ -27,7 +27,9 @@ def smoke_preset(monkeypatch):
 def _config(out):
     return configs.replace(configs.quick(), {
         "out": str(out), "progress": False, "data.preset": "smoke", "classifier.train.epochs": 1,
-        "fusion.seeds": 2, "fusion.heads": ("svm", "dnn"), "fusion.dnn.max_epochs": 4, "latency.decisions": 6})
+        "fusion.seeds": 2, "fusion.heads": ("svm", "dnn"), "fusion.dnn.max_epochs": 4, "latency.decisions": 6,
+        "drive.courses": ("straight100",), "drive.episodes": 1, "drive.combos": ("svm_decision",),
+        "drive.policies": ("ground", "gated", "grid"), "drive.threshold_grid": (0.5,)})
 
 
 def test_reproduce_runs_caches_and_resumes(tmp_path, smoke_preset, monkeypatch):
@@ -66,7 +68,7 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
 
     resumed = pipeline.reproduce(cfg, log=lambda m: None)
     assert resumed["skipped"] == ["data", "train_ground", "train_aerial", "extract"]
-    assert resumed["ran"] == ["fuse", "latency", "analyze", "report"]
+    assert resumed["ran"] == ["fuse", "latency", "analyze", "drive", "report"]
 
     out = tmp_path / "run"
     report = (out / "REPORT.md").read_text()
@@ -91,6 +93,17 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
         always = next(r for r in fig12["runs"] if r["input"] == kind and not r["gated"])["latency_s"]
         assert row["l_f"] == pytest.approx(sum(always) / len(always))  # Theorem 2's l_f: the ungated mean
     assert results["theorem1"]["prediction"]  # Theorem 1 predicted from the fusion split
+
+    # The closed loop: the run's own heads (the fuse stage's first seed) drive, and the report says so.
+    drive = json.loads((out / stages["drive"] / "drive.json").read_text())
+    assert drive["head_agreement"] == {"svm_decision": 1.0}
+    course = drive["courses"]["straight100"]
+    assert course["oracle"]["interventions"] == [0]
+    assert [(r["policy"], r["latency"]) for r in course["rows"]] == [
+        ("ground", "measured"), ("gated", "measured"), ("grid", "papers"), ("ground", "papers"), ("gated", "papers")]
+    assert results["closed_loop"]["available"] and "## Closed loop" in report
+    for name in ("trajectories_straight100.png", "drive_tradeoff.png", "episode.gif"):
+        assert (out / "figures" / name).stat().st_size > 1000, name
 
     # The resolved config is in the run folder, and the run restarts from it.
     assert configs.load(out / "config.json") == cfg
@@ -135,7 +148,7 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     # The interrupted-and-resumed run gives the numbers of an uninterrupted one (latency is
     # wall-clock, so only the accuracy sections are compared).
     straight = tmp_path / "straight"
-    pipeline.reproduce(_config(straight), log=lambda m: None)
+    pipeline.reproduce(configs.replace(_config(straight), {"drive.enabled": False}), log=lambda m: None)
     other = json.loads((straight / "results.json").read_text())
     for section in ("table3", "confusion", "limited_view", "threshold_surface", "theorem1"):
         assert other[section] == results[section], section
