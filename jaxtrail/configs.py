@@ -100,10 +100,10 @@ class SVMConfig:
 
 @dataclass(frozen=True)
 class SoftmaxConfig:
-    """The SOFTMAX head: multinomial logistic regression fitted by L-BFGS."""
+    """The SOFTMAX head: multinomial logistic regression fitted by Newton (decision inputs) or L-BFGS."""
 
     l2: float = softmax.DEFAULTS["l2"]  # weight penalty lambda of lambda/2 |W|^2
-    max_steps: int = softmax.DEFAULTS["max_steps"]  # L-BFGS iterations allowed
+    max_steps: int = softmax.DEFAULTS["max_steps"]  # solver iterations allowed (Newton or L-BFGS)
     tol: float = softmax.DEFAULTS["tol"]  # stop when the gradient norm is below this
     init_scale: float = softmax.DEFAULTS["init_scale"]  # std of the random initial weights
 

@@ -40,7 +40,7 @@ HEADS = {"svm": svm.head, "softmax": softmax.head, "dnn": dnn.head}
 
 def make(name: str, **static) -> Head:
     """The head called ``name`` with its static options (``svm``: ``kernel``,
-    ``shrinking``; ``dnn``: ``config``; ``softmax``: none).
+    ``shrinking``; ``dnn``: ``config``; ``softmax``: ``solver``).
 
     Raises:
       ValueError: an unknown name, or an option the head does not take.

@@ -7,12 +7,34 @@ training; here the initial weights are drawn from ``key`` too, and the objective
 
     mean_i CE(softmax(x_i W + b), y_i) + l2 / 2 * |W|_F^2      (bias not penalised)
 
-is minimised by full-batch L-BFGS (optax, zoom line search) inside
-``lax.while_loop`` until the gradient norm falls below ``tol`` or ``max_steps``.
+is minimised until the gradient norm falls below ``tol`` or ``max_steps`` iterations.
 The objective is strictly convex for ``l2 > 0``, so seeds agree up to ``tol``;
 with ``l2 = 0`` on separable data, or a small ``max_steps``, they differ, as in
 the papers. It is scikit-learn's multinomial ``LogisticRegression`` with
 ``C = 1 / (l2 * n)``.
+
+Which solver runs is fixed by the joined input width ``D`` (static), ``solver="auto"``:
+
+* ``D <= NEWTON_MAX_WIDTH`` (64; the decision inputs, D = 6, 21 parameters): Newton's
+  method with the exact Hessian, Levenberg-damped (:func:`_newton`). It converges in
+  about 5-8 iterations where L-BFGS takes 15-40, and an iteration is a few small dense
+  products and one ``3(D+1)``-square Cholesky factorisation with no line-search branch,
+  so under ``vmap`` (seeds, grids: :mod:`jaxtrail.sweep`) the members are batched:
+  every member does the same work, and one that has stopped is frozen by the
+  ``while_loop``. The bias direction along the all-ones class vector, a null direction
+  of the softmax, is handled in :func:`_newton`.
+* wider inputs (the feature inputs, D in the hundreds to 8192): full-batch L-BFGS
+  (optax, zoom line search) inside ``lax.while_loop``. Its memory is O(n D) where
+  Newton's Hessian costs O(n D^2) per iteration and memory (the inputs' outer
+  products, ``n (D+1)^2`` floats) plus a cubic factorisation; its line search's branches made a batched L-BFGS slower than a loop,
+  so under ``vmap`` its members run one after another in the compiled call
+  (``jax.custom_batching.sequential_vmap``).
+
+The crossover was measured (``experiments/bench_sweep.py --softmax-crossover``,
+docs/PERF.md, SOFTMAX): on a 2-core CPU Newton is faster up to D = 64 for one fit and
+for 16 vmapped seeds, slower from 128. ``solver="newton"`` or ``"lbfgs"`` forces one.
+Both minimise the same objective to the same optimum; results differ only within the
+stopping tolerance.
 
 The papers give no value for the penalty; ``l2 = 1e-4`` is our choice.
 """
@@ -35,7 +57,7 @@ class SoftmaxHParams(NamedTuple):
 
     Attributes:
       l2: weight penalty ``lambda`` of ``lambda/2 |W|_F^2`` (our choice: 1e-4).
-      max_steps: L-BFGS iterations allowed.
+      max_steps: solver iterations allowed (Newton or L-BFGS, see the module docstring).
       tol: stop when the global gradient norm is below this.
       init_scale: standard deviation of the random initial weights.
     """
@@ -54,19 +76,29 @@ class SoftmaxParams(NamedTuple):
 
 
 class SoftmaxInfo(NamedTuple):
-    """Attributes: ``steps`` L-BFGS iterations taken, ``loss`` and ``grad_norm`` at the end."""
+    """Attributes: ``steps`` solver iterations taken (Newton's, rejected steps included, or L-BFGS'),
+    ``loss`` and ``grad_norm`` at the returned parameters, ``converged`` whether the
+    stopping rule fired (see :func:`convergence`)."""
 
     steps: jax.Array
     loss: jax.Array
     grad_norm: jax.Array
+    converged: jax.Array
 
+
+#: ``solver`` values of :func:`fit_with_info` and :func:`head`.
+SOLVERS = ("auto", "newton", "lbfgs")
+
+#: ``solver="auto"`` runs Newton up to this joined input width and L-BFGS above it
+#: (measured crossover, docs/PERF.md, SOFTMAX).
+NEWTON_MAX_WIDTH = 64
 
 #: :class:`SoftmaxHParams`' defaults as plain numbers (ours; the papers give none).
 DEFAULTS = {"l2": 1e-4, "max_steps": 500, "tol": 1e-5, "init_scale": 0.01}
 
 
 def default_hparams() -> SoftmaxHParams:
-    """Our defaults (the papers give none): l2 = 1e-4, up to 500 L-BFGS steps (:data:`DEFAULTS`)."""
+    """Our defaults (the papers give none): l2 = 1e-4, up to 500 solver iterations (:data:`DEFAULTS`)."""
     return _as_arrays(SoftmaxHParams(**DEFAULTS))
 
 
@@ -123,19 +155,137 @@ def _objective(params: SoftmaxParams, x, targets, l2):
     return jnp.mean(cross_entropy) + 0.5 * l2 * jnp.sum(jnp.square(params.weights))
 
 
-def fit_with_info(key, inputs, labels, hparams: SoftmaxHParams | None = None):
-    """Fits the classifier; see :func:`fit`. Also returns ``SoftmaxInfo``."""
+def fit_with_info(key, inputs, labels, hparams: SoftmaxHParams | None = None, *, solver: str = "auto"):
+    """Fits the classifier; see :func:`fit`. Also returns ``SoftmaxInfo``.
+
+    ``solver`` (static): ``"auto"`` (Newton for a joined width of at most
+    :data:`NEWTON_MAX_WIDTH`, else L-BFGS), ``"newton"`` or ``"lbfgs"``.
+    """
     views, labels = check_inputs(inputs, labels)
     hp = _as_arrays(default_hparams() if hparams is None else hparams)
     x = join_views(views)
     targets = one_hot(jnp.asarray(labels))
     params = init(key, tuple(v.shape[1] for v in views), hp)
+    if _solver(solver, x.shape[1]) == "newton":
+        # Plain code under vmap: every member runs the same small dense ops, and the
+        # while_loop's batching rule freezes a member once it has stopped.
+        params, steps, final_loss, grad_norm = _newton(params, x, targets, hp)
+        return params, SoftmaxInfo(steps=steps, loss=final_loss, grad_norm=grad_norm,
+                                   converged=grad_norm < hp.tol)
     # Under vmap (seeds, grids) the members are solved one after another in one compiled
     # call: a batched L-BFGS runs its line search's branches for every member at every
     # step and was several times slower than a loop (docs/PERF.md, SOFTMAX).
     params, steps = jax.custom_batching.sequential_vmap(_minimize)(params, x, targets, hp)
     final_loss, final_grad = jax.value_and_grad(_objective)(params, x, targets, hp.l2)
-    return params, SoftmaxInfo(steps=steps, loss=final_loss, grad_norm=optax.tree.norm(final_grad))
+    grad_norm = optax.tree.norm(final_grad)
+    # The loop stops once the gradient norm at an iterate is below tol; the norm reported
+    # is the one after that iterate's last update, which may be slightly above.
+    return params, SoftmaxInfo(steps=steps, loss=final_loss, grad_norm=grad_norm,
+                               converged=(steps < hp.max_steps) | (grad_norm < hp.tol))
+
+
+def _solver(solver: str, width: int) -> str:
+    if solver not in SOLVERS:
+        raise ValueError(f"solver: expected one of {SOLVERS}, got {solver!r}")
+    if solver == "auto":
+        return "newton" if width <= NEWTON_MAX_WIDTH else "lbfgs"
+    return solver
+
+
+def _newton(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
+    """Levenberg-damped Newton with the exact Hessian from ``params``, until the gradient
+    norm is below ``tol``, ``max_steps`` iterations, or the damping runs away (stalled).
+
+    Class-major layout: ``theta = [W; b]^T``, ``[3, D+1]``, on the inputs ``[x, 1]``. At
+    ``theta``: the gradient ``(P - Y)^T [x, 1] / n + l2 [W; 0]^T`` and the exact Hessian
+    ``(1/n) sum_i (diag p_i - p_i p_i^T) kron [x_i, 1][x_i, 1]^T + l2 (I_3 kron I_D on W)``,
+    its six distinct class blocks from one product of the six curvature weights
+    ``[6, n]`` with the precomputed ``[n, (D+1)^2]`` outer products of the inputs.
+
+    Positive definite: the unpenalised bias along the all-ones class vector ``u`` is a
+    null direction of the softmax (``H u = 0``) and the gradient is orthogonal to it, so
+    ``u u^T`` is added: ``u`` is then an eigenvector (eigenvalue 1), every other direction
+    and so the step are unchanged, and the bias sum stays at its start (0). Every other
+    direction has curvature ``>= l2`` on ``W`` and ``> 0`` on the rest of the bias. A
+    Levenberg term ``lam * mean(diag H)`` (``lam >= 1e-6``) keeps the Cholesky factor
+    finite where ``l2 = 0`` leaves ``H`` singular (the decision inputs' probability
+    columns sum to 1, like the bias column).
+
+    An iteration solves ``(H + lam mean(diag H) I) d = -g`` and evaluates the objective
+    at ``theta + d`` (which is also the next iteration's gradient and probabilities). It
+    is accepted when it meets Armijo (``f(theta + d) <= f + 1e-4 g.d``, with ``1e-6 |f|``
+    slack: near the optimum the decrease is at float32's rounding level); then
+    ``lam /= 10`` (floor 1e-6), else the iterate is kept and ``lam *= 10``; past 1e10
+    the member stops (stalled). So every iteration of every member does the same small
+    dense work, with no inner loop and no branch, and ``vmap`` batches it; the
+    ``while_loop``'s batching rule keeps a member that has stopped exactly as it was.
+
+    Returns ``(params, steps, loss, grad_norm)`` at the returned params; ``steps`` counts
+    the iterations, rejected ones included.
+    """
+    n, d = x.shape
+    width = d + 1
+    size = NUM_CLASSES * width
+    xt = jnp.concatenate([x, jnp.ones((n, 1), x.dtype)], axis=1)  # [n, D+1]
+    xt_t = xt.T
+    outer = (xt[:, :, None] * xt[:, None, :]).reshape(n, width * width)
+    targets_t = targets.T  # [3, n]
+    penalised = jnp.concatenate([jnp.ones((d,), jnp.float32), jnp.zeros((1,), jnp.float32)])[None, :]
+    diag_penalty = jnp.broadcast_to(penalised, (NUM_CLASSES, width)).reshape(size)
+    bias_ones = jnp.zeros((NUM_CLASSES, width), jnp.float32).at[:, d].set(1.0).reshape(size)
+    null = jnp.outer(bias_ones, bias_ones) / NUM_CLASSES
+    pairs = [(c, e) for c in range(NUM_CLASSES) for e in range(c, NUM_CLASSES)]
+    block = jnp.asarray([[pairs.index((min(c, e), max(c, e))) for e in range(NUM_CLASSES)]
+                         for c in range(NUM_CLASSES)])
+    hi = jax.lax.Precision.HIGHEST
+    l2 = hp.l2
+
+    def evaluate(theta):
+        logits = jnp.matmul(theta, xt_t, precision=hi)  # [3, n]
+        top = jnp.max(logits, axis=0)
+        exp = jnp.exp(logits - top[None])
+        total = jnp.sum(exp, axis=0)
+        value = (jnp.mean(top + jnp.log(total) - jnp.sum(targets_t * logits, axis=0))
+                 + 0.5 * l2 * jnp.sum(penalised * jnp.square(theta)))
+        probs = exp / total[None]
+        grad = jnp.matmul(probs - targets_t, xt, precision=hi) / n + l2 * penalised * theta
+        return value, grad, probs
+
+    def hessian(probs):
+        weights = jnp.stack([(probs[c] if c == e else 0.0) - probs[c] * probs[e] for c, e in pairs])
+        blocks = (jnp.matmul(weights, outer, precision=hi) / n).reshape(len(pairs), width, width)
+        data = blocks[block].transpose(0, 2, 1, 3).reshape(size, size)
+        return data + jnp.diag(l2 * diag_penalty)
+
+    def body(carry):
+        theta, value, grad, probs, lam, step = carry
+        h = hessian(probs)
+        damped = h + null + (lam * jnp.mean(jnp.diag(h))) * jnp.eye(size)
+        factor = jax.scipy.linalg.cho_factor(damped, lower=True)
+        direction = -jax.scipy.linalg.cho_solve(factor, grad.reshape(size)).reshape(NUM_CLASSES, width)
+        slope = jnp.sum(grad * direction)
+        new = theta + direction
+        new_value, new_grad, new_probs = evaluate(new)
+        accept = (new_value <= value + 1e-4 * slope + 1e-6 * jnp.abs(value)) & jnp.isfinite(new_value)
+        accept &= jnp.all(jnp.isfinite(new_grad))
+        keep = lambda a, b: jnp.where(accept, a, b)
+        lam = keep(jnp.maximum(lam / 10, _LAM_MIN), lam * 10)
+        return (keep(new, theta), keep(new_value, value), keep(new_grad, grad), keep(new_probs, probs),
+                lam, step + 1)
+
+    def keep_going(carry):
+        _, _, grad, _, lam, step = carry
+        return (step < hp.max_steps) & (jnp.sqrt(jnp.sum(jnp.square(grad))) >= hp.tol) & (lam <= _LAM_MAX)
+
+    theta = jnp.concatenate([params.weights, params.bias[None, :]], axis=0).T
+    value, grad, probs = evaluate(theta)
+    start = (theta, value, grad, probs, jnp.asarray(_LAM_MIN, jnp.float32), jnp.zeros((), jnp.int32))
+    theta, value, grad, _, _, steps = jax.lax.while_loop(keep_going, body, start)
+    params = SoftmaxParams(weights=theta[:, :d].T, bias=theta[:, d])
+    return params, steps, value, jnp.sqrt(jnp.sum(jnp.square(grad)))
+
+
+_LAM_MIN, _LAM_MAX = 1e-6, 1e10
 
 
 def _minimize(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
@@ -165,8 +315,8 @@ def _minimize(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
     return params, steps
 
 
-def fit(key, inputs, labels, hparams: SoftmaxHParams | None = None) -> SoftmaxParams:
-    """Fits multinomial logistic regression by L-BFGS from a random start.
+def fit(key, inputs, labels, hparams: SoftmaxHParams | None = None, *, solver: str = "auto") -> SoftmaxParams:
+    """Fits multinomial logistic regression by Newton or L-BFGS (the module docstring) from a random start.
 
     Pure and jittable; vmaps over ``key`` (seeds) and over ``hparams`` leaves.
 
@@ -175,14 +325,16 @@ def fit(key, inputs, labels, hparams: SoftmaxHParams | None = None) -> SoftmaxPa
       inputs: tuple of per-view ``Float[Array, "n d_v"]`` (any number of views).
       labels: ``Int[Array, "n"]`` class ids 0..2.
       hparams: :class:`SoftmaxHParams`; :func:`default_hparams` when ``None``.
+      solver: static; ``"auto"`` (Newton for joined widths up to
+        :data:`NEWTON_MAX_WIDTH`, else L-BFGS), ``"newton"`` or ``"lbfgs"``.
 
     Returns:
       :class:`SoftmaxParams`.
 
     Raises:
-      ValueError: bad views or labels.
+      ValueError: bad views, labels or solver.
     """
-    return fit_with_info(key, inputs, labels, hparams)[0]
+    return fit_with_info(key, inputs, labels, hparams, solver=solver)[0]
 
 
 def predict(params: SoftmaxParams, inputs) -> jax.Array:
@@ -207,17 +359,27 @@ def predict_labels(params: SoftmaxParams, inputs) -> jax.Array:
 
 
 def convergence(info: SoftmaxInfo, hparams: SoftmaxHParams | None = None) -> Convergence:
-    """L-BFGS iterations, the final gradient norm, and whether the stopping rule fired before
-    ``max_steps`` (the loop stops once the gradient norm at an iterate is below ``tol``; the
-    norm reported is the one after that iterate's last update, which may be slightly above)."""
-    hp = _as_arrays(default_hparams() if hparams is None else hparams)
-    return Convergence(steps=info.steps, residual=info.grad_norm,
-                       converged=(info.steps < hp.max_steps) | (info.grad_norm < hp.tol))
+    """Solver iterations, the final gradient norm, and whether the stopping rule fired.
+
+    Newton: the gradient norm at the returned parameters is below ``tol`` (the quantity its
+    loop stops on; ``max_steps`` or a damping that runs away leaves it False). L-BFGS: the loop
+    stopped before ``max_steps`` (it stops once the gradient norm at an iterate is below
+    ``tol``; the norm reported is the one after that iterate's last update, which may be
+    slightly above) or the final norm is below ``tol``. ``hparams`` is not needed (the
+    record is made by the fit); it is accepted for the :class:`Head` interface."""
+    del hparams
+    return Convergence(steps=info.steps, residual=info.grad_norm, converged=info.converged)
 
 
-def head() -> Head:
-    """SOFTMAX as a :class:`jaxtrail.fusion.head.Head` (it has no static options)."""
-    return make_head("softmax", init=init, fit_with_info=fit_with_info, predict=predict,
+def head(solver: str = "auto") -> Head:
+    """SOFTMAX as a :class:`jaxtrail.fusion.head.Head`; its one static option is ``solver``
+    (see :func:`fit_with_info`)."""
+    _solver(solver, 0)
+
+    def fit_with_info_(key, inputs, labels, hparams=None):
+        return fit_with_info(key, inputs, labels, hparams, solver=solver)
+
+    return make_head("softmax", init=init, fit_with_info=fit_with_info_, predict=predict,
                      default_hparams=default_hparams, convergence=convergence, uses_key=True,
                      scores_are_probabilities=True)
 
@@ -226,6 +388,8 @@ __all__ = [
     "SoftmaxHParams",
     "SoftmaxInfo",
     "SoftmaxParams",
+    "NEWTON_MAX_WIDTH",
+    "SOLVERS",
     "convergence",
     "default_hparams",
     "fit",
