@@ -45,6 +45,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from jaxtrail.fusion._common import check_inputs, check_views, first_argmax, join_views, one_hot
@@ -199,8 +200,8 @@ def _newton(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
     Class-major layout: ``theta = [W; b]^T``, ``[3, D+1]``, on the inputs ``[x, 1]``. At
     ``theta``: the gradient ``(P - Y)^T [x, 1] / n + l2 [W; 0]^T`` and the exact Hessian
     ``(1/n) sum_i (diag p_i - p_i p_i^T) kron [x_i, 1][x_i, 1]^T + l2 (I_3 kron I_D on W)``,
-    its six distinct class blocks from one product of the six curvature weights
-    ``[6, n]`` with the precomputed ``[n, (D+1)^2]`` outer products of the inputs.
+    its distinct entries from one product of the six distinct curvature weights ``[6, n]``
+    with the precomputed distinct entries of the inputs' outer products, ``[n, (D+1)(D+2)/2]``.
 
     Positive definite: the unpenalised bias along the all-ones class vector ``u`` is a
     null direction of the softmax (``H u = 0``) and the gradient is orthogonal to it, so
@@ -228,15 +229,20 @@ def _newton(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
     size = NUM_CLASSES * width
     xt = jnp.concatenate([x, jnp.ones((n, 1), x.dtype)], axis=1)  # [n, D+1]
     xt_t = xt.T
-    outer = (xt[:, :, None] * xt[:, None, :]).reshape(n, width * width)
+    rows, cols = np.triu_indices(width)  # the outer products' distinct entries, a <= b
+    outer = xt[:, rows] * xt[:, cols]  # [n, (D+1)(D+2)/2]
     targets_t = targets.T  # [3, n]
     penalised = jnp.concatenate([jnp.ones((d,), jnp.float32), jnp.zeros((1,), jnp.float32)])[None, :]
     diag_penalty = jnp.broadcast_to(penalised, (NUM_CLASSES, width)).reshape(size)
     bias_ones = jnp.zeros((NUM_CLASSES, width), jnp.float32).at[:, d].set(1.0).reshape(size)
     null = jnp.outer(bias_ones, bias_ones) / NUM_CLASSES
     pairs = [(c, e) for c in range(NUM_CLASSES) for e in range(c, NUM_CLASSES)]
-    block = jnp.asarray([[pairs.index((min(c, e), max(c, e))) for e in range(NUM_CLASSES)]
-                         for c in range(NUM_CLASSES)])
+    # Where H[(c, a), (e, b)] sits in the [6, (D+1)(D+2)/2] product (static indices).
+    triangle = np.zeros((width, width), np.int32)
+    triangle[rows, cols] = triangle[cols, rows] = np.arange(rows.size)
+    pair = np.asarray([[pairs.index((min(c, e), max(c, e))) for e in range(NUM_CLASSES)]
+                       for c in range(NUM_CLASSES)])
+    where = (pair[:, None, :, None] * rows.size + triangle[None, :, None, :]).reshape(size, size)
     hi = jax.lax.Precision.HIGHEST
     l2 = hp.l2
 
@@ -253,9 +259,8 @@ def _newton(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
 
     def hessian(probs):
         weights = jnp.stack([(probs[c] if c == e else 0.0) - probs[c] * probs[e] for c, e in pairs])
-        blocks = (jnp.matmul(weights, outer, precision=hi) / n).reshape(len(pairs), width, width)
-        data = blocks[block].transpose(0, 2, 1, 3).reshape(size, size)
-        return data + jnp.diag(l2 * diag_penalty)
+        distinct = jnp.matmul(weights, outer, precision=hi) / n  # [6, (D+1)(D+2)/2]
+        return distinct.reshape(-1)[where] + jnp.diag(l2 * diag_penalty)
 
     def body(carry):
         theta, value, grad, probs, lam, step = carry
