@@ -1,4 +1,4 @@
-"""python experiments/bench_sweep.py --run runs/quick [--members 5,16] [--heads svm,softmax,dnn] [--inputs decision,feature] [--svm-lockstep]
+"""python experiments/bench_sweep.py --run runs/quick [--members 5,16] [--heads svm,softmax,dnn] [--inputs decision,feature] [--svm-lockstep] [--softmax-crossover 8,16,32,64]
 
 One sweep call (jaxtrail.sweep: every member fitted, predicted and surfaced in one compiled
 call) against the same members fitted one after another by a jitted single fit plus a
@@ -8,6 +8,11 @@ defaults for SOFTMAX and the DNN, a C x gamma grid of K points for the SVM (its 
 ignores the key). Also the surface kernel for all K members (every threshold and every
 limited-view subset, on device arrays) against K NumPy passes of one member's sort +
 cumulative sums on the basic set only (the direct baseline; it does less work).
+
+``--features DIR`` reads the splits from an extract stage's folder (``fusion.npz``,
+``test.npz``) instead of a run's ``stages.json``. ``--softmax-crossover W1,W2,...`` times
+SOFTMAX's two solvers (one fit, and K members in one vmapped call) on the first W/2
+feature columns of each view, to place ``softmax.NEWTON_MAX_WIDTH``.
 
 Compilation is excluded from both sides (each is compiled ahead of time first). The
 machine is shared: read the ratios, not the seconds. Prints NumPy's BLAS (threadpoolctl).
@@ -104,15 +109,52 @@ def svm_lockstep(train, k):
               f"SMO steps per member {steps.min()}..{steps.max()}")
 
 
+def softmax_crossover(train, widths, k, repeats):
+    """SOFTMAX's Newton against L-BFGS at joined widths ``widths`` (the first W/2 feature
+    columns of each view; 6 = the decision inputs): one fit, and K seeds in one vmapped
+    call (Newton batched, L-BFGS one after another), compiled beforehand; prints the times."""
+    from jaxtrail.fusion import softmax
+
+    y = jnp.asarray(train["label"], jnp.int32)
+    hp = softmax.default_hparams()
+    keys = jax.random.split(jax.random.key(0), k)
+    hps = jax.tree.map(lambda a: jnp.broadcast_to(a, (k,)), hp)
+    print(f"softmax solvers by joined width (one fit; {k} seeds vmapped), best of {repeats}:")
+    for width in widths:
+        if width == 6:
+            xs = fusion.select_inputs(train, "decision")
+        else:
+            xs = tuple(v[:, : width // 2] for v in fusion.select_inputs(train, "feature"))
+        row = []
+        for solver in ("newton", "lbfgs"):
+            fit = partial_solver(softmax.fit_with_info, solver)
+            one = jax.jit(fit).lower(keys[0], xs, y, hp).compile()
+            many = jax.jit(jax.vmap(fit, in_axes=(0, None, None, 0))).lower(keys, xs, y, hps).compile()
+            _, info = jax.block_until_ready(one(keys[0], xs, y, hp))
+            jax.block_until_ready(many(keys, xs, y, hps))
+            one_s = best_of(lambda: jax.block_until_ready(one(keys[0], xs, y, hp)), repeats)
+            many_s = best_of(lambda: jax.block_until_ready(many(keys, xs, y, hps)), repeats)
+            row.append(f"{solver} {1e3 * one_s:8.2f} ms ({int(info.steps)} steps) / {1e3 * many_s:8.2f} ms")
+        print(f"  width {sum(v.shape[1] for v in xs):4}: " + "   ".join(row))
+
+
+def partial_solver(fit_with_info, solver):
+    return lambda key, xs, y, hp: fit_with_info(key, xs, y, hp, solver=solver)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", default="runs/quick", help="a finished jaxtrail reproduce folder")
+    parser.add_argument("--features", default=None,
+                        help="an extract stage's folder (fusion.npz, test.npz); replaces --run")
     parser.add_argument("--members", default="5,16")
     parser.add_argument("--heads", default="svm,softmax,dnn")
     parser.add_argument("--inputs", default="decision,feature")
     parser.add_argument("--repeats", type=int, default=2, help="best of this many timings per side")
     parser.add_argument("--svm-lockstep", action="store_true",
                         help="also: the SVM's members in lockstep (batched SMO) against one after another")
+    parser.add_argument("--softmax-crossover", default="",
+                        help="also: SOFTMAX's Newton against L-BFGS at these joined widths (e.g. 6,16,32,64)")
     args = parser.parse_args()
     try:
         from threadpoolctl import threadpool_info
@@ -123,7 +165,7 @@ def main() -> None:
     print(f"JAX {jax.__version__} on {jax.devices()[0].platform}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE')}")
     from jaxtrail import contracts
 
-    features = contracts.stage_folder(args.run, "extract")
+    features = args.features or contracts.stage_folder(args.run, "extract")
     train, test = load_split(features, "fusion"), load_split(features, "test")
     limited, n_locations = surface.limited_location_index(test["location"], test["limited_view"])
     confidence = test["ground_probs"].max(1)
@@ -133,8 +175,11 @@ def main() -> None:
           f"feature width {train['ground_features'].shape[1]} + {train['aerial_features'].shape[1]}")
     if args.svm_lockstep:
         svm_lockstep(train, max(int(v) for v in args.members.split(",")))
+    if args.softmax_crossover:
+        softmax_crossover(train, [int(v) for v in args.softmax_crossover.split(",")],
+                          max(int(v) for v in args.members.split(",")), args.repeats)
     print(f"{'head':8} {'input':9} {'K':>3} {'sweep s':>8} {'loop s':>8} {'loop/sweep':>10} "
-          f"{'surface K x NumPy / sweep surface':>34}")
+          f"{'surface K x NumPy / sweep surface':>34} {'one fit s':>10}")
     for head_name in args.heads.split(","):
         head = fusion.make(head_name)
         for kind in args.inputs.split(","):
@@ -160,6 +205,8 @@ def main() -> None:
 
                 loop()  # compiles predict
                 loop_s = best_of(loop, args.repeats)
+                one_fit_s = best_of(lambda: jax.block_until_ready(
+                    fit(group.keys[0], xs, ys, jax.tree.map(lambda a: a[0], group.hparams))), max(args.repeats, 3))
                 fused_correct = (result.pred == test["label"][None]).astype(np.float64)
                 numpy_s = best_of(lambda: [numpy_surface(confidence, ground_correct, fused_correct[i], thresholds)
                                            for i in range(group.size)], args.repeats)
@@ -179,7 +226,8 @@ def main() -> None:
                     alone = matmul_rate(config, widths, min(config.batch_size, len(train["label"])))
                     rate = f"   fit {achieved:.1f} GFLOP/s = {achieved / alone:.2f} x its matmul alone ({alone:.1f})"
                 print(f"{head_name:8} {kind:9} {group.size:>3} {sweep_s:8.3f} {loop_s:8.3f} {loop_s / sweep_s:10.2f}x "
-                      f"{numpy_s / surface_s:33.2f}x   converged {int(np.sum(result.convergence.converged))}/{group.size}"
+                      f"{numpy_s / surface_s:33.2f}x {one_fit_s:10.4f}  surface {surface_s:.4f} s   "
+                      f"converged {int(np.sum(result.convergence.converged))}/{group.size}"
                       + rate)
 
 
