@@ -24,17 +24,18 @@ Which solver runs is fixed by the joined input width ``D`` (static), ``solver="a
   ``while_loop``. The bias direction along the all-ones class vector, a null direction
   of the softmax, is handled in :func:`_newton`.
 * wider inputs (the feature inputs, D in the hundreds to 8192): full-batch L-BFGS
-  (optax, zoom line search) inside ``lax.while_loop``. Its memory is O(n D) where
-  Newton's Hessian costs O(n D^2) per iteration and memory (the inputs' outer
-  products, ``n (D+1)^2`` floats) plus a cubic factorisation; its line search's branches made a batched L-BFGS slower than a loop,
-  so under ``vmap`` its members run one after another in the compiled call
-  (``jax.custom_batching.sequential_vmap``).
+  (optax, zoom line search) inside ``lax.while_loop``. It needs O(n D) per iteration
+  and memory, where Newton's Hessian needs O(n D^2) (the inputs' distinct outer
+  products, ``n (D+1)(D+2)/2`` floats) plus a cubic factorisation. Its line search's
+  branches made a batched L-BFGS slower than a loop, so under ``vmap`` its members
+  run one after another in the compiled call (``jax.custom_batching.sequential_vmap``).
 
 The crossover was measured (``experiments/bench_sweep.py --softmax-crossover``,
-docs/PERF.md, SOFTMAX): on a 2-core CPU Newton is faster up to D = 64 for one fit and
-for 16 vmapped seeds, slower from 128. ``solver="newton"`` or ``"lbfgs"`` forces one.
-Both minimise the same objective to the same optimum; results differ only within the
-stopping tolerance.
+docs/PERF.md, the SOFTMAX solver): on a 2-core CPU Newton was faster up to D = 64 for
+one fit and for 16 vmapped seeds, and one fit 5-13x slower from D = 96.
+``solver="newton"`` or ``"lbfgs"`` forces one. Both minimise the same objective to the
+same optimum; their results differ only within the stopping tolerance (Newton ends far
+below it: its last iterations converge quadratically).
 
 The papers give no value for the penalty; ``l2 = 1e-4`` is our choice.
 """
@@ -206,11 +207,14 @@ def _newton(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
     Positive definite: the unpenalised bias along the all-ones class vector ``u`` is a
     null direction of the softmax (``H u = 0``) and the gradient is orthogonal to it, so
     ``u u^T`` is added: ``u`` is then an eigenvector (eigenvalue 1), every other direction
-    and so the step are unchanged, and the bias sum stays at its start (0). Every other
-    direction has curvature ``>= l2`` on ``W`` and ``> 0`` on the rest of the bias. A
+    and so the step are unchanged, and the bias sum stays at its start (0). Any other
+    direction has positive curvature: one that moves ``W`` at least ``l2 |dW|^2``, one
+    that moves only the bias, not along ``u``, changes the probabilities. A
     Levenberg term ``lam * mean(diag H)`` (``lam >= 1e-6``) keeps the Cholesky factor
     finite where ``l2 = 0`` leaves ``H`` singular (the decision inputs' probability
-    columns sum to 1, like the bias column).
+    columns sum to 1, like the bias column); with ``l2 > 0`` the floor moves the step by
+    at most about ``1e-6 mean(diag H) / l2`` relative (a few 1e-4 at the defaults), which
+    barely slows the final quadratic convergence.
 
     An iteration solves ``(H + lam mean(diag H) I) d = -g`` and evaluates the objective
     at ``theta + d`` (which is also the next iteration's gradient and probabilities). It
