@@ -74,7 +74,7 @@ def test_fuse_trains_on_the_fusion_split(features, tmp_path):
     root, test, seen = features
     out = tmp_path / "pred"
     messages = []
-    # The SVM: the cheapest head to compile (SOFTMAX's L-BFGS loop takes twice as long).
+    # The SVM: the cheapest head to compile.
     extra = fuse.fuse_features(str(root), str(out), configs.FusionConfig(heads=("svm",), inputs=("decision",), seeds=2),
                                log=messages.append)
     assert extra["train_split"] == "fusion"
