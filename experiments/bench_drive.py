@@ -1,48 +1,127 @@
-"""python experiments/bench_drive.py [--course zigzag300] [--episodes 16]
+"""python experiments/bench_drive.py [--run runs/quick] [--course zigzag300] [--episodes 16] [--decisions 120]
 
-Decisions per second of ``--episodes`` episodes run as one jitted call (``lax.scan`` over
-decisions, ``vmap`` over episodes: jaxtrail.drive.run_episodes) against the same episodes
-stepped one decision at a time by a jitted step in a Python loop, in one run; the policy is
-the geometric oracle (no rendering yet). Compilation is excluded from both. Prints the ratio.
+Decisions per second of ``--episodes`` episodes driven as one jitted call (a ``while_loop``
+over decisions, ``vmap`` over episodes: jaxtrail.drive.run_episodes) against the same
+episodes stepped one decision at a time by a jitted step (policy + TrailEnv.step_env) in a
+Python loop, in one run, for two policies: the geometric oracle (no rendering), and the
+papers' gated policy on rendered images (both views, both CNNs, the fusion head; a finished
+run's with ``--run``, else untrained tiny CNNs and no head, ground alone). Also the share of
+the vmapped call's time spent rendering (the same batch of views rendered alone). Compilation
+is excluded everywhere. Prints the ratios.
 """
 
 import argparse
+import os
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import drive
-from jaxtrail.drive.episodes import make_step
+from jaxtrail import drive, io, models, world
+from jaxtrail.drive import policies, scenery
+
+
+def _image_policy(run, world_cfg):
+    """(policy, policy_params, label) of the run's gated svm_decision row, or a stand-in."""
+    if run is None:
+        model = models.create("tiny", image_size=world_cfg.image_size)
+        params = model.init(jax.random.key(0))
+        lat = policies.Latencies(0.001, 0.002, {"decision": 0.006, "feature": 0.006}, "stand-in")
+
+        def fake_head_policy(pp, key, obs, state):
+            probs = model.apply(pp, models.prepare_images(obs.ground[None], model.image_size))[1]["probs"][0]
+            model.apply(pp, models.prepare_images(obs.aerial[None], model.image_size))  # both views, as the papers'
+            return drive.Decision(probs, jnp.float32(lat.ground), jnp.bool_(False))
+
+        return fake_head_policy, params, "untrained tiny CNNs, ground alone"
+    from jaxtrail import configs, contracts, train
+    from jaxtrail.stages.drive import fit_combos
+
+    stages = {n: contracts.stage_folder(run, n) for n in ("train_ground", "train_aerial", "extract", "fuse", "latency")}
+    cfg = configs.load(os.path.join(run, "config.json"))
+    combos, _ = fit_combos(stages["extract"], stages["fuse"], ["svm_decision"], cfg.fusion, cfg.seed, log=lambda m: None)
+    (gm, gp), (am, ap) = train.load_params(stages["train_ground"]), train.load_params(stages["train_aerial"])
+    threshold = float(io.read_json(os.path.join(stages["fuse"], "threshold.json"))["threshold"])
+    lat = policies.latencies("measured", io.read_json(os.path.join(stages["latency"], "summary.json")))
+    row = policies.row(policies.GATED, 0, threshold, lat, "decision")
+    row = policies.PolicyRow(*(jnp.asarray(v) for v in row))
+    return (policies.make_policy(gm, am, combos), policies.PolicyParams(gp, ap, (combos[0].params,), row),
+            f"the run's gated svm_decision at {threshold:.2f}")
+
+
+def _compare(env, params, policy, policy_params, key, episodes):
+    """(decisions, seconds of the vmapped call, seconds of the stepped loop)."""
+    jax.block_until_ready(drive.run_episodes(key, env, params, policy, episodes, policy_params))  # compile
+    start = time.perf_counter()
+    result = jax.block_until_ready(drive.run_episodes(key, env, params, policy, episodes, policy_params))
+    batched = time.perf_counter() - start
+
+    @jax.jit
+    def step(state, obs, k):
+        k_policy, k_env = jax.random.split(k)
+        d = policy(policy_params, k_policy, obs, state)
+        action = jnp.concatenate([d.probs, jnp.asarray(d.latency_s)[None]])
+        obs, state, _, _, _ = env.step_env(k_env, state, action, params)
+        return state, obs
+
+    reset = jax.jit(lambda k: env.reset_env(k, params))
+    keys = jax.random.split(key, episodes)
+    obs, state = reset(keys[0])
+    jax.block_until_ready(step(state, obs, keys[0]))  # compile
+    decisions = 0
+    start = time.perf_counter()
+    for e in range(episodes):
+        k_reset, k_loop = jax.random.split(keys[e])
+        obs, state = reset(k_reset)
+        i = 0
+        while i < int(params.max_steps_in_episode) and not bool(state.done):
+            state, obs = step(state, obs, jax.random.fold_in(k_loop, i))
+            i += 1
+        decisions += i
+    loop = time.perf_counter() - start
+    return int(np.sum(result.active)), decisions, batched, loop
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[2])
+    parser.add_argument("--run", default=None, help="a finished jaxtrail reproduce folder (its classifiers, head)")
     parser.add_argument("--course", default="zigzag300")
     parser.add_argument("--episodes", type=int, default=16)
+    parser.add_argument("--decisions", type=int, default=120, help="decisions per episode (a prefix of the course)")
     args = parser.parse_args()
-    course, policy = drive.course(args.course), drive.oracle()
+    world_cfg = world.PRESETS["quick"].world
+    course = drive.course(args.course)
     key = jax.random.key(0)
-    jax.block_until_ready(drive.run_episodes(key, course, policy, args.episodes))  # compile
+
+    geometric = drive.TrailEnv(world_cfg, render=False)
+    params = geometric.params(course, jax.random.key(0), max_steps_in_episode=args.decisions)
+    n_batched, n_loop, batched, loop = _compare(geometric, params, drive.oracle(), None, key, args.episodes)
+    print(f"{args.course}, {args.episodes} episodes x {args.decisions} decisions")
+    print(f"oracle, no rendering: one vmapped call {n_batched / batched:,.0f} decisions/s; jitted step in a loop "
+          f"{n_loop / loop:,.0f} decisions/s; ratio {(loop / n_loop) / (batched / n_batched):.1f}x")
+
+    env = drive.TrailEnv(world_cfg, render=True, flat=not course.hills.shape[0])
+    params = env.params(course, jax.random.key(0), max_steps_in_episode=args.decisions)
+    policy, policy_params, label = _image_policy(args.run, world_cfg)
+    n_batched, n_loop, batched, loop = _compare(env, params, policy, policy_params, key, args.episodes)
+    print(f"{label}, rendered: one vmapped call {n_batched / batched:,.1f} decisions/s; jitted step in a loop "
+          f"{n_loop / loop:,.1f} decisions/s; ratio {(loop / n_loop) / (batched / n_batched):.2f}x")
+
+    # Rendering's share: the same number of views rendered alone, in batches of the episodes.
+    render = jax.jit(jax.vmap(lambda p, y, k: scenery.render_views(
+        params.scenery, p, y, p - 0.5 * jnp.stack([jnp.cos(y), jnp.sin(y)]), y, params.station.height_m, 20.0, k,
+        world_cfg, flat=env.flat)))
+    xy = jnp.tile(course.vertices[20][None], (args.episodes, 1))
+    yaw = jnp.zeros(args.episodes)
+    jax.block_until_ready(render(xy, yaw, jax.random.split(key, args.episodes)))
     start = time.perf_counter()
-    result = jax.block_until_ready(drive.run_episodes(key, course, policy, args.episodes))
-    batched = time.perf_counter() - start
-    init, step, steps = make_step(course, policy)
-    step = jax.jit(step)
-    keys = jax.random.split(key, args.episodes)
-    jax.block_until_ready(step(init, keys[0]))  # compile
-    start = time.perf_counter()
-    for e in range(args.episodes):
-        carry = init
-        for k in jax.random.split(keys[e], steps):
-            carry, _ = step(carry, k)
-        jax.block_until_ready(carry)
-    loop = time.perf_counter() - start
-    decisions = args.episodes * steps
-    print(f"{args.course}: {args.episodes} episodes x {steps} decisions; interventions "
-          f"{np.asarray(result.interventions).tolist()}")
-    print(f"one vmapped call: {decisions / batched:,.0f} decisions/s; jitted step in a loop: "
-          f"{decisions / loop:,.0f} decisions/s; ratio {loop / batched:.1f}x")
+    for i in range(20):
+        jax.block_until_ready(render(xy, yaw, jax.random.split(jax.random.fold_in(key, i), args.episodes)))
+    per_batch = (time.perf_counter() - start) / 20
+    share = per_batch * (n_batched / args.episodes) / batched
+    print(f"rendering: {per_batch * 1e3:.1f} ms per batch of {args.episodes} pairs; about {100 * share:.0f}% of the "
+          "vmapped call")
 
 
 if __name__ == "__main__":

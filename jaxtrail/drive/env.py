@@ -252,7 +252,8 @@ class TrailEnv:
         return self._step(key, state, action, self.default_params if params is None else params)
 
     @functools.partial(jax.jit, static_argnums=0)
-    def _step(self, key, state: EnvState, action, params: EnvParams):        key_step, key_reset = jax.random.split(key)
+    def _step(self, key, state: EnvState, action, params: EnvParams):
+        key_step, key_reset = jax.random.split(key)
         obs_step, state_step, reward, terminated, info = self.step_env(key_step, state, action, params)
         truncated = self.is_truncated(state_step, params)
         done = terminated | truncated
