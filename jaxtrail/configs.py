@@ -234,7 +234,7 @@ class DriveConfig:
     enabled: bool = True  # run the drive stage in jaxtrail reproduce
     courses: tuple[str, ...] = ("straight100", "zigzag300", "zigzag500")  # named courses to drive
     episodes: int = 2  # episodes per course and policy (mean +- std over them)
-    policies: tuple[str, ...] = ("ground", "aerial", "always", "gated", "grid")  # which policy rows to drive
+    policies: tuple[str, ...] = ("ground", "aerial", "always", "gated", "grid")  # policy rows: grid = the trade-off curve
     combos: tuple[str, ...] = ()  # head_input combos driven gated and always-fused (empty: all the run fitted)
     latency: str = "measured"  # latencies of the policies: measured (the latency stage) or papers (0.18 s, 1.92 s)
     threshold_grid: tuple[float, ...] = (0.7, 0.9)  # extra gate thresholds driven for grid_combos
@@ -306,10 +306,13 @@ class RunConfig:
 
 def quick() -> RunConfig:
     """CPU minutes: the quick world (48 x 48), the tiny CNN for 5 epochs (learning rate 0.02:
-    the tiny CNN has no pretrained scale), every head and input with 5 seeds."""
+    the tiny CNN has no pretrained scale), every head and input with 5 seeds; the closed loop
+    on all three courses, 2 episodes, each head gated (always fused only on the trade-off
+    curve, to keep the drive stage within about 3 minutes on 2 cores)."""
     train_cfg, solver = train.PROFILES["quick"]
     return RunConfig(out="runs/quick", data=DataConfig(preset="quick"), world=world.PRESETS["quick"].world,
-                     classifier=ClassifierConfig(train=train_cfg, **solver))
+                     classifier=ClassifierConfig(train=train_cfg, **solver),
+                     drive=DriveConfig(policies=("ground", "aerial", "gated", "grid")))
 
 
 def paper_profile() -> RunConfig:

@@ -1,8 +1,6 @@
 """A GIF of one episode: the map, both camera views, the three probabilities, the gate.
 
-The episode is driven again alone (the same key and policy row give the same episode as
-in the stage's vmapped call, up to float rounding), and each decision's images are
-rendered again from its recorded pose and key
+Each decision's images are rendered again from the episode's recorded pose and key
 (:func:`jaxtrail.drive.episodes.observation_key`), so each frame shows what the
 classifiers saw. Frames are drawn with OpenCV and written by Pillow, atomically.
 """
@@ -17,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxtrail import io
-from jaxtrail.drive.episodes import observation_key, run_episode
+from jaxtrail.drive.episodes import observation_key
 from jaxtrail.drive.scenery import render_views
 from jaxtrail.labels import CLASS_NAMES
 
@@ -85,32 +83,28 @@ def write_gif(path: str, rgb_frames: list[np.ndarray], fps: float = 10.0) -> str
     return io.write_bytes(path, buffer.getvalue())
 
 
-def write_episode_gif(path: str, *, env, courses, sceneries, fields, policy, policy_params, meta, seed: int,
-                      world, episodes: int) -> str:
-    """The GIF of episode 0 of the first gated row on ``zigzag300`` (or the first course)."""
-    names = [c.name for c in courses]
-    c = names.index("zigzag300") if "zigzag300" in names else 0
-    r = next((i for i, m in enumerate(meta) if m["policy"] == "gated"), 0)
-    params = env.params(courses[c], scenery=sceneries[c], **fields)
-    row = jax.tree.map(lambda x: x[r], policy_params.row)
-    key = jax.random.split(jax.random.fold_in(jax.random.key(seed), c), episodes)[0]  # as run_episodes
-    steps = int(params.max_steps_in_episode)
-    params = params._replace(max_steps_in_episode=jnp.int32(steps))
-    result = jax.device_get(jax.jit(lambda k, pp: run_episode(k, env, params, policy, pp, steps))(
-        key, policy_params._replace(row=row)))
+def write_episode_gif(path: str, *, result, key, course, params, meta: dict, world, flat: bool) -> str:
+    """The GIF of one episode: ``result`` its :class:`EpisodeResult` (NumPy, one episode),
+    ``key`` its key (the views are rendered again from the recorded poses and
+    :func:`jaxtrail.drive.episodes.observation_key`), ``params`` the env's parameters."""
     n = int(np.sum(result.active))
-    start_state = env.reset_env(key, params)[1]
-    poses = [(start_state.robot.position, start_state.robot.yaw, start_state.drone.position,
-              start_state.drone.yaw, start_state.view.s)]
+    vertices = np.asarray(params.scenery.scene.centreline)
+    start = vertices[1] - vertices[0]
+    from jaxtrail.drive.robot import RobotState, station_of
+
+    robot = RobotState(jnp.asarray(vertices[0]), jnp.arctan2(start[1], start[0]), jnp.float32(0), jnp.float32(0))
+    drone = station_of(robot, params.station)
+    poses = [(robot.position, robot.yaw, drone.position, drone.yaw, jnp.float32(0.0))]
     poses += [(result.position[t], result.yaw[t], result.drone[t], result.drone_yaw[t], result.s[t])
               for t in range(n - 1)]
-    stacked = [jnp.asarray(np.stack([np.asarray(p[j]) for p in poses])) for j in range(5)]
+    stacked = [jnp.asarray(np.stack([np.asarray(p[j], np.float32) for p in poses])) for j in range(5)]
     keys = jnp.stack([observation_key(key, t) for t in range(n)])
     render = jax.jit(jax.vmap(lambda p, y, dp, dy, s, k: render_views(
-        params.scenery, p, y, dp, dy, params.station.height_m, s, k, world, flat=env.flat)))
+        params.scenery, p, y, dp, dy, params.station.height_m, s, k, world, flat=flat)))
     images = np.asarray(render(*stacked, keys))
-    title = f"{names[c]}: {meta[r]['policy']} {meta[r]['combo'] or ''} @{meta[r]['threshold']:.2f}"
-    return write_gif(path, frames(result, images, np.asarray(courses[c].vertices), title))
+    tau = f" @{meta['threshold']:.2f}" if meta["policy"] in ("gated", "grid") else ""
+    title = f"{course.name}: {meta['policy']} {meta['combo'] or ''}{tau}"
+    return write_gif(path, frames(result, images, np.asarray(course.vertices), title))
 
 
 __all__ = ["frames", "write_episode_gif", "write_gif"]

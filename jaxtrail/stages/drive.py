@@ -102,34 +102,41 @@ def policy_rows(combos, threshold: float, cfg: DriveConfig, main: policies.Laten
                 grid: policies.Latencies) -> tuple[list[dict], list[policies.PolicyRow]]:
     """The table of policies (see :mod:`jaxtrail.drive.policies`): ``(meta, rows)``.
 
-    Ground alone and aerial alone, then each combo always fused and gated at ``threshold``
-    (all under ``main``'s latencies); then each grid combo at every grid threshold under
-    ``grid``'s, and, when ``grid`` is another profile, its ground, gated and always rows
-    under it too (the trade-off curve's ends). Only the policies in ``cfg.policies``.
+    Under ``main``'s latencies, the policies of ``cfg.policies`` other than ``grid``: ground
+    alone, aerial alone, and each of ``cfg.combos`` (all: empty) always fused and gated at
+    ``threshold``. With ``grid`` in ``cfg.policies``, each of ``cfg.grid_combos`` over the
+    trade-off curve under ``grid``'s latencies: ground alone, every grid threshold, gated at
+    ``threshold`` and always fused (a row already in the table is not repeated).
     """
     index = {c.name: i for i, c in enumerate(combos)}
     first = combos[0]
-    meta, rows = [], []
+    meta, rows, seen = [], [], set()
 
     def add(policy, combo, tau, lat, mode=policies.GATED):
-        if policy not in cfg.policies:
+        name = combo.name if policy not in ("ground", "aerial") else None
+        if (policy, name, float(tau), lat.profile) in seen:
             return
-        meta.append({"policy": policy, "combo": combo.name if policy not in ("ground", "aerial") else None,
-                     "threshold": float(tau), "latency": lat.profile})
+        seen.add((policy, name, float(tau), lat.profile))
+        meta.append({"policy": policy, "combo": name, "threshold": float(tau), "latency": lat.profile})
         rows.append(policies.row(mode, index[combo.name], tau, lat, combo.kind))
 
-    add("ground", first, 0.0, main)
-    add("aerial", first, 0.0, main, mode=policies.AERIAL)
+    main_policies = set(cfg.policies) - {"grid"}
+    if "ground" in main_policies:
+        add("ground", first, 0.0, main)
+    if "aerial" in main_policies:
+        add("aerial", first, 0.0, main, mode=policies.AERIAL)
     for c in combos:
         if c.name in (cfg.combos or index):
-            add("always", c, 1.0, main)
-            add("gated", c, threshold, main)
-    for name in cfg.grid_combos:
-        c = combos[index[name]]
-        for tau in cfg.threshold_grid:
-            add("grid", c, tau, grid)
-        if grid.profile != main.profile:
+            if "always" in main_policies:
+                add("always", c, 1.0, main)
+            if "gated" in main_policies:
+                add("gated", c, threshold, main)
+    if "grid" in cfg.policies:
+        for name in cfg.grid_combos:
+            c = combos[index[name]]
             add("ground", c, 0.0, grid)
+            for tau in cfg.threshold_grid:
+                add("grid", c, tau, grid)
             add("gated", c, threshold, grid)
             add("always", c, 1.0, grid)
     if not rows:
@@ -239,11 +246,15 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
     io.write_bytes(os.path.join(out_dir, "metrics.csv"), _csv(per_course).encode())
     fig_dir = os.path.join(out_dir, "figures")
     written = figures.write_drive_figures(payload, arrays, fig_dir)
-    if drive_cfg.video:
+    if drive_cfg.video:  # episode 0 of the first gated row, on zigzag300 if driven
+        names = [c.name for c in courses]
+        c = names.index("zigzag300") if "zigzag300" in names else 0
+        r = next((i for i, m in enumerate(meta) if m["policy"] == "gated"), 0)
+        key = jax.random.split(jax.random.fold_in(jax.random.key(seed), c), drive_cfg.episodes)[0]  # run_episodes'
         written["video"] = video.write_episode_gif(
-            os.path.join(fig_dir, "episode.gif"), env=env, courses=courses, sceneries=sceneries, fields=fields,
-            policy=policy, policy_params=policy_params, meta=meta, seed=seed, world=world_cfg,
-            episodes=drive_cfg.episodes)
+            os.path.join(fig_dir, "episode.gif"), result=jax.tree.map(lambda x: x[r, 0], results[c]), key=key,
+            course=courses[c], params=env.params(courses[c], scenery=sceneries[c], **fields), meta=meta[r],
+            world=world_cfg, flat=flat)
     payload["figures"] = {k: os.path.relpath(v, out_dir) for k, v in written.items()}
     payload["seconds"] = time.perf_counter() - start
     io.write_json(os.path.join(out_dir, DRIVE_FILE), payload)

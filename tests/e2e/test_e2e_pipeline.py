@@ -100,7 +100,8 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     course = drive["courses"]["straight100"]
     assert course["oracle"]["interventions"] == [0]
     assert [(r["policy"], r["latency"]) for r in course["rows"]] == [
-        ("ground", "measured"), ("gated", "measured"), ("grid", "papers"), ("ground", "papers"), ("gated", "papers")]
+        ("ground", "measured"), ("gated", "measured"), ("ground", "papers"), ("grid", "papers"), ("gated", "papers"),
+        ("always", "papers")]
     assert results["closed_loop"]["available"] and "## Closed loop" in report
     for name in ("trajectories_straight100.png", "drive_tradeoff.png", "episode.gif"):
         assert (out / "figures" / name).stat().st_size > 1000, name
