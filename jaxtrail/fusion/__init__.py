@@ -79,6 +79,10 @@ class ComboResult:
       shared_fit: True when the head ignores the key and one fit serves every seed.
       convergence: ``{"steps", "residual", "converged"}`` lists, one entry per seed
         (:class:`~jaxtrail.fusion.head.Convergence`).
+      train_accuracy: each seed's accuracy on the split it was fitted on (in sample: did
+        the head learn at all; the out-of-fold predictions estimate its accuracy).
+      input_values: values per sample the head was fitted on (the views' widths summed:
+        6 for decisions, 8,192 for two AlexNet FC7 features).
     """
 
     name: str
@@ -90,6 +94,8 @@ class ComboResult:
     compile_seconds: float
     shared_fit: bool
     convergence: dict = dataclasses.field(default_factory=dict)
+    train_accuracy: tuple = ()
+    input_values: int = 0
 
 
 class FitPrediction(NamedTuple):
@@ -100,6 +106,7 @@ class FitPrediction(NamedTuple):
     compile_seconds: float
     shared_fit: bool
     convergence: Convergence  # [S] arrays: steps, residual, converged
+    train_accuracy: np.ndarray  # float64 [S]: each seed's accuracy on its own training inputs
 
 
 def select_inputs(split: Mapping[str, np.ndarray], kind: str, where: str = "split") -> tuple:
@@ -156,7 +163,8 @@ def fit_predict(
 
     Returns:
       A :class:`FitPrediction`: scores ``[S, m, 3]`` float32, the fit's seconds and
-      compile seconds, whether one fit served every seed, and each seed's convergence.
+      compile seconds, whether one fit served every seed, each seed's convergence and its
+      accuracy on the training inputs.
 
     Raises:
       ValueError: unknown head, ``num_seeds < 1``, bad inputs.
@@ -192,11 +200,14 @@ def fit_predict(
     params, convergence = jax.block_until_ready(compiled(*args))
     fit_seconds = clock() - start
     scores = np.asarray(predict_call(params, test_inputs), np.float32)
+    train_pred = np.asarray(first_argmax(predict_call(params, train_inputs)))
+    train_accuracy = np.atleast_1d(np.mean(train_pred == np.asarray(train_labels), axis=-1, dtype=np.float64))
     convergence = Convergence(*(np.atleast_1d(np.asarray(v)) for v in convergence))
     if shared:
         scores = np.repeat(scores[None], int(num_seeds), axis=0)
         convergence = Convergence(*(np.repeat(v, int(num_seeds)) for v in convergence))
-    return FitPrediction(scores, fit_seconds, compile_seconds, shared, convergence)
+        train_accuracy = np.repeat(train_accuracy, int(num_seeds))
+    return FitPrediction(scores, fit_seconds, compile_seconds, shared, convergence, train_accuracy)
 
 
 def fit_predict_all(
@@ -246,20 +257,22 @@ def fit_predict_all(
             name = f"{head_name}_{kind}"
             train_inputs = select_inputs(train, kind, "train split")
             test_inputs = select_inputs(test, kind, "test split")
-            scores, fit_s, compile_s, shared, convergence = fit_predict(
-                key, head, train_inputs, train["label"], test_inputs,
-                num_seeds=num_seeds, hparams=hparams.get(head_name), clock=clock,
-            )
+            fitted = fit_predict(key, head, train_inputs, train["label"], test_inputs,
+                                 num_seeds=num_seeds, hparams=hparams.get(head_name), clock=clock)
+            scores, fit_s, compile_s, shared, convergence = fitted[:5]
             pred = np.asarray(first_argmax(jnp.asarray(scores)), np.int32)
             if log is not None:
-                log(f"{name}: fit {fit_s:.2f} s for {num_seeds} seed(s) (compile {compile_s:.1f} s)")
+                log(f"{name}: fit {fit_s:.2f} s for {num_seeds} seed(s) (compile {compile_s:.1f} s), "
+                    f"training accuracy {np.mean(fitted.train_accuracy):.4f}")
             stuck = np.flatnonzero(~convergence.converged)
             if stuck.size:
                 _log.warning(f"{name}: seed(s) {stuck.tolist()} did not converge (their solver stopped at its cap: "
                              f"steps {convergence.steps[stuck].tolist()}, residual "
                              f"{[float(f'{r:.3g}') for r in convergence.residual[stuck]]})")
             results.append(ComboResult(name, head_name, kind, scores, pred, fit_s, compile_s, shared,
-                                       {k: v.tolist() for k, v in convergence._asdict().items()}))
+                                       {k: v.tolist() for k, v in convergence._asdict().items()},
+                                       tuple(float(a) for a in fitted.train_accuracy),
+                                       int(sum(np.shape(v)[1] for v in train_inputs))))
     return results
 
 

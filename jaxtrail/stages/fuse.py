@@ -87,6 +87,7 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
             "name": r.name,
             "head": r.head,
             "input": r.input,
+            "input_values": r.input_values,
             "seeds": seeds,
             # One compiled call fits all seeds (vmapped); each seed is given its share.
             "fit_seconds": [r.fit_seconds / seeds] * seeds,
@@ -94,6 +95,7 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
             "compile_seconds": r.compile_seconds,
             "fit_mode": "shared" if r.shared_fit else "vmapped",
             "convergence": r.convergence,
+            "train_accuracy": list(r.train_accuracy),
         })
     manifest = {"combos": combos, **manifest_extra}
     io.write_json(os.path.join(out_dir, "manifest.json"), manifest)
