@@ -208,13 +208,15 @@ class LatencyConfig:
 
     threshold: float | None = None  # gate threshold; None: the run's eq. 7 threshold
     decisions: int = 300  # decisions in the timed run (one per metre)
+    repeats: int = 50  # timed calls of each stage behind the medians l_g and l_extra
     bandwidth_bps: float = 20e6  # link throughput, bits per second (an assumption; docs/METHOD.md)
     round_trip_s: float = 5e-3  # link round trip, seconds
     value_bytes: int = 4  # bytes per transmitted value
 
     def __post_init__(self):
-        if int(self.decisions) < 1:
-            raise ValueError(f"latency.decisions: must be >= 1, got {self.decisions}")
+        for name in ("decisions", "repeats"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"latency.{name}: must be >= 1, got {getattr(self, name)}")
         if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
             raise ValueError(f"latency.threshold: must be in [0, 1], got {self.threshold}")
         self.link()  # validates the link's fields

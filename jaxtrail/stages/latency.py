@@ -40,7 +40,7 @@ def run_latency(out_dir, *, features_dir, predictions_dir, data_dir, ground_run,
       ground_run, aerial_run: the classifiers' run folders.
       latency_cfg: the gate threshold (None: the run's eq. 7 threshold from
         ``threshold.json``), the decisions in the timed run (one per frame pair, the
-        papers' one per metre) and the link model.
+        papers' one per metre), the timed repeats behind the medians and the link model.
       fusion_cfg: the heads' options (:data:`LATENCY_HEADS` are timed).
       seed: the heads' seed.
       log: progress messages.
@@ -75,7 +75,8 @@ def run_latency(out_dir, *, features_dir, predictions_dir, data_dir, ground_run,
         params = jax.jit(head.fit)(jax.random.key(seed), inputs, fit_split["label"], section.hparams())
         report = latency.measure_latency(ground_model, ground_params, aerial_model, aerial_params,
                                          head.predict, params, ground_frames, aerial_frames,
-                                         input_kind=kind, threshold=threshold, link=latency_cfg.link())
+                                         input_kind=kind, threshold=threshold, link=latency_cfg.link(),
+                                         n_repeats=latency_cfg.repeats)
         latency.save_report(report, out_dir / f"latency_{kind}.json")
         reports.append(report)
         summary["kinds"][kind] = {"head": head_name, "l_g": report.l_g, "l_extra": report.l_extra,
