@@ -10,8 +10,8 @@ A run is one :class:`RunConfig` made of sections, one per part of the method::
               analysis=AnalysisConfig(...),      threshold grid, eq. 7's smoothing
               latency=LatencyConfig(...))        the timed gated run and the link model
 
-Profiles are functions returning a whole config (:func:`quick`, :func:`paper`;
-:data:`PROFILES` by name). The command line sets any field by its dotted path
+Profiles are functions returning a whole config (:func:`quick`, :func:`paper_profile`,
+:func:`paper_smoke`; :data:`PROFILES` by name). The command line sets any field by its dotted path
 (``jaxtrail reproduce --config quick --fusion.svm.C 100 --classifier.train.epochs 3``);
 the resolved config is written as ``config.json`` into the run folder, and
 ``jaxtrail reproduce --config RUN/config.json`` restarts from it (:func:`load`).
@@ -262,8 +262,20 @@ def paper_profile() -> RunConfig:
                      classifier=ClassifierConfig(train=train_cfg, **solver))
 
 
+def paper_smoke() -> RunConfig:
+    """The paper profile end to end in CPU minutes, a smoke check of its configuration: its
+    world (224 x 224), AlexNet (batch, solver), FC7 features (feature fusion on the 8,192
+    joined values) for every head and input, the latency stage's 16 KB feature payload.
+    Only sizes and counts shrink: the paper-smoke preset (64 pairs a split), one epoch,
+    2 seeds, 100 DNN epochs at most, 8 timed decisions and 5 timed repeats."""
+    return replace(paper_profile(), {
+        "out": "runs/paper-smoke", "data.preset": "paper-smoke", "world": world.PRESETS["paper-smoke"].world,
+        "classifier.train.epochs": 1, "fusion.seeds": 2, "fusion.dnn.max_epochs": 100,
+        "latency.decisions": 8, "latency.repeats": 5})
+
+
 #: Profile name -> function returning its config.
-PROFILES = {"quick": quick, "paper": paper_profile}
+PROFILES = {"quick": quick, "paper": paper_profile, "paper-smoke": paper_smoke}
 
 
 def profile(name: str) -> RunConfig:
@@ -382,6 +394,7 @@ __all__ = [
     "from_dict",
     "load",
     "paper_profile",
+    "paper_smoke",
     "profile",
     "quick",
     "replace",

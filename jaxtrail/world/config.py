@@ -262,6 +262,21 @@ PRESETS: dict[str, Preset] = {
             "test": SplitSpec(82, 44, 15, 80),
         },
     ),
+    # The paper world (224 x 224) on a few locations, for the paper-smoke profile
+    # (jaxtrail.configs.paper_smoke): every split holds all three classes (basic locations
+    # are class-balanced) and the test split two limited-view locations, few enough pairs
+    # that AlexNet runs on 2 CPU cores in minutes. The renderer draws 64 pairs a call (a
+    # chunk of up to 8 locations is padded to a multiple of 64, and so is every redraw of
+    # limited-view poses): 64 pairs a split, and few limited-view pairs to redraw.
+    "paper-smoke": Preset(
+        name="paper-smoke",
+        world=WorldConfig(image_size=(224, 224)),
+        splits={
+            "train": SplitSpec(8, 8),
+            "fusion": SplitSpec(8, 8),
+            "test": SplitSpec(7, 8, 2, 4),
+        },
+    ),
     # Small enough to render in seconds and to train on 2 CPU cores in minutes.
     "quick": Preset(
         name="quick",
