@@ -33,6 +33,7 @@ __all__ = [
     "SF_COOPER_RECOMMENDED_THRESHOLDS",
     "TABLE3_PCT",
     "TEST_SET",
+    "TRAINING_TIME",
     "THEOREM1_EXAMPLE",
     "THEOREM2_EXAMPLE",
     "reference",
@@ -120,6 +121,9 @@ DNN_HPARAMS = {"learning_rate": 0.7, "lambda": 3e-5, "max_epochs": 300, "tol": 1
 
 # The papers' classifier: AlexNet on images rescaled to 224 x 224 (SF-Cooper section 5.2), FC7 features.
 ALEXNET = {"input_size": 224, "feature_dim": 4096, "decision_dim": 3}
+
+# The classifiers' quoted training time: 90 epochs in 60 h on one Tesla K80 (SF-Cooper; DL-Cooper: 46 h).
+TRAINING_TIME = {"hours": 60.0, "gpu": "Tesla K80", "epochs": 90, "source": "SF-Cooper; DL-Cooper quotes 46 h"}
 
 # SF-Cooper test set: basic pairs per class and limited-view pairs per class.
 TEST_SET = {

@@ -1,10 +1,12 @@
 """``jaxtrail reproduce``: the papers' experiments end to end, on the synthetic world by default.
 
     jaxtrail reproduce --config quick --fusion.svm.C 100 --classifier.train.epochs 3
+    jaxtrail reproduce --config paper --estimate      # the projected time here, nothing trained
 
 Every field of :class:`jaxtrail.configs.RunConfig` is a flag (by its dotted path;
 ``jaxtrail reproduce --help`` lists them all, with the chosen profile's defaults);
 ``--config`` picks the defaults: a profile name or a run's ``config.json``.
+``--estimate`` (and ``--estimate-epoch``) measure instead of running: :mod:`jaxtrail.estimate`.
 """
 
 from __future__ import annotations
@@ -24,13 +26,22 @@ SHORT_FLAGS = {
     "--fusion-seeds": "--fusion.seeds",
     "--dnn-max-epochs": "--fusion.dnn.max-epochs",
 }
+#: Flags that measure instead of running, and what each adds.
+ESTIMATE_FLAGS = {
+    "--estimate": "measure a few training and extraction steps at the config's sizes and print the projected "
+                  "time of the whole run on this machine (on the GPU too where there is one); nothing is trained",
+    "--estimate-epoch": "the same, then train one whole epoch of the ground classifier on random images of the "
+                        "train split's size and print its images per second and the projected time of all epochs",
+}
 
 DESCRIPTION = "\n\n".join([
     "Runs every stage of the papers' experiments (data, classifiers, extraction, fusion heads, latency, "
     "surface and theorems, report), each cached under OUT and skipped when nothing it depends on changed, "
     "and writes OUT/config.json, OUT/REPORT.md, OUT/results.json and OUT/figures/.",
-    "--config NAME|FILE picks the defaults: a profile (quick: CPU minutes; paper: the papers' sizes, a GPU) "
-    "or a run's config.json, to run it again. Every field below overrides them.",
+    "--config NAME|FILE picks the defaults: a profile (quick: CPU minutes; paper: the papers' sizes, a GPU; "
+    "paper-smoke: the paper profile on a few locations, one epoch, CPU minutes) or a run's config.json, to run "
+    "it again. Every field below overrides them.",
+    " ".join(f"{flag}: {what}." for flag, what in ESTIMATE_FLAGS.items()),
     "Short forms: " + ", ".join(f"{k} = {v}" for k, v in SHORT_FLAGS.items()) + ".",
 ])
 
@@ -68,9 +79,21 @@ def parse(argv: list[str]):
 
 
 def main(argv: list[str]) -> int:
+    measure = [a for a in argv if a in ESTIMATE_FLAGS]
+    cfg = parse([a for a in argv if a not in ESTIMATE_FLAGS])
+    if measure:
+        import logging
+
+        from jaxtrail import estimate
+
+        log = logging.getLogger("jaxtrail.estimate").info
+        print(estimate.format_estimate(estimate.estimate(cfg, log=log)), flush=True)
+        if "--estimate-epoch" in measure:
+            print(estimate.format_epoch(estimate.time_epoch(cfg, progress=cfg.progress)))
+        return 0
     from jaxtrail import pipeline
 
-    pipeline.reproduce(parse(argv))
+    pipeline.reproduce(cfg)
     return 0
 
 
@@ -82,7 +105,7 @@ def register(subparsers) -> None:
     parser.set_defaults(func=lambda args: main(args.args))
 
 
-__all__ = ["SHORT_FLAGS", "main", "parse", "register"]
+__all__ = ["ESTIMATE_FLAGS", "SHORT_FLAGS", "main", "parse", "register"]
 
 
 if __name__ == "__main__":
