@@ -125,12 +125,13 @@ def test_report_imports_without_matplotlib():
 
 
 # The whole package: kernels at the bottom, then stages, the pipeline, the command line.
-ABOVE_KERNELS = ("jaxtrail.configs", "jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.cli", "jaxtrail.report",
-                 "jaxtrail.__main__")
+ABOVE_KERNELS = ("jaxtrail.configs", "jaxtrail.stages", "jaxtrail.estimate", "jaxtrail.pipeline", "jaxtrail.cli",
+                 "jaxtrail.report", "jaxtrail.__main__")
 LAYER_RULES = {
     # module prefix: prefixes it must never import
     "jaxtrail.configs": ("jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.cli", "jaxtrail.report"),
     "jaxtrail.stages": ("jaxtrail.pipeline", "jaxtrail.cli"),
+    "jaxtrail.estimate": ("jaxtrail.pipeline", "jaxtrail.cli"),  # beside the stages: a run config, their calls
     "jaxtrail.pipeline": ("jaxtrail.cli",),
     "jaxtrail.report": ("jaxtrail.stages", "jaxtrail.pipeline", "jaxtrail.cli"),
 }
