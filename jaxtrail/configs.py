@@ -11,8 +11,8 @@ A run is one :class:`RunConfig` made of sections, one per part of the method::
               latency=LatencyConfig(...),        the timed gated run and the link model
               drive=DriveConfig(...))            the closed loop: courses, policies, robots
 
-Profiles are functions returning a whole config (:func:`quick`, :func:`paper`;
-:data:`PROFILES` by name). The command line sets any field by its dotted path
+Profiles are functions returning a whole config (:func:`quick`, :func:`paper_profile`,
+:func:`paper_smoke`; :data:`PROFILES` by name). The command line sets any field by its dotted path
 (``jaxtrail reproduce --config quick --fusion.svm.C 100 --classifier.train.epochs 3``);
 the resolved config is written as ``config.json`` into the run folder, and
 ``jaxtrail reproduce --config RUN/config.json`` restarts from it (:func:`load`).
@@ -209,13 +209,15 @@ class LatencyConfig:
 
     threshold: float | None = None  # gate threshold; None: the run's eq. 7 threshold
     decisions: int = 300  # decisions in the timed run (one per metre)
+    repeats: int = 50  # timed calls of each stage behind the medians l_g and l_extra
     bandwidth_bps: float = 20e6  # link throughput, bits per second (an assumption; docs/METHOD.md)
     round_trip_s: float = 5e-3  # link round trip, seconds
     value_bytes: int = 4  # bytes per transmitted value
 
     def __post_init__(self):
-        if int(self.decisions) < 1:
-            raise ValueError(f"latency.decisions: must be >= 1, got {self.decisions}")
+        for name in ("decisions", "repeats"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"latency.{name}: must be >= 1, got {getattr(self, name)}")
         if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
             raise ValueError(f"latency.threshold: must be in [0, 1], got {self.threshold}")
         self.link()  # validates the link's fields
@@ -322,8 +324,22 @@ def paper_profile() -> RunConfig:
                      classifier=ClassifierConfig(train=train_cfg, **solver))
 
 
+def paper_smoke() -> RunConfig:
+    """The paper profile end to end in CPU minutes, a smoke check of its configuration: its
+    world (224 x 224), AlexNet (batch, solver), FC7 features (feature fusion on the 8,192
+    joined values) for every head and input, the latency stage's 16 KB feature payload.
+    Only sizes and counts shrink: the paper-smoke preset (64 pairs a split), one epoch,
+    2 seeds, 100 DNN epochs at most, 8 timed decisions and 5 timed repeats. The closed loop
+    is off (224 x 224 views and AlexNet at every metre are GPU work; ``--drive.enabled``
+    turns it on)."""
+    return replace(paper_profile(), {
+        "out": "runs/paper-smoke", "data.preset": "paper-smoke", "world": world.PRESETS["paper-smoke"].world,
+        "classifier.train.epochs": 1, "fusion.seeds": 2, "fusion.dnn.max_epochs": 100,
+        "latency.decisions": 8, "latency.repeats": 5, "drive.enabled": False})
+
+
 #: Profile name -> function returning its config.
-PROFILES = {"quick": quick, "paper": paper_profile}
+PROFILES = {"quick": quick, "paper": paper_profile, "paper-smoke": paper_smoke}
 
 
 def profile(name: str) -> RunConfig:
@@ -443,6 +459,7 @@ __all__ = [
     "from_dict",
     "load",
     "paper_profile",
+    "paper_smoke",
     "profile",
     "quick",
     "replace",
