@@ -83,6 +83,8 @@ def _mean_policy(policy_params, key, obs, state):
 def test_each_decisions_images_render_again_from_the_records(params):
     key = jax.random.key(5)
     result = jax.device_get(drive.run_episode(key, ENV, params, _mean_policy))
+    render = jax.jit(lambda *pose: scenery.render_views(params.scenery, *pose[:4], params.station.height_m, pose[4],
+                                                        pose[5], WORLD, flat=True))
     for t in (0, 1, 5):
         if t == 0:
             state = ENV.reset_env(key, params)[1]
@@ -90,7 +92,6 @@ def test_each_decisions_images_render_again_from_the_records(params):
         else:
             pose = (result.position[t - 1], result.yaw[t - 1], result.drone[t - 1], result.drone_yaw[t - 1],
                     result.s[t - 1])
-        views = scenery.render_views(params.scenery, *pose[:4], params.station.height_m, pose[4],
-                                     drive.episodes.observation_key(key, t), WORLD, flat=True)
+        views = render(*pose, drive.episodes.observation_key(key, t))
         probs = _mean_policy(None, None, drive.Observation(views[0], views[1]), None).probs
         np.testing.assert_allclose(np.asarray(probs), result.probs[t], atol=2e-3)

@@ -9,6 +9,7 @@ import pytest
 
 from jaxtrail import configs, pipeline, world
 from jaxtrail.report import inputs as report_inputs
+from jaxtrail.stages.drive import fit_combos
 from jaxtrail.stages.robustness import run_robustness
 
 SMOKE = world.Preset(
@@ -105,6 +106,8 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     assert results["closed_loop"]["available"] and "## Closed loop" in report
     for name in ("trajectories_straight100.png", "drive_tradeoff.png", "episode.gif"):
         assert (out / "figures" / name).stat().st_size > 1000, name
+    with pytest.raises(ValueError, match=r"has no head\(s\) \['softmax_decision'\]; it fitted"):
+        fit_combos(str(out / stages["extract"]), str(out / stages["fuse"]), ["softmax_decision"], cfg.fusion, 0)
 
     # The resolved config is in the run folder, and the run restarts from it.
     assert configs.load(out / "config.json") == cfg
