@@ -87,7 +87,7 @@ def test_each_decisions_images_render_again_from_the_records(params):
                                                         pose[5], WORLD, flat=True))
     for t in (0, 1, 5):
         if t == 0:
-            state = ENV.reset_env(key, params)[1]
+            state = ENV.initial_state(params)
             pose = (state.robot.position, state.robot.yaw, state.drone.position, state.drone.yaw, state.view.s)
         else:
             pose = (result.position[t - 1], result.yaw[t - 1], result.drone[t - 1], result.drone_yaw[t - 1],

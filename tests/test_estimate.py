@@ -1,6 +1,7 @@
 """``jaxtrail reproduce --estimate``: measured steps projected to a whole run (jaxtrail.estimate)."""
 
 import dataclasses
+import itertools
 
 import pytest
 
@@ -30,8 +31,12 @@ def _check_consistent(est: estimate.Estimate, cfg: configs.RunConfig):
 
 
 def test_estimate_measures_the_quick_profile_on_this_machine():
+    """The real steps run (compiled, at the profile's sizes); the clock is a counter, so the
+    projection's arithmetic is checked without reading wall-clock time (that is
+    ``jaxtrail reproduce --estimate``'s job)."""
     cfg = configs.quick()
-    est = estimate.estimate(cfg, steps=1, platforms=("cpu",))
+    ticks = itertools.count()
+    est = estimate.estimate(cfg, steps=1, platforms=("cpu",), clock=lambda: float(next(ticks)))
     assert [d.platform for d in est.devices] == ["cpu"]
     assert est.config["splits"] == {"train": 2880, "fusion": 1140, "test": 1220}
     _check_consistent(est, cfg)

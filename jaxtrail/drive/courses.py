@@ -52,6 +52,11 @@ class Course(NamedTuple):
     def length_m(self) -> int:
         return int(self.vertices.shape[0]) - 1
 
+    @property
+    def hilly(self) -> bool:
+        """Whether any hill of its terrain has a height (else the flat renderer serves)."""
+        return bool(np.any(np.asarray(self.hills).reshape(-1, 4)[:, 2] != 0))
+
 
 def _resample(points: np.ndarray, step: float = 1.0) -> np.ndarray:
     """Points every ``step`` metres of arclength along a dense polyline."""

@@ -180,15 +180,19 @@ class TrailEnv:
     def _station(self, params: EnvParams) -> Station:
         return params.station._replace(same_command=self.same_command)
 
-    def reset_env(self, key, params: EnvParams):
+    def initial_state(self, params: EnvParams) -> EnvState:
         """The robot at the course's start heading along it, its drone on station, at rest
         (speed ``min_speed``, no turn)."""
         vertices = params.scenery.scene.centreline
         start = vertices[1] - vertices[0]
         robot = RobotState(vertices[0], jnp.arctan2(start[1], start[0]),
                            jnp.float32(params.controller.min_speed), jnp.float32(0.0))
-        state = EnvState(robot, station_of(robot, params.station), _view(params, robot), jnp.float32(0.0),
-                         jnp.int32(0), jnp.int32(0), jnp.bool_(False))
+        return EnvState(robot, station_of(robot, params.station), _view(params, robot), jnp.float32(0.0),
+                        jnp.int32(0), jnp.int32(0), jnp.bool_(False))
+
+    def reset_env(self, key, params: EnvParams):
+        """:meth:`initial_state` and its observation."""
+        state = self.initial_state(params)
         return self.observe(key, state, None, params), state
 
     def is_truncated(self, state: EnvState, params: EnvParams):

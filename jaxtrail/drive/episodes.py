@@ -155,6 +155,11 @@ def _episodes(keys, params, policy_params, *, env, policy, steps, row_axes):
     return jax.vmap(over_keys, in_axes=(None, row_axes))(keys, policy_params)
 
 
+def episode_keys(key, episodes: int):
+    """The episodes' keys :func:`run_episodes` drives with (split from ``key``)."""
+    return jax.random.split(key, int(episodes))
+
+
 def run_episodes(key, env: TrailEnv, params: EnvParams, policy: Callable, episodes: int, policy_params=None, *,
                  row_axes=None) -> EpisodeResult:
     """``episodes`` episodes in one jitted, vmapped call (their keys split from ``key``).
@@ -175,8 +180,8 @@ def run_episodes(key, env: TrailEnv, params: EnvParams, policy: Callable, episod
         raise ValueError(f"episodes: expected an int >= 1, got {episodes!r}")
     steps = int(params.max_steps_in_episode)
     params = params._replace(max_steps_in_episode=jnp.int32(steps))
-    return _episodes(jax.random.split(key, int(episodes)), params, policy_params, env=env, policy=policy,
+    return _episodes(episode_keys(key, episodes), params, policy_params, env=env, policy=policy,
                      steps=steps, row_axes=row_axes)
 
 
-__all__ = ["Decision", "EpisodeResult", "always", "observation_key", "oracle", "run_episode", "run_episodes"]
+__all__ = ["Decision", "EpisodeResult", "always", "episode_keys", "observation_key", "oracle", "run_episode", "run_episodes"]

@@ -64,28 +64,15 @@ def _pad_vertices(vertices: np.ndarray, count: int) -> np.ndarray:
     return np.concatenate([vertices, vertices[-1][None] + steps], axis=0)
 
 
-def course_scenery(key, course: Course, config: WorldConfig, *, vertices: int | None = None,
-                   trees: int | None = None) -> Scenery:
-    """The scenery of ``course`` (see the module docstring), built on the host once.
-
-    Args:
-      key: its seed: palette, lighting, textures and the forest.
-      course: the course.
-      config: the world whose look and forest it takes.
-      vertices, trees: pad the trail and the forest to these counts (``None``: as needed),
-        so that sceneries of several courses share one compiled episode.
-
-    Raises:
-      ValueError: a pad smaller than the course needs, naming it.
-    """
+def course_scenery(key, course: Course, config: WorldConfig) -> Scenery:
+    """The scenery of ``course`` (see the module docstring), built on the host once; its
+    trail continues straight past the end for the renderer's window (:func:`pad` makes
+    several courses' sceneries the same shapes)."""
     config = validate(config)
     k_look, k_trees = jax.random.split(key)
     look = sample_scene(k_look, config)
     line = np.asarray(course.vertices, np.float64)
-    count = vertices or line.shape[0] + _WINDOW_SEGMENTS
-    if count < line.shape[0] + _WINDOW_SEGMENTS:
-        raise ValueError(f"vertices: the course needs at least {line.shape[0] + _WINDOW_SEGMENTS}, got {count}")
-    padded = _pad_vertices(line, count)
+    padded = _pad_vertices(line, line.shape[0] + _WINDOW_SEGMENTS)
     margin = config.forest_margin_m
     lo, hi = line.min(axis=0) - margin, line.max(axis=0) + margin
     n_box = int(math.ceil(config.tree_density * float(np.prod(hi - lo))))
@@ -96,11 +83,7 @@ def course_scenery(key, course: Course, config: WorldConfig, *, vertices: int | 
     radius_lo, radius_hi = config.canopy_radius_range
     distance = np.concatenate([polyline_distance(np, xy[i:i + 4096], line) for i in range(0, n_box, 4096)])
     keep = (distance <= margin) & (distance > course.width_m / 2 + trunk_radius + 0.3)
-    n_keep = int(keep.sum())
-    total = trees or n_keep
-    if total < n_keep:
-        raise ValueError(f"trees: the course's forest has {n_keep} trees, got a pad of {total}")
-    pad = lambda a, fill: np.concatenate([a[keep], np.full((total - n_keep,) + a.shape[1:], fill)]).astype(np.float32)
+    kept = lambda a: jnp.asarray(a[keep], jnp.float32)
     heading = np.arctan2(np.diff(padded[:, 1]), np.diff(padded[:, 0]))
     scene = look._replace(
         centreline=jnp.asarray(padded, jnp.float32),
@@ -108,13 +91,40 @@ def course_scenery(key, course: Course, config: WorldConfig, *, vertices: int | 
         half_width=jnp.float32(course.width_m / 2),
         branch=jnp.zeros_like(look.branch) + jnp.asarray(line[0], jnp.float32)[None, :],
         branch_on=jnp.bool_(False),
-        tree_xy=jnp.asarray(pad(xy, 0.0)),
-        trunk_radius=jnp.asarray(pad(trunk_radius, 0.2)),
-        trunk_height=jnp.asarray(pad(base_lo + (base_hi - base_lo) * u[:, 3], base_lo)),
-        canopy_radius=jnp.asarray(pad(radius_lo + (radius_hi - radius_lo) * u[:, 4], radius_lo)),
-        tree_on=jnp.asarray(np.arange(total) < n_keep),
+        tree_xy=kept(xy),
+        trunk_radius=kept(trunk_radius),
+        trunk_height=kept(base_lo + (base_hi - base_lo) * u[:, 3]),
+        canopy_radius=kept(radius_lo + (radius_hi - radius_lo) * u[:, 4]),
+        tree_on=jnp.ones(int(keep.sum()), bool),
     )
     return Scenery(scene, jnp.asarray(course.hills, jnp.float32), jnp.float32(course.length_m))
+
+
+def pad(scenery: Scenery, vertices: int, trees: int, hills: int) -> Scenery:
+    """``scenery`` with its trail continued straight to ``vertices`` vertices, its forest
+    padded with absent trees to ``trees`` and its terrain with zero-height hills to ``hills``
+    (the rendering is unchanged), so that several courses share one compiled episode.
+
+    Raises:
+      ValueError: a count smaller than the scenery's, naming it.
+    """
+    scene = scenery.scene
+    have = {"vertices": scene.centreline.shape[0], "trees": scene.tree_xy.shape[0], "hills": scenery.hills.shape[0]}
+    for name, count in (("vertices", vertices), ("trees", trees), ("hills", hills)):
+        if count < have[name]:
+            raise ValueError(f"{name}: the scenery has {have[name]}, got a pad of {count}")
+    line = _pad_vertices(np.asarray(scene.centreline, np.float64), vertices)
+    extra = trees - have["trees"]
+    # Absent trees (tree_on False, which the renderer masks) copy the first tree's sizes.
+    first = lambda a: a[:1] if a.shape[0] else jnp.zeros((1,) + a.shape[1:], a.dtype)
+    more = lambda a: jnp.concatenate([a, jnp.repeat(first(a), extra, axis=0)])
+    scene = scene._replace(
+        centreline=jnp.asarray(line, jnp.float32),
+        heading=jnp.asarray(np.arctan2(np.diff(line[:, 1]), np.diff(line[:, 0])), jnp.float32),
+        tree_xy=more(scene.tree_xy), trunk_radius=more(scene.trunk_radius), trunk_height=more(scene.trunk_height),
+        canopy_radius=more(scene.canopy_radius),
+        tree_on=jnp.concatenate([scene.tree_on, jnp.zeros(extra, bool)]))
+    return scenery._replace(scene=scene, hills=pad_hills(scenery.hills, hills))
 
 
 def pad_hills(hills, count: int) -> jax.Array:
@@ -128,20 +138,16 @@ def pad_hills(hills, count: int) -> jax.Array:
 
 def sceneries(key, courses: Sequence[Course], config: WorldConfig, hills: int | None = None) -> list[Scenery]:
     """One scenery per course (keys folded from ``key`` by position), padded to common
-    shapes (trail vertices, trees, hills) so that every course runs in one compiled episode."""
+    shapes (trail vertices, trees, hills: :func:`pad`) so that every course runs in one
+    compiled episode."""
     courses = list(courses)
     if not courses:
         raise ValueError("courses: need at least one course")
-    keys = [jax.random.fold_in(key, i) for i in range(len(courses))]
-    first = [course_scenery(k, c, config) for k, c in zip(keys, courses)]
-    n_vertices = max(int(s.scene.centreline.shape[0]) for s in first)
-    n_trees = max(int(s.scene.tree_xy.shape[0]) for s in first)
-    n_hills = hills or max(int(c.hills.shape[0]) for c in courses)
-    out = []
-    for k, c in zip(keys, courses):
-        scenery = course_scenery(k, c, config, vertices=n_vertices, trees=n_trees)
-        out.append(scenery._replace(hills=pad_hills(scenery.hills, n_hills)))
-    return out
+    built = [course_scenery(jax.random.fold_in(key, i), c, config) for i, c in enumerate(courses)]
+    n_vertices = max(int(s.scene.centreline.shape[0]) for s in built)
+    n_trees = max(int(s.scene.tree_xy.shape[0]) for s in built)
+    n_hills = hills or max(int(s.hills.shape[0]) for s in built)
+    return [pad(s, n_vertices, n_trees, n_hills) for s in built]
 
 
 def window(scene: Scene, s) -> Scene:
@@ -178,4 +184,4 @@ def render_views(scenery: Scenery, robot_xy, robot_yaw, drone_xy, drone_yaw, dro
     return to_uint8(jnp, rgb)
 
 
-__all__ = ["Scenery", "course_scenery", "pad_hills", "render_views", "sceneries", "window"]
+__all__ = ["Scenery", "course_scenery", "pad", "pad_hills", "render_views", "sceneries", "window"]

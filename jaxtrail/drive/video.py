@@ -83,24 +83,20 @@ def write_gif(path: str, rgb_frames: list[np.ndarray], fps: float = 10.0) -> str
     return io.write_bytes(path, buffer.getvalue())
 
 
-def write_episode_gif(path: str, *, result, key, course, params, meta: dict, world, flat: bool) -> str:
+def write_episode_gif(path: str, *, result, key, course, env, params, meta: dict) -> str:
     """The GIF of one episode: ``result`` its :class:`EpisodeResult` (NumPy, one episode),
     ``key`` its key (the views are rendered again from the recorded poses and
-    :func:`jaxtrail.drive.episodes.observation_key`), ``params`` the env's parameters."""
+    :func:`jaxtrail.drive.episodes.observation_key`), ``env`` and ``params`` the
+    environment it drove."""
     n = int(np.sum(result.active))
-    vertices = np.asarray(params.scenery.scene.centreline)
-    start = vertices[1] - vertices[0]
-    from jaxtrail.drive.robot import RobotState, station_of
-
-    robot = RobotState(jnp.asarray(vertices[0]), jnp.arctan2(start[1], start[0]), jnp.float32(0), jnp.float32(0))
-    drone = station_of(robot, params.station)
-    poses = [(robot.position, robot.yaw, drone.position, drone.yaw, jnp.float32(0.0))]
+    start = env.initial_state(params)
+    poses = [(start.robot.position, start.robot.yaw, start.drone.position, start.drone.yaw, start.view.s)]
     poses += [(result.position[t], result.yaw[t], result.drone[t], result.drone_yaw[t], result.s[t])
               for t in range(n - 1)]
     stacked = [jnp.asarray(np.stack([np.asarray(p[j], np.float32) for p in poses])) for j in range(5)]
     keys = jnp.stack([observation_key(key, t) for t in range(n)])
     render = jax.jit(jax.vmap(lambda p, y, dp, dy, s, k: render_views(
-        params.scenery, p, y, dp, dy, params.station.height_m, s, k, world, flat=flat)))
+        params.scenery, p, y, dp, dy, params.station.height_m, s, k, env.world, flat=env.flat)))
     images = np.asarray(render(*stacked, keys))
     tau = f" @{meta['threshold']:.2f}" if meta["policy"] in ("gated", "grid") else ""
     title = f"{course.name}: {meta['policy']} {meta['combo'] or ''}{tau}"

@@ -37,7 +37,7 @@ import numpy as np
 from jaxtrail import drive, io, train
 from jaxtrail.configs import DriveConfig, FusionConfig, LatencyConfig
 from jaxtrail.drive import metrics, policies
-from jaxtrail.drive.episodes import run_episodes
+from jaxtrail.drive.episodes import episode_keys, run_episodes
 from jaxtrail.world.config import WorldConfig
 
 _log = logging.getLogger(__name__)
@@ -186,7 +186,7 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
         station=drive.Station(drive_cfg.drone_back_m, drive_cfg.drone_height_m, drive_cfg.drone_time_constant_s),
         max_steps_in_episode=steps)
     # One compiled program for every course: the hilly renderer if any course has hills.
-    flat = not any(np.any(np.asarray(c.hills)[:, 2] != 0) for c in courses if c.hills.shape[0])
+    flat = not any(c.hilly for c in courses)
     env = drive.TrailEnv(world_cfg, render=True, flat=flat, same_command=drive_cfg.same_command)
     geometric = drive.TrailEnv(world_cfg, render=False, same_command=drive_cfg.same_command)
     oracle = drive.oracle(world_cfg.beta_deg)
@@ -212,8 +212,7 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
                              **{k: {"mean": stats[k]["mean"][r], "std": stats[k]["std"][r]} for k in stats}})
         oracle_values = metrics.episode_metrics(check)
         per_course[course.name] = {
-            "length_m": course.length_m, "hilly": bool(np.any(np.asarray(course.hills)[:, 2] > 0))
-            if course.hills.shape[0] else False,
+            "length_m": course.length_m, "hilly": course.hilly,
             "rows": rows_out,
             "oracle": {**{k: np.asarray(v).tolist() for k, v in oracle_values.items()},
                        "interventions": np.asarray(check.interventions).tolist()},
@@ -250,11 +249,10 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
         names = [c.name for c in courses]
         c = names.index("zigzag300") if "zigzag300" in names else 0
         r = next((i for i, m in enumerate(meta) if m["policy"] == "gated"), 0)
-        key = jax.random.split(jax.random.fold_in(jax.random.key(seed), c), drive_cfg.episodes)[0]  # run_episodes'
+        key = episode_keys(jax.random.fold_in(jax.random.key(seed), c), drive_cfg.episodes)[0]
         written["video"] = video.write_episode_gif(
             os.path.join(fig_dir, "episode.gif"), result=jax.tree.map(lambda x: x[r, 0], results[c]), key=key,
-            course=courses[c], params=env.params(courses[c], scenery=sceneries[c], **fields), meta=meta[r],
-            world=world_cfg, flat=flat)
+            course=courses[c], env=env, params=env.params(courses[c], scenery=sceneries[c], **fields), meta=meta[r])
     payload["figures"] = {k: os.path.relpath(v, out_dir) for k, v in written.items()}
     payload["seconds"] = time.perf_counter() - start
     io.write_json(os.path.join(out_dir, DRIVE_FILE), payload)
