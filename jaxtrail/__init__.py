@@ -20,14 +20,20 @@ Submodules (imported on first use, so ``import jaxtrail`` stays light):
 * ``theory``     Theorems 1 and 2 and DL-Cooper's eq. 7 threshold choice.
 * ``latency``    measured per-decision latency (Theorem 2, Fig. 12).
 * ``pipeline``   ``jaxtrail reproduce``: every stage, cached; ``report``/``figures``.
+* ``runtime``    the XLA:CPU flags ``import jaxtrail`` sets before JAX starts (opt out:
+  ``JAXTRAIL_XLA_FLAGS=0``).
 """
 
 from __future__ import annotations
 
 import importlib
 
-from jaxtrail import labels
-from jaxtrail.labels import CLASS_NAMES, GS, ML, MR, NUM_CLASSES, label_from_angle, mirror_label
+from jaxtrail import runtime
+
+runtime.apply()  # XLA:CPU flags, before anything imports JAX (jaxtrail.runtime says which and why)
+
+from jaxtrail import labels  # noqa: E402
+from jaxtrail.labels import CLASS_NAMES, GS, ML, MR, NUM_CLASSES, label_from_angle, mirror_label  # noqa: E402
 
 try:  # one version source: the package metadata (pyproject.toml)
     from importlib.metadata import PackageNotFoundError, version as _version

@@ -100,32 +100,118 @@ class ModelConfig:
 _SMALL_FAMILY = {"small": ((32, 64, 128, 256), 256), "tiny": ((16, 32, 64), 128)}
 
 
+def _lrn_window_sum(v: jax.Array) -> jax.Array:
+    """Sum over the ``LRN_SIZE`` channels centred on each channel (zero-padded)."""
+    half = LRN_SIZE // 2
+    padded = jnp.pad(v, ((0, 0), (0, 0), (0, 0), (half, half)))
+    channels = v.shape[-1]
+    return sum(padded[..., i : i + channels] for i in range(LRN_SIZE))
+
+
+def _lrn_scale(x: jax.Array) -> jax.Array:
+    return LRN_K + (LRN_ALPHA / LRN_SIZE) * _lrn_window_sum(jnp.square(x))
+
+
+def _pow_minus_beta(scale: jax.Array) -> jax.Array:
+    # scale ** -0.75 = rsqrt(scale) * sqrt(rsqrt(scale)); cheaper than a general power.
+    inv = jax.lax.rsqrt(scale)
+    return inv * jnp.sqrt(inv)
+
+
+@jax.custom_vjp
 def local_response_norm(x: jax.Array) -> jax.Array:
     """Caffe's across-channel LRN: ``x / (k + alpha/n * sum_window x^2) ** beta``.
 
+    The gradient is written out (``dx = g s^-b - 2 a b / n * x * W(g y / s)``,
+    ``W`` the same channel window): two passes over the activations, where
+    autodiff of the window's pad and slices made XLA:CPU write one full-size
+    temporary per window tap (experiments/bench_classifiers.py).
+
     Args:
-      x: ``Float[Array, "B H W C"]``.
+      x: ``Float[Array, "B H W C"]`` (float32; other dtypes are computed in float32).
 
     Returns:
-      Same shape; the window of ``LRN_SIZE`` channels is centred and zero-padded.
+      Same shape and dtype; the window of ``LRN_SIZE`` channels is centred and zero-padded.
     """
-    half = LRN_SIZE // 2
-    squared = jnp.square(x.astype(jnp.float32))
-    padded = jnp.pad(squared, ((0, 0), (0, 0), (0, 0), (half, half)))
-    channels = x.shape[-1]
-    window = sum(padded[..., i : i + channels] for i in range(LRN_SIZE))
-    scale = LRN_K + (LRN_ALPHA / LRN_SIZE) * window
-    # scale ** -0.75 = rsqrt(scale) * sqrt(rsqrt(scale)); cheaper than a general power.
-    inv = jax.lax.rsqrt(scale)
-    return (x * (inv * jnp.sqrt(inv)).astype(x.dtype)).astype(x.dtype)
+    v = x.astype(jnp.float32)
+    return (v * _pow_minus_beta(_lrn_scale(v))).astype(x.dtype)
+
+
+def _lrn_fwd(x):
+    v = x.astype(jnp.float32)
+    scale = _lrn_scale(v)
+    return (v * _pow_minus_beta(scale)).astype(x.dtype), (x, scale)
+
+
+def _lrn_bwd(residuals, g):
+    x, scale = residuals
+    v, g = x.astype(jnp.float32), g.astype(jnp.float32)
+    inv = _pow_minus_beta(scale)
+    inner = _lrn_window_sum(g * v * inv / scale)
+    grad = g * inv - (2.0 * LRN_ALPHA * LRN_BETA / LRN_SIZE) * v * inner
+    return (grad.astype(x.dtype),)
+
+
+local_response_norm.defvjp(_lrn_fwd, _lrn_bwd)
+
+
+def _pool_geometry(size: int, window: int, stride: int, ceil: bool) -> tuple[int, int]:
+    """(output size, padding after) of one spatial axis."""
+    out = (-(-(size - window) // stride) if ceil else (size - window) // stride) + 1
+    return out, (out - 1) * stride + window - size
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(1, 2, 3, 4))
+def _max_pool(x: jax.Array, window: int, stride: int, ceil: bool, size: tuple[int, int]) -> jax.Array:
+    return _max_pool_fwd(x, window, stride, ceil, size)[0]
+
+
+def _max_pool_fwd(x, window, stride, ceil, size):
+    (out_h, pad_h), (out_w, pad_w) = (_pool_geometry(n, window, stride, ceil) for n in size)
+    # Rows/columns past the end are -inf (Caffe's rounding reads them, so they never win);
+    # floor rounding crops them instead.
+    padded = jnp.pad(x, ((0, 0), (0, max(pad_h, 0)), (0, max(pad_w, 0)), (0, 0)), constant_values=-jnp.inf)
+    best = index = None
+    for tap in range(window * window):
+        dy, dx = divmod(tap, window)
+        view = jax.lax.slice(padded, (0, dy, dx, 0),
+                             (x.shape[0], dy + (out_h - 1) * stride + 1, dx + (out_w - 1) * stride + 1, x.shape[3]),
+                             (1, stride, stride, 1))
+        if best is None:
+            best, index = view, jnp.zeros(view.shape, jnp.int8)
+        else:  # the first maximum wins ties, as in Caffe and PyTorch
+            better = view > best
+            best, index = jnp.where(better, view, best), jnp.where(better, jnp.int8(tap), index)
+    return best, index
+
+
+def _max_pool_bwd(window, stride, ceil, size, index, g):
+    (_, pad_h), (_, pad_w) = (_pool_geometry(n, window, stride, ceil) for n in size)
+    zero = jnp.zeros((), g.dtype)
+    grad = None
+    for tap in range(window * window):
+        dy, dx = divmod(tap, window)
+        # This tap's share, placed at its strided positions of the padded input.
+        part = jax.lax.pad(jnp.where(index == tap, g, zero), zero,
+                           ((0, 0, 0), (dy, window - 1 - dy, stride - 1), (dx, window - 1 - dx, stride - 1),
+                            (0, 0, 0)))
+        grad = part if grad is None else grad + part
+    # Drop the -inf padding (ceil) or restore the cropped trailing rows (floor).
+    grad = jax.lax.pad(grad, zero, ((0, 0, 0), (0, -pad_h, 0), (0, -pad_w, 0), (0, 0, 0)))
+    return (grad,)
+
+
+_max_pool.defvjp(_max_pool_fwd, _max_pool_bwd)
 
 
 def caffe_max_pool(x: jax.Array, window: int = 3, stride: int = 2) -> jax.Array:
     """Max pooling with Caffe's ceil rounding: ``out = ceil((n - window) / stride) + 1``.
 
     Written as the maximum of ``window**2`` strided slices of the (-inf padded)
-    input: its gradient is elementwise selects, several times cheaper on
-    XLA:CPU than ``reduce_window``'s ``select_and_scatter``.
+    input, recording which tap won; the gradient sends each output's gradient
+    back to that tap (the first maximum on ties). One pass each way, where
+    ``reduce_window``'s ``select_and_scatter`` or autodiff of the chained
+    maximums cost several on XLA:CPU.
 
     Args:
       x: ``Float[Array, "B H W C"]``.
@@ -133,29 +219,12 @@ def caffe_max_pool(x: jax.Array, window: int = 3, stride: int = 2) -> jax.Array:
     Returns:
       ``Float[Array, "B H' W' C"]``.
     """
-    outs, pads = [], []
-    for n in x.shape[1:3]:
-        out = -(-(n - window) // stride) + 1
-        outs.append(out)
-        pads.append((0, max(0, (out - 1) * stride + window - n)))
-    # The extra row/column Caffe's rounding reads is -inf, so it never wins.
-    padded = jnp.pad(x, ((0, 0), pads[0], pads[1], (0, 0)), constant_values=-jnp.inf)
-    result = None
-    for dy in range(window):
-        for dx in range(window):
-            view = jax.lax.slice(
-                padded, (0, dy, dx, 0),
-                (x.shape[0], dy + (outs[0] - 1) * stride + 1, dx + (outs[1] - 1) * stride + 1, x.shape[3]),
-                (1, stride, stride, 1))
-            result = view if result is None else jnp.maximum(result, view)
-    return result
+    return _max_pool(x, window, stride, True, tuple(x.shape[1:3]))
 
 
 def max_pool_2x2(x: jax.Array) -> jax.Array:
-    """2x2 max pooling, stride 2 (odd trailing rows/columns dropped), via a reshape."""
-    batch, height, width, channels = x.shape
-    x = x[:, : height // 2 * 2, : width // 2 * 2]
-    return x.reshape((batch, height // 2, 2, width // 2, 2, channels)).max(axis=(2, 4))
+    """2x2 max pooling, stride 2 (odd trailing rows/columns dropped); gradients as :func:`caffe_max_pool`."""
+    return _max_pool(x, 2, 2, False, tuple(x.shape[1:3]))
 
 _CONV_DIMS = ("NHWC", "HWIO", "NHWC")
 
@@ -326,8 +395,7 @@ class SmallCNN(nn.Module):
         del train  # no dropout: the small models are trained for few epochs.
         x = (x - 0.5).astype(self.dtype)
         for i, width in enumerate(self.widths):
-            x = nn.relu(Conv(width, (3, 3), padding="SAME", dtype=self.dtype, name=f"conv{i + 1}")(x))
-            x = max_pool_2x2(x)
+            x = max_pool_2x2(nn.relu(Conv(width, (3, 3), padding="SAME", dtype=self.dtype, name=f"conv{i + 1}")(x)))
         x = x.reshape((x.shape[0], -1))
         features = nn.relu(nn.Dense(self.hidden, dtype=self.dtype, name="fc1")(x))
         logits = nn.Dense(self.num_classes, dtype=self.dtype, name="fc2")(features)

@@ -207,6 +207,55 @@ def test_pooling_gradients_match_reduce_window():
                                                          "VALID") ** 2))(y), rtol=1e-6)
 
 
+def _pool_reference(x, window, stride, ceil):
+    """Max pooling by reduce_window, padded with -inf as Caffe's ceil rounding (or cropped: floor)."""
+    pads = []
+    for n in x.shape[1:3]:
+        out = (-(-(n - window) // stride) if ceil else (n - window) // stride) + 1
+        pads.append((0, (out - 1) * stride + window - n))
+    if not ceil:
+        x = x[:, : x.shape[1] + pads[0][1], : x.shape[2] + pads[1][1]]
+        pads = [(0, 0), (0, 0)]
+    return jax.lax.reduce_window(x, -jnp.inf, jax.lax.max, (1, window, window, 1), (1, stride, stride, 1),
+                                 ((0, 0), *pads, (0, 0)))
+
+
+@pytest.mark.parametrize("size", [5, 7, 8, 13, 14])
+@pytest.mark.parametrize("pool,window,stride,ceil", [(models.caffe_max_pool, 3, 2, True),
+                                                     (models.max_pool_2x2, 2, 2, False)])
+def test_pooling_values_and_gradients_at_odd_and_even_sizes(size, pool, window, stride, ceil):
+    x = jax.random.normal(jax.random.key(size), (2, size, size + 1, 3))
+    weights = jax.random.normal(jax.random.key(99), pool(x).shape)
+    np.testing.assert_array_equal(pool(x), _pool_reference(x, window, stride, ceil))
+    ours = jax.jit(jax.grad(lambda x: jnp.sum(pool(x) * weights)))(x)
+    ref = jax.grad(lambda x: jnp.sum(_pool_reference(x, window, stride, ceil) * weights))(x)
+    np.testing.assert_allclose(ours, ref, rtol=1e-6, atol=1e-6)
+
+
+def test_pooling_ties_send_the_gradient_to_the_first_maximum():
+    x = jnp.zeros((1, 4, 4, 1))  # every window ties
+    grad = np.asarray(jax.grad(lambda x: jnp.sum(models.max_pool_2x2(x)))(x))[0, :, :, 0]
+    np.testing.assert_array_equal(grad, [[1, 0, 1, 0], [0, 0, 0, 0], [1, 0, 1, 0], [0, 0, 0, 0]])
+    grad = np.asarray(jax.grad(lambda x: jnp.sum(models.caffe_max_pool(x)))(jnp.zeros((1, 5, 5, 1))))[0, :, :, 0]
+    np.testing.assert_array_equal(grad, [[1, 0, 1, 0, 0], [0] * 5, [1, 0, 1, 0, 0], [0] * 5, [0] * 5])
+    assert grad.sum() == 4  # one unit per output window, none lost
+
+
+def test_lrn_gradient_matches_autodiff_of_the_formula():
+    x = jax.random.normal(jax.random.key(4), (2, 3, 3, 11)) * 40.0
+    g = jax.random.normal(jax.random.key(5), x.shape)
+
+    def formula(x):
+        squared = jnp.pad(jnp.square(x), ((0, 0), (0, 0), (0, 0), (2, 2)))
+        window = sum(squared[..., i : i + x.shape[-1]] for i in range(5))
+        return x / (1.0 + 1e-4 / 5 * window) ** 0.75
+
+    np.testing.assert_allclose(models.local_response_norm(x), formula(x), rtol=1e-5)
+    ours = jax.jit(jax.grad(lambda x: jnp.sum(models.local_response_norm(x) * g)))(x)
+    ref = jax.grad(lambda x: jnp.sum(formula(x) * g))(x)
+    np.testing.assert_allclose(ours, ref, rtol=1e-4, atol=1e-5)
+
+
 def test_image_sizes_and_dtypes_at_the_boundary():
     from jaxtrail import world
 
