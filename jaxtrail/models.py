@@ -161,12 +161,12 @@ def _pool_geometry(size: int, window: int, stride: int, ceil: bool) -> tuple[int
     return out, (out - 1) * stride + window - size
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(1, 2, 3, 4))
-def _max_pool(x: jax.Array, window: int, stride: int, ceil: bool, size: tuple[int, int]) -> jax.Array:
-    return _max_pool_fwd(x, window, stride, ceil, size)[0]
+@functools.partial(jax.custom_vjp, nondiff_argnums=(1, 2, 3, 4, 5))
+def _max_pool(x: jax.Array, window: int, stride: int, ceil: bool, size: tuple[int, int], relu: bool) -> jax.Array:
+    return _max_pool_fwd(x, window, stride, ceil, size, relu)[0]
 
 
-def _max_pool_fwd(x, window, stride, ceil, size):
+def _max_pool_fwd(x, window, stride, ceil, size, relu):
     (out_h, pad_h), (out_w, pad_w) = (_pool_geometry(n, window, stride, ceil) for n in size)
     # Rows/columns past the end are -inf (Caffe's rounding reads them, so they never win);
     # floor rounding crops them instead.
@@ -182,10 +182,13 @@ def _max_pool_fwd(x, window, stride, ceil, size):
         else:  # the first maximum wins ties, as in Caffe and PyTorch
             better = view > best
             best, index = jnp.where(better, view, best), jnp.where(better, jnp.int8(tap), index)
+    if relu:  # relu(max(x)) == max(relu(x)); a window whose maximum is <= 0 passes no gradient
+        positive = best > 0
+        best, index = jnp.where(positive, best, jnp.zeros((), best.dtype)), jnp.where(positive, index, jnp.int8(-1))
     return best, index
 
 
-def _max_pool_bwd(window, stride, ceil, size, index, g):
+def _max_pool_bwd(window, stride, ceil, size, relu, index, g):
     (_, pad_h), (_, pad_w) = (_pool_geometry(n, window, stride, ceil) for n in size)
     zero = jnp.zeros((), g.dtype)
     grad = None
@@ -204,7 +207,7 @@ def _max_pool_bwd(window, stride, ceil, size, index, g):
 _max_pool.defvjp(_max_pool_fwd, _max_pool_bwd)
 
 
-def caffe_max_pool(x: jax.Array, window: int = 3, stride: int = 2) -> jax.Array:
+def caffe_max_pool(x: jax.Array, window: int = 3, stride: int = 2, *, relu: bool = False) -> jax.Array:
     """Max pooling with Caffe's ceil rounding: ``out = ceil((n - window) / stride) + 1``.
 
     Written as the maximum of ``window**2`` strided slices of the (-inf padded)
@@ -215,16 +218,19 @@ def caffe_max_pool(x: jax.Array, window: int = 3, stride: int = 2) -> jax.Array:
 
     Args:
       x: ``Float[Array, "B H W C"]``.
+      window, stride: static pooling window and stride.
+      relu: pool ``relu(x)`` (the same values as pooling first, then relu), with
+        one pass each way: the backward pass needs neither ``x`` nor a mask.
 
     Returns:
       ``Float[Array, "B H' W' C"]``.
     """
-    return _max_pool(x, window, stride, True, tuple(x.shape[1:3]))
+    return _max_pool(x, window, stride, True, tuple(x.shape[1:3]), relu)
 
 
-def max_pool_2x2(x: jax.Array) -> jax.Array:
-    """2x2 max pooling, stride 2 (odd trailing rows/columns dropped); gradients as :func:`caffe_max_pool`."""
-    return _max_pool(x, 2, 2, False, tuple(x.shape[1:3]))
+def max_pool_2x2(x: jax.Array, *, relu: bool = False) -> jax.Array:
+    """2x2 max pooling, stride 2 (odd trailing rows/columns dropped); gradients and ``relu`` as :func:`caffe_max_pool`."""
+    return _max_pool(x, 2, 2, False, tuple(x.shape[1:3]), relu)
 
 _CONV_DIMS = ("NHWC", "HWIO", "NHWC")
 
@@ -368,8 +374,7 @@ class AlexNet(nn.Module):
         x = nn.relu(Conv(384, (3, 3), padding=1, kernel_init=_gauss(0.01), dtype=self.dtype,
                             name="conv3")(x))
         x = nn.relu(_GroupedConv(384, 3, 1, 1.0, self.dtype, name="conv4")(x))
-        x = nn.relu(_GroupedConv(256, 3, 1, 1.0, self.dtype, name="conv5")(x))
-        x = caffe_max_pool(x)
+        x = caffe_max_pool(_GroupedConv(256, 3, 1, 1.0, self.dtype, name="conv5")(x), relu=True)
         x = x.reshape((x.shape[0], -1))
         x = nn.relu(nn.Dense(4096, kernel_init=_gauss(0.005), bias_init=nn.initializers.ones,
                              dtype=self.dtype, name="fc6")(x))
@@ -395,7 +400,7 @@ class SmallCNN(nn.Module):
         del train  # no dropout: the small models are trained for few epochs.
         x = (x - 0.5).astype(self.dtype)
         for i, width in enumerate(self.widths):
-            x = max_pool_2x2(nn.relu(Conv(width, (3, 3), padding="SAME", dtype=self.dtype, name=f"conv{i + 1}")(x)))
+            x = max_pool_2x2(Conv(width, (3, 3), padding="SAME", dtype=self.dtype, name=f"conv{i + 1}")(x), relu=True)
         x = x.reshape((x.shape[0], -1))
         features = nn.relu(nn.Dense(self.hidden, dtype=self.dtype, name="fc1")(x))
         logits = nn.Dense(self.num_classes, dtype=self.dtype, name="fc2")(features)

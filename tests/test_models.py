@@ -232,6 +232,17 @@ def test_pooling_values_and_gradients_at_odd_and_even_sizes(size, pool, window, 
     np.testing.assert_allclose(ours, ref, rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.parametrize("pool", [models.caffe_max_pool, models.max_pool_2x2])
+def test_pooling_with_relu_is_relu_then_pooling(pool):
+    x = jax.random.normal(jax.random.key(6), (2, 9, 8, 3)).at[0, :4, :4].set(-1.0)  # some windows all negative
+    weights = jax.random.normal(jax.random.key(7), pool(x).shape)
+    np.testing.assert_array_equal(pool(x, relu=True), pool(jax.nn.relu(x)))
+    ours = jax.jit(jax.grad(lambda x: jnp.sum(pool(x, relu=True) * weights)))(x)
+    ref = jax.grad(lambda x: jnp.sum(pool(jax.nn.relu(x)) * weights))(x)
+    np.testing.assert_allclose(ours, ref, rtol=1e-6)
+    assert np.all(np.asarray(ours)[0, :4, :4] == 0)
+
+
 def test_pooling_ties_send_the_gradient_to_the_first_maximum():
     x = jnp.zeros((1, 4, 4, 1))  # every window ties
     grad = np.asarray(jax.grad(lambda x: jnp.sum(models.max_pool_2x2(x)))(x))[0, :, :, 0]
