@@ -43,14 +43,14 @@ import subprocess
 import sys
 import time
 
-import jaxtrail  # noqa: F401  (first: its XLA:CPU flags must be set before JAX starts, jaxtrail.runtime)
+import jaxtrail.runtime as runtime  # first: its XLA:CPU flags must be set before JAX starts
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxtrail import augment, models, runtime, train
+from jaxtrail import augment, models, train
 
 NETWORKS = {"small": 64, "alexnet": 227}
 LEVERS = ("xla-flags-off", "autodiff-pool-lrn", "lax-conv-grad", "nchw", "augment", "batch-32", "batch-128")
@@ -344,8 +344,9 @@ def run_levers(only, args):
             if lever in SMALL_ONLY and model_name != "small":
                 continue
             env = dict(os.environ)
-            if lever == "xla-flags-off":
+            if lever == "xla-flags-off":  # this process's XLA_FLAGS already carry them: take them out
                 env[runtime.OPT_OUT] = "0"
+                env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split() if f not in runtime.CPU_FLAGS)
             cmd = [sys.executable, script, "--child", lever, "--only", model_name, "--batch", str(args.batch),
                    "--steps", str(steps), "--repeats", str(args.repeats)]
             out = subprocess.run(cmd, env=env, capture_output=True, text=True)
@@ -367,12 +368,13 @@ def main():
                         help="measure only this network (repeatable; default: both)")
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--steps", type=int, default=4, help="SGD steps per timed repeat (AlexNet: half)")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--levers", action="store_true", help="then measure each lever in its own process")
     parser.add_argument("--child", choices=("default", *LEVERS), help=argparse.SUPPRESS)
     args = parser.parse_args()
     only = tuple(args.only or NETWORKS)
     if args.child:
+        print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}", file=sys.stderr)
         rates = child(args.child, only[0], NETWORKS[only[0]], args.batch, args.steps, args.repeats)
         print(json.dumps(rates))
         return
