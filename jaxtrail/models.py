@@ -26,8 +26,9 @@ Architectures:
 * ``"tiny"``: conv 16-32-64, fc 128, fc out. The CPU "quick" profile uses it.
 
 Grouped convolutions are two convolutions on the channel halves, concatenated
-(the same maths as Caffe's ``group: 2``; on XLA:CPU it is much faster than
-``feature_group_count``, see experiments/bench_classifiers.py).
+(the same maths as Caffe's ``group: 2``), so every convolution is a plain one
+whose gradients :func:`conv2d` writes. Pooling and LRN have written-out
+gradients too; docs/PERF.md ("The CPU training step") has the measurements.
 """
 
 from __future__ import annotations
