@@ -379,7 +379,7 @@ def main():
         print(json.dumps(rates))
         return
 
-    print(f"JAX {jax.__version__}, jaxlib {runtime._jaxlib_version()}, {jax.devices()[0].platform}; "
+    print(f"JAX {jax.__version__}, jaxlib {runtime.jaxlib_version()}, {jax.devices()[0].platform}; "
           f"jaxtrail XLA:CPU flags {'active' if runtime.active() else 'NOT active'}: {os.environ.get('XLA_FLAGS', '')}")
     try:
         import torch

@@ -33,7 +33,8 @@ _FLAG_NAME = "--xla_cpu_experimental_ynn_fusion_type"
 _TESTED = ((0, 9), (0, 11))  # [low, high) jaxlib (major, minor)
 
 
-def _jaxlib_version() -> tuple[int, ...] | None:
+def jaxlib_version() -> tuple[int, ...] | None:
+    """The installed jaxlib version as integers (None when jaxlib is not installed)."""
     try:
         text = metadata.version("jaxlib")
     except metadata.PackageNotFoundError:
@@ -49,7 +50,7 @@ def _jaxlib_version() -> tuple[int, ...] | None:
 
 def supported(version: tuple[int, ...] | None = None) -> bool:
     """Whether :data:`CPU_FLAGS` are known to the installed (or given) jaxlib version."""
-    version = _jaxlib_version() if version is None else version
+    version = jaxlib_version() if version is None else version
     return version is not None and _TESTED[0] <= tuple(version[:2]) < _TESTED[1]
 
 
