@@ -83,13 +83,19 @@ def apply(environ=None) -> bool:
     if after == before:
         return False
     environ["XLA_FLAGS"] = after
+    if environ is os.environ:
+        global _ADDED
+        _ADDED = True
     return True
 
 
 def active() -> bool:
-    """Whether this process's ``XLA_FLAGS`` carry :data:`CPU_FLAGS` (read when the CPU backend starts)."""
+    """Whether :data:`CPU_FLAGS` are in effect: in ``XLA_FLAGS`` and no JAX backend ran before jaxtrail's import.
+
+    (A backend started earlier read ``XLA_FLAGS`` without them, unless the user had set them.)
+    """
     flags = os.environ.get("XLA_FLAGS", "")
-    return all(flag in flags for flag in CPU_FLAGS)
+    return all(flag in flags for flag in CPU_FLAGS) and not (_STARTED_BEFORE and _ADDED)
 
 
 def started_before() -> bool:
@@ -103,3 +109,4 @@ def _backends_started() -> bool:
 
 
 _STARTED_BEFORE = _backends_started()
+_ADDED = False  # whether apply() put the flags into os.environ (rather than the user)

@@ -44,3 +44,11 @@ def test_import_sets_the_flags_before_jax_starts():
     opt_out = subprocess.run([sys.executable, "-c", code], env={**env, runtime.OPT_OUT: "0"},
                              capture_output=True, text=True, check=True)
     assert FLAG not in opt_out.stdout and opt_out.stdout.split()[-2] == "False"
+
+
+def test_flags_added_after_jax_started_are_reported_inactive():
+    code = ("import jax.numpy as jnp; jnp.zeros(1).block_until_ready(); "
+            "from jaxtrail import runtime; print(runtime.started_before(), runtime.active())")
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", runtime.OPT_OUT)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", "False"]
