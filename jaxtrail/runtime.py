@@ -1,11 +1,11 @@
-"""XLA:CPU settings jaxtrail applies before JAX starts (docs/PERF.md, "CPU training step").
+"""XLA:CPU settings jaxtrail applies before JAX starts (docs/PERF.md, "The CPU training step").
 
 jaxlib 0.9 and 0.10 hand every lone convolution on the CPU to the YNNPACK
 library. For the convolutions of jaxtrail's classifiers that path is slower
 than XLA's own (Eigen) convolution, most of all for the kernel gradients: the
-small CNN's training step at 64x64 runs about 1.9x faster and AlexNet's at
-227x227 about 1.4x faster without it (``experiments/bench_classifiers.py
---levers`` measures both settings in one run). :data:`CPU_FLAGS` turns it off;
+training steps of the small CNN at 64x64 and of AlexNet at 227x227 both ran
+about twice as fast without it (``experiments/bench_classifiers.py --levers``
+measures both settings, each against PyTorch in the same process). :data:`CPU_FLAGS` turns it off;
 matrix products, reductions and elementwise fusions keep YNNPACK.
 
 ``import jaxtrail`` calls :func:`apply` once. It only touches ``XLA_FLAGS`` when
