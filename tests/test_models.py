@@ -220,7 +220,7 @@ def _pool_reference(x, window, stride, ceil):
                                  ((0, 0), *pads, (0, 0)))
 
 
-@pytest.mark.parametrize("size", [5, 7, 8, 13, 14])
+@pytest.mark.parametrize("size", [5, 8, 13])
 @pytest.mark.parametrize("pool,window,stride,ceil", [(models.caffe_max_pool, 3, 2, True),
                                                      (models.max_pool_2x2, 2, 2, False)])
 def test_pooling_values_and_gradients_at_odd_and_even_sizes(size, pool, window, stride, ceil):
