@@ -226,6 +226,11 @@ def torch_runners(model_name, size, batch, steps):
     return runners, infer
 
 
+def steps_for(model_name: str, steps: int) -> int:
+    """SGD steps per timed repeat: ``--steps`` for the small CNN, half of it for AlexNet."""
+    return steps if model_name == "small" else max(1, steps // 2)
+
+
 def measure(runners: dict, images: int, repeats: int) -> dict:
     """Median images/s of each runner, repeats interleaved so shared-CPU noise hits all alike."""
     for name, run in runners.items():  # warm-up / compile, timed separately
@@ -279,25 +284,19 @@ def inference_ms(model_name, size, torch_infer) -> tuple[float, float | None]:
 def _autodiff_pool_lrn():
     """Swaps in pooling and LRN written as plain array code, differentiated by JAX."""
 
-    def lrn(x):
-        squared = jnp.pad(jnp.square(x), ((0, 0), (0, 0), (0, 0), (2, 2)))
-        window = sum(squared[..., i : i + x.shape[-1]] for i in range(models.LRN_SIZE))
-        return x * (models.LRN_K + models.LRN_ALPHA / models.LRN_SIZE * window) ** -models.LRN_BETA
+    def lrn(x):  # the same maths as models.local_response_norm, differentiated by JAX
+        return x * models._pow_minus_beta(models._lrn_scale(x))
 
-    def pool(x, window, stride, ceil, relu):
+    def pool(x, window, stride, ceil, relu):  # the maximum of the window's strided slices
         if relu:
             x = jax.nn.relu(x)
-        outs, pads = [], []
-        for n in x.shape[1:3]:
-            out = (-(-(n - window) // stride) if ceil else (n - window) // stride) + 1
-            outs.append(out)
-            pads.append((0, max(0, (out - 1) * stride + window - n)))
-        padded = jnp.pad(x, ((0, 0), pads[0], pads[1], (0, 0)), constant_values=-jnp.inf)
+        (out_h, pad_h), (out_w, pad_w) = (models._pool_geometry(n, window, stride, ceil) for n in x.shape[1:3])
+        padded = jnp.pad(x, ((0, 0), (0, max(pad_h, 0)), (0, max(pad_w, 0)), (0, 0)), constant_values=-jnp.inf)
         result = None
         for dy in range(window):
             for dx in range(window):
-                view = jax.lax.slice(padded, (0, dy, dx, 0), (x.shape[0], dy + (outs[0] - 1) * stride + 1,
-                                                             dx + (outs[1] - 1) * stride + 1, x.shape[3]),
+                view = jax.lax.slice(padded, (0, dy, dx, 0), (x.shape[0], dy + (out_h - 1) * stride + 1,
+                                                             dx + (out_w - 1) * stride + 1, x.shape[3]),
                                      (1, stride, stride, 1))
                 result = view if result is None else jnp.maximum(result, view)
         return result
@@ -339,7 +338,7 @@ def run_levers(only, args):
     print("\n== levers, each in a fresh process against PyTorch's best variant in that process ==")
     script = os.path.abspath(__file__)
     for model_name in only:
-        steps = args.steps if model_name == "small" else max(1, args.steps // 2)
+        steps = steps_for(model_name, args.steps)
         for lever in ("default", *LEVERS):
             if lever in SMALL_ONLY and model_name != "small":
                 continue
@@ -394,7 +393,7 @@ def main():
     summary = []
     for model_name in only:
         size = NETWORKS[model_name]
-        steps = args.steps if model_name == "small" else max(1, args.steps // 2)
+        steps = steps_for(model_name, args.steps)
         runners = {}
         if model_name != "alexnet":
             runners["flax-naive"] = flax_naive_runner(model_name, size, args.batch, steps)

@@ -134,8 +134,7 @@ def local_response_norm(x: jax.Array) -> jax.Array:
     Returns:
       Same shape and dtype; the window of ``LRN_SIZE`` channels is centred and zero-padded.
     """
-    v = x.astype(jnp.float32)
-    return (v * _pow_minus_beta(_lrn_scale(v))).astype(x.dtype)
+    return _lrn_fwd(x)[0]
 
 
 def _lrn_fwd(x):

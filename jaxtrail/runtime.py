@@ -83,9 +83,6 @@ def apply(environ=None) -> bool:
     if after == before:
         return False
     environ["XLA_FLAGS"] = after
-    if environ is os.environ:
-        global _ADDED
-        _ADDED = True
     return True
 
 
@@ -94,8 +91,7 @@ def active() -> bool:
 
     (A backend started earlier read ``XLA_FLAGS`` without them, unless the user had set them.)
     """
-    flags = os.environ.get("XLA_FLAGS", "")
-    return all(flag in flags for flag in CPU_FLAGS) and not (_STARTED_BEFORE and _ADDED)
+    return _carries_flags(os.environ.get("XLA_FLAGS", "")) and (not _STARTED_BEFORE or _SET_BEFORE)
 
 
 def started_before() -> bool:
@@ -108,5 +104,10 @@ def _backends_started() -> bool:
     return bool(bridge is not None and getattr(bridge, "_backends", None))
 
 
+def _carries_flags(xla_flags: str) -> bool:
+    return all(flag in xla_flags for flag in CPU_FLAGS)
+
+
+# Snapshots at import, before apply(): did a backend already run, and had the user set the flags?
 _STARTED_BEFORE = _backends_started()
-_ADDED = False  # whether apply() put the flags into os.environ (rather than the user)
+_SET_BEFORE = _carries_flags(os.environ.get("XLA_FLAGS", ""))

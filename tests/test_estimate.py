@@ -50,7 +50,8 @@ def test_the_paper_profile_projects_90_epochs_of_its_steps(monkeypatch):
     monkeypatch.setattr(estimate, "measure_extract_batch", lambda cfg, **_: 0.5)
     monkeypatch.setattr(estimate, "measure_render", lambda cfg, **_: 1.6)
     cfg = configs.paper_profile()
-    est = estimate.estimate(cfg, platforms=("cpu",))
+    ticks = itertools.count()  # the measurement's own duration on a counter, not wall-clock time
+    est = estimate.estimate(cfg, platforms=("cpu",), clock=lambda: float(next(ticks)))
     _check_consistent(est, cfg)
     assert est.config["splits"]["train"] == 15_120 and est.config["image_size"] == [224, 224]
     device = est.devices[0]
