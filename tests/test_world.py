@@ -59,7 +59,7 @@ def test_same_key_same_bytes_other_key_other_bytes(sample):
 
 
 def _alpha_from_geometry(scene, pose, lookahead_m):
-    """alpha recomputed from the scene and pose with plain NumPy: arclength from the
+    """alpha (from the aerial robot's axis) recomputed from the scene and pose with plain NumPy: arclength from the
     vertices, our own interpolation, the segment direction from the vertices (not the
     scene's headings)."""
     c = np.asarray(scene.centreline, np.float64)
@@ -74,7 +74,7 @@ def _alpha_from_geometry(scene, pose, lookahead_m):
     direction = seg[i] / np.hypot(*seg[i])
     left = np.array([-direction[1], direction[0]])
     position = point(s) + float(pose.lateral) * left
-    yaw = np.arctan2(direction[1], direction[0]) + float(pose.yaw_offset)
+    yaw = np.arctan2(direction[1], direction[0]) + float(pose.aerial_yaw_offset)  # the label: the aerial's
     to_target = point(s + lookahead_m) - position
     bearing = np.arctan2(to_target[1], to_target[0])
     alpha = (np.degrees(yaw - bearing) + 180.0) % 360.0 - 180.0
@@ -127,6 +127,79 @@ def test_ground_robot_projects_to_bottom_centre_of_aerial_image():
         np.testing.assert_allclose(ground_cam.right, aerial_cam.right, atol=1e-6)
         assert 3.2 <= float(aerial_cam.origin[2]) <= 4.7
         np.testing.assert_allclose(float(ground_cam.origin[2]), 1.7)
+
+
+def _limited_split(mode: str, locations: int = 4, pairs_per_location: int = 20):
+    preset = world.Preset(name=f"lv-{mode}", world=dataclasses.replace(CONFIG, limited_view_aerial=mode),
+                          splits={"test": world.SplitSpec(0, 1, locations, pairs_per_location)})
+    return _cat(list(world.iter_split(preset, "test", batch_size=16)))  # tiny_splits' compiled size
+
+
+@pytest.mark.parametrize("mode", ["basic", "turned"])
+def test_limited_view_poses_turn_the_ground_robot_and_keep_the_aerial_one_basic(mode):
+    """The papers' collection ("basic"): the ground robot turned 60-82 degrees to one side,
+    the aerial robot in a basic pose of the same side (30 degrees, the world's jitter); the
+    label is the side's instruction, from the aerial robot's axis. "turned": both turn."""
+    config = dataclasses.replace(CONFIG, limited_view_aerial=mode)
+    key = jax.random.PRNGKey(5)
+    n = 64
+    scenes = pairs._sample_scenes(jax.random.split(key, n), config)
+    side = jnp.where(jnp.arange(n) % 2 == 0, 1.0, -1.0)
+    poses, labels = jax.device_get(pairs._sample_poses(jax.random.split(key, n), scenes, True, side, config))
+    ground = np.rad2deg(poses.yaw_offset) * np.asarray(side)
+    aerial = np.rad2deg(poses.aerial_yaw_offset) * np.asarray(side)
+    assert np.all((ground >= 60.0 - 1e-3) & (ground <= 82.0 + 1e-3))
+    if mode == "basic":
+        jitter = CONFIG.yaw_jitter_deg
+        assert np.all(np.abs(aerial - 30.0) <= 5 * jitter) and abs(np.mean(aerial) - 30.0) < 3 * jitter / np.sqrt(n)
+        assert np.std(aerial) == pytest.approx(jitter, rel=0.3)
+    else:
+        np.testing.assert_array_equal(poses.aerial_yaw_offset, poses.yaw_offset)
+    # Most draws get the side's instruction; the rest (a bend brings the trail ahead into GS,
+    # or -1: too near a class boundary) are redrawn by the split, never the other side's.
+    sided = np.where(np.asarray(side) > 0, MR, ML)
+    assert np.all((labels == sided) | (labels == -1) | (labels == GS))
+    assert np.mean(labels == sided) > (0.6 if mode == "basic" else 0.95)
+
+
+def test_limited_view_pairs_of_the_papers_collection_show_the_trail_to_the_aerial_robot():
+    """A split's limited-view pairs: no trail in the ground image, the side's label, and the
+    aerial robot (in a basic pose) sees the trail, where the turned drone often does not."""
+    seen = {}
+    for mode in ("basic", "turned"):
+        split = _limited_split(mode)
+        assert split["limited_view"].all()
+        assert np.sum(split["label"] == ML) == np.sum(split["label"] == MR) == split["label"].size // 2
+        assert set(np.unique(split["label"])) == {ML, MR}
+        if mode == "basic":
+            # The sides alternate within a location: robot turned left (MR) first.
+            np.testing.assert_array_equal(split["label"][:4], [MR, ML, MR, ML])
+            assert 25.0 < np.median(np.abs(split["alpha_deg"])) < 45.0  # about the basic 30 degrees
+        seen[mode] = split
+    # The ground robot's draws are the same in both readings; only the drone differs (a pair
+    # differs where one reading redrew it: its drone's label was GS or near a boundary).
+    same = np.all(seen["basic"]["ground"] == seen["turned"]["ground"], axis=(1, 2, 3))
+    assert np.mean(same) > 0.5
+    assert np.mean(np.abs(seen["turned"]["alpha_deg"])) > np.mean(np.abs(seen["basic"]["alpha_deg"])) + 20.0
+
+
+def test_limited_view_aerial_camera_still_sees_the_robot_at_the_bottom_centre():
+    config = CONFIG  # "basic": the aerial yaw differs from the ground robot's
+    key = jax.random.PRNGKey(9)
+    scenes = pairs._sample_scenes(jax.random.split(key, 4), config)
+    poses, _ = pairs._sample_poses(jax.random.split(key, 4), scenes, True, jnp.ones(4), config)
+    for i in range(4):
+        scene = jax.tree.map(lambda x: x[i], scenes)
+        pose = jax.tree.map(lambda x: x[i], poses)
+        position, yaw, _ = world.pose_geometry(scene, pose, config)
+        aerial_yaw = yaw + (pose.aerial_yaw_offset - pose.yaw_offset)
+        _, aerial_cam = pair_cameras(jnp, position, yaw, pose.aerial_height, pose.aerial_back, config,
+                                     aerial_yaw=aerial_yaw)
+        row, col, depth = world.project(jnp, aerial_cam, jnp.array([position[0], position[1], 0.0]), *SIZE)
+        assert float(depth) > 0
+        np.testing.assert_allclose(float(col), SIZE[1] / 2, atol=1e-3)
+        np.testing.assert_allclose(float(row), config.aerial_robot_row * SIZE[0], atol=1e-3)
+        assert 20.0 < np.rad2deg(float(pose.yaw_offset - pose.aerial_yaw_offset)) < 75.0
 
 
 @jax.jit
@@ -237,7 +310,8 @@ def test_numpy_reference_renders_the_same_images():
     [({"trail_width_range": (-1.0, 2.0)}, "trail_width_range"),
      ({"image_size": (0, 24)}, "image_size"),
      ({"shadow_density": 1.5}, "shadow_density"),
-     ({"limited_view_yaw_deg": (10.0, 20.0)}, "limited_view_yaw_deg")],
+     ({"limited_view_yaw_deg": (10.0, 20.0)}, "limited_view_yaw_deg"),
+     ({"limited_view_aerial": "sideways"}, "limited_view_aerial")],
 )
 def test_bad_configs_raise_clear_errors(change, field):
     with pytest.raises(ValueError, match=field):

@@ -83,6 +83,10 @@ from dataclasses import dataclass, field
 from jaxtrail.checks import as_image_size
 
 
+#: The readings of a limited-view pair's aerial pose (module docstring, limited view).
+LIMITED_VIEW_AERIAL = ("basic", "turned")
+
+
 @dataclass(frozen=True)
 class WorldConfig:
     """The synthetic world's knobs. All angles in degrees, distances in metres."""
@@ -139,6 +143,10 @@ class WorldConfig:
     # pixels, not a fraction, so the rule is as strict at 224x224 as at 24x24).
     limited_view_yaw_deg: tuple[float, float] = (60.0, 82.0)
     limited_view_max_trail_pixels: int = 2
+    # The aerial robot of a limited-view pair (module docstring, limited view): "basic" keeps
+    # it in a basic move-left / move-right pose, as the papers collected the set; "turned"
+    # turns it with the ground robot.
+    limited_view_aerial: str = "basic"
     # Scene geometry (static sizes).
     trail_segments: int = 64
     branch_segments: int = 16
@@ -202,6 +210,8 @@ def validate(config: WorldConfig) -> WorldConfig:
     if int(config.limited_view_max_trail_pixels) != config.limited_view_max_trail_pixels \
             or config.limited_view_max_trail_pixels < 0:
         bad("limited_view_max_trail_pixels", "must be an integer >= 0")
+    if config.limited_view_aerial not in LIMITED_VIEW_AERIAL:
+        bad("limited_view_aerial", f"must be one of {list(LIMITED_VIEW_AERIAL)}")
     if config.forest_margin_m < 0:
         bad("forest_margin_m", "must be >= 0")
     if not 1 <= config.trees_per_camera <= config.max_trees:

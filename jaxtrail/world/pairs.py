@@ -1,16 +1,20 @@
 """Paired ground/aerial samples: poses, the exact label geometry, and split generation.
 
 A pose puts the ground robot at arclength ``s`` along the trail, ``lateral`` metres off
-the centreline, facing the local trail direction turned by ``yaw_offset``. ``alpha`` is
-the signed angle from its optical axis to the centreline point ``lookahead_m`` further on
-(the point a hiker would head for), positive to the right; the label follows from
-``alpha`` by ``jaxtrail.labels.label_from_angle``. Both robots face the same way, so the
-aerial image carries the same label.
+the centreline, facing the local trail direction turned by ``yaw_offset``, and the aerial
+robot behind it turned by ``aerial_yaw_offset``. ``alpha`` is the signed angle from the
+aerial robot's optical axis to the centreline point ``lookahead_m`` further on (the point
+a hiker would head for), positive to the right; the label follows from ``alpha`` by
+``jaxtrail.labels.label_from_angle``. Both robots face the same way on a basic pair, so
+both images carry the same label.
 
-Limited view (docs/METHOD.md, labels; SF-Cooper section 1, Fig. 1a): the robot turned ``limited_view_yaw_deg`` away from the
-trail. A limited-view pair is accepted only if its rendered ground image shows at most
-``limited_view_max_trail_pixels`` pixels of trail (any trail weight above zero, soft
-edges included); otherwise its pose is re-drawn, at most ``_MAX_REDRAWS`` times.
+Limited view (docs/METHOD.md, labels; SF-Cooper section 1, Fig. 1a): the ground robot turned
+``limited_view_yaw_deg`` away from the trail, the aerial robot in a basic move-left /
+move-right pose to the same side (or turned with it: ``WorldConfig.limited_view_aerial``);
+the label is the aerial robot's instruction. A split's limited-view pair is accepted only if
+its rendered ground image shows at most ``limited_view_max_trail_pixels`` pixels of trail
+(any trail weight above zero, soft edges included) and its label is the side's instruction;
+otherwise its pose is re-drawn, at most ``_MAX_REDRAWS`` times.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail.labels import NUM_CLASSES, label_from_angle
+from jaxtrail.labels import ML, MR, NUM_CLASSES, label_from_angle
 from jaxtrail.world.config import Preset, WorldConfig, get_preset, validate
 from jaxtrail.world.geometry import interpolate_polyline
 from jaxtrail.world.render import pair_cameras, pair_occluders, render_view, to_uint8
@@ -51,6 +55,7 @@ class Pose(NamedTuple):
     gain: jax.Array  # [..., 2] each camera's own exposure gain (ground, aerial)
     bush: jax.Array  # [..., 3] a bush in front of the ground robot: forward, right (m), radius (0 = none)
     leaf: jax.Array  # [..., 3] foliage by the aerial camera: distance along its axis, right (m), radius (0 = none)
+    aerial_yaw_offset: jax.Array  # the aerial robot's heading minus the local trail direction (radians, CCW)
 
 
 def sample_pose(key, scene: Scene, config: WorldConfig, limited, side) -> Pose:
@@ -71,6 +76,14 @@ def sample_pose(key, scene: Scene, config: WorldConfig, limited, side) -> Pose:
     lv_lo, lv_hi = config.limited_view_yaw_deg
     sideways = side * (lv_lo + (lv_hi - lv_lo) * u[5])
     yaw_offset = jnp.deg2rad(jnp.where(limited, sideways, basic))
+    # The aerial robot of a limited-view pair: in the papers' collection ("basic") it keeps
+    # a basic move-left / move-right pose to the same side (the widest yaw offset with the
+    # same jitter, an unused draw of a limited pose); "turned" turns it with the ground robot.
+    if config.limited_view_aerial == "basic":
+        aside = side * max(abs(float(o)) for o in config.yaw_offsets_deg) + config.yaw_jitter_deg * jitter
+        aerial_yaw_offset = jnp.where(limited, jnp.deg2rad(aside), yaw_offset)
+    else:
+        aerial_yaw_offset = yaw_offset
     h_lo, h_hi = config.aerial_height_range
     b_lo, b_hi = config.aerial_back_range
     u_h, u_b = u[6], u[7]
@@ -86,11 +99,17 @@ def sample_pose(key, scene: Scene, config: WorldConfig, limited, side) -> Pose:
     d_lo, d_hi = config.leaf_distance_range
     leaf = jnp.stack([leaf_r + d_lo + (d_hi - d_lo) * u[14], config.leaf_lateral_m * (2.0 * u[15] - 1.0), leaf_r])
     return Pose(s, lateral, yaw_offset, h_lo + (h_hi - h_lo) * u_h, b_lo + (b_hi - b_lo) * u_b,
-                jnp.asarray(limited, dtype=bool), gain, bush, leaf)
+                jnp.asarray(limited, dtype=bool), gain, bush, leaf, aerial_yaw_offset)
 
 
 def pose_geometry(scene: Scene, pose: Pose, config: WorldConfig):
-    """Ground robot position [2], camera yaw, and ``alpha`` in degrees (exact, docs/METHOD.md, labels)."""
+    """Ground robot position [2], its camera yaw, and the label angle ``alpha`` in degrees
+    (exact, docs/METHOD.md, labels).
+
+    ``alpha`` is measured from the aerial robot's optical axis: the pair's label is the
+    aerial robot's instruction. It is the ground robot's own angle too, except on a
+    limited-view pair whose aerial robot keeps a basic pose (``limited_view_aerial``).
+    """
     i = jnp.clip(jnp.floor(pose.s).astype(jnp.int32), 0, config.trail_segments - 1)
     trail_dir = scene.heading[i]
     normal = jnp.stack([-jnp.sin(trail_dir), jnp.cos(trail_dir)])
@@ -98,7 +117,7 @@ def pose_geometry(scene: Scene, pose: Pose, config: WorldConfig):
     yaw = trail_dir + pose.yaw_offset
     target = interpolate_polyline(jnp, scene.centreline, pose.s + config.lookahead_m)
     bearing = jnp.arctan2(target[1] - position[1], target[0] - position[0])
-    alpha = jnp.rad2deg(yaw - bearing)  # CCW yaw minus bearing: positive = target to the right
+    alpha = jnp.rad2deg(trail_dir + pose.aerial_yaw_offset - bearing)  # CCW yaw minus bearing: + = target right
     alpha = jnp.mod(alpha + 180.0, 360.0) - 180.0
     return position, yaw, alpha
 
@@ -122,7 +141,9 @@ def render_pair(scene: Scene, pose: Pose, noise_key, config: WorldConfig):
     height, width = config.image_size
     position, yaw, alpha = pose_geometry(scene, pose, config)
     scene = windowed_scene(scene, pose, config)
-    ground_cam, aerial_cam = pair_cameras(jnp, position, yaw, pose.aerial_height, pose.aerial_back, config)
+    aerial_yaw = yaw + (pose.aerial_yaw_offset - pose.yaw_offset)  # exactly yaw where they are equal
+    ground_cam, aerial_cam = pair_cameras(jnp, position, yaw, pose.aerial_height, pose.aerial_back, config,
+                                          aerial_yaw=aerial_yaw)
     occluders = pair_occluders(jnp, pose, ground_cam, aerial_cam)
     # Both views through one traced renderer (half the program to compile).
     cameras = jax.tree.map(lambda g, a: jnp.stack([g, a]), ground_cam, aerial_cam)
@@ -366,25 +387,30 @@ def _chunk_pairs(root_key, locations: np.ndarray, limited: bool, n_pairs: int, c
     else:
         # Half the robots turned left (the trail is to their right: MR), half right (ML).
         side = np.tile(np.where(np.arange(n_pairs) % 2 == 0, 1.0, -1.0), n_loc).astype(np.float32)
+        expected = np.where(side > 0, MR, ML)
         out = None
         pending = np.arange(n_keep)
         for attempt in range(_MAX_REDRAWS):
             keys = _slot_keys(location_keys, 1 + attempt, n_pairs).reshape(n_loc * n_pairs, -1)
-            poses, _ = _host(_sample_poses(keys, pair_scenes, True, jnp.asarray(side), config))
+            poses, drawn_labels = _host(_sample_poses(keys, pair_scenes, True, jnp.asarray(side), config))
             drawn = render(_take(pair_scenes, pending), _take(poses, pending), noise_keys[pending])
             if out is None:
                 out = drawn
             else:
                 for k in out:
                     out[k][pending] = drawn[k]
-            pending = pending[drawn["ground_trail_pixels"] > config.limited_view_max_trail_pixels]
+            # Kept: no trail in the ground view, and the side's instruction (clear of the
+            # class boundary) as the label.
+            rejected = ((drawn["ground_trail_pixels"] > config.limited_view_max_trail_pixels)
+                        | (drawn_labels[pending] != expected[pending]))
+            pending = pending[rejected]
             if pending.size == 0:
                 break
         else:
             bad = sorted(set(locations[pending // n_pairs].tolist()))
             raise RuntimeError(
                 f"locations {bad}: {pending.size} limited-view pairs still show the trail after "
-                f"{_MAX_REDRAWS} redraws; widen WorldConfig.limited_view_yaw_deg")
+                f"{_MAX_REDRAWS} redraws or lack the side's label; widen WorldConfig.limited_view_yaw_deg")
     out["location"] = np.repeat(locations[:n_real], n_pairs).astype(np.int32)
     out["limited_view"] = np.full(n_keep, limited, bool)
     return {k: out[k] for k in OUTPUT_KEYS}

@@ -25,7 +25,7 @@ def pose_geometry_numpy(scene, pose, config: WorldConfig):
     yaw = trail_dir + pose.yaw_offset
     target = interpolate_polyline(np, scene.centreline, np.float32(pose.s + config.lookahead_m))
     bearing = np.arctan2(target[1] - position[1], target[0] - position[0])
-    alpha = np.mod(np.rad2deg(yaw - bearing) + 180.0, 360.0) - 180.0
+    alpha = np.mod(np.rad2deg(trail_dir + pose.aerial_yaw_offset - bearing) + 180.0, 360.0) - 180.0
     return position.astype(np.float32), np.float32(yaw), np.float32(alpha)
 
 
@@ -45,8 +45,9 @@ def render_pair_numpy(scene, pose, noise: np.ndarray, config: WorldConfig) -> di
     position, yaw, alpha = pose_geometry_numpy(scene, pose, config)
     start = int(np.asarray(trail_window_start(np.float32(pose.s), config)))
     scene = scene._replace(centreline=scene.centreline[start:start + _WINDOW_SEGMENTS + 1])
+    aerial_yaw = np.float32(yaw + (pose.aerial_yaw_offset - pose.yaw_offset))
     ground_cam, aerial_cam = pair_cameras(np, position, yaw, np.float32(pose.aerial_height),
-                                          np.float32(pose.aerial_back), config)
+                                          np.float32(pose.aerial_back), config, aerial_yaw=aerial_yaw)
     occluders = pair_occluders(np, pose, ground_cam, aerial_cam).astype(np.float32)
     gain = np.asarray(pose.gain, np.float32)
     ground, trail_pixels = render_view(np, scene, ground_cam, noise[0], config, gain[0], occluders)

@@ -255,23 +255,25 @@ def to_uint8(xp, rgb):
     return xp.floor(rgb * 255.0 + 0.5).astype(xp.uint8)
 
 
-def pair_cameras(xp, ground_xy, yaw, aerial_height, aerial_back, config: WorldConfig):
+def pair_cameras(xp, ground_xy, yaw, aerial_height, aerial_back, config: WorldConfig, aerial_yaw=None):
     """The ground and aerial cameras of one pair (docs/METHOD.md, data).
 
     The ground camera sits at ``ground_height`` over the robot, pitched down
     ``ground_pitch_deg``. The aerial camera flies ``aerial_back`` metres behind the robot
-    at ``aerial_height``, facing the same way, pitched so that the robot's ground point
-    projects to the horizontal centre of the row ``aerial_robot_row``.
+    at ``aerial_height``, facing ``aerial_yaw`` (``None``: the same way as the robot, ``yaw``),
+    pitched so that the robot's ground point projects to the horizontal centre of the row
+    ``aerial_robot_row``.
     """
     height, width = config.image_size
     ground_origin = xp.stack([ground_xy[0], ground_xy[1], xp.asarray(config.ground_height, dtype=xp.float32)])
     ground = make_camera(xp, ground_origin, yaw, np.deg2rad(config.ground_pitch_deg),
                          np.deg2rad(config.ground_hfov_deg), height, width)
-    back = xp.stack([xp.cos(yaw), xp.sin(yaw)]) * aerial_back
+    aerial_yaw = yaw if aerial_yaw is None else aerial_yaw
+    back = xp.stack([xp.cos(aerial_yaw), xp.sin(aerial_yaw)]) * aerial_back
     aerial_origin = xp.stack([ground_xy[0] - back[0], ground_xy[1] - back[1], aerial_height])
     tan_half_h = np.tan(np.deg2rad(config.aerial_hfov_deg) / 2.0) * height / width
     row_ndc = 2.0 * config.aerial_robot_row - 1.0  # distance below the centre, in NDC
     below_axis = np.arctan(row_ndc * tan_half_h)
     pitch = xp.arctan2(aerial_height, aerial_back) - below_axis
-    aerial = make_camera(xp, aerial_origin, yaw, pitch, np.deg2rad(config.aerial_hfov_deg), height, width)
+    aerial = make_camera(xp, aerial_origin, aerial_yaw, pitch, np.deg2rad(config.aerial_hfov_deg), height, width)
     return ground, aerial
