@@ -10,6 +10,7 @@ from typing import Any, Callable, Mapping
 from jaxtrail.report.context import prepare
 from jaxtrail.report.inputs import ReportInputs
 from jaxtrail.report.sections import (
+    claims,
     closed_loop,
     confusion,
     deviations,
@@ -28,6 +29,7 @@ from jaxtrail.report.sections import (
 #: The report's sections in the order ``REPORT.md`` prints them: name -> ``render(results)``.
 SECTIONS: dict[str, Callable[[Mapping[str, Any]], str]] = {
     "overview": overview.render,
+    "claims": claims.render,
     "table3": table3.render,
     "error_overlap": error_overlap.render,
     "confusion": confusion.render,
@@ -51,8 +53,8 @@ def build_results(inputs: ReportInputs) -> dict:
 
     Returns:
       A JSON-serialisable dict (no NaN or inf; missing values are None) with the
-      sections ``overview``, ``table3``, ``confusion``, ``limited_view``,
-      ``threshold_surface``, ``threshold_choice``, ``theorem1``, ``theorem2``,
+      sections ``overview``, ``claims`` (each claim of the papers with a verdict), ``table3``,
+      ``confusion``, ``limited_view``, ``threshold_surface``, ``threshold_choice``, ``theorem1``, ``theorem2``,
       ``latency``, ``closed_loop``, ``samples`` and ``paper`` (the papers' numbers, ``jaxtrail.paper``);
       ``figures`` is filled by :func:`jaxtrail.report.write.write_report`.
 
@@ -67,6 +69,7 @@ def build_results(inputs: ReportInputs) -> dict:
     theorem2_results = theorem2.compute(run, choice)
     return {
         "overview": overview.compute(run),
+        "claims": claims.compute(run, choice, latency_results),
         "table3": table3_results,
         "confusion": confusion.compute(run),
         "limited_view": limited_view.compute(run),
