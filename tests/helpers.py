@@ -139,3 +139,61 @@ def decision_data(seed, n, noise=1.6, views=2):
         probs = np.exp(logits)
         out.append((probs / probs.sum(1, keepdims=True)).astype(np.float32))
     return tuple(out), labels
+
+
+# ----------------------------------------------------------------------------- renders across machines
+#
+# The same code renders byte-identical images on one machine, but XLA:CPU generates other
+# code on another CPU type (vector width, FMA), so float rounding differs and a golden of a
+# render's bytes holds only where it was recorded (docs/DATA.md, "Which identity holds
+# where"). Renders are compared with a tolerance instead. The numbers, from what pure float
+# differences did to the 48x48 quick world (sample_pairs(PRNGKey(0), 8) and the quick test
+# split's first batch, 64 pairs; tests/test_world_terrain.py):
+#
+# * a value moves by at most 1-2 grey levels: the NumPy reference renderer against the JAX
+#   one, XLA:CPU with --xla_cpu_max_isa=SSE4_2 or AVX (no FMA), --xla_cpu_enable_fast_math,
+#   without jax_disable_most_optimizations (as ``jaxtrail data build`` renders);
+# * except at an edge that a ray grazes, where a pixel may flip to the other surface, by up
+#   to 119 grey levels, seen in at most 0.0054% of a view's pixels (1 of 2,304 in one image);
+# * the mean absolute difference over all values was at most 0.0068 grey levels.
+#
+# A real change moves far more: one degree of camera pitch or field of view changes 27-50%
+# of the pixels by more than 2 levels (mean 3.4-6.7), a shift by one pixel over 99%.
+
+RENDER_LEVELS = 2  # a pixel differs when any channel is off by more than this many grey levels
+RENDER_SHARE = 1e-3  # at most this share of a view's pixels may differ (0.1%: ~20x the worst seen)
+RENDER_MEAN = 0.05  # the mean absolute difference over all values stays below this (grey levels)
+
+
+def image_difference(actual, expected, *, levels: int = RENDER_LEVELS) -> dict[str, float]:
+    """How far two uint8 image arrays of one shape (``[..., H, W, C]``) are apart.
+
+    Returns:
+      ``share``: the share of pixels with some channel off by more than ``levels``;
+      ``max``: the largest difference of a value; ``mean``: the mean absolute difference
+      over all values (grey levels).
+    """
+    actual, expected = np.asarray(actual), np.asarray(expected)
+    if actual.shape != expected.shape or actual.dtype != np.uint8 or expected.dtype != np.uint8:
+        raise ValueError(f"image_difference: need uint8 arrays of one shape, got {actual.dtype}{actual.shape} "
+                         f"and {expected.dtype}{expected.shape}")
+    diff = np.abs(actual.astype(np.int16) - expected.astype(np.int16))
+    return {"share": float(np.mean(diff.max(axis=-1) > levels)), "max": int(diff.max(initial=0)),
+            "mean": float(diff.mean()) if diff.size else 0.0}
+
+
+def assert_images_close(actual, expected, *, what: str, levels: int = RENDER_LEVELS,
+                        share: float = RENDER_SHARE, mean: float = RENDER_MEAN) -> None:
+    """Asserts that two renders agree up to float rounding across machines (numbers above).
+
+    At most ``share`` of the pixels may have a channel off by more than ``levels`` grey
+    levels (by any amount: an edge may flip), and the mean absolute difference stays
+    below ``mean``. ``what`` names the view in the failure message, with the measured
+    share of differing pixels and the max and mean difference.
+    """
+    got = image_difference(actual, expected, levels=levels)
+    if got["share"] > share or got["mean"] >= mean:
+        raise AssertionError(
+            f"{what}: {100 * got['share']:.3f}% of pixels differ by more than {levels} grey levels "
+            f"(allowed {100 * share:.3f}%), max difference {got['max']}, mean {got['mean']:.4f} "
+            f"(allowed < {mean}), shape {np.shape(actual)}")

@@ -1,8 +1,9 @@
 """Hilly terrain (``jaxtrail.world.terrain``): flat worlds unchanged, the height field,
 the ray march, the cameras riding the terrain, and rendering with hills."""
 
+import dataclasses
 import functools
-import hashlib
+from pathlib import Path
 
 import chex
 import jax
@@ -15,24 +16,87 @@ from jaxtrail.world import terrain
 from jaxtrail.world.geometry import Camera
 from jaxtrail.world.render import pair_cameras, render_view, to_uint8
 from jaxtrail.world.terrain import terrain_cameras
+from helpers import assert_images_close, image_difference
 
-# sha256 of the world's bytes before terrain existed (this suite's XLA flags, conftest):
-# a flat world (``hills=None``) must render exactly as it did.
-GOLDEN_SAMPLE_GROUND = "110cf93fc68c1ddfaf18722b3c536aac9cc692e10eec9ae98d8ceb804c9693dc"
-GOLDEN_SAMPLE_AERIAL = "254b104c8e4021fa7be7f4423aa8bef64c4d19a3e5ee77dbc6ed3559030c3cdd"
-GOLDEN_SPLIT_GROUND = "1443ad624bb5211e7602b294098807ded9a7b0adabcc31f8d30cca868f976856"
-GOLDEN_SPLIT_AERIAL = "bed3be123a1a87f09432b3f5cc6d053e9c680d9c2c6c02ce20125374b68f7cfa"
+# The flat world's images, stored: ``sample_pairs(PRNGKey(0), 8)`` and pairs 32-63 of the
+# quick test split's first batch (the half whose aerial images move when XLA:CPU compiles
+# without FMA), ground and aerial, uint8, under this suite's JAX settings (conftest.py).
+# Recorded at 74d24a0 on an AMD EPYC (AVX2 + FMA), where they are byte-identical to the
+# render of 420eb87, the world before terrain. They replace sha256 goldens of those bytes:
+# on another CPU type XLA:CPU rounds differently, and the split's aerial hash did not hold.
+# Regenerate by hand only, after a change that is meant to alter the flat world:
+#     python tests/test_world_terrain.py
+# (it prints how far the new render is from the old reference before replacing it).
+REFERENCE = Path(__file__).resolve().parent / "data" / "render_reference.npz"
+REFERENCE_SPLIT_PAIRS = np.arange(32, 64)
 
 
-def _sha(images) -> str:
-    return hashlib.sha256(np.ascontiguousarray(images).tobytes()).hexdigest()
-
-
-def test_flat_world_bytes_are_unchanged():
+def _flat_world_views(split_pairs) -> dict[str, np.ndarray]:
     sample = jax.device_get(world.sample_pairs(jax.random.PRNGKey(0), 8))
-    assert (_sha(sample["ground"]), _sha(sample["aerial"])) == (GOLDEN_SAMPLE_GROUND, GOLDEN_SAMPLE_AERIAL)
     batch = next(world.iter_split("quick", "test"))
-    assert (_sha(batch["ground"]), _sha(batch["aerial"])) == (GOLDEN_SPLIT_GROUND, GOLDEN_SPLIT_AERIAL)
+    views = {f"sample_{v}": np.asarray(sample[v]) for v in ("ground", "aerial")}
+    views.update({f"split_{v}": np.asarray(batch[v])[split_pairs] for v in ("ground", "aerial")})
+    return views
+
+
+def _load_reference(path: Path = REFERENCE) -> dict[str, np.ndarray]:
+    with np.load(path) as stored:
+        return {name: stored[name] for name in stored.files}
+
+
+def write_render_reference(path: Path = REFERENCE) -> None:
+    """Renders the flat world's reference views and writes them to ``path`` (by hand only)."""
+    views = _flat_world_views(REFERENCE_SPLIT_PAIRS)
+    if path.exists():
+        old = _load_reference(path)
+        for name, images in views.items():
+            if name in old and old[name].shape == images.shape:
+                print(name, image_difference(images, old[name]))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, split_pairs=REFERENCE_SPLIT_PAIRS, **views)
+    print(f"wrote {path} ({path.stat().st_size} bytes)")
+
+
+def test_flat_world_renders_as_recorded():
+    """A flat world (``hills=None``) renders as recorded, up to float rounding across
+    machines (``helpers.assert_images_close``: at most 0.1% of a view's pixels more than 2
+    grey levels off, mean difference < 0.05). On the machine that recorded the reference
+    the bytes are identical; that is not asserted, since it holds only there."""
+    reference = _load_reference()
+    views = _flat_world_views(reference.pop("split_pairs"))
+    assert sorted(views) == sorted(reference)
+    for name, images in views.items():
+        assert_images_close(images, reference[name], what=name)
+
+
+def test_the_render_tolerance_catches_a_real_change():
+    """The comparison fails on a change far smaller than a real one: a camera turned by one
+    degree, an image shifted by one pixel, another pair's image, every value one grey level
+    brighter. What float rounding does (values off by 1-2 levels, a pixel at an edge flipped)
+    passes."""
+    reference = _load_reference()
+    message = r"{}: \d+\.\d{{3}}% of pixels differ by more than 2 grey levels .*max difference \d+, mean \d+\.\d{{4}}"
+    # One degree: the ground camera's pitch, the aerial camera's field of view.
+    config = dataclasses.replace(world.default_config(), ground_pitch_deg=11.0, aerial_hfov_deg=91.0)
+    moved = jax.device_get(world.sample_pairs(jax.random.PRNGKey(0), 8, config))
+    for view in ("ground", "aerial"):
+        name = f"sample_{view}"
+        with pytest.raises(AssertionError, match=message.format(name)):
+            assert_images_close(np.asarray(moved[view]), reference[name], what=name)
+    for name in ("sample_ground", "sample_aerial", "split_ground", "split_aerial"):
+        images = reference[name]
+        for changed in (np.roll(images, 1, axis=2), np.roll(images, 1, axis=1), np.roll(images, 1, axis=0),
+                        np.minimum(images, 254) + 1):
+            with pytest.raises(AssertionError, match=message.format(name)):
+                assert_images_close(changed, images, what=name)
+        # Float rounding: 1% of the values one or two levels off, and one pixel flipped.
+        rng = np.random.default_rng(0)
+        off = rng.choice([-2, -1, 0, 1, 2], images.shape, p=[0.002, 0.003, 0.99, 0.003, 0.002])
+        rounded = images.astype(np.int16) + off
+        rounded[0, 20, 20] = 255 - rounded[0, 20, 20]
+        assert_images_close(np.clip(rounded, 0, 255).astype(np.uint8), images, what=name)
+    with pytest.raises(ValueError, match="one shape"):
+        assert_images_close(reference["sample_ground"][:4], reference["sample_ground"], what="sample_ground")
 
 
 # ----------------------------------------------------------------------------- the height field
@@ -334,3 +398,9 @@ def test_hills_of_the_wrong_shape_are_named(view):
             terrain_cameras(jnp, bad, position, yaw, position, yaw, 4.0, config)
         with pytest.raises(ValueError, match="hills"):
             render_view(jnp, scene, ground, jnp.zeros((*config.image_size, 3)), config, hills=bad)
+
+
+if __name__ == "__main__":
+    import conftest  # noqa: F401  (the suite's JAX settings: the reference renders as the tests do)
+
+    write_render_reference()
