@@ -5,7 +5,8 @@ Measures the papers' latencies (docs/METHOD.md, Theorem 2; SF-Cooper Fig. 12) wi
 classifier + modelled Wi-Fi transfer + fusion head) and l_f (the always-fusing
 run's mean) for decision and feature fusion, and a gated run of one decision per
 frame pair, then compares the run's mean with the reuse decomposition
-l_g + mu l_extra and with the papers' Theorem 2, l_g + mu l_f. Frames come from the synthetic world; the
+l_g + mu l_extra and with the papers' Theorem 2, l_g + mu l_f: every term a mean over the
+same decisions, the gated and ungated runs timed end to end. Frames come from the synthetic world; the
 classifiers are random-initialised unless trained runs are given (latency does not
 depend on the weights, the fusion rate mu does: ``--fuse-fraction`` picks the
 threshold as that quantile of the frames' confidences). The head is fitted on the
@@ -99,9 +100,13 @@ def main() -> None:
               f"{report.reuse_gated * ms:8.3f} ms: ratio {report.gated_mean / report.reuse_gated:.3f}; vs the "
               f"papers' l_g + mu l_f {report.theorem2_gated * ms:8.3f} ms: ratio "
               f"{report.gated_mean / report.theorem2_gated:.3f}")
-        from_means = float(report.curve(np.asarray([report.threshold]))["reuse"][0])
-        print(f"  reuse model from the run's mean stage times {from_means * ms:8.3f} ms: ratio "
-              f"{report.gated_mean / from_means:.3f} (medians vs means: the rest is timing noise)")
+        assembled = float(report.curve(np.asarray([report.threshold]))["mean_latency"][0])
+        print(f"  {report.statistic}s; runs timed {report.timing}: gated mean / the staged times assembled at "
+              f"the same gate {report.gated_mean / assembled:.3f} (the rest is end-to-end overhead and noise)")
+        medians = report.stage_medians
+        print(f"  diagnostic, stage medians of {report.n_repeats} calls: l_g {medians['l_g'] * ms:.3f} ms, "
+              f"l_extra {medians['l_extra'] * ms:.3f} ms (mean / median {report.l_g / medians['l_g']:.3f}, "
+              f"{report.l_extra / medians['l_extra']:.3f})")
         print(f"  gated/ungated {report.gated_mean / report.ungated_mean:.3f}")
         if args.out:
             latency.save_report(report, os.path.join(args.out, f"latency_{kind}.json"))

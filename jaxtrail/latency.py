@@ -5,36 +5,63 @@ Fig. 12; DL-Cooper section IV.D and Fig. 7):
 
 * ``l_g``: the ground classifier alone, one frame (batch 1).
 * ``l_f``: the latency per decision of the system that always fuses ("without
-  threshold" in Fig. 12), measured as the mean of the ungated run. This is the
-  papers' ``l_f``: Theorem 2 predicts ``l_g + mu l_f`` for the gated run.
+  threshold" in Fig. 12), the mean of the ungated run. This is the papers' ``l_f``:
+  Theorem 2 predicts ``l_g + mu l_f`` for the gated run.
 * ``l_extra``: the fusion path a decision adds on top of the ground classifier when
   the gate sends it to fusion: the aerial classifier on the partner frame, the
   transfer of its output to the fusing side, and the fusion head. The ground output
   is reused, not recomputed, so a fused decision costs ``l_g + l_extra`` and a
-  confident one ``l_g``; the gated run's mean is ``l_g + mu l_extra``, less than
-  the papers' prediction by ``mu l_g`` (:func:`jaxtrail.theory.theorem2_reuse_latency`).
+  confident one ``l_g``; the gated run's mean is then expected at ``l_g + mu
+  l_extra``, less than the papers' prediction by ``mu l_g``
+  (:func:`jaxtrail.theory.theorem2_reuse_latency`).
 * The gated run: one decision per frame pair (the papers' "one metre = one
-  decision"); a decision is fused where :func:`jaxtrail.gate.fuse_mask` says
-  (``psi < threshold``, every decision at ``threshold >= 1``).
+  decision"); a decision is fused where the gate says (:func:`jaxtrail.gate.fuse_mask`:
+  ``psi < threshold``, every decision at ``threshold >= 1``).
+
+One statistic (docs/METHOD.md, Theorem 2): every term of Theorem 2 (``l_g``,
+``l_extra``, ``l_f`` and the gated run's ``l_s``) is the **mean** over the same M
+timed decisions (one per frame pair). Theorem 2 is a statement about expected
+latency per decision, and only the mean is linear: the mean of a run that pays
+``l_g`` always and the fusion path on a fraction ``mu`` of its decisions is ``mean
+ground + mu mean fusion`` (up to which decisions are fused), while a median of such
+a two-valued mixture is either the ground or the fused latency, never the formula.
+The medians of ``n_repeats`` extra stage calls are kept as a diagnostic
+(``stage_medians``: how far outliers on a shared machine pull the means); they are
+no term of Theorem 2.
 
 Timing. Each stage is a jitted function of fixed shapes (a ``[1, H, W, 3]`` frame;
-one trace per model, cached across calls), called ``n_warmup`` times first so
-compilation is excluded, then timed call by call with ``block_until_ready``:
+one trace per model, cached across calls), warmed up ``n_warmup`` times so
+compilation is excluded, and synchronised with the host:
 
-* ground stage: frame -> probabilities and features, plus the read-back of
-  ``psi`` to the host, because the gate decides there;
+* ground stage: frame -> probabilities and features, plus the read-back of ``psi``
+  and the ground class to the host, because the gate decides there and a confident
+  decision steers with that class;
 * aerial stage: frame -> the payload, copied to the host (it leaves the aerial
   robot);
 * head stage: ``head_predict(head_params, (ground_payload, aerial_payload))`` ->
   the fused class, read back.
 
-``l_g`` and the stage times in ``l_extra`` are medians over ``n_repeats`` interleaved
-calls (ground, aerial, head, cycling over the frames). The run, alternating with
-those repeats call by call, times every stage of every decision once more and
-composes from the same calls both Fig. 12 sequences: the gated one (the fusion
-path counted where ``psi < threshold``) and the ungated one (always counted), so
-the two differ by the gate alone. The timed loops are Python loops on purpose: a decision's latency is the wall time of
-separate device calls, which a ``lax.scan`` would fuse into one program.
+Every decision ``i`` of the run is timed three ways, in an order that rotates with
+``i`` (so no way is always first), all on frame pair ``i``:
+
+* staged: the three stages back to back, the clock read between them: the
+  decision's ``ground_seconds``, ``aerial_seconds`` and ``head_seconds``, whose means
+  give ``l_g`` and ``l_extra``;
+* ungated, end to end: ground, aerial and head as one timed call (Fig. 12 "without
+  threshold"): ``ungated_latency``, mean ``l_f``;
+* gated, end to end: the ground stage, the real gate on the host, and, where it
+  fuses, the real aerial and head stages, timed as a whole (Fig. 12 "with
+  threshold"): ``gated_latency``, mean ``l_s``; its outcomes are ``fused`` and
+  ``decision``.
+
+So the two Fig. 12 series are not assembled from the stage times: ``l_s = l_g + mu
+l_extra`` is a measured agreement, not an identity. The modelled link time (below)
+is added to each fused decision of every series, since it is not measured. The
+staged, ungated and gated calls of decision ``i`` and the ``n_repeats`` stage-median
+repeats alternate call by call, so a change of load on the shared machine moves
+them alike. The timed loops are Python loops on purpose: a decision's latency is
+the wall time of separate device calls, which a ``lax.scan`` would fuse into one
+program.
 
 The link is not measured; its cost is modelled (:class:`WifiLink`):
 ``round_trip_s + 8 * payload_bytes / bandwidth_bps``, the request from the fusing
@@ -46,7 +73,8 @@ The payload size is configurable.
 
 Everything but the timing is pure: :func:`transfer_seconds`, :func:`gated_latency`
 and :func:`latency_curve` are array functions (jittable, vmappable), and a
-:class:`LatencyReport` can recompose its run at any other threshold. Reports are
+:class:`LatencyReport` can recompose its staged times at any other threshold (a
+model assembled from the stage times, unlike the end-to-end series). Reports are
 saved as JSON (:func:`save_report`); :func:`fig12_summary` / :func:`save_fig12`
 join the decision and feature reports into the Fig. 12 file ``jaxtrail.report``
 reads.
@@ -72,6 +100,8 @@ from jaxtrail.fusion._common import first_argmax
 __all__ = [
     "DEFAULT_LINK",
     "INPUT_KINDS",
+    "STATISTIC",
+    "TIMING",
     "LatencyReport",
     "WifiLink",
     "fig12_summary",
@@ -86,7 +116,11 @@ __all__ = [
 
 # Which classifier output crosses the link for each kind of fusion (docs/METHOD.md).
 INPUT_KINDS = {"decision": "probs", "feature": "features"}
-REPORT_FORMAT = "jaxtrail.latency/2"
+REPORT_FORMAT = "jaxtrail.latency/3"
+#: The statistic of every Theorem 2 term (docs/METHOD.md, Theorem 2).
+STATISTIC = "mean"
+#: How the gated and ungated series are timed: each decision as a whole.
+TIMING = "end_to_end"
 
 
 def transfer_seconds(payload_bytes, bandwidth_bps, round_trip_s):
@@ -187,13 +221,16 @@ def latency_curve(ground_seconds, fusion_seconds, confidence, thresholds):
       thresholds: ``Float[Array, "T"]``.
 
     Returns:
-      dict of ``Float[Array, "T"]``: ``mean_latency`` (the run's mean at each
-      threshold), ``mu`` (fraction fused), ``theorem2`` (the papers' ``l_g + mu l_f``
-      with ``l_f`` the always-fusing mean) and ``reuse`` (``l_g + mu l_extra`` with
-      ``l_extra`` the mean fusion path), ``l_g``, ``l_extra`` and ``l_f`` being means
-      over all M decisions. ``reuse`` differs from ``mean_latency`` only by how much
-      the fused decisions' fusion times differ from the average one; ``theorem2``
-      also counts ``l_g`` twice for each fused decision.
+      dict of ``Float[Array, "T"]``: ``mean_latency`` (the mean at each threshold of
+      the gated latency assembled from the stage times, :func:`gated_latency`: a
+      model, not an end-to-end measurement), ``mu`` (fraction fused), ``theorem2``
+      (the papers' ``l_g + mu l_f`` with ``l_f = l_g + l_extra`` the assembled
+      always-fusing mean) and ``reuse`` (``l_g + mu l_extra``), ``l_g`` and
+      ``l_extra`` being means over all M decisions (docs/METHOD.md, Theorem 2: one
+      statistic). ``reuse`` differs from ``mean_latency`` only by how much the fused
+      decisions' fusion times differ from the average one (an identity up to which
+      decisions are fused); ``theorem2`` also counts ``l_g`` twice for each fused
+      decision.
     """
     thresholds = jnp.atleast_1d(jnp.asarray(thresholds, jnp.float32))
     latency, fused = gated_latency(ground_seconds, fusion_seconds, confidence, thresholds)
@@ -214,7 +251,9 @@ class LatencyReport:
 
     Per-decision sequences are tuples of length M (one entry per frame pair, the
     papers' one decision per metre), so reports compare with ``==`` and survive a
-    JSON round trip exactly.
+    JSON round trip exactly. Every Theorem 2 term (``l_g``, ``l_extra``, ``l_f``,
+    ``gated_mean``) is the ``statistic`` (the mean) over these M decisions
+    (docs/METHOD.md, Theorem 2).
 
     Attributes:
       input_kind: ``"decision"`` or ``"feature"``.
@@ -222,32 +261,38 @@ class LatencyReport:
       link: the :class:`WifiLink` fields.
       payload_values: values the aerial robot sends per fused decision.
       payload_bytes: their size on the link.
-      n_warmup: untimed calls of each stage before timing (compilation excluded).
-      n_repeats: timed calls of each stage behind the medians.
-      l_g: median ground stage time (Theorem 2's ``l_g``).
-      aerial_s: median aerial stage time.
+      n_warmup: untimed calls of every timed path before timing (compilation excluded).
+      n_repeats: extra staged calls behind ``stage_medians``.
+      statistic: the statistic of every Theorem 2 term, :data:`STATISTIC` (``"mean"``).
+      timing: how ``gated_latency`` and ``ungated_latency`` were timed, :data:`TIMING`
+        (``"end_to_end"``: each decision as one timed call, not assembled from the stages).
+      l_g: mean ground stage time of the run's staged decisions (Theorem 2's ``l_g``).
+      aerial_s: mean aerial stage time.
       transfer_s: modelled transfer time of one payload.
-      head_s: median fusion head time.
-      l_extra: ``aerial_s + transfer_s + head_s``, the fusion path alone.
+      head_s: mean fusion head time.
+      l_extra: ``aerial_s + transfer_s + head_s``, the mean fusion path alone.
       l_f: ``ungated_mean``, the papers' ``l_f`` (latency of always fusing).
-      mu: fraction of the run's decisions sent to fusion.
-      gated_mean: measured mean latency per decision of the gated run.
-      ungated_mean: measured mean of the same run fusing every decision.
+      mu: fraction of the gated run's decisions the gate sent to fusion.
+      gated_mean: mean of ``gated_latency``, the measured ``l_s``.
+      ungated_mean: mean of ``ungated_latency``.
       theorem2_gated: ``l_g + mu l_f``, Theorem 2 as the papers state it
         (:func:`jaxtrail.theory.theorem2_latency`).
       reuse_gated: ``l_g + mu l_extra``, the reuse decomposition
         (:func:`jaxtrail.theory.theorem2_reuse_latency`).
       max_fusion_rate: Theorem 2's bound ``1 - l_g / l_f`` on ``mu`` for ``l_s < l_f``.
-      confidence: per-decision ground confidence psi.
-      fused: per-decision gate outcome (``psi < threshold``).
+      stage_medians: a diagnostic, no Theorem 2 term: ``{"l_g", "aerial_s", "head_s",
+        "l_extra"}``, medians over ``n_repeats`` extra staged calls (the statistic
+        before format 3; a mean far above its median means outliers).
+      confidence: per-decision ground confidence psi (gated run).
+      fused: per-decision gate outcome in the gated run (``psi < threshold``).
       ground_decision: per-decision ground class id (first argmax).
       fused_decision: per-decision fused class id (computed for every decision).
-      decision: the gated pipeline's final class id.
-      ground_seconds: per-decision measured ground stage time.
-      aerial_seconds: per-decision measured aerial stage time.
-      head_seconds: per-decision measured head stage time.
-      gated_latency: per-decision latency with the gate (Fig. 12, "with threshold").
-      ungated_latency: per-decision latency fusing always (Fig. 12, "without").
+      decision: the gated run's final class id.
+      ground_seconds: per-decision staged ground stage time.
+      aerial_seconds: per-decision staged aerial stage time.
+      head_seconds: per-decision staged head stage time.
+      gated_latency: per-decision latency with the gate, end to end (Fig. 12, "with threshold").
+      ungated_latency: per-decision latency fusing always, end to end (Fig. 12, "without").
     """
 
     input_kind: str
@@ -257,6 +302,8 @@ class LatencyReport:
     payload_bytes: int
     n_warmup: int
     n_repeats: int
+    statistic: str
+    timing: str
     l_g: float
     aerial_s: float
     transfer_s: float
@@ -269,6 +316,7 @@ class LatencyReport:
     theorem2_gated: float
     reuse_gated: float
     max_fusion_rate: float
+    stage_medians: dict
     confidence: tuple[float, ...]
     fused: tuple[bool, ...]
     ground_decision: tuple[int, ...]
@@ -286,7 +334,7 @@ class LatencyReport:
         return np.asarray(self.aerial_seconds) + self.transfer_s + np.asarray(self.head_seconds)
 
     def curve(self, thresholds) -> dict:
-        """:func:`latency_curve` of this run's stage times at other thresholds."""
+        """:func:`latency_curve` of this run's staged times at other thresholds (assembled, a model)."""
         return latency_curve(np.asarray(self.ground_seconds), self.fusion_seconds,
                              np.asarray(self.confidence), thresholds)
 
@@ -358,13 +406,16 @@ def fig12_summary(reports: Sequence[LatencyReport]) -> dict:
     Returns:
       ``{"ground_latency_s": l_g, "fusion_latency_s": {kind: l_f}, "extra_latency_s":
       {kind: l_extra}, "transfer_s": {kind: modelled link time}, "payload_bytes":
-      {kind: bytes}, "link": the link model, "threshold": t, "runs": [{"name", "input",
-      "gated", "latency_s", "fusion_rate"}, ...]}``: two runs per kind (with and
-      without the gate). ``l_g`` is the mean of the reports' ``l_g`` (the same ground
-      classifier, timed once per report); ``l_f`` is each kind's always-fusing mean.
+      {kind: bytes}, "link": the link model, "threshold": t, "statistic": the statistic
+      of every Theorem 2 term ("mean"), "timing": how the runs were timed
+      ("end_to_end"), "runs": [{"name", "input", "gated", "latency_s", "fusion_rate"},
+      ...]}``: two runs per kind (with and without the gate). ``l_g`` is the mean of
+      the reports' ``l_g`` (the same ground classifier, timed once per report); ``l_f``
+      is each kind's always-fusing mean.
 
     Raises:
-      ValueError: no reports, a repeated input kind, or differing thresholds.
+      ValueError: no reports, a repeated input kind, or differing thresholds,
+        statistics or timings.
     """
     reports = list(reports)
     if not reports:
@@ -375,6 +426,10 @@ def fig12_summary(reports: Sequence[LatencyReport]) -> dict:
     thresholds = {r.threshold for r in reports}
     if len(thresholds) != 1:
         raise ValueError(f"fig12_summary: the reports use different thresholds {sorted(thresholds)}")
+    for name in ("statistic", "timing"):
+        values = {getattr(r, name) for r in reports}
+        if len(values) != 1:
+            raise ValueError(f"fig12_summary: the reports use different {name}s {sorted(map(str, values))}")
     runs = []
     for r in reports:
         runs.append({"name": f"{r.input_kind}_gated", "input": r.input_kind, "gated": True,
@@ -390,6 +445,8 @@ def fig12_summary(reports: Sequence[LatencyReport]) -> dict:
         "payload_bytes": {r.input_kind: r.payload_bytes for r in reports},
         "link": reports[0].link,
         "threshold": reports[0].threshold,
+        "statistic": reports[0].statistic,
+        "timing": reports[0].timing,
         "runs": runs,
     }
 
@@ -470,7 +527,12 @@ def measure_latency(
     n_repeats: int = 50,
     clock: Callable[[], float] = time.perf_counter,
 ) -> LatencyReport:
-    """Times ``l_g``, ``l_f`` and a gated run of one decision per frame pair.
+    """Times ``l_g``, ``l_extra``, ``l_f`` and a gated run of one decision per frame pair.
+
+    Each frame pair ``i`` is one decision, timed three ways (module docstring):
+    staged (the clock read between ground, aerial and head), ungated end to end, and
+    gated end to end (the real gate on the host, the real fusion path where it fuses).
+    Every Theorem 2 term is the mean over these M decisions (docs/METHOD.md, Theorem 2).
 
     Args:
       ground_model: the ground classifier (:func:`jaxtrail.models.create`; anything
@@ -489,9 +551,11 @@ def measure_latency(
       link: the transfer model.
       payload_values: values per reply; default the aerial output's width (3 for a
         decision, the feature size, 4,096 for AlexNet, for a feature).
-      n_warmup: untimed calls of every stage first (>= 1: compilation excluded).
-      n_repeats: timed calls of every stage behind the medians (>= 1).
-      clock: seconds as a float (``time.perf_counter``; tests inject a fake).
+      n_warmup: untimed rounds of every timed path first (>= 1: compilation excluded).
+      n_repeats: extra staged calls behind the diagnostic ``stage_medians`` (>= 1).
+      clock: seconds as a float (``time.perf_counter``; tests inject a fake). Per
+        decision it is read 4 times for the staged call (before ground, after ground,
+        after aerial, after head) and twice (start, end) for each end-to-end call.
 
     Returns:
       A :class:`LatencyReport`.
@@ -524,62 +588,98 @@ def measure_latency(
     payload_index = 0 if input_kind == "decision" else 1
     extract_ground, extract_aerial = _extractor(ground_model), _extractor(aerial_model)
     fuse = _fuser(head_predict)
+    gate_threshold = np.float32(threshold)  # jaxtrail.gate.fuse_mask compares in psi's dtype, float32
 
-    def ground_stage(i):
-        start = clock()
+    def ground(i):
         out = jax.block_until_ready(extract_ground(ground_params, ground_images[i : i + 1]))
-        psi = float(out[2])  # the gate decides on the host
-        return clock() - start, out, psi
+        psi, ground_class = jax.device_get((out[2], out[3]))  # the gate and the steering decide on the host
+        return out[payload_index], float(psi), int(ground_class)
 
-    def aerial_stage(i):
-        start = clock()
+    def aerial(i):
         out = extract_aerial(aerial_params, aerial_images[i : i + 1])
-        payload = np.asarray(out[payload_index])  # leaves the aerial robot
-        return clock() - start, payload
+        return np.asarray(out[payload_index])  # leaves the aerial robot
 
-    def head_stage(ground_payload, aerial_payload):
-        start = clock()
+    def head(ground_payload, aerial_payload):
         scores, fused_class = jax.block_until_ready(fuse(head_params, ground_payload, aerial_payload))
-        fused_class = int(fused_class)
-        return clock() - start, scores, fused_class
+        return scores, int(fused_class)
 
-    def decide(i):
-        ground_s, ground_out, psi = ground_stage(i)
-        aerial_s, aerial_payload = aerial_stage(i)
-        head_s, scores, fused_class = head_stage(ground_out[payload_index], aerial_payload)
-        return ground_s, aerial_s, head_s, psi, int(ground_out[3]), fused_class, scores, aerial_payload
+    def gate_fuses(psi: float) -> bool:
+        # jaxtrail.gate.fuse_mask for one decision, on the host where the gate runs.
+        return bool(np.float32(psi) < gate_threshold or gate_threshold >= 1)
 
-    first = decide(0)  # the first call compiles
-    if tuple(first[6].shape) != (1, 3):
-        raise ValueError(f"head_predict must return scores [1, 3] for one decision, got {tuple(first[6].shape)}")
-    n_values = int(first[7].shape[-1]) if payload_values is None else _check_count("payload_values",
-                                                                                  payload_values, 1)
-    for i in range(1, n_warmup):
-        decide(i % n_decisions)
-    # The median repeats and the run (one decision per frame pair, SF-Cooper Fig. 12's
-    # one per metre) alternate call by call, so a change of load on the shared machine
-    # moves both alike and Theorem 2 is compared like with like.
-    repeats, run = [], []
+    def staged(i):
+        """The three stages of decision i, each timed: (ground_s, aerial_s, head_s, outputs)."""
+        t0 = clock()
+        ground_payload, psi, ground_class = ground(i)
+        t1 = clock()
+        aerial_payload = aerial(i)
+        t2 = clock()
+        scores, fused_class = head(ground_payload, aerial_payload)
+        t3 = clock()
+        return t1 - t0, t2 - t1, t3 - t2, (psi, ground_class, fused_class, scores, aerial_payload)
+
+    def ungated(i):
+        """Decision i always fused, timed as a whole (the compute; the link is added, modelled)."""
+        start = clock()
+        ground_payload, _, _ = ground(i)
+        head(ground_payload, aerial(i))
+        return clock() - start + transfer_s
+
+    def gated(i):
+        """Decision i through the real gate, timed as a whole: (seconds, fused, decision, psi)."""
+        start = clock()
+        ground_payload, psi, decision = ground(i)
+        fuses = gate_fuses(psi)
+        if fuses:
+            _, decision = head(ground_payload, aerial(i))
+        elapsed = clock() - start
+        return elapsed + (transfer_s if fuses else 0.0), fuses, decision, psi
+
+    first = staged(0)  # the first call compiles
+    scores, aerial_payload = first[3][3], first[3][4]
+    if tuple(scores.shape) != (1, 3):
+        raise ValueError(f"head_predict must return scores [1, 3] for one decision, got {tuple(scores.shape)}")
+    n_values = int(aerial_payload.shape[-1]) if payload_values is None else _check_count("payload_values",
+                                                                                       payload_values, 1)
+    transfer_s = link.transfer_seconds(n_values)
+    for i in range(n_warmup):
+        staged(i % n_decisions)
+        ungated(i % n_decisions)
+        gated(i % n_decisions)
+    # The median repeats and the run (one decision per frame pair, SF-Cooper Fig. 12's one
+    # per metre) alternate call by call, and each decision's three timings rotate their
+    # order, so a change of load on the shared machine moves all alike.
+    repeats, stages, gated_run, ungated_run = [], [None] * n_decisions, [None] * n_decisions, [0.0] * n_decisions
     for step in range(max(n_repeats, n_decisions)):
         if step < n_repeats:
-            repeats.append(decide(step % n_decisions)[:3])
+            repeats.append(staged(step % n_decisions)[:3])
         if step < n_decisions:
-            run.append(decide(step))
-    l_g, aerial_s, head_s = (float(v) for v in np.median(np.asarray(repeats, np.float64), axis=0))
-    transfer_s = link.transfer_seconds(n_values)
+            for way in (("staged", "ungated", "gated") * 2)[step % 3 : step % 3 + 3]:
+                if way == "staged":
+                    stages[step] = staged(step)
+                elif way == "ungated":
+                    ungated_run[step] = ungated(step)
+                else:
+                    gated_run[step] = gated(step)
+    median_g, median_aerial, median_head = (float(v) for v in np.median(np.asarray(repeats, np.float64), axis=0))
+    ground_seconds = np.asarray([r[0] for r in stages], np.float64)
+    aerial_seconds = np.asarray([r[1] for r in stages], np.float64)
+    head_seconds = np.asarray([r[2] for r in stages], np.float64)
+    ground_decision = [r[3][1] for r in stages]
+    fused_decision = [r[3][2] for r in stages]
+    gated_seconds = np.asarray([r[0] for r in gated_run], np.float64)
+    fused = np.asarray([r[1] for r in gated_run], bool)
+    decision = [r[2] for r in gated_run]
+    confidence = np.asarray([r[3] for r in gated_run], np.float32)
+    ungated_seconds = np.asarray(ungated_run, np.float64)
+    if not np.array_equal(fused, np.asarray(gate.fuse_mask(confidence, gate_threshold))):
+        raise RuntimeError("measure_latency: the host gate disagrees with jaxtrail.gate.fuse_mask")
+    # One statistic, the mean over the same M decisions, for every Theorem 2 term (docs/METHOD.md).
+    l_g = float(np.mean(ground_seconds))
+    aerial_s, head_s = float(np.mean(aerial_seconds)), float(np.mean(head_seconds))
     l_extra = aerial_s + transfer_s + head_s
-    ground_seconds = np.asarray([r[0] for r in run], np.float64)
-    aerial_seconds = np.asarray([r[1] for r in run], np.float64)
-    head_seconds = np.asarray([r[2] for r in run], np.float64)
-    confidence = np.asarray([r[3] for r in run], np.float32)
-    ground_decision = [r[4] for r in run]
-    fused_decision = [r[5] for r in run]
-    fused = np.asarray(gate.fuse_mask(confidence, np.float32(threshold)))
-    fusion_seconds = aerial_seconds + transfer_s + head_seconds
-    gated = ground_seconds + np.where(fused, fusion_seconds, 0.0)
-    ungated = ground_seconds + fusion_seconds
     mu = float(np.mean(fused))
-    l_f = float(np.mean(ungated))  # the papers' l_f: the always-fusing system, measured
+    l_f = float(np.mean(ungated_seconds))  # the papers' l_f: the always-fusing system, measured
     return LatencyReport(
         input_kind=input_kind,
         threshold=float(threshold),
@@ -588,6 +688,8 @@ def measure_latency(
         payload_bytes=link.payload_bytes(n_values),
         n_warmup=n_warmup,
         n_repeats=n_repeats,
+        statistic=STATISTIC,
+        timing=TIMING,
         l_g=l_g,
         aerial_s=aerial_s,
         transfer_s=transfer_s,
@@ -595,19 +697,21 @@ def measure_latency(
         l_extra=l_extra,
         l_f=l_f,
         mu=mu,
-        gated_mean=float(np.mean(gated)),
+        gated_mean=float(np.mean(gated_seconds)),
         ungated_mean=l_f,
         theorem2_gated=float(theory.theorem2_latency(np.float64(l_g), np.float64(mu), np.float64(l_f))),
         reuse_gated=float(theory.theorem2_reuse_latency(np.float64(l_g), np.float64(mu), np.float64(l_extra))),
         max_fusion_rate=float(theory.theorem2_max_fusion_rate(np.float64(l_g), np.float64(l_f))),
+        stage_medians={"l_g": median_g, "aerial_s": median_aerial, "head_s": median_head,
+                       "l_extra": median_aerial + transfer_s + median_head},
         confidence=tuple(float(c) for c in confidence),
         fused=tuple(bool(f) for f in fused),
         ground_decision=tuple(ground_decision),
         fused_decision=tuple(fused_decision),
-        decision=tuple(f if s else g for g, f, s in zip(ground_decision, fused_decision, fused)),
+        decision=tuple(int(d) for d in decision),
         ground_seconds=tuple(float(s) for s in ground_seconds),
         aerial_seconds=tuple(float(s) for s in aerial_seconds),
         head_seconds=tuple(float(s) for s in head_seconds),
-        gated_latency=tuple(float(s) for s in gated),
-        ungated_latency=tuple(float(s) for s in ungated),
+        gated_latency=tuple(float(s) for s in gated_seconds),
+        ungated_latency=tuple(float(s) for s in ungated_seconds),
     )

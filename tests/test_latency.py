@@ -1,21 +1,25 @@
 """Tests for jaxtrail.latency: link arithmetic, Theorem 2 bookkeeping, gate fraction, JSON.
 
-Timing-dependent numbers are checked with an injected deterministic clock; no test
+Timing-dependent numbers are checked with an injected deterministic clock (advanced by
+each clock read and, through host callbacks, by each model and head call); no test
 asserts a wall-clock time.
 """
 
-import itertools
+import dataclasses
 import json
 import math
+import types
 
 import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jax.experimental import io_callback
 
-from jaxtrail import gate, latency, models
+from jaxtrail import analysis, gate, latency, models
 from jaxtrail.fusion import dnn, softmax
+from jaxtrail.report.sections import theorem2 as theorem2_section
 
 
 IMAGE_SIZE = (16, 16)
@@ -36,16 +40,53 @@ class TraceCountingModel:
         return self._model.apply(params, images, **kwargs)
 
 
-def stage_clock(ground_units, aerial_units, head_units):
-    """A clock whose consecutive (start, end) pairs measure ground, aerial, head in turn."""
-    increments = itertools.cycle([1, ground_units, 1, aerial_units, 1, head_units])
-    now = [0.0]
+class FakeClock:
+    """A clock that each read advances by ``read_units`` ticks; callbacks add device work."""
 
-    def clock():
-        now[0] += next(increments) * UNIT
-        return now[0]
+    def __init__(self, read_units=1):
+        self.now, self.read_units = 0.0, read_units
 
-    return clock
+    def advance(self, units):
+        self.now += units * UNIT
+
+    def __call__(self):
+        self.advance(self.read_units)
+        return self.now
+
+
+class TimedModel:
+    """Wraps a Model; each call advances ``clock`` by ``units[i]`` ticks, i = pixel [0, 0, 0, 0] of the frame.
+
+    The advance is a host callback whose (zero) result feeds the outputs, so it has run by
+    the time they are ready: the fake device work of decision i, inside the timed calls.
+    """
+
+    def __init__(self, model, clock, units):
+        self._model, self._clock, self._units = model, clock, units
+        self.image_size = model.image_size
+
+    def _work(self, pixel):
+        self._clock.advance(self._units[int(round(float(pixel) * 255))])
+        return np.float32(0.0)
+
+    def apply(self, params, images, **kwargs):
+        logits, aux = self._model.apply(params, images, **kwargs)
+        zero = io_callback(self._work, jax.ShapeDtypeStruct((), jnp.float32), images[0, 0, 0, 0])
+        return logits, {**aux, "probs": aux["probs"] + zero, "features": aux["features"] + zero}
+
+
+def timed_head(clock, units):
+    """``softmax.predict`` whose every call advances ``clock`` by ``units`` ticks."""
+
+    def work(_):
+        clock.advance(units)
+        return np.float32(0.0)
+
+    def predict(params, inputs):
+        return softmax.predict(params, inputs) + io_callback(work, jax.ShapeDtypeStruct((), jnp.float32),
+                                                             inputs[0][0, 0])
+
+    return predict
 
 
 @pytest.fixture(scope="module")
@@ -58,8 +99,14 @@ def setup():
     aerial_images = np.asarray(jax.random.randint(keys[3], (N_DECISIONS, 20, 24, 3), 0, 256), np.uint8)
     decision_head = softmax.init(keys[4], (3, 3))
     feature_head = dnn.init(keys[4], (model.feature_dim, model.feature_dim))
+    # Frames at the model's size whose pixel [0, 0, 0, 0] is the decision's index (TimedModel).
+    indexed = [np.asarray(jax.random.randint(k, (N_DECISIONS, *IMAGE_SIZE, 3), 0, 256), np.uint8)
+               for k in jax.random.split(keys[3], 2)]
+    for frames in indexed:
+        frames[:, 0, 0, 0] = np.arange(N_DECISIONS)
     return dict(model=model, ground_params=ground_params, aerial_params=aerial_params,
                 ground_images=ground_images, aerial_images=aerial_images,
+                indexed_ground=indexed[0], indexed_aerial=indexed[1],
                 decision_head=decision_head, feature_head=feature_head)
 
 
@@ -109,26 +156,68 @@ def test_link_rejects_bad_values(field, value):
         latency.WifiLink(**{field: value})
 
 
-def test_fake_clock_theorem2_exact(setup):
-    link = latency.WifiLink(bandwidth_bps=8 * 12 / (5 * UNIT), round_trip_s=7 * UNIT)  # 12 bytes: 5 units
-    report = measure(setup, threshold=0.5, link=link, clock=stage_clock(3, 11, 2))
-    assert report.l_g == 3 * UNIT and report.aerial_s == 11 * UNIT and report.head_s == 2 * UNIT
-    assert report.payload_values == 3 and report.payload_bytes == 12
-    assert math.isclose(report.transfer_s, 12 * UNIT, rel_tol=1e-12)
-    assert math.isclose(report.l_extra, 25 * UNIT, rel_tol=1e-12)
+def timed_run(s, threshold, clock, ground_units, aerial_units, head_units, **kwargs):
+    """A decision run whose fake device work per decision is ``ground_units[i]`` etc. ticks."""
+    return measure(s, threshold=threshold, clock=clock,
+                   ground_model=TimedModel(s["model"], clock, ground_units),
+                   aerial_model=TimedModel(s["model"], clock, aerial_units),
+                   head_predict=timed_head(clock, head_units),
+                   ground_images=s["indexed_ground"], aerial_images=s["indexed_aerial"], **kwargs)
+
+
+def median_threshold(s):
+    """A threshold between the indexed frames' confidences, fusing about half of them."""
+    _, aux = s["model"].apply(s["ground_params"], models.prepare_images(s["indexed_ground"], IMAGE_SIZE))
+    psi = np.sort(np.asarray(gate.confidence(aux["probs"])))
+    return float((psi[N_DECISIONS // 2 - 1] + psi[N_DECISIONS // 2]) / 2)
+
+
+def test_theorem2_terms_are_means_of_end_to_end_decisions(setup):
+    """Constructed per-decision times: every Theorem 2 term is their mean; the runs are timed end to end."""
+    ground_units = np.arange(N_DECISIONS) % 4 + 3  # 3..6 ticks of device work per decision
+    aerial_units = 2 * (np.arange(N_DECISIONS) % 3) + 9  # 9, 11, 13
+    head_units, read = 2, 1  # every clock read costs a tick too, so call structure shows
+    link = latency.WifiLink(bandwidth_bps=8 * 12 / (5 * UNIT), round_trip_s=7 * UNIT)  # 12 bytes: 12 ticks
+    report = timed_run(setup, median_threshold(setup), FakeClock(read), ground_units, aerial_units,
+                       head_units, link=link, n_repeats=5)
+    transfer = report.transfer_s
+    assert math.isclose(transfer, 12 * UNIT, rel_tol=1e-12)
+    assert (report.statistic, report.timing) == ("mean", "end_to_end")
     fused = np.asarray(report.fused)
-    expected = np.where(fused, 28 * UNIT, 3 * UNIT)
-    np.testing.assert_allclose(report.gated_latency, expected, rtol=1e-12)
-    np.testing.assert_allclose(report.ungated_latency, 28 * UNIT, rtol=1e-12)
+    assert 0 < fused.sum() < N_DECISIONS
+    np.testing.assert_array_equal(fused, gate.fuse_mask(jnp.asarray(report.confidence), np.float32(report.threshold)))
+    # Staged: each stage's own work plus one clock read.
+    g, a, h = (ground_units + read) * UNIT, (aerial_units + read) * UNIT, (head_units + read) * UNIT
+    np.testing.assert_array_equal(report.ground_seconds, g)
+    np.testing.assert_array_equal(report.aerial_seconds, a)
+    np.testing.assert_array_equal(report.head_seconds, np.full(N_DECISIONS, h))
+    # End to end: the whole decision's work plus one read, the modelled link added where fused.
+    work_fused = (aerial_units + head_units) * UNIT + transfer
+    np.testing.assert_allclose(report.ungated_latency, (ground_units + read) * UNIT + work_fused, rtol=1e-12)
+    np.testing.assert_allclose(report.gated_latency, (ground_units + read) * UNIT + fused * work_fused, rtol=1e-12)
+    # ... so not assembled from the staged times (those count the reads inside a decision).
+    assembled = np.asarray(report.ground_seconds) + fused * report.fusion_seconds
+    assert not np.allclose(report.gated_latency, assembled, rtol=1e-9)
+    # Every Theorem 2 term is the mean over the same decisions.
+    assert report.l_g == pytest.approx(float(np.mean(g)), rel=1e-12)
+    assert report.aerial_s == pytest.approx(float(np.mean(a)), rel=1e-12) and report.head_s == pytest.approx(h)
+    assert report.l_extra == pytest.approx(float(np.mean(report.fusion_seconds)), rel=1e-12)
+    assert report.l_f == report.ungated_mean == pytest.approx(float(np.mean(report.ungated_latency)), rel=1e-12)
+    assert report.gated_mean == pytest.approx(float(np.mean(report.gated_latency)), rel=1e-12)
     assert report.mu == fused.mean()
-    # The papers' l_f is the always-fusing system's latency, the measured ungated mean.
-    assert report.l_f == report.ungated_mean and math.isclose(report.l_f, 28 * UNIT, rel_tol=1e-12)
-    # The run reuses the ground output: its mean is l_g + mu l_extra, and the papers' Theorem 2
-    # (l_g + mu l_f) counts l_g once more per fused decision.
-    assert math.isclose(report.gated_mean, report.reuse_gated, rel_tol=1e-6)
-    assert math.isclose(report.theorem2_gated, (3 + report.mu * 28) * UNIT, rel_tol=1e-6)
-    assert math.isclose(report.theorem2_gated - report.gated_mean, report.mu * report.l_g, rel_tol=1e-6)
-    assert math.isclose(report.max_fusion_rate, 1 - 3 / 28, rel_tol=1e-6)
+    assert report.theorem2_gated == pytest.approx(report.l_g + report.mu * report.l_f, rel=1e-12)
+    assert report.reuse_gated == pytest.approx(report.l_g + report.mu * report.l_extra, rel=1e-12)
+    assert report.max_fusion_rate == pytest.approx(1 - report.l_g / report.l_f, rel=1e-6)  # float32 in theory
+    # The medians are a diagnostic of n_repeats staged calls, on frames 0..4, and no Theorem 2 term.
+    assert report.stage_medians["l_g"] == float(np.median(g[:5]))
+    assert report.stage_medians["l_extra"] == pytest.approx(float(np.median(a[:5])) + transfer + h, rel=1e-12)
+    # The Fig. 12 summary carries the same means, and its series average to them.
+    summary = latency.fig12_summary([report])
+    assert (summary["statistic"], summary["timing"]) == ("mean", "end_to_end")
+    runs = {r["gated"]: r["latency_s"] for r in summary["runs"]}
+    assert summary["ground_latency_s"] == report.l_g and summary["extra_latency_s"]["decision"] == report.l_extra
+    assert summary["fusion_latency_s"]["decision"] == pytest.approx(float(np.mean(runs[False])), rel=1e-12)
+    assert report.gated_mean == pytest.approx(float(np.mean(runs[True])), rel=1e-12)
 
 
 def test_gate_fraction_and_decisions_match_batched_reference(setup):
@@ -144,17 +233,16 @@ def test_gate_fraction_and_decisions_match_batched_reference(setup):
     np.testing.assert_array_equal(report.ground_decision, ground_class)
     np.testing.assert_array_equal(report.fused_decision, fused_class)
     np.testing.assert_array_equal(report.decision, np.where(report.fused, fused_class, ground_class))
-    # Structure only: every latency is positive and composes as documented.
-    assert len(report.gated_latency) == N_DECISIONS and min(report.ground_seconds) > 0
-    np.testing.assert_allclose(
-        report.gated_latency,
-        np.asarray(report.ground_seconds) + np.where(report.fused, report.fusion_seconds, 0.0), rtol=1e-12)
+    # Structure only: every latency is positive (no timing is asserted: the machine is shared).
+    assert len(report.gated_latency) == len(report.ungated_latency) == N_DECISIONS
+    assert min(report.ground_seconds) > 0 and min(report.gated_latency) > 0 and min(report.ungated_latency) > 0
+    assert (report.statistic, report.timing) == (latency.STATISTIC, latency.TIMING)
     assert report.l_extra == report.aerial_s + report.transfer_s + report.head_s
 
 
 def test_threshold_edges(setup):
-    never = measure(setup, threshold=0.0, clock=stage_clock(1, 1, 1))
-    always = measure(setup, threshold=1.5, clock=stage_clock(1, 1, 1))
+    never = measure(setup, threshold=0.0, clock=FakeClock())
+    always = measure(setup, threshold=1.5, clock=FakeClock())
     assert never.mu == 0.0 and never.gated_mean == never.l_g
     assert never.decision == never.ground_decision
     assert always.mu == 1.0 and always.gated_latency == always.ungated_latency
@@ -163,11 +251,11 @@ def test_threshold_edges(setup):
 
 def test_feature_payload_and_override(setup):
     dim = setup["model"].feature_dim
-    report = measure(setup, kind="feature", threshold=0.6, clock=stage_clock(2, 2, 2))
+    report = measure(setup, kind="feature", threshold=0.6, clock=FakeClock(2))
     assert report.input_kind == "feature" and report.payload_values == dim
     assert math.isclose(report.transfer_s, latency.DEFAULT_LINK.transfer_seconds(dim), rel_tol=1e-15)
     # The papers' AlexNet payload, configured explicitly.
-    alexnet = measure(setup, kind="feature", threshold=0.6, payload_values=4096, clock=stage_clock(2, 2, 2))
+    alexnet = measure(setup, kind="feature", threshold=0.6, payload_values=4096, clock=FakeClock(2))
     assert alexnet.payload_bytes == 16384 and math.isclose(alexnet.transfer_s, 0.0115536, rel_tol=1e-12)
     assert alexnet.l_extra - report.l_extra == pytest.approx(alexnet.transfer_s - report.transfer_s, rel=1e-9)
 
@@ -177,7 +265,7 @@ def test_no_retrace_across_calls(setup):
     head = chex.assert_max_traces(lambda params, inputs: softmax.predict(params, inputs), n=1)
     for _ in range(2):
         measure(setup, ground_model=ground, aerial_model=aerial, head_predict=head,
-                clock=stage_clock(1, 1, 1))
+                clock=FakeClock())
     assert (ground.traces, aerial.traces) == (1, 1)
 
 
@@ -221,14 +309,18 @@ def test_gated_latency_and_curve_pure():
     np.testing.assert_allclose(curve["reuse"][-1], curve["mean_latency"][-1])
 
 
-def test_report_curve_matches_run(setup):
-    report = measure(setup, threshold=0.5, clock=stage_clock(4, 9, 1))
+def test_report_curve_recomposes_staged_times(setup):
+    report = measure(setup, threshold=0.5, clock=FakeClock())
     curve = report.curve(jnp.array([report.threshold, 2.0]))
-    np.testing.assert_allclose(curve["mean_latency"], [report.gated_mean, report.ungated_mean], rtol=1e-6)
-    np.testing.assert_allclose(curve["mu"][0], report.mu)
-    # The fake clock makes every stage constant, so both models are exact.
-    np.testing.assert_allclose(curve["theorem2"][0], report.theorem2_gated, rtol=1e-6)
+    np.testing.assert_allclose(curve["mu"], [report.mu, 1.0])
+    # The curve is assembled from the staged times (every stage one tick here): l_g + mu l_extra
+    # at the run's threshold, l_g + l_extra when always fusing; the run itself is timed end to end.
+    np.testing.assert_allclose(curve["mean_latency"], [report.reuse_gated, report.l_g + report.l_extra], rtol=1e-6)
     np.testing.assert_allclose(curve["reuse"][0], report.reuse_gated, rtol=1e-6)
+    np.testing.assert_allclose(curve["theorem2"][0], report.l_g + report.mu * (report.l_g + report.l_extra),
+                               rtol=1e-6)
+    # End to end, always fusing pays one clock read per decision, the staged sum three.
+    assert report.l_f == pytest.approx(report.l_g + report.l_extra - 2 * UNIT, rel=1e-9)
 
 
 @pytest.mark.parametrize("override, match", [
@@ -249,17 +341,18 @@ def test_bad_input_raises(setup, override, match):
     override = dict(override)
     kind = override.pop("kind", "decision")
     with pytest.raises(ValueError, match=match):
-        measure(setup, kind=kind, clock=stage_clock(1, 1, 1), **override)
+        measure(setup, kind=kind, clock=FakeClock(), **override)
 
 
 def test_fig12_summary(setup, tmp_path):
-    decision = measure(setup, threshold=0.5, clock=stage_clock(1, 2, 3))
-    feature = measure(setup, kind="feature", threshold=0.5, clock=stage_clock(1, 4, 3))
+    decision = measure(setup, threshold=0.5, clock=FakeClock())
+    feature = measure(setup, kind="feature", threshold=0.5, clock=FakeClock())
     summary = latency.fig12_summary([decision, feature])
     assert summary["ground_latency_s"] == UNIT
     assert summary["fusion_latency_s"] == {"decision": decision.l_f, "feature": feature.l_f}
     assert summary["extra_latency_s"] == {"decision": decision.l_extra, "feature": feature.l_extra}
     assert summary["transfer_s"]["feature"] > summary["transfer_s"]["decision"]
+    assert (summary["statistic"], summary["timing"]) == ("mean", "end_to_end")
     assert summary["link"] == latency.DEFAULT_LINK.to_dict()
     runs = {(r["input"], r["gated"]): r for r in summary["runs"]}
     assert set(runs) == {("decision", True), ("decision", False), ("feature", True), ("feature", False)}
@@ -272,3 +365,51 @@ def test_fig12_summary(setup, tmp_path):
         latency.fig12_summary([decision, decision])
     with pytest.raises(ValueError, match="at least one"):
         latency.fig12_summary([])
+    with pytest.raises(ValueError, match="different statistics"):
+        latency.fig12_summary([decision, dataclasses.replace(feature, statistic="median")])
+
+
+def theorem2_section_for(rows, latency_json, threshold=0.5):
+    """``(results, markdown)`` of the report's Theorem 2 section for analysis rows and a latency JSON."""
+    inputs = types.SimpleNamespace(theorems={"theorem2": {"threshold": threshold, "source": "measured",
+                                                          "rows": rows}}, latency=latency_json)
+    results = {"theorem2": theorem2_section.compute(types.SimpleNamespace(inputs=inputs), {"chosen": threshold})}
+    return results["theorem2"], theorem2_section.render(results)
+
+
+def test_theorem2_section_follows_the_measured_means(setup):
+    # A heavy ground classifier: the papers' formula counts it again per fused decision.
+    report = timed_run(setup, median_threshold(setup), FakeClock(1), np.full(N_DECISIONS, 40),
+                       np.arange(N_DECISIONS) % 3 + 5, 3)
+    # What the analysis does with the stage's summary.json (jaxtrail.analysis.analyze_predictions).
+    row = analysis.theorem2_table(report.l_g, report.l_f, report.mu, l_extra=report.l_extra,
+                                  measured_s=report.gated_mean)
+    results, text = theorem2_section_for([{"input": "decision", **row}], latency.fig12_summary([report]))
+    assert (results["statistic"], results["timing"]) == ("mean", "end_to_end")
+    assert "Every term is the mean over the timed run's decisions" in text
+    assert "timed end to end" in text and "a measured result, not an identity" in text
+    # The sentence follows the numbers: the nearer model, computed here from the means.
+    reuse = report.l_g + report.mu * report.l_extra
+    papers = report.l_g + report.mu * report.l_f
+    assert abs(reuse - report.gated_mean) < abs(papers - report.gated_mean)
+    assert f"follows the reuse decomposition l_g + mu l_extra = {1000 * reuse:.2f} ms" in text
+    assert f"the gated run took {1000 * report.gated_mean:.2f} ms per decision, faster" in text
+    assert f"({1000 * papers:.2f} ms against {1000 * report.l_f:.2f} ms per decision)" in text
+
+
+def test_theorem2_section_says_how_the_series_were_built():
+    fig12 = {"fusion_latency_s": {"feature": 4e-3}, "statistic": "mean", "timing": "end_to_end"}
+    # Measured on the papers' line (4.2 ms with l_g = 1 ms, l_f = 4 ms, mu = 0.8).
+    row = {"input": "feature", **analysis.theorem2_table(1e-3, 4e-3, 0.8, l_extra=3e-3, measured_s=4.1e-3)}
+    assert row["follows"] == "papers"
+    _, text = theorem2_section_for([row], fig12)
+    assert "nearer the papers' formula (error 0.10 ms) than the reuse decomposition 3.40 ms (error -0.70 ms)" in text
+    # Assembled series follow the reuse decomposition by construction, and the text says so.
+    row = {"input": "feature", **analysis.theorem2_table(1e-3, 4e-3, 0.8, l_extra=3e-3, measured_s=3.4e-3)}
+    results, text = theorem2_section_for([row], {**fig12, "timing": "assembled"})
+    assert results["timing"] == "assembled" and "close to trivial" in text and "as it must" in text
+    # A latency JSON of another run (its l_f differs) or without the fields says nothing about these numbers.
+    for other in ({**fig12, "fusion_latency_s": {"feature": 5e-3}}, {"fusion_latency_s": {"feature": 4e-3}}, None):
+        results, text = theorem2_section_for([row], other)
+        assert (results["statistic"], results["timing"]) == (None, None)
+        assert "do not record which statistic" in text and "as it must" not in text

@@ -6,7 +6,9 @@ threshold (``PRED_DIR/threshold.json``) and the first frames of the test split; 
 papers' best head per input kind (:data:`LATENCY_HEADS`) on that split (one seed) and
 times it with :func:`jaxtrail.latency.measure_latency`. Writes ``latency_<kind>.json``
 (one :class:`jaxtrail.latency.LatencyReport` each), ``latency.json`` (Fig. 12, what the
-report reads) and ``summary.json`` (what the analysis reads: docs/CONTRACTS.md).
+report reads) and ``summary.json`` (what the analysis reads: docs/CONTRACTS.md). Every
+Theorem 2 term in them is a mean over the same timed decisions, and the gated and ungated
+runs are timed end to end (docs/METHOD.md, Theorem 2).
 """
 
 from __future__ import annotations
@@ -40,7 +42,8 @@ def run_latency(out_dir, *, features_dir, predictions_dir, data_dir, ground_run,
       ground_run, aerial_run: the classifiers' run folders.
       latency_cfg: the gate threshold (None: the run's eq. 7 threshold from
         ``threshold.json``), the decisions in the timed run (one per frame pair, the
-        papers' one per metre), the timed repeats behind the medians and the link model.
+        papers' one per metre), the extra staged calls behind the diagnostic stage
+        medians and the link model.
       fusion_cfg: the heads' options (:data:`LATENCY_HEADS` are timed).
       seed: the heads' seed.
       log: progress messages.
@@ -73,17 +76,23 @@ def run_latency(out_dir, *, features_dir, predictions_dir, data_dir, ground_run,
         head = section.head()
         inputs = fusion.select_inputs(fit_split, kind)
         params = jax.jit(head.fit)(jax.random.key(seed), inputs, fit_split["label"], section.hparams())
+        jax.block_until_ready(params)  # the fit, dispatched asynchronously, must not run into the timed calls
         report = latency.measure_latency(ground_model, ground_params, aerial_model, aerial_params,
                                          head.predict, params, ground_frames, aerial_frames,
                                          input_kind=kind, threshold=threshold, link=latency_cfg.link(),
                                          n_repeats=latency_cfg.repeats)
         latency.save_report(report, out_dir / f"latency_{kind}.json")
         reports.append(report)
-        summary["kinds"][kind] = {"head": head_name, "l_g": report.l_g, "l_extra": report.l_extra,
+        # l_g, l_extra, l_f and gated_mean: one statistic (report.statistic, the mean) over the
+        # same decisions; stage_medians is a diagnostic, no Theorem 2 term (docs/METHOD.md).
+        summary["kinds"][kind] = {"head": head_name, "statistic": report.statistic, "timing": report.timing,
+                                  "l_g": report.l_g, "l_extra": report.l_extra,
                                   "l_f": report.l_f, "mu": report.mu, "gated_mean": report.gated_mean,
                                   "theorem2_gated": report.theorem2_gated, "reuse_gated": report.reuse_gated,
-                                  "transfer_s": report.transfer_s, "link": report.link}
-        log(f"[latency] {kind} fusion ({head_name}): l_g {report.l_g * 1e3:.2f} ms, "
+                                  "transfer_s": report.transfer_s, "link": report.link,
+                                  "stage_medians": report.stage_medians}
+        log(f"[latency] {kind} fusion ({head_name}; {report.statistic}s, runs timed {report.timing}): "
+            f"l_g {report.l_g * 1e3:.2f} ms, "
             f"l_extra {report.l_extra * 1e3:.2f} ms, always fusing (l_f) {report.l_f * 1e3:.2f} ms, "
             f"mu {report.mu:.2f}, gated mean {report.gated_mean * 1e3:.2f} ms vs Theorem 2 "
             f"{report.theorem2_gated * 1e3:.2f} ms, reuse {report.reuse_gated * 1e3:.2f} ms")

@@ -78,8 +78,10 @@ def compute(run: RunData) -> dict:
                  "payload_bytes": (latency.get("payload_bytes") or {}).get(kind)}
                 for kind, value in sorted((latency.get("transfer_s") or {}).items())]
     link = latency.get("link")
+    timing = latency.get("timing")
     return {"available": True, "source": where, "series": series, "summary": summary, "link": link,
-            "bandwidth_mbps": num(link["bandwidth_bps"] / 1e6) if link else None, "transfer": transfer}
+            "bandwidth_mbps": num(link["bandwidth_bps"] / 1e6) if link else None, "transfer": transfer,
+            "timing": timing if timing in ("end_to_end", "assembled") else None}
 
 
 def render(results) -> str:
@@ -100,6 +102,12 @@ def render(results) -> str:
         key = f"gated_over_always_{kind}"
         if key in sm:
             sentences.append(f"With the gate, {kind} fusion takes {frac(sm[key], 2)} times its ungated time.")
+    if lat.get("timing") == "end_to_end":
+        sentences.append("Each decision of every run is timed end to end, the gated run through the real gate "
+                         "and, where it fuses, the real fusion path, the modelled link time added to each fused "
+                         "decision.")
+    elif lat.get("timing") == "assembled":
+        sentences.append("The runs are assembled from per-stage timings, not timed end to end.")
     link = lat.get("link")
     if link:
         transfer = ", ".join(f"{ms(t['transfer_s'])} for {t['input']} fusion ({t['payload_bytes']} bytes)"
