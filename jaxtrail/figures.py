@@ -36,6 +36,7 @@ from jaxtrail.sample_pairs import SAMPLES_PER_CATEGORY
 __all__ = [
     "FIGURES",
     "FigureSpec",
+    "plot_confidence",
     "plot_drive_course",
     "plot_drive_tradeoff",
     "plot_latency",
@@ -174,6 +175,41 @@ def plot_threshold_choice(results: Mapping[str, Any], path: str) -> str:
     return _save(figure, path)
 
 
+def plot_confidence(results: Mapping[str, Any], path: str) -> str:
+    """DL-Cooper Fig. 5b in kind: the ground robot's confidence psi for right and wrong decisions
+    (histograms) and the curves CL(t), WL(t) eq. 7 reads from them, on the split eq. 7 uses."""
+    c = results["confidence"]
+    s = c["splits"][c["eq7_split"]]
+    bins = np.asarray(c["bins"], np.float64)
+    centres, width = 0.5 * (bins[1:] + bins[:-1]), np.diff(bins)
+    figure = Figure(figsize=(11, 4.2))
+    hist, curves = figure.add_subplot(1, 2, 1), figure.add_subplot(1, 2, 2)
+    for name, colour in (("right", "tab:green"), ("wrong", "tab:red")):
+        counts = np.asarray(s[f"hist_{name}"], np.float64)
+        share = counts / max(counts.sum(), 1.0)
+        hist.bar(centres, share, width=width, alpha=0.5, color=colour, label=f"{name} decisions ({int(counts.sum())})")
+    hist.set_xlabel("ground confidence psi = max P")
+    hist.set_ylabel("share of decisions")
+    hist.set_title(f"psi on the {c['eq7_split']} split")
+    hist.legend(fontsize=8)
+    t = np.asarray(c["thresholds"], np.float64)
+    for key, label, colour in (("CL", "CL(t): right decisions fused", "tab:green"),
+                               ("WL", "WL(t): wrong decisions fused", "tab:red")):
+        if s[key] is not None:
+            curves.plot(t, _percent(s[key]), color=colour, label=label)
+    chosen = results.get("threshold_choice", {}).get("chosen")
+    if chosen is not None:
+        curves.axvline(chosen, color="black", linestyle="--", label=f"eq. 7's t = {chosen:.2f}")
+    curves.set_xlabel("threshold t (fuse where psi < t)")
+    curves.set_ylabel("fused (%)")
+    curves.set_title("CL(t) and WL(t)")
+    curves.grid(alpha=0.3)
+    curves.legend(fontsize=8)
+    figure.suptitle("DL-Cooper Fig. 5b in kind: the ground robot's confidence, right and wrong")
+    figure.tight_layout()
+    return _save(figure, path)
+
+
 def plot_latency(results: Mapping[str, Any], path: str) -> str:
     """Latency per decision over a run, one line per run (SF-Cooper Fig. 12).
 
@@ -278,6 +314,10 @@ FIGURES: dict[str, FigureSpec] = {
     "fig7": FigureSpec(
         "fig7_threshold_surface.png", "Fig. 7 in kind: accuracy over thresholds and locations",
         "Mean over seeds of the gated system's accuracy.", lambda r, i, p: plot_threshold_surface(r, p)),
+    "fig5b": FigureSpec(
+        "fig5b_confidence.png", "DL-Cooper Fig. 5b in kind: the ground robot's confidence, right and wrong",
+        "Left: psi of right and wrong ground decisions; right: the shares eq. 7 reads, CL(t) and WL(t).",
+        lambda r, i, p: plot_confidence(r, p)),
     "threshold": FigureSpec(
         "eq7_threshold_choice.png", "DL-Cooper's eq. 7 curve and the chosen threshold",
         "Infinite values of f(t) are left out.", lambda r, i, p: plot_threshold_choice(r, p)),

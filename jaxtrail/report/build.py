@@ -12,6 +12,7 @@ from jaxtrail.report.inputs import ReportInputs
 from jaxtrail.report.sections import (
     claims,
     closed_loop,
+    confidence,
     confusion,
     deviations,
     error_overlap,
@@ -36,6 +37,7 @@ SECTIONS: dict[str, Callable[[Mapping[str, Any]], str]] = {
     "limited_view": limited_view.render,
     "threshold_surface": threshold_surface.render,
     "threshold_choice": threshold_choice.render,
+    "confidence": confidence.render,
     "theorem1": theorem1.render,
     "theorem2": theorem2.render,
     "latency": latency.render,
@@ -54,7 +56,8 @@ def build_results(inputs: ReportInputs) -> dict:
     Returns:
       A JSON-serialisable dict (no NaN or inf; missing values are None) with the
       sections ``overview``, ``claims`` (each claim of the papers with a verdict), ``table3``,
-      ``confusion``, ``limited_view``, ``threshold_surface``, ``threshold_choice``, ``theorem1``, ``theorem2``,
+      ``confusion``, ``limited_view``, ``threshold_surface``, ``threshold_choice``, ``confidence``
+      (DL-Cooper Fig. 5b), ``theorem1``, ``theorem2``,
       ``latency``, ``closed_loop``, ``samples`` and ``paper`` (the papers' numbers, ``jaxtrail.paper``);
       ``figures`` is filled by :func:`jaxtrail.report.write.write_report`.
 
@@ -75,6 +78,7 @@ def build_results(inputs: ReportInputs) -> dict:
         "limited_view": limited_view.compute(run),
         "threshold_surface": threshold_surface.compute(run),
         "threshold_choice": choice,
+        "confidence": confidence.compute(run),
         "theorem1": theorem1.compute(run, choice),
         "theorem2": theorem2_results,
         "latency": latency_results,

@@ -31,12 +31,11 @@ import numpy as np
 
 from jaxtrail import bootstrap
 from jaxtrail.report.context import RunData
+from jaxtrail.report.intervals import LEVEL, Intervals
 from jaxtrail.report.format import HEAD_LABELS, SINGLE_LABELS, combo_label, frac, ms, num, pct, table
 
 #: How far a "holds" or "flat" claim's statistic may fall (or move) and still count: 2 points.
 HOLD_MARGIN = 0.02
-#: The intervals' level.
-LEVEL = 0.95
 VERDICTS = ("reproduced", "not reproduced", "reversed", "not testable here")
 
 
@@ -69,37 +68,6 @@ def _gated(run: RunData, combo: dict, threshold: float) -> np.ndarray:
     return (decision == run.label[None]).mean(axis=0)
 
 
-class _Stats:
-    """The run's per-pair correctness and the location bootstrap over it."""
-
-    def __init__(self, run: RunData):
-        location = np.asarray(run.inputs.predictions["location"]).astype(np.int64)
-        limited = run.limited_view
-        # The resampled unit is (location, limited flag): a real data location may hold both kinds.
-        self.boot = bootstrap.location_bootstrap(location * 2 + limited, limited)
-        self.masks = {"basic": run.basic, "limited": limited, "all": np.ones_like(limited)}
-        self.correct = {"ground": run.ground_correct.astype(np.float64),
-                        "aerial": run.aerial_correct.astype(np.float64)}
-        self.correct.update({c["name"]: c["correct"].mean(axis=0) for c in run.combos})
-        self._cache: dict = {}
-
-    def has(self, *names: str) -> bool:
-        return all(n in self.correct for n in names)
-
-    def acc(self, name: str, subset: str) -> tuple[float, np.ndarray]:
-        """(point accuracy, replicates [B]) of a method on a subset."""
-        key = (name, subset)
-        if key not in self._cache:
-            mask = self.masks[subset]
-            values = self.correct[name]
-            point = float(values[mask].mean()) if mask.any() else float("nan")
-            self._cache[key] = (point, self.boot.mean(values, mask))
-        return self._cache[key]
-
-    def add(self, name: str, values: np.ndarray) -> None:
-        self.correct[name] = np.asarray(values, np.float64)
-
-
 def _interval(replicates) -> tuple[float | None, float | None]:
     return bootstrap.interval(replicates, LEVEL)
 
@@ -130,7 +98,7 @@ def _limited_accuracy(ref, combo: str) -> float | None:
     return None
 
 
-def _accuracy_table(run: RunData, stats: _Stats) -> list[dict]:
+def _accuracy_table(run: RunData, stats: Intervals) -> list[dict]:
     rows = []
     names = [("ground", SINGLE_LABELS["ground"]), ("aerial", SINGLE_LABELS["aerial"])]
     names += [(c["name"], combo_label(c)) for c in run.combos]
@@ -171,7 +139,7 @@ def _latency_claims(latency_results: Mapping[str, Any] | None) -> list[dict]:
 
 def compute(run: RunData, choice: Mapping[str, Any], latency_results: Mapping[str, Any] | None = None) -> dict:
     """Every claim's statistic, interval and verdict, and the accuracy table with intervals."""
-    stats = _Stats(run)
+    stats = Intervals(run)
     ref = run.ref
     t3 = ref["table3"]
     ends = ref["limited_view_end_points"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from jaxtrail.report.context import RunData
+from jaxtrail.report.intervals import LEVEL, Intervals
 from jaxtrail.report.format import SINGLE_LABELS, combo_label, compare, figure, frac, num, nums, pct, table
 
 
@@ -57,6 +58,14 @@ def compute(run: RunData) -> dict:
     fusion = [m for m in methods if m["kind"] == "fusion"]
     most_robust = max(fusion, key=lambda m: m["change"])
     best_at_all = max(fusion, key=lambda m: m["end"])
+    # Whether each "best" leads the next head by more than its paired location interval.
+    intervals = Intervals(run) if n_locations else None
+    second_robust = max((m for m in fusion if m is not most_robust), key=lambda m: m["change"], default=None)
+    second_at_all = max((m for m in fusion if m is not best_at_all), key=lambda m: m["end"], default=None)
+    robust_lead = (intervals.change_difference(most_robust["name"], second_robust["name"])
+                   if intervals and second_robust else None)
+    all_lead = (intervals.difference(best_at_all["name"], second_at_all["name"], "all")
+                if intervals and second_at_all else None)
     paper_fusion = {m["name"]: m for m in fusion if m["paper_change"] is not None}
     paper_most_robust = max(paper_fusion.values(), key=lambda m: m["paper_change"]) if paper_fusion else None
     fig5 = ["ground", "aerial"] + [c["name"] for c in combos if c["input"] == "decision"]
@@ -71,6 +80,9 @@ def compute(run: RunData) -> dict:
             "most_robust_change": most_robust["change"],
             "best_at_all": best_at_all["name"], "best_at_all_label": best_at_all["label"],
             "best_at_all_end": best_at_all["end"],
+            "second_robust_label": second_robust["label"] if second_robust else None, "robust_lead": robust_lead,
+            "second_at_all_label": second_at_all["label"] if second_at_all else None, "all_lead": all_lead,
+            "level": LEVEL,
             "min_fusion_change": num(min(m["change"] for m in fusion)),
             "max_fusion_change": num(max(m["change"] for m in fusion)),
             "paper_most_robust": paper_most_robust["name"] if paper_most_robust else None,
@@ -78,6 +90,15 @@ def compute(run: RunData) -> dict:
             "paper_most_robust_change": paper_most_robust["paper_change"] if paper_most_robust else None,
         },
     }
+
+
+def _lead(lead, other_label, level) -> str:
+    """``; the lead over X is ... [lo, hi], (not) a ranking`` for a best-of sentence."""
+    if not lead:
+        return ""
+    verdict = "a ranking" if lead["separated"] else "the interval holds zero: not a ranking"
+    return (f"; {pct(lead['difference'], sign=True)} points ahead of {other_label}, {pct(level, 0)}% location "
+            f"interval [{pct(lead['lo'], sign=True)}, {pct(lead['hi'], sign=True)}], {verdict}")
 
 
 def render(results) -> str:
@@ -111,8 +132,11 @@ def render(results) -> str:
            if ground["paper_start"] is not None else "")
         + f". The fusion heads change by {pct(s['min_fusion_change'], sign=True)} to "
         f"{pct(s['max_fusion_change'], sign=True)} points; the one that holds up best is "
-        f"{s['most_robust_label']} ({pct(s['most_robust_change'], sign=True)}), and the most accurate with "
-        f"every location added is {s['best_at_all_label']} ({pct(s['best_at_all_end'])}%)."
+        f"{s['most_robust_label']} ({pct(s['most_robust_change'], sign=True)}"
+        + _lead(s.get("robust_lead"), s.get("second_robust_label"), s.get("level"))
+        + f"), and the most accurate with every location added is {s['best_at_all_label']} "
+        f"({pct(s['best_at_all_end'])}%" + _lead(s.get("all_lead"), s.get("second_at_all_label"), s.get("level"))
+        + ")."
         + (f" Of the heads the paper gives end points for, {s['paper_most_robust_label']} holds up best there "
            f"({pct(s['paper_most_robust_change'], sign=True)} points)." if s["paper_most_robust"] else ""),
     ]

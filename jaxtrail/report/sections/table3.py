@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from jaxtrail.report.context import RunData
+from jaxtrail.report.intervals import LEVEL, Intervals
 from jaxtrail.report.format import HEAD_LABELS, SINGLE_LABELS, combo_label, frac, num, nums, pct, pm, table
 
 
@@ -40,6 +41,8 @@ def compute(run: RunData, choice: dict) -> dict:
     by_name = {r["name"]: r for r in rows}
     fusion_rows = [r for r in rows if r["kind"] == "fusion"]
     best = max(fusion_rows, key=lambda r: r["mean"])
+    runner_up = max((r for r in fusion_rows if r is not best), key=lambda r: r["mean"], default=None)
+    lead = (Intervals(run).difference(best["name"], runner_up["name"], "basic") if runner_up is not None else None)
     paper_fusion = {k: v for k, v in ref["table3"].items() if k not in SINGLE_LABELS}
     paper_best = max(paper_fusion, key=lambda k: paper_fusion[k]["mean"])
     heads = [h for h in dict.fromkeys(c["head"] for c in combos)
@@ -67,6 +70,9 @@ def compute(run: RunData, choice: dict) -> dict:
             "n_beat_ground": sum(r["mean"] > ground for r in fusion_rows),
             "best": best["name"], "best_label": best["label"], "best_mean": best["mean"],
             "best_gain_over_ground": num(best["mean"] - ground),
+            "runner_up": runner_up["name"] if runner_up else None,
+            "runner_up_label": runner_up["label"] if runner_up else None,
+            "lead": lead, "level": LEVEL,
             "aerial_minus_ground": num(by_name["aerial"]["mean"] - ground),
             "paper_best": paper_best,
             "paper_best_label": f"{HEAD_LABELS[paper_best.split('_')[0]]} {paper_best.split('_')[1]} fusion",
@@ -115,7 +121,13 @@ def render(results) -> str:
         "",
         "**What this shows.** "
         f"The best head here is {s['best_label']} at {pct(s['best_mean'])}%, "
-        f"{pct(s['best_gain_over_ground'], sign=True)} points over the ground robot alone; "
+        f"{pct(s['best_gain_over_ground'], sign=True)} points over the ground robot alone"
+        + (f" and {pct(s['lead']['difference'], sign=True)} over the next, {s['runner_up_label']} "
+           f"({pct(s['level'], 0)}% location interval of the lead [{pct(s['lead']['lo'], sign=True)}, "
+           f"{pct(s['lead']['hi'], sign=True)}]: "
+           + ("a ranking" if s["lead"]["separated"] else "it holds zero, so this is not a ranking") + ")"
+           if s.get("lead") else "")
+        + "; "
         f"{s['n_beat_ground']} of {s['n_fusion']} heads beat the ground robot. The aerial robot alone is "
         f"{pct(s['aerial_minus_ground'], sign=True)} points from the ground robot. "
         f"In the paper the best is {s['paper_best_label']} at {pct(s['paper_best_mean'])}% "
