@@ -125,3 +125,28 @@ def test_interval_of_a_noisy_run_matches_a_direct_bootstrap():
     ground = next(r for r in out["accuracy"] if r["name"] == "ground")
     assert ground["basic"]["lo"] == pytest.approx(lo, abs=1e-6) and ground["basic"]["hi"] == pytest.approx(hi, abs=1e-6)
     assert ground["basic"]["lo"] < ground["basic"]["mean"] < ground["basic"]["hi"]
+
+
+def test_two_readings_side_by_side(tmp_path):
+    """experiments/limited_view_readings.py on two runs' results: both readings, every claim."""
+    import importlib.util
+    import json
+
+    from jaxtrail import io
+
+    run, choice = _run()
+    out = claims.compute(run, choice)
+    for name, reading in (("quick", "basic"), ("quick-turned", "turned")):
+        io.write_json(tmp_path / name / "results.json",
+                      {"claims": out, "deviations": {"world": {"limited_view_aerial": reading}}})
+    spec = importlib.util.spec_from_file_location("readings", "experiments/limited_view_readings.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.main(["--runs", str(tmp_path / "quick"), str(tmp_path / "quick-turned")]) == 0
+    text = (tmp_path / "quick" / "tables" / "limited_view_readings.md").read_text()
+    assert "quick (basic): basic" in text and "quick-turned (turned): verdict" in text
+    assert text.count("| ground robot alone |") == 1 and text.count("reversed") >= 2
+    io.write_json(tmp_path / "old" / "results.json", {"overview": {}})
+    with pytest.raises(ValueError, match="no 'claims' section"):
+        script.main(["--runs", str(tmp_path / "old")])
+    assert json.loads((tmp_path / "quick" / "results.json").read_text())["claims"]["n_claims"] == len(out["rows"])

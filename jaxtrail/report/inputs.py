@@ -144,6 +144,8 @@ class ReportInputs(NamedTuple):
       fusion_split: arrays of ``PRED_DIR/fusion.npz`` (the heads' training split:
         ``label``, ``limited_view``, ``ground_probs``, ``aerial_probs``, ...) or None.
       drive: the drive stage's ``drive.json`` or None.
+      world: the synthetic world's knobs the run's data was rendered with
+        (``dataclasses.asdict`` of its ``WorldConfig``), or None (real data, or no data dir).
     """
 
     predictions: Mapping[str, np.ndarray]
@@ -156,6 +158,28 @@ class ReportInputs(NamedTuple):
     paths: Mapping[str, str | None] | None = None
     fusion_split: Mapping[str, np.ndarray] | None = None
     drive: Mapping[str, Any] | None = None
+    world: Mapping[str, Any] | None = None
+
+
+def _load_world(data_dir: str | None) -> dict | None:
+    """The world config a synthetic dataset was built with (its build summary), else None."""
+    if not data_dir or not os.path.isdir(data_dir):
+        return None
+    from jaxtrail.data.source import read_summary  # TFDS: only when there is a dataset
+    from jaxtrail.world.config import get_preset
+
+    try:
+        summary = read_summary(data_dir)
+    except (OSError, ValueError):
+        return None
+    if summary.get("source") != "synthetic" or not summary.get("preset"):
+        return None
+    overrides = summary.get("world") or {}
+    overrides = dict(overrides) if isinstance(overrides, Mapping) else {k: v for k, v in overrides}
+    try:
+        return dataclasses.asdict(get_preset(str(summary["preset"]), **overrides).world)
+    except (TypeError, ValueError):
+        return None
 
 
 def _read_json(path: str) -> Any:
@@ -217,5 +241,6 @@ def load_inputs(paths: RunPaths) -> ReportInputs:
     drive = None
     if paths.drive_dir is not None and os.path.isfile(os.path.join(paths.drive_dir, "drive.json")):
         drive = _read_json(os.path.join(paths.drive_dir, "drive.json"))
+    data_dir = paths.data_dir or (meta or {}).get("data_dir") or None
     return ReportInputs(predictions, manifest, surface, theorems, threshold, meta, latency, recorded, fusion_split,
-                        drive)
+                        drive, _load_world(data_dir))

@@ -408,3 +408,50 @@ def render(results) -> str:
         "",
         table(["method", "basic (%)", "limited view (%)", "all (%)"], acc),
     ])
+
+
+def render_comparison(runs: Mapping[str, Mapping[str, Any]]) -> str:
+    """Several finished runs' claims side by side: accuracy with intervals, then every verdict.
+
+    Args:
+      runs: ``{name: results}`` (each a run's ``results.json``), e.g. the two readings of
+        limited view (``WorldConfig.limited_view_aerial``).
+
+    Returns:
+      Markdown: one table of accuracies (basic / limited view / all, with intervals) with a
+      column group per run, and one table of each claim's statistic and verdict per run.
+
+    Raises:
+      ValueError: a run without a ``claims`` section (an older jaxtrail report).
+    """
+    missing = [name for name, r in runs.items() if "claims" not in r]
+    if missing:
+        raise ValueError(f"results of {missing}: no 'claims' section (written by an older jaxtrail; rerun the report)")
+    names = list(runs)
+    readings = {n: ((runs[n].get("deviations") or {}).get("world") or {}).get("limited_view_aerial") for n in names}
+    label = {n: f"{n} ({readings[n]})" if readings[n] else n for n in names}
+    methods = list(dict.fromkeys(r["label"] for n in names for r in runs[n]["claims"]["accuracy"]))
+    by_run = {n: {r["label"]: r for r in runs[n]["claims"]["accuracy"]} for n in names}
+    acc_rows = []
+    for m in methods:
+        row = [m]
+        for n in names:
+            entry = by_run[n].get(m)
+            row += [_cell(entry[s]) if entry else "n/a" for s in ("basic", "limited", "all")]
+        acc_rows.append(row)
+    acc_header = ["method"] + [f"{label[n]}: {s}" for n in names for s in ("basic", "limited view", "all")]
+    ids = list(dict.fromkeys(r["id"] for n in names for r in runs[n]["claims"]["rows"]))
+    rows_by = {n: {r["id"]: r for r in runs[n]["claims"]["rows"]} for n in names}
+    claim_rows = []
+    for cid in ids:
+        first = next(rows_by[n][cid] for n in names if cid in rows_by[n])
+        row = [_texts(first)[0]]
+        for n in names:
+            r = rows_by[n].get(cid)
+            row += [_value(r), r["verdict"]] if r else ["n/a", "n/a"]
+        claim_rows.append(row)
+    claim_header = ["claim"] + [f"{label[n]}: {s}" for n in names for s in ("jaxtrail", "verdict")]
+    return "\n".join(["## The papers' claims across runs", "",
+                      "Accuracy (%) with 95% location intervals, fusion heads at threshold one:", "",
+                      table(acc_header, acc_rows), "", "Each claim's statistic [interval] and verdict:", "",
+                      table(claim_header, claim_rows)])

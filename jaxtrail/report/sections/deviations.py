@@ -10,7 +10,7 @@ import numpy as np
 
 from jaxtrail import paper
 from jaxtrail.report.context import RunData
-from jaxtrail.report.format import frac, ms, num
+from jaxtrail.report.format import frac, ms, num, pct
 
 
 def compute(run: RunData, choice: dict) -> dict:
@@ -32,7 +32,28 @@ def compute(run: RunData, choice: dict) -> dict:
         "dnn": dict(paper.DNN_HPARAMS),
         "effective_lambda": num(paper.DNN_HPARAMS["lambda"] * n_fusion) if n_fusion else None,
         "alexnet": dict(paper.ALEXNET),
+        "world": _world(run.inputs.world),
+        "drive": _drive((run.inputs.drive or {}).get("config")),
     }
+
+
+#: The world's knobs that shape which pairs each robot gets wrong (jaxtrail/world/config.py).
+WORLD_KNOBS = ("label_margin_deg", "shadow_density", "trail_width_range", "exposure_sigma", "bush_probability",
+               "bush_radius_range", "leaf_probability", "leaf_radius_range", "yaw_offsets_deg", "yaw_jitter_deg",
+               "limited_view_yaw_deg", "limited_view_aerial", "limited_view_max_trail_pixels")
+DRIVE_KNOBS = ("yaw_gain", "speed_gain", "min_speed", "margin_m", "max_heading_error_deg", "width_m")
+
+
+def _world(world) -> dict | None:
+    if not world:
+        return None
+    return {k: (list(world[k]) if isinstance(world[k], (list, tuple)) else world[k]) for k in WORLD_KNOBS if k in world}
+
+
+def _drive(config) -> dict | None:
+    if not config:
+        return None
+    return {k: config[k] for k in DRIVE_KNOBS if k in config}
 
 
 def render(results) -> str:
@@ -71,4 +92,39 @@ def render(results) -> str:
         f"- **Classifiers.** This profile uses {models}; the papers train AlexNet on images rescaled to "
         f"{alexnet['input_size']} x {alexnet['input_size']} (the `paper` profile).",
     ]
+    w = d.get("world")
+    if w:
+        items += [
+            "- **The world's calibration** (knobs of `jaxtrail/world/config.py`, chosen so that the two robots "
+            "fail on different pairs, as the papers' robots do; none is a label-dependent edit). Poses: the "
+            f"papers' headings {', '.join(f'{v:g}' for v in w['yaw_offsets_deg'])} degrees with "
+            f"{w['yaw_jitter_deg']:g} degrees of jitter, and no pose within {w['label_margin_deg']:g} degrees of a "
+            "class boundary (the papers' three headings put few samples there; our assumption). Trails "
+            f"{w['trail_width_range'][0]:g} to {w['trail_width_range'][1]:g} m wide; canopy shadow on "
+            f"{pct(w['shadow_density'], 0)}% of the ground; each camera's own exposure gain "
+            f"(log-normal, sigma {w['exposure_sigma']:g}); a bush in front of the ground robot on "
+            f"{pct(w['bush_probability'], 0)}% of the pairs (radius {w['bush_radius_range'][0]:g} to "
+            f"{w['bush_radius_range'][1]:g} m) and foliage by the drone's lens on {pct(w['leaf_probability'], 0)}% "
+            f"(radius {w['leaf_radius_range'][0]:g} to {w['leaf_radius_range'][1]:g} m).",
+            "- **Limited view.** The ground robot turns "
+            f"{w['limited_view_yaw_deg'][0]:g} to {w['limited_view_yaw_deg'][1]:g} degrees from the trail and a pair "
+            f"is kept only if its ground image shows at most {w['limited_view_max_trail_pixels']} trail pixels; "
+            + ("the aerial robot keeps a basic move-left / move-right pose to the same side and gives the label, as "
+               "SF-Cooper collected its set (the papers do not say how far the ground robot turned)."
+               if w["limited_view_aerial"] == "basic" else
+               "the aerial robot turns with it (`limited_view_aerial = \"turned\"`), which the papers did not do: "
+               "their drone kept a basic pose and saw the trail."),
+        ]
+    dr = d.get("drive")
+    if dr:
+        items.append(
+            "- **The closed loop's controller.** The papers' reactive controller turns "
+            f"{dr['yaw_gain']:g} rad/s per unit of P(MR) - P(ML) and drives {dr['speed_gain']:g} m/s per unit of "
+            f"P(GS) (at least {dr['min_speed']:g} m/s; the papers give no gains). A fused decision steers by the "
+            "one-hot of the head's class, a decision taken alone by the classifier's probabilities (the papers' "
+            "controller takes the SOFTMAX head's probabilities), which makes fused rows steer harder. The robot "
+            "travels blind under its previous command for at most one metre per decision, whatever the latency. A "
+            f"departure (an intervention) is a lateral offset beyond half the {dr['width_m']:g} m trail plus "
+            f"{dr['margin_m']:g} m, or a heading error beyond {dr['max_heading_error_deg']:g} degrees, so a robot "
+            "turned as far as a limited-view pose is reset at once.")
     return "\n".join(["## Deviations from the papers", "", *items])
