@@ -79,6 +79,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Literal
 
 from jaxtrail.checks import as_image_size
 
@@ -146,7 +147,7 @@ class WorldConfig:
     # The aerial robot of a limited-view pair (module docstring, limited view): "basic" keeps
     # it in a basic move-left / move-right pose, as the papers collected the set; "turned"
     # turns it with the ground robot.
-    limited_view_aerial: str = "basic"
+    limited_view_aerial: Literal["basic", "turned"] = "basic"
     # Scene geometry (static sizes).
     trail_segments: int = 64
     branch_segments: int = 16
