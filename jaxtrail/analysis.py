@@ -20,8 +20,10 @@ from jaxtrail.surface import _BATCHED_FIELDS, gated_surface, limited_location_in
 
 __all__ = [
     "DEFAULT_THRESHOLDS",
+    "THEOREM1_THRESHOLDS",
     "analyze_predictions",
     "choose_threshold",
+    "theorem1_condition",
     "theorem2_table",
     "threshold_grid",
 ]
@@ -39,7 +41,7 @@ DEFAULT_THRESHOLDS = threshold_grid(101)
 
 
 def choose_threshold(split: Mapping[str, np.ndarray], split_name: str, thresholds=None, *,
-                     smoothing: float = theory.EQ7_SMOOTHING) -> dict:
+                     smoothing: float = theory.EQ7_SMOOTHING, min_count: int = theory.EQ7_MIN_COUNT) -> dict:
     """The run's gate threshold: :func:`jaxtrail.theory.eq7_choice` on every pair of a split.
 
     Args:
@@ -47,15 +49,95 @@ def choose_threshold(split: Mapping[str, np.ndarray], split_name: str, threshold
       split_name: recorded as ``"split"`` in the result.
       thresholds: candidate thresholds (``None``: :data:`DEFAULT_THRESHOLDS`).
       smoothing: eq. 7's smoothing (docs/METHOD.md, threshold choice).
+      min_count: the least count of each of eq. 7's four counts at a candidate threshold
+        (docs/METHOD.md, threshold choice; 0 or 1: the interior rule alone).
 
     Returns:
       The JSON-ready choice (``threshold.json``).
     """
     thresholds = DEFAULT_THRESHOLDS if thresholds is None else np.asarray(thresholds, np.float64)
     correct = _first_argmax(np.asarray(split["ground_probs"])) == np.asarray(split["label"])
-    choice = theory.eq7_choice(split["ground_confidence"], correct, thresholds, smoothing=smoothing)
+    choice = theory.eq7_choice(split["ground_confidence"], correct, thresholds, smoothing=smoothing,
+                               min_count=min_count)
     choice["split"] = split_name
     return choice
+
+
+#: Thresholds of the Theorem 1 table beside the run's threshold and 1, by default (the nearest
+#: value of the surface's grid is used): at the eq. 7 threshold and at 1 the gate sends (nearly)
+#: every wrong ground decision, p_w = 0, and the theorem's condition holds trivially.
+THEOREM1_THRESHOLDS = (0.75, 0.85)
+
+
+def theorem1_condition(theorem1_rows: Sequence[Mapping[str, Any]], chosen: float,
+                       extra: Sequence[float] = THEOREM1_THRESHOLDS) -> dict:
+    """Theorem 1's condition ``p_w <= p_max`` against the measured ``H >= G``, row by row.
+
+    One row per Theorem 1 row (combo x subset) and threshold: the run's threshold
+    (``"chosen"``), each of ``extra`` at the nearest value of the row's thresholds
+    (``"extra"``; skipped where that is the chosen threshold or 1) and 1 (``"one"``).
+    A row is *trivial* where ``p_w = 0``: the gate sends every wrong ground decision, so
+    ``p_w <= p_max`` holds whatever the heads do and the condition predicts ``H >= G``
+    without testing anything. The condition is counted right or wrong only in the
+    other rows (docs/METHOD.md, Theorem 1).
+
+    Args:
+      theorem1_rows: ``theorems.json``'s ``theorem1`` rows (lists over ``threshold``).
+      chosen: the run's threshold (a value of the rows' thresholds).
+      extra: further thresholds.
+
+    Returns:
+      ``{"thresholds": {"chosen", "extra" (grid values used), "requested", "one"},
+      "rows": [...], "summary": {"n_rows", "n_trivial", "n_nontrivial", "n_right",
+      "n_wrong", "n_measured_gain", "n_measured_gain_nontrivial"}}``; each row has
+      ``combo``, ``locations``, ``which``, ``threshold``, ``G``, ``F``, ``p_w``,
+      ``p_c``, ``mu``, ``p_max``, ``H_measured``, ``H_papers``, ``H_two_rate``,
+      ``predicted_gain`` (``p_w <= p_max``), ``measured_gain`` (``H >= G``),
+      ``trivial`` and ``right`` (None where trivial).
+    """
+    rows, used = [], []
+    for row in theorem1_rows:
+        grid = np.asarray(row["threshold"], np.float64)
+        i_chosen = int(np.argmin(np.abs(grid - chosen)))
+        i_one = int(np.argmin(np.abs(grid - 1.0)))
+        picks = [("chosen", i_chosen)]
+        for t in extra:
+            i = int(np.argmin(np.abs(grid - float(t))))
+            if i not in (i_chosen, i_one) and i not in [j for _, j in picks]:
+                picks.append(("extra", i))
+        picks.append(("one", i_one))
+        if not used:
+            used = [float(grid[i]) for which, i in picks if which == "extra"]
+        for which, i in picks:
+            def at(key, i=i):
+                value = row[key][i]
+                return float("nan") if value is None else float(value)
+
+            G, F, p_w, p_max, H = (float(row["G"]), float(row["F"]), at("p_w"),
+                                   float(row["max_false_positive_rate"]), at("H_measured"))
+            trivial = bool(p_w == 0.0)
+            predicted, measured = bool(p_w <= p_max), bool(H >= G)
+            rows.append({
+                "combo": row["combo"], "locations": int(row["locations"]), "which": which,
+                "threshold": float(grid[i]), "G": G, "F": F, "p_w": p_w, "p_c": at("p_c"), "mu": at("mu"),
+                "p_max": p_max, "H_measured": H, "H_papers": at("H_papers"), "H_two_rate": at("H_two_rate"),
+                "predicted_gain": predicted, "measured_gain": measured, "trivial": trivial,
+                "right": None if trivial else bool(predicted == measured),
+            })
+    nontrivial = [r for r in rows if not r["trivial"]]
+    return {
+        "thresholds": {"chosen": float(chosen), "extra": used, "requested": [float(t) for t in extra], "one": 1.0},
+        "rows": rows,
+        "summary": {
+            "n_rows": len(rows),
+            "n_trivial": len(rows) - len(nontrivial),
+            "n_nontrivial": len(nontrivial),
+            "n_right": sum(bool(r["right"]) for r in nontrivial),
+            "n_wrong": sum(not r["right"] for r in nontrivial),
+            "n_measured_gain": sum(r["measured_gain"] for r in rows),
+            "n_measured_gain_nontrivial": sum(r["measured_gain"] for r in nontrivial),
+        },
+    }
 
 _REQUIRED_KEYS = ("label", "location", "limited_view", "ground_probs", "ground_confidence")
 
@@ -87,10 +169,29 @@ def _binomial_se(p: float, n: float) -> float:
     return float(np.sqrt(max(p * (1 - p), 0.0) / n)) if n > 0 else float("nan")
 
 
-def _theorem1_prediction(fusion_arrays, arrays, combos, threshold: float, limited_location) -> list[dict]:
+def _train_accuracy(manifest: Mapping[str, Any] | None) -> dict:
+    """``{combo: mean in-sample training accuracy over seeds}`` from the manifest (where recorded)."""
+    out = {}
+    for combo in (manifest or {}).get("combos", []):
+        values = combo.get("train_accuracy")
+        if values:
+            out[combo["name"]] = float(np.mean(values))
+    return out
+
+
+def _theorem1_prediction(fusion_arrays, arrays, combos, threshold: float, limited_location,
+                         manifest: Mapping[str, Any] | None = None) -> list[dict]:
     """Theorem 1 as a prediction: the gate's rates and the fusion accuracies on the
     fusion split (out-of-fold), with the ground accuracy G measured on the test split
-    (the theorem gives H from G), predict H on the test split; against H measured there."""
+    (the theorem gives H from G), predict H on the test split; against H measured there.
+
+    Each row also gives the heads' accuracies three ways, to show how much of the
+    prediction's error is the out-of-fold heads' smaller training sets: ``F`` (the
+    out-of-fold heads on the fusion split, each fitted on ``(k - 1) / k`` of its
+    locations, ``n_folds`` = k from the manifest), ``F_test`` (the final heads, fitted on
+    the whole fusion split, on the test split, mean over seeds) and ``train_accuracy``
+    (the final heads in sample on the whole fusion split, from the manifest; None where
+    absent)."""
     f_label = np.asarray(fusion_arrays["label"])
     f_conf = np.asarray(fusion_arrays["ground_confidence"], np.float32)
     f_ground_correct = _first_argmax(np.asarray(fusion_arrays["ground_probs"])) == f_label
@@ -99,6 +200,8 @@ def _theorem1_prediction(fusion_arrays, arrays, combos, threshold: float, limite
     t_conf = np.asarray(arrays["ground_confidence"], np.float32)
     t_ground_correct = _first_argmax(np.asarray(arrays["ground_probs"])) == t_label
     oof = _fused_rows(fusion_arrays, "oof__", combos, "fusion.npz")
+    n_folds = (manifest or {}).get("out_of_fold_folds")
+    train_accuracy = _train_accuracy(manifest)
     rows = []
     for combo in combos:
         if combo["name"] not in oof:
@@ -127,6 +230,9 @@ def _theorem1_prediction(fusion_arrays, arrays, combos, threshold: float, limite
                 "se_measured": se_measured, "se_predicted": se_predicted,
                 "error": predicted - h, "z": (predicted - h) / se if se > 0 else None,
                 "papers_error": papers - h,
+                "n_folds": None if n_folds is None else int(n_folds),
+                "F_test": float(np.mean(measured.F)),
+                "train_accuracy": train_accuracy.get(combo["name"]),
             })
     return rows
 
@@ -175,6 +281,8 @@ def analyze_predictions(
     fusion_arrays: Mapping[str, np.ndarray] | None = None,
     threshold_choice: Mapping[str, Any] | None = None,
     latency: Mapping[str, Any] | None = None,
+    theorem1_thresholds: Sequence[float] = THEOREM1_THRESHOLDS,
+    eq7_min_count: int = theory.EQ7_MIN_COUNT,
 ) -> dict[str, dict]:
     """The surface, the theorem tables and the threshold of a fusion stage's output.
 
@@ -194,6 +302,10 @@ def analyze_predictions(
       latency: the latency stage's ``summary.json`` (``kinds``: per input kind ``l_g``,
         ``l_extra``, ``l_f`` = the measured always-fusing mean, ``mu``, ``gated_mean``),
         or None: Theorem 2 with the papers' l_g and l_f and this run's mu.
+      theorem1_thresholds: thresholds of Theorem 1's condition rows beside the chosen one
+        and 1 (nearest surface value; :func:`theorem1_condition`).
+      eq7_min_count: eq. 7's least count, where the threshold is chosen here (no
+        ``threshold_choice``).
 
     Returns:
       ``{"surface": ..., "theorems": ..., "threshold": ...}``, each a JSON-ready dict
@@ -231,8 +343,8 @@ def analyze_predictions(
 
     # The run's one threshold (DL-Cooper eq. 7), chosen on the heads' training split.
     if threshold_choice is None:
-        threshold_choice = (choose_threshold(fusion_arrays, "fusion") if fusion_arrays is not None
-                            else choose_threshold(arrays, "test"))
+        threshold_choice = (choose_threshold(fusion_arrays, "fusion", min_count=eq7_min_count)
+                            if fusion_arrays is not None else choose_threshold(arrays, "test", min_count=eq7_min_count))
     chosen = float(threshold_choice["threshold"])
     # The surface always holds the chosen threshold and 1 (Table 3: every pair fused).
     thresholds = np.unique(np.concatenate([thresholds, [chosen, 1.0]]))
@@ -310,7 +422,7 @@ def analyze_predictions(
 
     prediction = []
     if fusion_arrays is not None:
-        prediction = _theorem1_prediction(fusion_arrays, arrays, combos, chosen, limited_location)
+        prediction = _theorem1_prediction(fusion_arrays, arrays, combos, chosen, limited_location, manifest)
 
     return {
         "surface": {
@@ -324,6 +436,7 @@ def analyze_predictions(
         },
         "theorems": {
             "theorem1": theorem1_rows,
+            "theorem1_condition": theorem1_condition(theorem1_rows, chosen, theorem1_thresholds),
             "theorem1_prediction": prediction,
             "theorem1_paper_check": {
                 "G": paper.THEOREM1_EXAMPLE["G"],

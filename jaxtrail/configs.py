@@ -147,7 +147,7 @@ class FusionConfig:
     heads: tuple[HeadName, ...] = ("svm", "softmax", "dnn")
     inputs: tuple[InputKind, ...] = ("decision", "feature")  # decision: 3+3 probabilities; feature: both vectors
     seeds: int = 5  # seeds per (head, input)
-    out_of_fold_folds: int = 2  # location folds of the out-of-fold predictions (Theorem 1's prediction)
+    out_of_fold_folds: int = 5  # location folds of the out-of-fold predictions (Theorem 1's prediction)
     svm: SVMConfig = SVMConfig()
     softmax: SoftmaxConfig = SoftmaxConfig()
     dnn: DNNSection = DNNSection()
@@ -186,16 +186,27 @@ class FusionConfig:
 
 @dataclass(frozen=True)
 class AnalysisConfig:
-    """The accuracy/threshold surface and the run's one threshold choice (eq. 7)."""
+    """The accuracy/threshold surface, the run's one threshold choice (eq. 7) and Theorem 1's extra rows."""
 
     threshold_steps: int = 101  # thresholds 0..1 in this many even steps (101: a step of 0.01)
     eq7_smoothing: float = 0.5  # pseudo-count added to eq. 7's counts (docs/METHOD.md, threshold choice)
+    eq7_min_count: int = 5  # eq. 7 candidates: correct/wrong sent/kept each >= this (0 or 1: interior only)
+    theorem1_thresholds: tuple[float, ...] = (0.75, 0.85)  # Theorem 1 rows beside eq. 7's and 1 (nearest grid value)
 
     def __post_init__(self):
         if int(self.threshold_steps) != self.threshold_steps or self.threshold_steps < 2:
             raise ValueError(f"analysis.threshold_steps: must be an integer >= 2, got {self.threshold_steps!r}")
         if not self.eq7_smoothing >= 0:
             raise ValueError(f"analysis.eq7_smoothing: must be >= 0, got {self.eq7_smoothing!r}")
+        if isinstance(self.eq7_min_count, bool) or int(self.eq7_min_count) != self.eq7_min_count \
+                or self.eq7_min_count < 0:
+            raise ValueError(f"analysis.eq7_min_count: must be an integer >= 0, got {self.eq7_min_count!r}")
+        values = (self.theorem1_thresholds,) if isinstance(self.theorem1_thresholds, (int, float)) \
+            else tuple(self.theorem1_thresholds)
+        bad = [t for t in values if not 0.0 <= t <= 1.0]
+        if bad:
+            raise ValueError(f"analysis.theorem1_thresholds: thresholds must be in [0, 1], got {bad}")
+        object.__setattr__(self, "theorem1_thresholds", tuple(float(t) for t in values))
 
     def thresholds(self):
         from jaxtrail import analysis

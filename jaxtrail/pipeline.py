@@ -244,7 +244,7 @@ def _analyze_stage(stages, cfg: RunConfig, predictions, latency) -> Path:
 
     def fn(folder: Path):
         analyze_dir(str(predictions), str(folder), thresholds=cfg.analysis.thresholds(),
-                    latency_summary=str(latency / "summary.json"), log=stages.log)
+                    latency_summary=str(latency / "summary.json"), log=stages.log, analysis_cfg=cfg.analysis)
 
     return stages.run("analyze", stage_config(cfg, "analyze"), [predictions, latency], fn)
 

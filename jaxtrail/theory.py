@@ -42,6 +42,7 @@ import numpy as np
 from jaxtrail.gate import fuse_mask, gate_confidence
 
 __all__ = [
+    "EQ7_MIN_COUNT",
     "EQ7_SMOOTHING",
     "GateRates",
     "eq7_choice",
@@ -58,6 +59,11 @@ __all__ = [
 
 #: Added to each of eq. 7's four counts by default (Haldane-Anscombe); see select_threshold.
 EQ7_SMOOTHING = 0.5
+
+#: The least number of decisions each of eq. 7's four counts (correct sent, correct kept, wrong
+#: sent, wrong kept) needs at a candidate threshold, by default; 0 and 1 are the interior rule
+#: ``0 < CL < 1``, ``0 < WL < 1`` (docs/METHOD.md, threshold choice). See select_threshold.
+EQ7_MIN_COUNT = 5
 
 
 def _is_concrete(x) -> bool:
@@ -339,17 +345,29 @@ def _first_max(values):
     return jnp.min(jnp.where(values == jnp.max(values), jnp.arange(values.shape[0]), values.shape[0]))
 
 
-@jax.jit
-def _eq7(confidence, correct, thresholds, mask, smoothing):
-    """``(f_curve, CL, WL, interior)`` over the thresholds, each ``[T]``."""
+def _eq7_counts(confidence, correct, thresholds, mask):
+    """``(c, w, n_correct, n_wrong)``: correct / wrong samples sent at each threshold ``[T]``
+    (float32; ``psi < t``, strict, everything at ``t >= 1``) and the two totals."""
     correct = correct & mask
     wrong = (~correct) & mask
     n_correct = jnp.sum(correct).astype(jnp.float32)
     n_wrong = jnp.sum(wrong).astype(jnp.float32)
-    # CL(t) / WL(t) = fraction of correct / wrong ground samples the gate sends at t
-    # (psi < t, strict); 0 for an empty class.
     c = _count_below(confidence, correct, thresholds).astype(jnp.float32)
     w = _count_below(confidence, wrong, thresholds).astype(jnp.float32)
+    return c, w, n_correct, n_wrong
+
+
+@jax.jit
+def _eq7(confidence, correct, thresholds, mask, smoothing, min_count):
+    """``(f_curve, CL, WL, interior, supported, c, w)`` over the thresholds, each ``[T]``.
+
+    ``interior``: ``0 < c < n_c`` and ``0 < w < n_w``; ``supported``: each of the four
+    counts ``c``, ``n_c - c``, ``w``, ``n_w - w`` is at least ``max(min_count, 1)``
+    (so ``min_count`` 0 or 1 gives ``interior``).
+    """
+    c, w, n_correct, n_wrong = _eq7_counts(confidence, correct, thresholds, mask)
+    # CL(t) / WL(t) = fraction of correct / wrong ground samples the gate sends at t
+    # (psi < t, strict); 0 for an empty class.
     cl = _safe_divide(c, n_correct, 0.0)
     wl = _safe_divide(w, n_wrong, 0.0)
     # With smoothing s > 0, each count gets +s (the Haldane-Anscombe correction of an odds
@@ -367,20 +385,27 @@ def _eq7(confidence, correct, thresholds, mask, smoothing):
     )
     # Where the gate sends some but not all of each kind, f is finite as written.
     interior = (c > 0) & (c < n_correct) & (w > 0) & (w < n_wrong)
-    return f_curve, cl, wl, interior
+    # Where each of the four counts holds at least k decisions (k = 1: interior).
+    k = jnp.maximum(min_count, 1).astype(jnp.float32)
+    supported = (c >= k) & (n_correct - c >= k) & (w >= k) & (n_wrong - w >= k)
+    return f_curve, cl, wl, interior, supported, c, w
 
 
-def _choose(f_curve, interior):
-    """The first maximum of ``f`` among interior thresholds (all of them if none is)."""
-    candidates = jnp.where(jnp.any(interior), interior, jnp.ones_like(interior))
+def _candidates(interior, supported):
+    """The thresholds eq. 7 chooses among: ``supported`` ones, else ``interior`` ones, else all."""
+    return jnp.where(jnp.any(supported), supported, jnp.where(jnp.any(interior), interior, jnp.ones_like(interior)))
+
+
+def _choose(f_curve, candidates):
+    """The first maximum of ``f`` among the candidate thresholds."""
     return _first_max(jnp.where(candidates, f_curve, -jnp.inf))
 
 
 @jax.jit
-def _select_threshold(confidence, correct, thresholds, mask, smoothing, interior_only):
-    f_curve, _, _, interior = _eq7(confidence, correct, thresholds, mask, smoothing)
-    interior = jnp.where(interior_only, interior, jnp.ones_like(interior))
-    return thresholds[_choose(f_curve, interior)], f_curve
+def _select_threshold(confidence, correct, thresholds, mask, smoothing, interior_only, min_count):
+    f_curve, _, _, interior, supported, _, _ = _eq7(confidence, correct, thresholds, mask, smoothing, min_count)
+    candidates = jnp.where(interior_only, _candidates(interior, supported), jnp.ones_like(interior))
+    return thresholds[_choose(f_curve, candidates)], f_curve
 
 
 def _eq7_arguments(confidence, correct, thresholds, mask, smoothing):
@@ -407,8 +432,14 @@ def _eq7_arguments(confidence, correct, thresholds, mask, smoothing):
     return confidence, correct, thresholds, mask
 
 
+def _check_min_count(min_count) -> int:
+    if isinstance(min_count, bool) or int(min_count) != min_count or min_count < 0:
+        raise ValueError(f"min_count must be an integer >= 0, got {min_count!r}")
+    return int(min_count)
+
+
 def select_threshold(confidence, correct, thresholds, *, mask=None, smoothing: float = EQ7_SMOOTHING,
-                     interior_only: bool = True):
+                     interior_only: bool = True, min_count: int = EQ7_MIN_COUNT):
     """DL-Cooper's threshold choice (eq. 7): the ``t`` maximising ``f(t)``.
 
     ``f(t) = (1 - CL(t)) WL(t) / (CL(t) (1 - WL(t)))``, the odds that a wrong ground
@@ -427,16 +458,22 @@ def select_threshold(confidence, correct, thresholds, *, mask=None, smoothing: f
       smoothing: ``s`` added to each of the four counts (Haldane-Anscombe; default
         0.5), which ranks thresholds by their evidence instead of letting a single
         sample decide; 0 is eq. 7 exactly.
-      interior_only: choose only among thresholds with ``0 < CL < 1`` and
-        ``0 < WL < 1`` (default), where eq. 7 is finite as written; elsewhere the
-        gate sends none or all of one kind and separates nothing measurable. If no
-        threshold qualifies, every threshold is a candidate.
+      interior_only: choose only among thresholds where the gate's step is supported
+        (default): each of the four counts (correct sent ``c``, correct kept
+        ``n_c - c``, wrong sent ``w``, wrong kept ``n_w - w``) holds at least
+        ``max(min_count, 1)`` decisions. If none qualifies, among the interior
+        thresholds (``0 < CL < 1`` and ``0 < WL < 1``, where eq. 7 is finite as
+        written); if none of those either, every threshold is a candidate. False:
+        every threshold is a candidate.
+      min_count: the least count above (docs/METHOD.md, threshold choice); 0 and 1
+        are the interior rule alone, under which the one wrong decision with the
+        highest psi can set the threshold.
 
     Returns:
       ``(best_threshold, f_curve)``: a float32 scalar and ``Float[Array, "t"]``.
     """
     confidence, correct, thresholds, mask = _eq7_arguments(confidence, correct, thresholds, mask, smoothing)
-    args = (jnp.float32(smoothing), jnp.asarray(bool(interior_only)))
+    args = (jnp.float32(smoothing), jnp.asarray(bool(interior_only)), jnp.int32(_check_min_count(min_count)))
     if confidence.ndim > 1:
         batched = jax.vmap(lambda c, k, m: _select_threshold(c, k, thresholds, m, *args))
         flat = batched(
@@ -455,48 +492,122 @@ def _json_floats(x) -> list:
     return [None if not np.isfinite(v) else round(float(v), 7) for v in arr]
 
 
-def eq7_choice(confidence, correct, thresholds, *, mask=None, smoothing: float = EQ7_SMOOTHING) -> dict:
-    """Eq. 7 both ways, exact and smoothed, restricted to interior thresholds.
+def _neighbours(grid: np.ndarray, sent: np.ndarray, wrong_sent: np.ndarray, index: int) -> dict:
+    """The decisions between ``grid[index]`` and the grid values on either side of it.
+
+    ``previous``: the decisions the chosen threshold sends and the next smaller grid value
+    keeps (``t_prev <= psi < t``); ``next``: those it keeps and the next larger one sends
+    (``t <= psi < t_next``, or every kept decision when ``t_next >= 1``). Each is
+    ``{"threshold", "n_decisions", "n_wrong"}``, or None at an end of the grid.
+    """
+    t = grid[index]
+    out = {}
+    for side, others in (("previous", np.flatnonzero(grid < t)), ("next", np.flatnonzero(grid > t))):
+        if others.size == 0:
+            out[side] = None
+            continue
+        j = int(others[np.argmax(grid[others])] if side == "previous" else others[np.argmin(grid[others])])
+        out[side] = {"threshold": round(float(grid[j]), 7), "n_decisions": int(abs(sent[j] - sent[index])),
+                     "n_wrong": int(abs(wrong_sent[j] - wrong_sent[index]))}
+    return out
+
+
+def _edge(grid: np.ndarray, candidates: np.ndarray, index: int) -> str | None:
+    """``"upper"`` / ``"lower"`` where ``grid[index]`` is the largest / smallest candidate
+    threshold (the bound the candidate rule draws, not an interior maximum of f, then sets
+    the choice), else None."""
+    values = grid[candidates]
+    if values.size > 1 and grid[index] == values.max():
+        return "upper"
+    if values.size > 1 and grid[index] == values.min():
+        return "lower"
+    return None
+
+
+def eq7_choice(confidence, correct, thresholds, *, mask=None, smoothing: float = EQ7_SMOOTHING,
+               min_count: int = EQ7_MIN_COUNT) -> dict:
+    """Eq. 7 both ways, exact and smoothed, among the thresholds with enough support.
 
     The one threshold choice of a run: the pipeline calls this once, on the fusion
-    split, and uses ``threshold`` (the smoothed choice) everywhere.
+    split, and uses ``threshold`` (the smoothed choice) everywhere. Candidates are as in
+    :func:`select_threshold` (``interior_only=True``): each of the four counts at least
+    ``max(min_count, 1)``, else the interior thresholds, else all; ``min_count`` 0 or 1
+    is the interior rule alone, reported beside the choice as ``threshold_interior``.
 
     Args:
       confidence, correct, thresholds, mask: as :func:`select_threshold` (one set).
       smoothing: the smoothing of the choice that is used (> 0).
+      min_count: the least count of each of eq. 7's four counts at a candidate (>= 0).
 
     Returns:
       A JSON-ready dict: ``threshold`` (used: the smoothed choice), ``threshold_exact``
-      (eq. 7 as written), ``smoothing``, ``thresholds``, ``f`` and ``f_exact`` (the two
-      curves; infinities as None), ``CL``, ``WL``, ``interior`` (bool list),
-      ``n_interior``, ``n_correct``, ``n_wrong`` and ``share_psi_one`` (the fraction
-      of samples with ``psi >= 1``, which only ``t >= 1`` sends).
+      (eq. 7 as written, same candidates), ``threshold_interior`` (the smoothed choice
+      under the interior rule alone, ``min_count`` 1), ``smoothing``, ``min_count``,
+      ``candidates`` (bool list), ``n_candidates``, ``candidate_rule`` (``"min_count"``,
+      or the fallback used: ``"interior"``, ``"all"``), ``thresholds``, ``f`` and
+      ``f_exact`` (the two curves; infinities as None), ``CL``, ``WL``, ``correct_sent``
+      and ``wrong_sent`` (counts per threshold), ``interior`` (bool list),
+      ``n_interior``, ``n_correct``, ``n_wrong``, ``wrong_kept`` / ``wrong_sent_at_choice``
+      (at the threshold used), ``edge`` (``"upper"`` / ``"lower"`` where the threshold used is
+      the largest / smallest candidate, else None), ``note`` (says so, and says where the threshold
+      keeps at most one wrong decision; else None), ``neighbours`` (the decisions between the threshold used
+      and the grid values either side, :func:`_neighbours`) and ``share_psi_one`` (the
+      fraction of samples with ``psi >= 1``, which only ``t >= 1`` sends).
     """
     if not smoothing > 0:
         raise ValueError(f"smoothing must be > 0 for the choice that is used, got {smoothing}")
+    min_count = _check_min_count(min_count)
     confidence, correct, thresholds, mask = _eq7_arguments(confidence, correct, thresholds, mask, smoothing)
     if confidence.ndim != 1:
         raise ValueError(f"eq7_choice: confidence must be a vector [n], got shape {confidence.shape}")
-    f_smooth, cl, wl, interior = _eq7(confidence, correct, thresholds, mask, jnp.float32(smoothing))
-    f_exact = _eq7(confidence, correct, thresholds, mask, jnp.float32(0.0))[0]
-    used, exact = int(_choose(f_smooth, interior)), int(_choose(f_exact, interior))
+    f_smooth, cl, wl, interior, supported, c, w = _eq7(confidence, correct, thresholds, mask, jnp.float32(smoothing),
+                                                       jnp.int32(min_count))
+    f_exact = _eq7(confidence, correct, thresholds, mask, jnp.float32(0.0), jnp.int32(min_count))[0]
+    candidates = _candidates(interior, supported)
+    used, exact = int(_choose(f_smooth, candidates)), int(_choose(f_exact, candidates))
+    old = int(_choose(f_smooth, _candidates(interior, interior)))
     grid = np.asarray(thresholds, np.float64)
     correct_in = np.asarray(correct & mask)
+    n_wrong = int(np.asarray(mask).sum() - correct_in.sum())
+    c, w = np.asarray(c, np.int64), np.asarray(w, np.int64)
+    rule = "min_count" if np.any(np.asarray(supported)) else "interior" if np.any(np.asarray(interior)) else "all"
+    k = max(min_count, 1)
+    edge, kept = _edge(grid, np.asarray(candidates), used), n_wrong - int(w[used])
+    notes = []
+    if edge is not None:
+        notes.append(f"the {'largest' if edge == 'upper' else 'smallest'} candidate: the candidate rule "
+                     f"({rule}, least count {k}), not a maximum of f inside the candidates, sets the threshold")
+    if kept <= 1 < n_wrong:
+        notes.append(f"it keeps {kept} wrong decision(s): one decision sets the threshold")
     return {
         "threshold": round(float(grid[used]), 7),
         "threshold_exact": round(float(grid[exact]), 7),
+        "threshold_interior": round(float(grid[old]), 7),
         "used": "smoothed",
         "smoothing": float(smoothing),
-        "rule": "f(t) = (1-CL)WL / (CL(1-WL)) over thresholds with 0 < CL < 1 and 0 < WL < 1; the smoothed "
-                "curve adds `smoothing` to each count (Haldane-Anscombe); the first maximum is chosen",
+        "min_count": min_count,
+        "rule": f"f(t) = (1-CL)WL / (CL(1-WL)) over the thresholds where each of the four counts (correct sent, "
+                f"correct kept, wrong sent, wrong kept) is at least {k} (if none: 0 < CL < 1 and 0 < WL < 1; if none: "
+                "all); the smoothed curve adds `smoothing` to each count (Haldane-Anscombe); the first maximum is "
+                "chosen",
+        "candidate_rule": rule,
+        "candidates": [bool(v) for v in np.asarray(candidates)],
+        "n_candidates": int(np.sum(np.asarray(candidates))),
         "thresholds": _json_floats(grid),
         "f": _json_floats(f_smooth),
         "f_exact": _json_floats(f_exact),
         "CL": _json_floats(cl),
         "WL": _json_floats(wl),
+        "correct_sent": c.tolist(),
+        "wrong_sent": w.tolist(),
         "interior": [bool(v) for v in np.asarray(interior)],
         "n_interior": int(np.sum(np.asarray(interior))),
         "share_psi_one": float(np.mean(np.asarray(confidence)[np.asarray(mask)] >= 1.0)) if np.any(mask) else 0.0,
         "n_correct": int(correct_in.sum()),
-        "n_wrong": int(np.asarray(mask).sum() - correct_in.sum()),
+        "n_wrong": n_wrong,
+        "edge": edge,
+        "note": "; ".join(notes) or None,
+        "wrong_sent_at_choice": int(w[used]),
+        "wrong_kept": kept,
+        "neighbours": _neighbours(grid, c + w, w, used),
     }

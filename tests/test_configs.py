@@ -89,6 +89,11 @@ def test_each_stage_key_hashes_only_its_own_sections():
     assert changed({"fusion.softmax.l2": 0.1}) == ["fuse"]
     assert changed({"classifier.train.epochs": 2}) == ["train_ground", "train_aerial"]
     assert changed({"analysis.eq7_smoothing": 1.0}) == ["fuse", "analyze"]
+    # The fuse stage chooses eq. 7's threshold and records the analysis section for analyze; the
+    # folds of the out-of-fold predictions are the fuse stage's alone.
+    assert changed({"analysis.eq7_min_count": 1}) == ["fuse", "analyze"]
+    assert changed({"analysis.theorem1_thresholds": (0.7,)}) == ["fuse", "analyze"]
+    assert changed({"fusion.out_of_fold_folds": 2}) == ["fuse"]
     assert changed({"latency.decisions": 10}) == ["latency"]
     assert changed({"drive.episodes": 3, "drive.latency": "papers"}) == ["drive"]
     assert changed({"out": "elsewhere", "progress": False}) == []
@@ -122,3 +127,26 @@ def test_help_lists_every_config_field(capsys):
     missing = [p for p in paths if "--" + p.replace("_", "-") not in text]
     assert not missing, missing
     assert "\u2500" not in text and "\x1b[" not in text  # plain text: no box drawing, no colour codes
+
+
+def test_theorem1_eq7_and_fold_fields():
+    from jaxtrail import analysis, theory
+
+    cfg = configs.quick()
+    # The defaults are the library's own (one home for each number).
+    assert cfg.analysis.eq7_min_count == theory.EQ7_MIN_COUNT == 5
+    assert cfg.analysis.theorem1_thresholds == analysis.THEOREM1_THRESHOLDS == (0.75, 0.85)
+    assert cfg.fusion.out_of_fold_folds == configs.paper_profile().fusion.out_of_fold_folds == 5
+    assert configs.AnalysisConfig(theorem1_thresholds=[0.7]).theorem1_thresholds == (0.7,)
+    assert configs.AnalysisConfig(eq7_min_count=0).eq7_min_count == 0  # the interior rule, as 1
+    for field, value, message in (("eq7_min_count", -1, "eq7_min_count: must be an integer >= 0"),
+                                  ("eq7_min_count", 2.5, "eq7_min_count: must be an integer >= 0"),
+                                  ("theorem1_thresholds", (0.5, 1.5), r"theorem1_thresholds: .* \[1.5\]")):
+        with pytest.raises(ValueError, match=message):
+            configs.AnalysisConfig(**{field: value})
+    with pytest.raises(ValueError, match="out_of_fold_folds: must be >= 2"):
+        configs.FusionConfig(out_of_fold_folds=1)
+    again = reproduce.parse(["--analysis.eq7-min-count", "2", "--analysis.theorem1-thresholds", "0.7", "0.8",
+                             "--fusion.out-of-fold-folds", "3"])
+    assert again.analysis.eq7_min_count == 2 and again.analysis.theorem1_thresholds == (0.7, 0.8)
+    assert again.fusion.out_of_fold_folds == 3

@@ -19,6 +19,7 @@ RANKS = {
     "jaxtrail.report.format": 0,
     "jaxtrail.report.inputs": 0,
     "jaxtrail.report.context": 1,
+    "jaxtrail.report.intervals": 1.5,  # the location-bootstrap intervals the sections share
     "jaxtrail.report.sections": 2,  # the package and each section module
     "jaxtrail.report.build": 3,
     "jaxtrail.report.write": 4,

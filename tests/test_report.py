@@ -231,9 +231,10 @@ def test_files_written_and_json_strict(run):
 
 # Where each section's numbers may come from: its own part of results.json (plus the figures'
 # captions it embeds). Long curves are left out: 101 values explain almost any number.
-SECTION_SOURCES = {"overview": ("overview",), "table3": ("table3",), "error_overlap": ("error_overlap", "table3"),
-                   "confusion": ("confusion",), "limited_view": ("limited_view",),
+SECTION_SOURCES = {"overview": ("overview",), "claims": ("claims",), "table3": ("table3",),
+                   "error_overlap": ("error_overlap", "table3"), "confusion": ("confusion",), "limited_view": ("limited_view",),
                    "threshold_surface": ("threshold_surface",), "threshold_choice": ("threshold_choice",),
+                   "confidence": ("confidence",),
                    "theorem1": ("theorem1", "overview"), "theorem2": ("theorem2",), "latency": ("latency",),
                    "samples": ("samples",), "deviations": ("deviations",), "closed_loop": ("closed_loop",)}
 
@@ -344,7 +345,8 @@ def test_theorems_and_latency(run):
     t1 = results["theorem1"]
     assert t1["summary"]["max_two_rate_error"] < 1e-5  # the exact split is an identity (a check, not a result)
     assert t1["paper_check"]["max_false_positive_rate"] == pytest.approx(0.852, abs=5e-4)
-    assert {r["which"] for r in t1["rows"]} == {"chosen", "one"}
+    assert {r["which"] for r in t1["rows"]} == {"chosen", "extra", "one"}
+    assert t1["summary"]["n_trivial"] + t1["summary"]["n_nontrivial"] == t1["summary"]["n_rows"]
     # The papers' p is p_w, the rate of wrong ground decisions not sent.
     assert all(r["p"] == r["p_w"] for r in t1["rows"])
     # Theorem 1 as a prediction: rates from the fusion split's out-of-fold decisions, at the one threshold.
@@ -485,3 +487,25 @@ def test_experiment_scripts(run, script, tmp_path, monkeypatch, capsys):
         assert f"](../figures/{name})" in table.read_text()
     if script.startswith("fig_"):
         assert os.listdir(tmp_path / "figures")
+
+
+def test_deviations_name_the_worlds_calibration_and_the_controller(run):
+    import dataclasses
+
+    from jaxtrail import configs, world
+    from jaxtrail.report.sections import deviations
+
+    results = json.loads((run["out"] / "results.json").read_text())
+    d = results["deviations"]
+    d["world"] = deviations._world(dataclasses.asdict(world.WorldConfig()))
+    d["drive"] = deviations._drive(dataclasses.asdict(configs.DriveConfig()))
+    text = report.render_section(results, "deviations")
+    assert "no pose within 6 degrees of a class boundary" in text
+    assert "foliage by the drone's lens on 25%" in text and "a bush in front of the ground robot on 30%" in text
+    assert "the aerial robot keeps a basic move-left / move-right pose" in text
+    assert "heading error beyond 60 degrees" in text and "one-hot of the head's class" in text
+    values = np.asarray(_short_leaves(d) + [0.0])
+    missing = [t for t in numbers_in(text) if not explained(t, values)]
+    assert not missing, missing
+    d["world"]["limited_view_aerial"] = "turned"
+    assert "which the papers did not do" in report.render_section(results, "deviations")

@@ -8,6 +8,8 @@ predictions, so the manifest's ``train_split`` can be checked against what happe
 
 import json
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -145,3 +147,98 @@ def test_bad_features_are_named_by_file_and_key(features, tmp_path, key, change,
                            log=lambda m: None)
     assert "fusion.npz" in str(err.value)
     assert not (tmp_path / "pred" / "manifest.json").exists()
+
+
+def test_five_location_folds_of_the_quick_fusion_split():
+    # The quick preset's fusion split: 30 basic locations (ids 92..121) and 6 limited-view ones
+    # (122..127), 30 / 40 pairs each. Folds alternate by location id, so each of the 5 folds gets
+    # 6 basic locations and at least one limited-view location (fold 0 two).
+    from jaxtrail import fusion, world
+
+    preset = world.PRESETS["quick"]
+    spec, first = preset.splits["fusion"], preset.location_offset("fusion")
+    basic = np.repeat(np.arange(first, first + spec.basic_locations), spec.basic_pairs_per_location)
+    limited_ids = np.arange(first + spec.basic_locations, first + spec.basic_locations + spec.limited_locations)
+    limited = np.repeat(limited_ids, spec.limited_pairs_per_location)
+    split = {"location": np.concatenate([basic, limited]).astype(np.int32),
+             "limited_view": np.concatenate([np.zeros(basic.size, bool), np.ones(limited.size, bool)])}
+    assert configs.FusionConfig().out_of_fold_folds == 5
+    fold = fusion.fold_of_groups(split["location"], 5)
+    assert sorted(np.unique(fold).tolist()) == [0, 1, 2, 3, 4]
+    for loc in np.unique(split["location"]):  # each location in exactly one fold
+        assert np.unique(fold[split["location"] == loc]).size == 1
+    messages = []
+    folds = fuse.out_of_fold_folds(split, configs.FusionConfig(), "fusion.npz", log=messages.append)
+    assert folds["folds"] == folds["requested"] == 5
+    assert folds["locations"] == [8, 7, 7, 7, 7] and sum(folds["locations"]) == 36
+    assert folds["limited_view_locations"] == [2, 1, 1, 1, 1]
+    assert sum(folds["pairs"]) == split["location"].size and not messages
+    # Fewer locations than folds: as many folds as locations, logged; a fold without a
+    # limited-view location is logged too.
+    few = {"location": np.repeat(np.arange(4), 5), "limited_view": np.repeat([False, False, False, True], 5)}
+    folds = fuse.out_of_fold_folds(few, configs.FusionConfig(), "fusion.npz", log=messages.append)
+    assert folds["folds"] == 4 and folds["limited_view_locations"] == [0, 0, 0, 1]
+    assert any("4 locations; 4 out-of-fold folds instead of 5" in m for m in messages)
+    assert any("fold(s) [0, 1, 2] of 4 hold no limited-view location" in m for m in messages)
+    with pytest.raises(ValueError, match="at least two locations"):
+        fuse.out_of_fold_folds({"location": np.zeros(5), "limited_view": np.zeros(5, bool)}, configs.FusionConfig(),
+                               "fusion.npz")
+
+
+def _lookup_head():
+    """A head that remembers its training inputs: it predicts a training sample's label, and
+    class ML (0) for an input it never saw."""
+    from jaxtrail.fusion.head import Convergence, make_head
+
+    def fit_with_info(key, inputs, labels, hparams=None):
+        return (inputs[0], labels), None
+
+    def predict(params, inputs):
+        seen, labels = params
+        same = jnp.all(inputs[0][:, None, :] == seen[None, :, :], axis=-1)  # [m, n]
+        found = jnp.any(same, axis=1)
+        label = labels[jnp.argmax(same, axis=1)]
+        return jax.nn.one_hot(jnp.where(found, label, 0), 3)
+
+    return make_head("lookup", init=lambda key, dims, hparams=None: None, fit_with_info=fit_with_info,
+                     predict=predict, default_hparams=lambda: None,
+                     convergence=lambda info, hparams: Convergence(jnp.int32(0), jnp.float32(0), jnp.bool_(True)),
+                     uses_key=False, scores_are_probabilities=True)
+
+
+def test_out_of_fold_predictions_never_see_the_sample():
+    from jaxtrail import fusion
+
+    n = 66
+    rng = np.random.default_rng(0)
+    inputs = (rng.random((n, 2), dtype=np.float32), rng.random((n, 3), dtype=np.float32))
+    labels = (1 + np.arange(n) % 2).astype(np.int32)  # never ML, the lookup head's "not seen"
+    groups = np.arange(n) // 6  # 11 locations: fold 0 holds 3 (18 pairs), folds 1-4 two (12, one vmapped fit)
+    head = _lookup_head()
+    for batch in (True, False):
+        pred = fusion.out_of_fold_predictions(jax.random.key(0), head, inputs, labels, groups, n_folds=5,
+                                              batch_folds=batch)
+        # Every sample was predicted by a fit without its location: none was found.
+        assert pred.shape == (n,) and np.all(pred == 0)
+    # In sample the same head finds every sample (the check is not vacuous).
+    scores, *_ = fusion.fit_predict(jax.random.key(0), head, inputs, labels, inputs, num_seeds=1)
+    assert np.all(scores[0].argmax(1) == labels)
+
+
+def test_fuse_records_folds_min_count_and_the_analysis_section(features, tmp_path):
+    root, _, _ = features
+    out = tmp_path / "pred"
+    analysis_cfg = configs.AnalysisConfig(eq7_min_count=2, theorem1_thresholds=(0.8,))
+    fuse.fuse_features(str(root), str(out), configs.FusionConfig(heads=("softmax",), inputs=("decision",), seeds=1),
+                       analysis_cfg, log=lambda m: None)
+    manifest = json.loads((out / "manifest.json").read_text())
+    threshold = json.loads((out / "threshold.json").read_text())
+    assert manifest["out_of_fold_folds"] == 5 and manifest["out_of_fold"]["folds"] == 5
+    assert manifest["out_of_fold"]["locations"] == [3, 3, 2, 2, 2]  # 12 locations of 10 pairs
+    assert set(manifest["out_of_fold"]["accuracy"]) == {"softmax_decision"}
+    assert manifest["analysis_config"]["eq7_min_count"] == 2
+    assert manifest["analysis_config"]["theorem1_thresholds"] == [0.8]
+    assert threshold["min_count"] == 2 and manifest["threshold"] == threshold["threshold"]
+    with np.load(out / "fusion.npz") as fusion_split:
+        oof = fusion_split["oof__softmax_decision"]
+        assert oof.shape == (120,) and set(np.unique(oof)) <= {0, 1, 2}

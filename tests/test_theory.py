@@ -90,14 +90,20 @@ def test_bad_values_raise(call, field):
         call()
 
 
-def _f_reference(confidence, correct, thresholds, smoothing=0.0):
-    """Eq. 7 by the definition, one threshold at a time (the gate sends psi < t, all at t >= 1)."""
-    out, interior = [], []
+def _f_reference(confidence, correct, thresholds, smoothing=0.0, min_count=None):
+    """Eq. 7 by the definition, one threshold at a time (the gate sends psi < t, all at t >= 1).
+
+    With ``min_count``, the second value is the candidates of that least count (each of the
+    four counts >= max(min_count, 1); else the interior thresholds; else all) instead of
+    the interior ones."""
+    out, interior, supported = [], [], []
     n_c, n_w = correct.sum(), (~correct).sum()
+    k = max(min_count or 1, 1)
     for t in thresholds:
         sent = (confidence < t) | (t >= 1)
         c, w = np.sum(sent[correct]), np.sum(sent[~correct])
         interior.append(0 < c < n_c and 0 < w < n_w)
+        supported.append(min(c, n_c - c, w, n_w - w) >= k)
         if smoothing > 0:
             out.append((n_c - c + smoothing) * (w + smoothing) / ((c + smoothing) * (n_w - w + smoothing)))
             continue
@@ -105,7 +111,10 @@ def _f_reference(confidence, correct, thresholds, smoothing=0.0):
         wl = w / n_w if n_w else 0.0
         num, den = (1 - cl) * wl, cl * (1 - wl)
         out.append(num / den if den > 0 else (np.inf if num > 0 else 0.0))
-    return np.asarray(out), np.asarray(interior)
+    if min_count is None:
+        return np.asarray(out), np.asarray(interior)
+    candidates = supported if any(supported) else interior if any(interior) else [True] * len(interior)
+    return np.asarray(out), np.asarray(candidates)
 
 
 GRID = np.round(np.linspace(0.3, 1.0, 8), 2).astype(np.float32)  # thresholds; confidences tie with them
@@ -130,12 +139,18 @@ def test_select_threshold_matches_definition(conf_index, jitter, correct):
     chosen = int(np.flatnonzero(curve == curve.max())[0])
     assert float(best) == GRID[chosen]
     assert expected[chosen] == pytest.approx(expected.max(), rel=1e-5)
-    # The default (the pipeline's): smoothed counts, first maximum among interior thresholds.
-    best, f_curve = theory.select_threshold(confidence, correct, GRID)
-    smoothed, interior = _f_reference(confidence, correct, GRID, smoothing=theory.EQ7_SMOOTHING)
-    np.testing.assert_allclose(np.asarray(f_curve), smoothed, rtol=1e-5)
-    candidates = np.where(interior, smoothed, -np.inf) if interior.any() else smoothed
-    assert smoothed[int(np.flatnonzero(GRID == float(best))[0])] == pytest.approx(candidates.max(), rel=1e-5)
+    # The default (the pipeline's): smoothed counts, first maximum among the thresholds where each
+    # count holds at least EQ7_MIN_COUNT decisions (else the interior ones, else all); and with
+    # min_count 1 (or 0), today's interior rule.
+    for min_count in (theory.EQ7_MIN_COUNT, 3, 1, 0):
+        kwargs = {} if min_count == theory.EQ7_MIN_COUNT else {"min_count": min_count}
+        best, f_curve = theory.select_threshold(confidence, correct, GRID, **kwargs)
+        smoothed, candidates = _f_reference(confidence, correct, GRID, smoothing=theory.EQ7_SMOOTHING,
+                                            min_count=min_count)
+        np.testing.assert_allclose(np.asarray(f_curve), smoothed, rtol=1e-5)
+        i = int(np.flatnonzero(GRID == float(best))[0])
+        assert candidates[i]
+        assert smoothed[i] == pytest.approx(np.where(candidates, smoothed, -np.inf).max(), rel=1e-5)
 
 
 def test_eq7_choice_constructed_case():
@@ -160,6 +175,86 @@ def test_eq7_choice_constructed_case():
     # The default of select_threshold is the choice the pipeline uses.
     best, _ = theory.select_threshold(confidence, correct, grid)
     assert float(best) == pytest.approx(choice["threshold"])
+
+
+def _outlier_case():
+    """200 correct ground decisions (100 with psi in 0.30..0.79, 100 in 0.97..0.999) and 46 wrong
+    ones: 40 with psi in 0.352..0.695 and a cluster of 6 in [0.80, 0.81). Every threshold above
+    0.80 sends every wrong decision. The outlier: one more wrong decision, psi 0.935."""
+    correct_psi = np.concatenate([np.linspace(0.30, 0.79, 100), np.linspace(0.97, 0.999, 100)])
+    wrong_psi = np.concatenate([np.linspace(0.352, 0.695, 40), np.linspace(0.801, 0.806, 6)])
+    confidence = np.concatenate([correct_psi, wrong_psi]).astype(np.float32)
+    correct = np.arange(confidence.size) < correct_psi.size
+    return confidence, correct, np.float32(0.935)
+
+
+def test_eq7_min_count_ignores_a_single_wrong_decision():
+    confidence, correct, outlier = _outlier_case()
+    with_outlier = np.append(confidence, outlier), np.append(correct, False)
+    grid = np.round(np.linspace(0.0, 1.0, 101), 6)
+    # Today's rule (least count 1, or 0): without the outlier the candidates stop at 0.80 (above it
+    # every wrong decision is sent) and eq. 7 picks 0.70, past the 40 wrong decisions; with it,
+    # 0.81..0.93 keep that one wrong decision, become candidates, and the choice jumps to 0.81,
+    # set by that single decision.
+    for old in (0, 1):
+        before = theory.eq7_choice(confidence, correct, grid, min_count=old)
+        after = theory.eq7_choice(*with_outlier, grid, min_count=old)
+        assert before["threshold"] == pytest.approx(0.70) and after["threshold"] == pytest.approx(0.81)
+        assert after["wrong_kept"] == 1 and before["candidate_rule"] == "min_count"
+        assert before["candidates"] == before["interior"]  # 0 and 1 are the interior rule
+    # The least count 5: a threshold must keep at least 5 wrong decisions, so 0.81..0.93 are no
+    # candidates with or without the outlier, and the choice stays at 0.70 (keeping 6, or 7).
+    before = theory.eq7_choice(confidence, correct, grid, min_count=5)
+    after = theory.eq7_choice(*with_outlier, grid, min_count=5)
+    assert before["threshold"] == after["threshold"] == pytest.approx(0.70)
+    assert (before["wrong_kept"], after["wrong_kept"]) == (6, 7)
+    assert after["threshold_interior"] == pytest.approx(0.81)  # the old rule, reported beside
+    assert after["min_count"] == 5 and after["candidate_rule"] == "min_count"
+    assert after["edge"] is None and after["note"] is None  # a maximum of f inside the candidates
+    old_rule = theory.eq7_choice(*with_outlier, grid, min_count=1)
+    assert old_rule["note"] == "it keeps 1 wrong decision(s): one decision sets the threshold"
+    # The default is the least count 5, and select_threshold agrees with eq7_choice.
+    assert theory.EQ7_MIN_COUNT == 5
+    assert theory.eq7_choice(*with_outlier, grid)["threshold"] == pytest.approx(0.70)
+    for m in (0, 1, 5):
+        best, _ = theory.select_threshold(*with_outlier, grid, min_count=m)
+        assert float(best) == pytest.approx(theory.eq7_choice(*with_outlier, grid, min_count=m)["threshold"])
+
+
+def test_eq7_choice_counts_the_decisions_beside_the_choice():
+    confidence, correct, outlier = _outlier_case()
+    confidence, correct = np.append(confidence, outlier), np.append(correct, False)
+    grid = np.round(np.linspace(0.0, 1.0, 101), 6)
+    sent = (confidence[None] < grid[:, None].astype(np.float32)) | (grid[:, None] >= 1)
+    wrong_sent, correct_sent = sent[:, ~correct].sum(1), sent[:, correct].sum(1)
+    for m in (5, 1):
+        choice = theory.eq7_choice(confidence, correct, grid, min_count=m)
+        assert choice["wrong_sent"] == wrong_sent.tolist() and choice["correct_sent"] == correct_sent.tolist()
+        assert choice["wrong_sent_at_choice"] + choice["wrong_kept"] == choice["n_wrong"] == 47
+        i = int(np.flatnonzero(np.isclose(grid, choice["threshold"]))[0])
+        for side, j in (("previous", i - 1), ("next", i + 1)):
+            total = wrong_sent + correct_sent
+            assert choice["neighbours"][side] == {"threshold": pytest.approx(grid[j]),
+                                                  "n_decisions": int(abs(total[j] - total[i])),
+                                                  "n_wrong": int(abs(wrong_sent[j] - wrong_sent[i]))}
+    # By hand: the old rule's 0.81 keeps only the outlier; the step from 0.80 sent the cluster of 6.
+    assert choice["neighbours"]["previous"] == {"threshold": pytest.approx(0.80), "n_decisions": 6, "n_wrong": 6}
+    assert choice["neighbours"]["next"]["n_wrong"] == 0
+    # The ends of the grid have one neighbour.
+    assert theory._neighbours(grid, wrong_sent + correct_sent, wrong_sent, 0)["previous"] is None
+    # A least count no threshold meets falls back to the interior rule, and says so.
+    fallback = theory.eq7_choice(confidence, correct, grid, min_count=30)
+    assert fallback["candidate_rule"] == "interior" and fallback["candidates"] == fallback["interior"]
+    # A least count that draws the candidates' upper bound below f's maximum: the bound sets the
+    # threshold (each candidate keeps at least 12 wrong decisions, so the cluster above 0.80 stays out).
+    bound = theory.eq7_choice(confidence, correct, grid, min_count=12)
+    assert bound["edge"] == "upper" and "not a maximum of f inside the candidates" in bound["note"]
+    assert bound["wrong_kept"] >= 12 and max(np.asarray(grid)[bound["candidates"]]) == bound["threshold"]
+    assert fallback["threshold"] == pytest.approx(fallback["threshold_interior"])
+    with pytest.raises(ValueError, match="min_count"):
+        theory.eq7_choice(confidence, correct, grid, min_count=-1)
+    with pytest.raises(ValueError, match="min_count"):
+        theory.select_threshold(confidence, correct, grid, min_count=1.5)
 
 
 def test_gate_rates_and_two_rate_identity_constructed():

@@ -298,14 +298,22 @@ def fold_of_groups(groups, n_folds: int = 2) -> np.ndarray:
     return (rank.reshape(groups.shape) % int(n_folds)).astype(np.int32)
 
 
-def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups, *, n_folds: int = 2, hparams=None,
-                            dnn_config: dnn.DNNConfig = dnn.DNNConfig()) -> np.ndarray:
+def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups, *, n_folds: int = 5, hparams=None,
+                            dnn_config: dnn.DNNConfig = dnn.DNNConfig(), batch_folds: bool = False) -> np.ndarray:
     """Predictions for every sample by a head fitted without that sample's group.
 
     Used to estimate a head's accuracy on the split it is trained on without the
     optimism of in-sample predictions (Theorem 1's prediction, ``jaxtrail analyze``):
-    fold ``k``'s samples are predicted by one fit (one seed, ``key``) on the other
-    folds (:func:`fold_of_groups`).
+    fold ``k``'s samples are predicted by one fit (one seed: the key
+    :func:`fit_predict` gives its first seed) on the other folds (:func:`fold_of_groups`).
+
+    The folds are fitted one after another by one jitted fit, so folds of the same size
+    share one compilation. With ``batch_folds``, folds of the same size are fitted in one
+    ``jit(vmap(fit))`` call over their training sets instead (a vmapped member that has
+    stopped is frozen while the others run); folds of different sizes cannot share a call,
+    as the heads' fits take no sample weights to pad with. On 2 CPU cores the batched
+    call took as long as the loop (the quick run's fusion split, every head), so the loop
+    is the default.
 
     Args:
       key: PRNG key of the fits.
@@ -313,23 +321,45 @@ def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups
       inputs: tuple of per-view ``[n, d_v]`` arrays.
       labels: ``[n]`` class ids.
       groups: ``[n]`` group ids (locations); a group never spans two folds.
-      n_folds: number of folds.
+      n_folds: number of folds (docs/METHOD.md, Theorem 1: 5 by default).
       hparams: the head's hparams (``None``: defaults).
       dnn_config: static DNN choices.
+      batch_folds: vmap the fits of folds of one size (default False: one fit per fold).
 
     Returns:
       ``int32 [n]`` fused class ids.
     """
+    head = _head(head, {"dnn": {"config": dnn_config}})
     labels = np.asarray(labels)
+    check_inputs(inputs, labels, where="out-of-fold inputs")
+    inputs = tuple(np.asarray(v, np.float32) for v in inputs)
     fold = fold_of_groups(groups, n_folds)
+    fit_key = jax.random.split(key, 1)[0]
+
+    def fit(k, x, y):
+        return head.fit(k, x, y, hparams)
+
+    fit_one, predict_one = jax.jit(fit), jax.jit(head.predict)
+    fit_many = jax.jit(jax.vmap(fit, in_axes=(None, 0, 0)))
+    predict_many = jax.jit(jax.vmap(head.predict))
+    sizes = np.bincount(fold, minlength=int(n_folds))
     pred = np.full(labels.shape, -1, np.int32)
-    for k in range(int(n_folds)):
-        held = fold == k
-        train_inputs = tuple(np.asarray(v)[~held] for v in inputs)
-        test_inputs = tuple(np.asarray(v)[held] for v in inputs)
-        scores, *_ = fit_predict(key, head, train_inputs, labels[~held], test_inputs, num_seeds=1,
-                                 hparams=hparams, dnn_config=dnn_config)
-        pred[held] = np.asarray(first_argmax(jnp.asarray(scores[0])), np.int32)
+    for size in np.unique(sizes):
+        members = np.flatnonzero(sizes == size)
+        chunks = [members] if batch_folds else [members[i:i + 1] for i in range(members.size)]
+        for chunk in chunks:
+            held = [fold == k for k in chunk]
+            train_x = [tuple(v[~h] for v in inputs) for h in held]
+            test_x = [tuple(v[h] for v in inputs) for h in held]
+            train_y = [jnp.asarray(labels[~h], jnp.int32) for h in held]
+            if len(chunk) == 1:
+                scores = [predict_one(fit_one(fit_key, train_x[0], train_y[0]), test_x[0])]
+            else:
+                stack = lambda parts: jax.tree.map(lambda *a: jnp.stack(a), *parts)  # noqa: E731
+                params = fit_many(fit_key, stack(train_x), jnp.stack(train_y))
+                scores = list(predict_many(params, stack(test_x)))
+            for h, s in zip(held, scores):
+                pred[h] = np.asarray(first_argmax(s), np.int32)
     return pred
 
 

@@ -7,8 +7,9 @@ latency stage's ``summary.json``, and writes, atomically, into ``out_dir``:
 
 * ``surface.json``: accuracy over thresholds x limited-view locations for every combo
   and seed, and the gate's and Theorem 1's quantities (``jaxtrail.surface.Surface``);
-* ``theorems.json``: the Theorem 1 table (basic set and all locations), Theorem 1 as
-  a prediction from the fusion split, and the Theorem 2 table;
+* ``theorems.json``: the Theorem 1 table (basic set and all locations), its condition
+  checked at the run's threshold, ``analysis.theorem1_thresholds`` and 1, Theorem 1 as a
+  prediction from the fusion split, and the Theorem 2 table;
 * ``threshold.json``: the run's eq. 7 threshold (chosen by ``jaxtrail fuse`` on the
   heads' training split) with its curves.
 
@@ -17,6 +18,7 @@ The work is ``jaxtrail.analysis.analyze_predictions``; this module does the I/O.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 from pathlib import Path
@@ -46,16 +48,34 @@ def load_predictions(pred_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray]
     return arrays, manifest
 
 
-def analyze_dir(pred_dir, out_dir, *, thresholds=None, latency_summary=None, log=None) -> dict:
-    log = log or _log.info
+def analysis_config(manifest: dict | None, analysis_cfg=None):
+    """The analysis section to use: ``analysis_cfg``; else the one the fuse stage recorded in
+    ``manifest.json`` (``analysis_config``: the run's, whose eq. 7 threshold it chose); else
+    the defaults."""
+    from jaxtrail import configs
+
+    if analysis_cfg is not None:
+        return analysis_cfg
+    recorded = (manifest or {}).get("analysis_config")
+    if recorded is None:
+        return configs.AnalysisConfig()
+    known = {f.name for f in dataclasses.fields(configs.AnalysisConfig)}
+    return configs.replace(configs.AnalysisConfig(), {k: v for k, v in recorded.items() if k in known})
+
+
+def analyze_dir(pred_dir, out_dir, *, thresholds=None, latency_summary=None, log=None, analysis_cfg=None) -> dict:
     """Analyses ``pred_dir`` and writes the three JSON files into ``out_dir``; returns them.
 
     ``latency_summary`` is the latency stage's ``summary.json`` path (None: Theorem 2
-    with the papers' latencies).
+    with the papers' latencies). ``analysis_cfg``: the analysis section (Theorem 1's extra
+    thresholds, eq. 7's least count where the threshold is chosen here); None: the one
+    recorded in ``manifest.json`` by the fuse stage, else the defaults (:func:`analysis_config`).
     """
+    log = log or _log.info
     from jaxtrail import analysis, io  # imported here so `jaxtrail --help` stays fast
 
     arrays, manifest = load_predictions(pred_dir)
+    analysis_cfg = analysis_config(manifest, analysis_cfg)
     fusion_path, threshold_path = Path(pred_dir) / "fusion.npz", Path(pred_dir) / "threshold.json"
     fusion_arrays = io.read_npz(fusion_path) if fusion_path.is_file() else None
     choice = io.read_json(threshold_path, "--predictions") if threshold_path.is_file() else None
@@ -66,7 +86,9 @@ def analyze_dir(pred_dir, out_dir, *, thresholds=None, latency_summary=None, log
             raise FileNotFoundError(f"--latency: {path} does not exist")
         latency = io.read_json(path, "--latency")
     result = analysis.analyze_predictions(arrays, manifest, thresholds=thresholds, fusion_arrays=fusion_arrays,
-                                         threshold_choice=choice, latency=latency)
+                                         threshold_choice=choice, latency=latency,
+                                         theorem1_thresholds=analysis_cfg.theorem1_thresholds,
+                                         eq7_min_count=analysis_cfg.eq7_min_count)
     out = Path(out_dir)
     for name, key in zip(OUTPUT_FILES, ("surface", "theorems", "threshold")):
         io.write_json(out / name, result[key], compact=True)
@@ -82,4 +104,4 @@ def analyze_dir(pred_dir, out_dir, *, thresholds=None, latency_summary=None, log
     return result
 
 
-__all__ = ["OUTPUT_FILES", "analyze_dir", "load_predictions"]
+__all__ = ["OUTPUT_FILES", "analysis_config", "analyze_dir", "load_predictions"]

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
+import time
 
 import jax
 import numpy as np
@@ -107,20 +108,66 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
     io.write_json(os.path.join(out_dir, "manifest.json"), manifest)
 
 
+def out_of_fold_folds(train: dict, fusion_cfg: FusionConfig, where: str, log=_log.info) -> dict:
+    """The folds of the out-of-fold predictions: ``fusion.out_of_fold_folds``, or the number
+    of locations of ``train`` where it has fewer (logged), and what each fold holds.
+
+    Returns:
+      ``{"folds", "requested", "locations", "limited_view_locations", "pairs"}``: the folds
+      used, the folds asked for, and per fold its locations, limited-view locations and pairs
+      (a fold that holds no limited-view location of a split that has some is logged: its
+      pairs are then predicted by a head fitted on every limited-view location, while the
+      other folds' heads see only some).
+
+    Raises:
+      ValueError: the split has fewer than two locations.
+    """
+    location = np.asarray(train["location"])
+    limited = np.asarray(train["limited_view"], bool)
+    n_locations = int(np.unique(location).size)
+    folds = min(int(fusion_cfg.out_of_fold_folds), n_locations)
+    if folds < 2:
+        raise ValueError(f"{where}: the out-of-fold predictions need at least two locations, got {n_locations}")
+    if folds < fusion_cfg.out_of_fold_folds:
+        log(f"fuse: {where} has {n_locations} locations; {folds} out-of-fold folds instead of "
+            f"{fusion_cfg.out_of_fold_folds}")
+    fold = fusion.fold_of_groups(location, folds)
+    per_fold = {"locations": [], "limited_view_locations": [], "pairs": []}
+    for k in range(folds):
+        held = fold == k
+        per_fold["locations"].append(int(np.unique(location[held]).size))
+        per_fold["limited_view_locations"].append(int(np.unique(location[held & limited]).size))
+        per_fold["pairs"].append(int(held.sum()))
+    empty = [k for k, n in enumerate(per_fold["limited_view_locations"]) if n == 0]
+    if limited.any() and empty:
+        log(f"fuse: out-of-fold fold(s) {empty} of {folds} hold no limited-view location")
+    return {"folds": folds, "requested": int(fusion_cfg.out_of_fold_folds), **per_fold}
+
+
 def write_fusion_split(out_dir: str, train: dict, train_split: str, fusion_cfg: FusionConfig, *, seed: int,
-                       log=_log.info) -> None:
-    """Writes ``fusion.npz``: the training split's copied keys and ``oof__<name>`` [N]."""
+                       log=_log.info, folds: int | None = None, clock=time.perf_counter) -> dict:
+    """Writes ``fusion.npz``: the training split's copied keys and ``oof__<name>`` [N].
+
+    ``folds``: the number of location folds (None: ``fusion_cfg.out_of_fold_folds``).
+    Returns ``{"accuracy": {combo: out-of-fold accuracy}, "seconds": {combo: seconds}}``.
+    """
+    folds = int(fusion_cfg.out_of_fold_folds if folds is None else folds)
     arrays = {k: train[k] for k in COPIED_KEYS}
+    accuracy, seconds = {}, {}
     for name in fusion_cfg.heads:
         section = fusion_cfg.section(name)
         for kind in fusion_cfg.inputs:
             inputs = fusion.select_inputs(train, kind, f"{train_split} split")
+            start = clock()
             arrays[f"oof__{name}_{kind}"] = fusion.out_of_fold_predictions(
                 jax.random.key(seed), section.head(), inputs, train["label"], train["location"],
-                n_folds=fusion_cfg.out_of_fold_folds, hparams=section.hparams())
-            correct = np.mean(arrays[f"oof__{name}_{kind}"] == train["label"])
-            log(f"fuse: {name}_{kind} out-of-fold accuracy on {train_split}: {correct:.4f}")
+                n_folds=folds, hparams=section.hparams())
+            seconds[f"{name}_{kind}"] = clock() - start
+            accuracy[f"{name}_{kind}"] = float(np.mean(arrays[f"oof__{name}_{kind}"] == train["label"]))
+            log(f"fuse: {name}_{kind} out-of-fold accuracy on {train_split} ({folds} folds): "
+                f"{accuracy[f'{name}_{kind}']:.4f} ({seconds[f'{name}_{kind}']:.1f} s)")
     io.write_with(os.path.join(out_dir, "fusion.npz"), lambda f: np.savez(f, **arrays))
+    return {"accuracy": accuracy, "seconds": seconds}
 
 
 def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = FusionConfig(),
@@ -132,7 +179,8 @@ def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = Fu
       features_dir: FEATURES_DIR of the extraction.
       out_dir: PRED_DIR to write.
       fusion_cfg: heads, inputs, seeds and each head's options.
-      analysis_cfg: the threshold grid and eq. 7's smoothing of the run's threshold choice.
+      analysis_cfg: the threshold grid, eq. 7's smoothing and least count of the run's threshold
+        choice; recorded in the manifest (``analysis_config``) for ``jaxtrail analyze``.
       seed: root seed of the heads.
       log: progress messages.
     """
@@ -156,17 +204,21 @@ def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = Fu
         "root_seed": seed,
         "fusion_config": dataclasses.asdict(fusion_cfg),
     }
+    extra["analysis_config"] = dataclasses.asdict(analysis_cfg)  # what jaxtrail analyze uses (Theorem 1's rows)
     choice = analysis.choose_threshold(train, train_split, analysis_cfg.thresholds(),
-                                      smoothing=analysis_cfg.eq7_smoothing)
+                                      smoothing=analysis_cfg.eq7_smoothing, min_count=analysis_cfg.eq7_min_count)
     extra["threshold"] = choice["threshold"]
-    extra["out_of_fold_folds"] = fusion_cfg.out_of_fold_folds
+    folds = out_of_fold_folds(train, fusion_cfg, os.path.join(features_dir, f"{train_split}.npz"), log=log)
+    extra["out_of_fold_folds"] = folds["folds"]
     os.makedirs(out_dir, exist_ok=True)
-    write_fusion_split(out_dir, train, train_split, fusion_cfg, seed=seed, log=log)
+    written = write_fusion_split(out_dir, train, train_split, fusion_cfg, seed=seed, log=log, folds=folds["folds"])
+    extra["out_of_fold"] = {**folds, **written, "seconds_total": float(sum(written["seconds"].values()))}
     io.write_json(os.path.join(out_dir, "threshold.json"), choice)
     write_predictions(out_dir, results, test, extra)
-    log(f"fuse: eq. 7 threshold on {train_split}: {choice['threshold']:.2f} (exact eq. 7: "
-        f"{choice['threshold_exact']:.2f}); wrote {out_dir}/test.npz, fusion.npz, threshold.json, manifest.json "
-        f"({len(results)} combos)")
+    log(f"fuse: eq. 7 threshold on {train_split}: {choice['threshold']:.2f} (at least "
+        f"{max(analysis_cfg.eq7_min_count, 1)} of each count; without that minimum: "
+        f"{choice['threshold_interior']:.2f}; exact eq. 7: {choice['threshold_exact']:.2f}); wrote {out_dir}/test.npz, "
+        f"fusion.npz, threshold.json, manifest.json ({len(results)} combos)")
     return extra
 
 
@@ -176,6 +228,7 @@ __all__ = [
     "check_trainable",
     "fuse_features",
     "load_split",
+    "out_of_fold_folds",
     "write_fusion_split",
     "write_predictions",
 ]

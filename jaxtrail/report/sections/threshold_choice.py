@@ -61,7 +61,62 @@ def compute(run: RunData) -> dict:
         "share_psi_one_test": num(share_one.get("all")),
         "share_psi_one_split": num(threshold.get("share_psi_one")),
         "combos": per_combo,
+        # The least count of each of eq. 7's four counts (docs/METHOD.md, threshold choice).
+        "min_count": threshold.get("min_count"),
+        "min_count_used": max(int(threshold.get("min_count") or 1), 1),
+        "candidate_rule": threshold.get("candidate_rule"),
+        "n_candidates": threshold.get("n_candidates"),
+        "chosen_interior": num(threshold.get("threshold_interior")),
+        "interior_equals_used": (None if threshold.get("threshold_interior") is None
+                                 else bool(abs(float(threshold["threshold_interior"]) - chosen) < 1e-9)),
+        "edge": threshold.get("edge"),
+        "n_wrong": threshold.get("n_wrong"),
+        "wrong_kept": threshold.get("wrong_kept"),
+        "neighbours": _neighbours(threshold.get("neighbours")),
     }
+
+
+def _support(c) -> str:
+    """What sets the threshold: the least count, the edge of the candidates, the decisions either side."""
+    t, m = frac(c["chosen"], 2), c["min_count_used"]
+    out = []
+    if c["candidate_rule"] == "min_count":
+        same = " (the same)" if c["interior_equals_used"] else ""
+        out.append(f"With at least {m} decisions in each count eq. 7 picks t = {t}; with at least one (the interior "
+                   f"rule alone) it picks t = {frac(c['chosen_interior'], 2)}{same}.")
+    else:
+        fallback = "the interior thresholds" if c["candidate_rule"] == "interior" else "every threshold"
+        out.append(f"No threshold has {m} decisions in each count, so the candidates are {fallback}.")
+    if c["edge"] == "upper":
+        out.append(f"t = {t} is the largest candidate: f rises as the gate sends the last wrong decisions, so the "
+                   "least count, not a maximum of f inside the candidates, sets the threshold.")
+    elif c["edge"] == "lower":
+        out.append(f"t = {t} is the smallest candidate: the least count, not a maximum of f inside the candidates, "
+                   "sets the threshold.")
+    if c["wrong_kept"] is not None:
+        if c["wrong_kept"] <= 1:
+            out.append(f"t = {t} keeps {c['wrong_kept']} of the {c['n_wrong']} wrong decisions: one decision sets "
+                       "the threshold.")
+        else:
+            out.append(f"t = {t} keeps {c['wrong_kept']} of the {c['n_wrong']} wrong decisions.")
+    near = c.get("neighbours") or {}
+    if near.get("previous"):
+        p = near["previous"]
+        out.append(f"Ground decisions with psi between the previous grid value {frac(p['threshold'], 2)} and t (those "
+                   f"the step to t sends to fusion): {p['n_decisions']}, {p['n_wrong']} of them wrong.")
+    if near.get("next"):
+        n = near["next"]
+        out.append(f"Between t and the next grid value {frac(n['threshold'], 2)} (those t keeps and the next value "
+                   f"sends): {n['n_decisions']}, {n['n_wrong']} of them wrong.")
+    return " ".join(out)
+
+
+def _neighbours(values) -> dict | None:
+    if not values:
+        return None
+    return {side: None if v is None else {"threshold": num(v["threshold"]), "n_decisions": int(v["n_decisions"]),
+                                          "n_wrong": int(v["n_wrong"])}
+            for side, v in values.items()}
 
 
 def render(results) -> str:
@@ -76,12 +131,21 @@ def render(results) -> str:
         "",
         "f(t) = (1 - CL(t)) WL(t) / (CL(t) (1 - WL(t))), with CL(t) / WL(t) the fraction of correct / wrong "
         f"ground decisions the gate sends at t (psi < t), on every pair of the {c['split']} split (the split the "
-        "heads train on, never the test split). Candidates are the thresholds that send some but not all of "
-        f"the correct and of the wrong decisions ({c['n_interior']} of {c['n_thresholds']}), where eq. 7 is "
-        "finite as written; the first maximum wins. "
+        "heads train on, never the test split). "
+        + (f"Candidates are the thresholds where each of eq. 7's four counts (correct decisions sent, correct "
+           f"kept, wrong sent, wrong kept) holds at least {c['min_count_used']} decisions ({c['n_candidates']} of "
+           f"{c['n_thresholds']}; {c['n_interior']} send some but not all of each kind, where eq. 7 is finite as "
+           "written); the first maximum wins. " if c.get("min_count") is not None else
+           "Candidates are the thresholds that send some but not all of "
+           f"the correct and of the wrong decisions ({c['n_interior']} of {c['n_thresholds']}), where eq. 7 is "
+           "finite as written; the first maximum wins. ") +
         f"The threshold used adds {c['smoothing']} to each of the four counts (the Haldane-Anscombe correction), "
         "so that a threshold sending one or two wrong decisions and no correct one does not win on a single "
         "sample. This one threshold is used everywhere below (the latency run, the theorem tables, the figures).",
+    ]
+    if c.get("min_count") is not None:
+        text += ["", _support(c)]
+    text += [
         "",
         table(["method", f"basic, t = {t} (%)", f"basic, t = {one} (%)", "change", f"all, t = {t} (%)",
                 f"all, t = {one} (%)", "change"], rows),
