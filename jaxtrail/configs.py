@@ -220,7 +220,7 @@ class LatencyConfig:
 
     threshold: float | None = None  # gate threshold; None: the run's eq. 7 threshold
     decisions: int = 300  # decisions in the timed run (one per metre)
-    repeats: int = 50  # timed calls of each stage behind the medians l_g and l_extra
+    repeats: int = 50  # extra timed calls of each stage behind the diagnostic stage medians (Theorem 2 uses means)
     bandwidth_bps: float = 20e6  # link throughput, bits per second (an assumption; docs/METHOD.md)
     round_trip_s: float = 5e-3  # link round trip, seconds
     value_bytes: int = 4  # bytes per transmitted value
