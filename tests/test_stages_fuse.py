@@ -91,6 +91,23 @@ def test_fuse_trains_on_the_fusion_split(features, tmp_path):
     assert agreement(pred, (seen + 1) % 3) <= 0.05
     np.testing.assert_array_equal(arrays["label"], test["label"])
     np.testing.assert_array_equal(arrays["index"], test["index"])
+    # The SVM's probability slope, fitted on its out-of-fold decision values, is stored with
+    # the heads; its probabilities lie in [0, 1], sum to one and keep the SVM's decisions.
+    from jaxtrail import io
+    from jaxtrail.fusion import calibrate
+    from jaxtrail.fusion._common import first_argmax
+
+    heads = io.read_npz(out / "heads.npz")
+    split = io.read_npz(out / "fusion.npz")
+    slope = float(heads["calibration__svm_decision"])
+    assert calibrate.A_MIN <= slope <= calibrate.A_MAX
+    assert manifest["out_of_fold"]["calibration"]["svm_decision"] == pytest.approx(slope)
+    scores = split["oof_scores__svm_decision"]
+    assert scores.shape == (split["label"].shape[0], 3)
+    np.testing.assert_array_equal(np.asarray(first_argmax(scores)), split["oof__svm_decision"])
+    p = np.asarray(calibrate.calibrated_proba(scores, slope))
+    assert np.all((p >= 0) & (p <= 1)) and np.allclose(p.sum(axis=1), 1.0, atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(first_argmax(p)), split["oof__svm_decision"])
 
 
 def test_cli_falls_back_to_train_without_fusion_and_says_so(features, tmp_path, capsys):

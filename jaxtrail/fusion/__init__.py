@@ -299,7 +299,8 @@ def fold_of_groups(groups, n_folds: int = 2) -> np.ndarray:
 
 
 def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups, *, n_folds: int = 5, hparams=None,
-                            dnn_config: dnn.DNNConfig = dnn.DNNConfig(), batch_folds: bool = False) -> np.ndarray:
+                            dnn_config: dnn.DNNConfig = dnn.DNNConfig(), batch_folds: bool = False,
+                            return_scores: bool = False):
     """Predictions for every sample by a head fitted without that sample's group.
 
     Used to estimate a head's accuracy on the split it is trained on without the
@@ -325,9 +326,12 @@ def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups
       hparams: the head's hparams (``None``: defaults).
       dnn_config: static DNN choices.
       batch_folds: vmap the fits of folds of one size (default False: one fit per fold).
+      return_scores: also return each sample's class scores (``head.predict``'s, from the
+        fit that did not see it), e.g. to calibrate the SVM's decision values
+        (:mod:`jaxtrail.fusion.calibrate`).
 
     Returns:
-      ``int32 [n]`` fused class ids.
+      ``int32 [n]`` fused class ids; with ``return_scores``, ``(ids, Float32[Array, "n 3"])``.
     """
     head = _head(head, {"dnn": {"config": dnn_config}})
     labels = np.asarray(labels)
@@ -344,6 +348,7 @@ def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups
     predict_many = jax.jit(jax.vmap(head.predict))
     sizes = np.bincount(fold, minlength=int(n_folds))
     pred = np.full(labels.shape, -1, np.int32)
+    all_scores = np.zeros((labels.shape[0], 3), np.float32)
     for size in np.unique(sizes):
         members = np.flatnonzero(sizes == size)
         chunks = [members] if batch_folds else [members[i:i + 1] for i in range(members.size)]
@@ -360,7 +365,8 @@ def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups
                 scores = list(predict_many(params, stack(test_x)))
             for h, s in zip(held, scores):
                 pred[h] = np.asarray(first_argmax(s), np.int32)
-    return pred
+                all_scores[h] = np.asarray(s, np.float32)
+    return (pred, all_scores) if return_scores else pred
 
 
 __all__ = [

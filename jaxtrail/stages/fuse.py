@@ -22,6 +22,7 @@ import jax
 import numpy as np
 
 from jaxtrail import analysis, contracts, fusion, io, labels
+from jaxtrail.fusion import calibrate
 from jaxtrail.configs import AnalysisConfig, FusionConfig
 
 _log = logging.getLogger(__name__)
@@ -74,8 +75,10 @@ def check_trainable(split: dict, where: str) -> None:
                          "the fusion heads need at least two classes")
 
 
-def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -> None:
-    """Writes ``test.npz`` then ``manifest.json`` (each atomically) into ``out_dir``."""
+def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict,
+                      calibration: dict | None = None) -> None:
+    """Writes ``test.npz``, ``heads.npz`` (with ``calibration__<name>``, the SVM's probability
+    slope, for each combo of ``calibration``) then ``manifest.json`` (each atomically)."""
     os.makedirs(out_dir, exist_ok=True)
     arrays = {k: test[k] for k in COPIED_KEYS}
     for r in results:
@@ -86,6 +89,8 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict) -
     for r in results:
         if r.params is not None:
             heads.update(contracts.head_arrays(r.name, r.params))
+    for name, slope in (calibration or {}).items():
+        heads[f"calibration__{name}"] = np.float32(slope)
     io.write_with(os.path.join(out_dir, contracts.HEADS_FILE), lambda f: np.savez(f, **heads))
     combos = []
     for r in results:
@@ -146,28 +151,37 @@ def out_of_fold_folds(train: dict, fusion_cfg: FusionConfig, where: str, log=_lo
 
 def write_fusion_split(out_dir: str, train: dict, train_split: str, fusion_cfg: FusionConfig, *, seed: int,
                        log=_log.info, folds: int | None = None, clock=time.perf_counter) -> dict:
-    """Writes ``fusion.npz``: the training split's copied keys and ``oof__<name>`` [N].
+    """Writes ``fusion.npz``: the training split's copied keys, ``oof__<name>`` [N] and the
+    out-of-fold class scores ``oof_scores__<name>`` [N, 3].
 
     ``folds``: the number of location folds (None: ``fusion_cfg.out_of_fold_folds``).
-    Returns ``{"accuracy": {combo: out-of-fold accuracy}, "seconds": {combo: seconds}}``.
+    Returns ``{"accuracy": {combo: out-of-fold accuracy}, "seconds": {combo: seconds},
+    "calibration": {combo: slope}}``, the slope of :func:`jaxtrail.fusion.calibrate.fit_slope`
+    on the out-of-fold scores of each head whose scores are not probabilities (the SVM).
     """
     folds = int(fusion_cfg.out_of_fold_folds if folds is None else folds)
     arrays = {k: train[k] for k in COPIED_KEYS}
-    accuracy, seconds = {}, {}
+    accuracy, seconds, calibration = {}, {}, {}
     for name in fusion_cfg.heads:
         section = fusion_cfg.section(name)
         for kind in fusion_cfg.inputs:
             inputs = fusion.select_inputs(train, kind, f"{train_split} split")
             start = clock()
-            arrays[f"oof__{name}_{kind}"] = fusion.out_of_fold_predictions(
-                jax.random.key(seed), section.head(), inputs, train["label"], train["location"],
-                n_folds=folds, hparams=section.hparams())
+            head = section.head()
+            arrays[f"oof__{name}_{kind}"], scores = fusion.out_of_fold_predictions(
+                jax.random.key(seed), head, inputs, train["label"], train["location"],
+                n_folds=folds, hparams=section.hparams(), return_scores=True)
+            arrays[f"oof_scores__{name}_{kind}"] = scores
+            if not head.scores_are_probabilities:
+                # Probabilities for the controller (docs/METHOD.md, control): one slope on
+                # decision values the heads did not train on; it keeps the head's argmax.
+                calibration[f"{name}_{kind}"] = float(calibrate.fit_slope(scores, train["label"]))
             seconds[f"{name}_{kind}"] = clock() - start
             accuracy[f"{name}_{kind}"] = float(np.mean(arrays[f"oof__{name}_{kind}"] == train["label"]))
             log(f"fuse: {name}_{kind} out-of-fold accuracy on {train_split} ({folds} folds): "
                 f"{accuracy[f'{name}_{kind}']:.4f} ({seconds[f'{name}_{kind}']:.1f} s)")
     io.write_with(os.path.join(out_dir, "fusion.npz"), lambda f: np.savez(f, **arrays))
-    return {"accuracy": accuracy, "seconds": seconds}
+    return {"accuracy": accuracy, "seconds": seconds, "calibration": calibration}
 
 
 def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = FusionConfig(),
@@ -214,7 +228,7 @@ def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = Fu
     written = write_fusion_split(out_dir, train, train_split, fusion_cfg, seed=seed, log=log, folds=folds["folds"])
     extra["out_of_fold"] = {**folds, **written, "seconds_total": float(sum(written["seconds"].values()))}
     io.write_json(os.path.join(out_dir, "threshold.json"), choice)
-    write_predictions(out_dir, results, test, extra)
+    write_predictions(out_dir, results, test, extra, calibration=written["calibration"])
     log(f"fuse: eq. 7 threshold on {train_split}: {choice['threshold']:.2f} (at least "
         f"{max(analysis_cfg.eq7_min_count, 1)} of each count; without that minimum: "
         f"{choice['threshold_interior']:.2f}; exact eq. 7: {choice['threshold_exact']:.2f}); wrote {out_dir}/test.npz, "
