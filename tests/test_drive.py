@@ -142,6 +142,41 @@ def test_a_station_keeping_drone_stays_behind_a_same_command_drone_does_not():
             assert np.abs(beside).max() > 0.15  # after the 60-degree turns
 
 
+def _colour_policy(policy_params, key, obs, state):
+    """Steers by the images' mean colours (every decision depends on what it saw) plus noise
+    from the policy's key (every decision depends on the episode's keys)."""
+    colour = jnp.concatenate([obs.ground, obs.aerial], axis=1).astype(jnp.float32).mean(axis=(0, 1)) / 255.0
+    logits = 8.0 * (colour - colour.mean()) + 0.5 * jax.random.normal(key, (3,))
+    return drive.Decision(jax.nn.softmax(logits), jnp.float32(0.3), jnp.bool_(False))
+
+
+def test_a_course_drives_the_same_episodes_alone_or_with_other_courses_in_any_order():
+    """The drive stage's plan of straight100 (scenery, episode keys, step cap, renderer), and
+    so its rendered episodes, do not depend on the courses driven with it or their order:
+    bit for bit, records cut to its own cap."""
+    from jaxtrail.configs import DriveConfig
+    from jaxtrail.stages.drive import drive_course, plan_courses
+
+    world_cfg = world.WorldConfig(image_size=(16, 16), trees_per_camera=4)  # 4 trees: half the compile time
+    calls = [["straight100"], ["zigzag500", "straight100", "zigzag300"], ["zigzag300", "zigzag500", "straight100"]]
+    results, plans = [], []
+    for names in calls:
+        plan, steps = plan_courses(0, [drive.course(n) for n in names], world_cfg, DriveConfig())
+        mine = plan[names.index("straight100")]
+        plans.append(mine)
+        results.append(drive_course(mine, steps, _colour_policy, 2))
+    alone = plans[0]
+    assert alone.cap == 150 and alone.env.flat  # its own cap and renderer, not the hilly zigzag500's
+    assert bool(np.asarray(results[0].finished).all())
+    for plan, result in zip(plans[1:], results[1:]):
+        for field in ("position", "yaw", "drone", "s", "lateral", "intervened", "probs", "active", "interventions",
+                      "metres", "time_s"):
+            np.testing.assert_array_equal(np.asarray(getattr(result, field)), np.asarray(getattr(results[0], field)),
+                                          err_msg=field)
+        assert plan.cap == alone.cap and plan.env == alone.env
+        np.testing.assert_array_equal(jax.random.key_data(plan.key), jax.random.key_data(alone.key))
+
+
 def test_bad_inputs_are_named():
     with pytest.raises(ValueError, match="unknown course 'loop'"):
         drive.course("loop")

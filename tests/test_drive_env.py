@@ -68,10 +68,24 @@ def test_the_forest_lines_the_course_and_never_stands_on_the_trail():
     padded = scenery.sceneries(jax.random.key(0), [drive.course("straight100"), course], WORLD)
     assert padded[0].scene.tree_xy.shape == padded[1].scene.tree_xy.shape
     assert padded[0].scene.centreline.shape == padded[1].scene.centreline.shape
-    alone = scenery.course_scenery(jax.random.fold_in(jax.random.key(0), 1), course, WORLD)  # its key: its position
-    kept = int(np.asarray(alone.scene.tree_on).sum())
-    np.testing.assert_array_equal(np.asarray(padded[1].scene.tree_xy)[:kept], np.asarray(alone.scene.tree_xy)[:kept])
-    assert not np.asarray(padded[1].scene.tree_on)[kept:].any()
+
+
+def test_a_course_scenery_is_its_own_whatever_courses_come_with_it():
+    """Its key is the course's (``course_key``), not its place in the call; the padding only
+    appends (a straight trail, absent trees, zero-height hills)."""
+    key, course = jax.random.key(0), drive.course("zigzag300")
+    alone = scenery.sceneries(key, [course], WORLD)[0]
+    own = scenery.course_scenery(drive.course_key(key, course), course, WORLD)
+    for name, have in own.scene._asdict().items():
+        np.testing.assert_array_equal(np.asarray(getattr(alone.scene, name)), np.asarray(have), err_msg=name)
+    others = [drive.course("zigzag500"), drive.course("straight100")]
+    for courses in ([others[0], course, others[1]], [*others, course]):
+        padded = scenery.sceneries(key, courses, WORLD)[courses.index(course)]
+        for name, have in alone.scene._asdict().items():
+            have, got = np.asarray(have), np.asarray(getattr(padded.scene, name))
+            np.testing.assert_array_equal(got[:have.shape[0]] if have.ndim else got, have, err_msg=name)
+        assert not np.asarray(padded.scene.tree_on)[alone.scene.tree_on.shape[0]:].any()
+        assert not np.asarray(padded.hills)[:, 2].any()  # zigzag300 is flat: zero-height hills only
 
 
 def _mean_policy(policy_params, key, obs, state):

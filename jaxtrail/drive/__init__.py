@@ -1,7 +1,8 @@
 """Closed-loop trail following: courses, robots, scenery, the environment, episodes, policies.
 
 * :mod:`jaxtrail.drive.courses`: the papers' three field courses as named, fixed centrelines
-  (``straight100``, ``zigzag300``, ``zigzag500`` over two hills) and random courses from a seed.
+  (``straight100``, ``zigzag300``, ``zigzag500`` over two hills), random courses from a seed,
+  and each course's own key (``course_key``).
 * :mod:`jaxtrail.drive.robot`: unicycle kinematics, one decision per metre, a command that
   takes effect after its latency, the papers' reactive controller, and the aerial robot's
   station keeping.
@@ -14,7 +15,7 @@
 * :mod:`jaxtrail.drive.metrics`: interventions per 100 m and the other per-episode numbers.
 """
 
-from jaxtrail.drive.courses import COURSES, Course, course, random_course
+from jaxtrail.drive.courses import COURSES, Course, course, course_key, random_course
 from jaxtrail.drive.env import EnvParams, EnvState, Observation, Rules, TrailEnv, View
 from jaxtrail.drive.episodes import Decision, EpisodeResult, always, oracle, run_episode, run_episodes
 from jaxtrail.drive.robot import (Controller, DroneState, RobotState, Station, advance, command, follow,
@@ -24,6 +25,6 @@ from jaxtrail.drive.scenery import Scenery, course_scenery, render_views, scener
 __all__ = [
     "COURSES", "Controller", "Course", "Decision", "DroneState", "EnvParams", "EnvState", "EpisodeResult",
     "Observation", "RobotState", "Rules", "Scenery", "Station", "TrailEnv", "View", "advance", "always",
-    "command", "course", "course_scenery", "follow", "oracle", "random_course", "relative_to_course",
+    "command", "course", "course_key", "course_scenery", "follow", "oracle", "random_course", "relative_to_course",
     "render_views", "run_episode", "run_episodes", "sceneries", "station_of",
 ]

@@ -16,11 +16,17 @@ centrelines, built from legs (length, heading) joined by circular arcs:
 ``random_course(key, length_m)`` draws a smooth centreline (heading a random walk with a
 bounded curvature) from a seed. Width: ``width_m`` (2 m by default, inside the synthetic
 world's 1.2 to 3 m trails).
+
+``course_key(key, course)`` is the course's own key under a run's key (its scenery and its
+episodes are drawn from it), fixed by the course alone: a named course folds in its index
+in ``COURSES``, any other its name and centreline, never its place among the courses
+driven with it (docs/METHOD.md, control and platform).
 """
 
 from __future__ import annotations
 
 import math
+import zlib
 from typing import NamedTuple
 
 import jax
@@ -133,4 +139,15 @@ def random_course(key, length_m: int = 200, *, max_curvature: float = 0.05, widt
     return Course("random", jnp.asarray(vertices, jnp.float32), jnp.zeros(len(vertices), jnp.float32), float(width_m))
 
 
-__all__ = ["COURSES", "Course", "course", "random_course"]
+def course_key(key, course: Course):
+    """``course``'s own key under ``key`` (see the module docstring): ``fold_in(key, i)``
+    for the named course ``COURSES[i]`` (so the default three keep the keys of their places
+    in ``COURSES``), else ``key`` folded with ``len(COURSES)`` and then a CRC-32 of the
+    name, the width and the vertices (float32 bytes)."""
+    if course.name in COURSES:
+        return jax.random.fold_in(key, COURSES.index(course.name))
+    data = course.name.encode() + np.float32(course.width_m).tobytes() + np.asarray(course.vertices, np.float32).tobytes()
+    return jax.random.fold_in(jax.random.fold_in(key, len(COURSES)), zlib.crc32(data) & 0x7FFFFFFF)
+
+
+__all__ = ["COURSES", "Course", "course", "course_key", "random_course"]

@@ -41,7 +41,8 @@ class Decision(NamedTuple):
 
 
 class EpisodeResult(NamedTuple):
-    """Per decision ``[T]`` arrays (``T`` = the step cap), and the totals.
+    """Per decision ``[T]`` arrays (``T``: the records' length, the step cap unless
+    :func:`run_episodes` is given a longer one), and the totals.
 
     Attributes:
       position: ``[T, 2]`` the robot after each decision, ``yaw`` ``[T]``, ``s`` ``[T]`` its
@@ -155,13 +156,25 @@ def _episodes(keys, params, policy_params, *, env, policy, steps, row_axes):
     return jax.vmap(over_keys, in_axes=(None, row_axes))(keys, policy_params)
 
 
+_TOTALS = ("interventions", "metres", "progress_m", "time_s", "finished")
+
+
+def first_records(result: EpisodeResult, steps: int) -> EpisodeResult:
+    """``result`` with only its first ``steps`` per-decision records (the totals as they
+    are), for any leading batch axes: :func:`run_episodes`'s records cut to a cap (NumPy or
+    JAX arrays)."""
+    axis = jnp.ndim(result.interventions)  # the records' axis follows the batch axes
+    cut = lambda name, x: x if name in _TOTALS else x[(slice(None),) * axis + (slice(0, int(steps)),)]
+    return EpisodeResult(**{name: cut(name, x) for name, x in result._asdict().items()})
+
+
 def episode_keys(key, episodes: int):
     """The episodes' keys :func:`run_episodes` drives with (split from ``key``)."""
     return jax.random.split(key, int(episodes))
 
 
 def run_episodes(key, env: TrailEnv, params: EnvParams, policy: Callable, episodes: int, policy_params=None, *,
-                 row_axes=None) -> EpisodeResult:
+                 row_axes=None, steps: int | None = None) -> EpisodeResult:
     """``episodes`` episodes in one jitted, vmapped call (their keys split from ``key``).
 
     Args:
@@ -169,19 +182,27 @@ def run_episodes(key, env: TrailEnv, params: EnvParams, policy: Callable, episod
         ``in_axes``) marking the leaves with a leading axis ``R`` of policy rows (say,
         thresholds) to vmap over too: the results are then ``[R, episodes, ...]``, else
         ``[episodes, ...]``. Every row drives the same episodes' keys (common random numbers).
+      steps: the records' length ``T`` (static), at least the step cap
+        ``params.max_steps_in_episode`` (a Python int); ``None``: the cap. The cap is passed
+        traced, so courses of different caps share one compiled call of one ``T`` (the
+        records after a course's own cap are inactive: slice them off to compare).
 
-    The compiled call is kept per (env, policy, step cap, row axes) and the shapes of
+    The compiled call is kept per (env, policy, records' length, row axes) and the shapes of
     ``params`` and ``policy_params``: other courses padded to the same shapes (see
-    :func:`jaxtrail.drive.scenery.sceneries`), new keys or new parameter values reuse it.
+    :func:`jaxtrail.drive.scenery.sceneries`), new keys, caps or parameter values reuse it.
     ``policy`` and ``env`` are static arguments: keep one object of each (``oracle()``
     builds a new one each call).
     """
     if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes: expected an int >= 1, got {episodes!r}")
-    steps = int(params.max_steps_in_episode)
-    params = params._replace(max_steps_in_episode=jnp.int32(steps))
+    cap = int(params.max_steps_in_episode)
+    steps = cap if steps is None else int(steps)
+    if steps < cap:
+        raise ValueError(f"steps: the records' length {steps} is shorter than the step cap {cap}")
+    params = params._replace(max_steps_in_episode=jnp.int32(cap))
     return _episodes(episode_keys(key, episodes), params, policy_params, env=env, policy=policy,
                      steps=steps, row_axes=row_axes)
 
 
-__all__ = ["Decision", "EpisodeResult", "always", "episode_keys", "observation_key", "oracle", "run_episode", "run_episodes"]
+__all__ = ["Decision", "EpisodeResult", "always", "episode_keys", "first_records", "observation_key", "oracle",
+           "run_episode", "run_episodes"]

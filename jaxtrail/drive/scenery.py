@@ -9,6 +9,13 @@ course looks like one location of the synthetic world. The forest is the world's
 ``trees_per_camera`` nearest trees always lie inside it), trunk sizes and canopies drawn
 from the same ranges, none on the trail.
 
+Several courses driven in one call (:func:`sceneries`) each get the scenery of their own
+key (:func:`jaxtrail.drive.courses.course_key`, not their place in the call) and are padded
+to common shapes (:func:`pad`: the trail continued straight, absent trees, zero-height
+hills), which changes nothing a camera or the robot's geometry sees: a course's scenery,
+and so its episodes, are the same whichever courses are driven with it (docs/METHOD.md,
+control and platform).
+
 Rendering a decision (:func:`render_views`) windows the scene around the robot, as the
 data splits' renders do (the trail's 40 m around its arclength; the nearest trees are
 picked by the renderer), and draws each camera's own exposure gain and the close
@@ -31,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail.drive.courses import Course
+from jaxtrail.drive.courses import Course, course_key
 from jaxtrail.world import terrain
 from jaxtrail.world.config import WorldConfig, validate
 from jaxtrail.world.geometry import polyline_distance
@@ -114,13 +121,15 @@ def pad(scenery: Scenery, vertices: int, trees: int, hills: int) -> Scenery:
         if count < have[name]:
             raise ValueError(f"{name}: the scenery has {have[name]}, got a pad of {count}")
     line = _pad_vertices(np.asarray(scene.centreline, np.float64), vertices)
+    # The existing segments keep their headings; only the extension's are new.
+    added = np.arctan2(np.diff(line[have["vertices"] - 1:, 1]), np.diff(line[have["vertices"] - 1:, 0]))
     extra = trees - have["trees"]
     # Absent trees (tree_on False, which the renderer masks) copy the first tree's sizes.
     first = lambda a: a[:1] if a.shape[0] else jnp.zeros((1,) + a.shape[1:], a.dtype)
     more = lambda a: jnp.concatenate([a, jnp.repeat(first(a), extra, axis=0)])
     scene = scene._replace(
-        centreline=jnp.asarray(line, jnp.float32),
-        heading=jnp.asarray(np.arctan2(np.diff(line[:, 1]), np.diff(line[:, 0])), jnp.float32),
+        centreline=jnp.concatenate([scene.centreline, jnp.asarray(line[have["vertices"]:], jnp.float32)]),
+        heading=jnp.concatenate([scene.heading, jnp.asarray(added, jnp.float32)]),
         tree_xy=more(scene.tree_xy), trunk_radius=more(scene.trunk_radius), trunk_height=more(scene.trunk_height),
         canopy_radius=more(scene.canopy_radius),
         tree_on=jnp.concatenate([scene.tree_on, jnp.zeros(extra, bool)]))
@@ -137,13 +146,14 @@ def pad_hills(hills, count: int) -> jax.Array:
 
 
 def sceneries(key, courses: Sequence[Course], config: WorldConfig, hills: int | None = None) -> list[Scenery]:
-    """One scenery per course (keys folded from ``key`` by position), padded to common
-    shapes (trail vertices, trees, hills: :func:`pad`) so that every course runs in one
-    compiled episode."""
+    """One scenery per course, each from the course's own key
+    (:func:`jaxtrail.drive.courses.course_key` of ``key``, whatever its place in
+    ``courses``), padded to common shapes (trail vertices, trees, hills: :func:`pad`) so
+    that every course runs in one compiled episode per renderer."""
     courses = list(courses)
     if not courses:
         raise ValueError("courses: need at least one course")
-    built = [course_scenery(jax.random.fold_in(key, i), c, config) for i, c in enumerate(courses)]
+    built = [course_scenery(course_key(key, c), c, config) for c in courses]
     n_vertices = max(int(s.scene.centreline.shape[0]) for s in built)
     n_trees = max(int(s.scene.tree_xy.shape[0]) for s in built)
     n_hills = hills or max(int(s.hills.shape[0]) for s in built)

@@ -17,8 +17,12 @@ Reads the run's two classifier folders, ``FEATURES_DIR`` (the heads' training sp
 
 The heads are the fuse stage's first seeds (``PRED_DIR/heads.npz``), checked against its
 test predictions (``head_agreement``: the share of test pairs given the same class). Every policy
-row of a course drives in one vmapped call; all courses share one compiled program
-(sceneries padded to common shapes, :func:`jaxtrail.drive.scenery.sceneries`).
+row of a course drives in one vmapped call. A course's episodes are the same whichever
+courses are driven with it, in any order (:func:`plan_courses`, docs/METHOD.md, control and
+platform): its scenery and episode keys are its own (:func:`jaxtrail.drive.courses.course_key`),
+its step cap is 1.5 x its own length, and it renders flat or hilly by its own terrain. The
+courses of one renderer share one compiled program (sceneries padded to common shapes,
+:func:`jaxtrail.drive.scenery.sceneries`, records to the longest cap, then cut to the course's).
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import io as _io
 import logging
 import os
 import time
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -37,7 +41,7 @@ import numpy as np
 from jaxtrail import drive, io, train
 from jaxtrail.configs import DriveConfig, FusionConfig, LatencyConfig
 from jaxtrail.drive import metrics, policies
-from jaxtrail.drive.episodes import episode_keys, run_episodes
+from jaxtrail.drive.episodes import episode_keys, first_records, run_episodes
 from jaxtrail.world.config import WorldConfig
 
 _log = logging.getLogger(__name__)
@@ -144,6 +148,56 @@ def policy_rows(combos, threshold: float, cfg: DriveConfig, main: policies.Laten
     return meta, rows
 
 
+class CoursePlan(NamedTuple):
+    """How one course drives (:func:`plan_courses`): its ``env`` (the flat renderer unless
+    it has hills), its ``params`` (its own scenery, padded; its own step cap), ``key`` (its
+    episodes' key) and ``cap`` (its step cap, ``params.max_steps_in_episode``)."""
+
+    course: drive.Course
+    env: drive.TrailEnv
+    params: drive.EnvParams
+    key: jax.Array
+    cap: int
+
+
+def plan_courses(seed: int, courses, world_cfg: WorldConfig, drive_cfg: DriveConfig,
+                 render: bool = True) -> tuple[list[CoursePlan], int]:
+    """Each course's plan and the records' common length (the longest cap).
+
+    Nothing of a plan but its arrays' padding depends on the other courses or their order:
+    the course's scenery and its episodes' key are both drawn from its own key,
+    :func:`jaxtrail.drive.courses.course_key` of ``key(seed)`` (the keys the default
+    courses had at their places in ``COURSES``); its cap is 1.5 x its length; the renderer
+    is the flat one unless the course has hills (``render=False``: geometry only); and the
+    padding (:func:`jaxtrail.drive.scenery.pad`) changes nothing the robot sees.
+    """
+    courses = list(courses)
+    root = jax.random.key(seed)
+    sceneries = drive.sceneries(root, courses, world_cfg)
+    fields = dict(
+        controller=drive.Controller(drive_cfg.yaw_gain, drive_cfg.speed_gain, drive_cfg.min_speed),
+        rules=drive.Rules(drive_cfg.margin_m, drive_cfg.max_heading_error_deg),
+        station=drive.Station(drive_cfg.drone_back_m, drive_cfg.drone_height_m, drive_cfg.drone_time_constant_s))
+    envs = {flat: drive.TrailEnv(world_cfg, render=render, flat=flat, same_command=drive_cfg.same_command)
+            for flat in (True, False)}
+    plans = []
+    for course, scenery in zip(courses, sceneries):
+        env = envs[not course.hilly]
+        params = env.params(course, scenery=scenery, **fields)  # cap: 1.5 x its length
+        plans.append(CoursePlan(course, env, params, drive.course_key(root, course), int(params.max_steps_in_episode)))
+    return plans, max(p.cap for p in plans)
+
+
+def drive_course(plan: CoursePlan, steps: int, policy: Callable, episodes: int, policy_params=None, *,
+                 row_axes=None, env: drive.TrailEnv | None = None) -> drive.EpisodeResult:
+    """``plan``'s episodes (:func:`jaxtrail.drive.episodes.run_episodes` with records of
+    ``steps``, the call's common length), cut to the course's own cap. ``env``: another
+    environment for the same params (the geometric one of the oracle's check)."""
+    out = run_episodes(plan.key, plan.env if env is None else env, plan.params, policy, episodes, policy_params,
+                       row_axes=row_axes, steps=steps)
+    return first_records(jax.device_get(out), plan.cap)
+
+
 def _label(m: dict) -> str:
     combo = f" {m['combo']}" if m["combo"] else ""
     tau = f" @{m['threshold']:.2f}" if m["policy"] in ("gated", "grid") else ""
@@ -178,16 +232,7 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
     policy_params = policies.PolicyParams(ground_params, aerial_params, tuple(c.params for c in combos), table)
 
     courses = [drive.course(name, drive_cfg.width_m) for name in drive_cfg.courses]
-    sceneries = drive.sceneries(jax.random.key(seed), courses, world_cfg)
-    steps = int(round(1.5 * max(c.length_m for c in courses)))
-    fields = dict(
-        controller=drive.Controller(drive_cfg.yaw_gain, drive_cfg.speed_gain, drive_cfg.min_speed),
-        rules=drive.Rules(drive_cfg.margin_m, drive_cfg.max_heading_error_deg),
-        station=drive.Station(drive_cfg.drone_back_m, drive_cfg.drone_height_m, drive_cfg.drone_time_constant_s),
-        max_steps_in_episode=steps)
-    # One compiled program for every course: the hilly renderer if any course has hills.
-    flat = not any(c.hilly for c in courses)
-    env = drive.TrailEnv(world_cfg, render=True, flat=flat, same_command=drive_cfg.same_command)
+    plans, steps = plan_courses(seed, courses, world_cfg, drive_cfg)
     geometric = drive.TrailEnv(world_cfg, render=False, same_command=drive_cfg.same_command)
     oracle = drive.oracle(world_cfg.beta_deg)
     log(f"drive: {len(rows)} policy rows x {drive_cfg.episodes} episode(s) on {len(courses)} course(s), "
@@ -195,14 +240,12 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
 
     results, per_course, arrays = [], {}, {}
     timings = {}
-    for i, (course, scenery) in enumerate(zip(courses, sceneries)):
-        params = env.params(course, scenery=scenery, **fields)
-        key = jax.random.fold_in(jax.random.key(seed), i)
+    for plan in plans:
+        course = plan.course
         t0 = time.perf_counter()
-        out = jax.device_get(run_episodes(key, env, params, policy, drive_cfg.episodes, policy_params,
-                                          row_axes=policies.ROW_AXES))
+        out = drive_course(plan, steps, policy, drive_cfg.episodes, policy_params, row_axes=policies.ROW_AXES)
         timings[course.name] = time.perf_counter() - t0
-        check = jax.device_get(run_episodes(key, geometric, params, oracle, drive_cfg.episodes))
+        check = drive_course(plan, steps, oracle, drive_cfg.episodes, env=geometric)
         values = metrics.episode_metrics(out)  # [R, E]
         stats = metrics.summarize(values)
         rows_out = []
@@ -212,7 +255,7 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
                              **{k: {"mean": stats[k]["mean"][r], "std": stats[k]["std"][r]} for k in stats}})
         oracle_values = metrics.episode_metrics(check)
         per_course[course.name] = {
-            "length_m": course.length_m, "hilly": course.hilly,
+            "length_m": course.length_m, "hilly": course.hilly, "steps_cap": plan.cap,
             "rows": rows_out,
             "oracle": {**{k: np.asarray(v).tolist() for k, v in oracle_values.items()},
                        "interventions": np.asarray(check.interventions).tolist()},
@@ -249,10 +292,11 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
         names = [c.name for c in courses]
         c = names.index("zigzag300") if "zigzag300" in names else 0
         r = next((i for i, m in enumerate(meta) if m["policy"] == "gated"), 0)
-        key = episode_keys(jax.random.fold_in(jax.random.key(seed), c), drive_cfg.episodes)[0]
+        plan = plans[c]
         written["video"] = video.write_episode_gif(
-            os.path.join(fig_dir, "episode.gif"), result=jax.tree.map(lambda x: x[r, 0], results[c]), key=key,
-            course=courses[c], env=env, params=env.params(courses[c], scenery=sceneries[c], **fields), meta=meta[r])
+            os.path.join(fig_dir, "episode.gif"), result=jax.tree.map(lambda x: x[r, 0], results[c]),
+            key=episode_keys(plan.key, drive_cfg.episodes)[0], course=plan.course, env=plan.env, params=plan.params,
+            meta=meta[r])
     payload["figures"] = {k: os.path.relpath(v, out_dir) for k, v in written.items()}
     payload["seconds"] = time.perf_counter() - start
     io.write_json(os.path.join(out_dir, DRIVE_FILE), payload)
@@ -274,4 +318,4 @@ def _csv(per_course: dict) -> str:
     return buffer.getvalue()
 
 
-__all__ = ["DRIVE_FILE", "fit_combos", "policy_rows", "run_drive"]
+__all__ = ["DRIVE_FILE", "CoursePlan", "drive_course", "fit_combos", "plan_courses", "policy_rows", "run_drive"]

@@ -40,6 +40,34 @@ def polyline_distance(xp, points, vertices):
     return xp.sqrt(xp.min(dx * dx + dy * dy, axis=-1))
 
 
+def polyline_distance_xy(xp, x, y, vertices):
+    """``polyline_distance`` of points given as coordinate arrays ``x``, ``y`` (any one
+    shape), one segment after another (the segment count is static).
+
+    The same distance, up to float rounding, but every array is the shape of ``x``: no
+    ``[p, s]`` array and no reduction over its short trailing axis, which XLA:CPU runs
+    about 50x slower than this loop's one elementwise pass (the renderer's trail distance,
+    docs/PERF.md). The loop is unrolled: meant for the few dozen segments of a trail
+    window, not for long polylines.
+
+    Returns:
+      The Euclidean distance to the nearest segment, shaped like ``x``.
+    """
+    ax, ay = vertices[:-1, 0], vertices[:-1, 1]
+    abx, aby = vertices[1:, 0] - ax, vertices[1:, 1] - ay
+    inv_len2 = 1.0 / xp.maximum(abx * abx + aby * aby, 1e-12)
+    best = None
+    for s in range(vertices.shape[0] - 1):
+        px = x - ax[s]
+        py = y - ay[s]
+        t = xp.clip((px * abx[s] + py * aby[s]) * inv_len2[s], 0.0, 1.0)
+        dx = px - t * abx[s]
+        dy = py - t * aby[s]
+        d2 = dx * dx + dy * dy
+        best = d2 if best is None else xp.minimum(best, d2)
+    return xp.sqrt(best)
+
+
 def interpolate_polyline(xp, vertices, s):
     """Point at arclength ``s`` along a polyline whose segments are 1 m long."""
     n_segments = vertices.shape[0] - 1
@@ -68,7 +96,9 @@ def ray_directions(xp, camera: Camera, height: int, width: int):
     x = xp.tile(cols[None, :], (height, 1)).reshape(-1, 1) * camera.tan_half_w
     y = xp.tile(rows[:, None], (1, width)).reshape(-1, 1) * camera.tan_half_h
     d = camera.forward[None, :] + x * camera.right[None, :] + y * camera.up[None, :]
-    return d / xp.sqrt(xp.sum(d * d, axis=-1, keepdims=True))
+    # The squared norm written out: XLA:CPU's reduction over a trailing axis of 3 is slow.
+    norm2 = d[:, 0:1] * d[:, 0:1] + d[:, 1:2] * d[:, 1:2] + d[:, 2:3] * d[:, 2:3]
+    return d / xp.sqrt(norm2)
 
 
 def project(xp, camera: Camera, point, height: int, width: int):

@@ -11,10 +11,12 @@ one pair at a time as the baseline.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from jaxtrail.world.config import WorldConfig
-from jaxtrail.world.geometry import Camera, make_camera, polyline_distance, ray_directions
+from jaxtrail.world.geometry import Camera, make_camera, polyline_distance_xy, ray_directions
 from jaxtrail.world.noise import fbm, smoothstep, value_noise
 from jaxtrail.world.terrain import _INF, check_hills, height_at, intersect_ground
 
@@ -33,30 +35,40 @@ def _nearest_trees(xp, scene, camera: Camera, k: int):
     return jax.lax.top_k(-d2, k)[1]
 
 
-def _first_hit_weights(xp, t, t_min):
-    """One-hot (over the last axis) of the index where ``t`` equals its minimum."""
-    # Exact ties between two trees have probability zero; average them if they happen.
-    hit = ((t <= t_min[:, None]) & (t_min[:, None] < _INF)).astype(xp.float32)
-    return hit / xp.maximum(xp.sum(hit, axis=-1, keepdims=True), 1.0)
+def _tree_shadow(xp, gx, gy, shadow_x, shadow_y, radius, on, ragged):
+    """1.0 where a ground point lies in some tree's canopy shadow, else 0.0: the shadow
+    discs (centres ``shadow_x``, ``shadow_y``, radii ``radius``, ``on`` [T]) one after
+    another, each disc's radius scaled by the point's ``ragged`` noise."""
+    inside = None
+    for k in range(shadow_x.shape[0]):  # static, small (trees_per_camera): unrolled
+        dx = gx - shadow_x[k]
+        dy = gy - shadow_y[k]
+        r = radius[k] * ragged
+        in_k = (dx * dx + dy * dy < r * r) & on[k]
+        inside = in_k if inside is None else inside | in_k
+    return inside.astype(xp.float32)
 
 
 def ground_colour(xp, scene, gx, gy, config: WorldConfig, trees=None):
     """Lit ground colour at world points ``gx``, ``gy`` [P] and the trail weight [P].
 
     ``trees`` optionally restricts the canopy shadows to those tree indices (the
-    renderer passes the trees nearest the camera's view, which cast the visible shadows).
-    On a terrain (``render_view``'s ``hills``) a tree stands at the terrain's height
+    renderer passes the trees nearest the camera's view, which cast the visible shadows;
+    ``None``, every tree of the scene, one after another). On a terrain
+    (``render_view``'s ``hills``) a tree stands at the terrain's height
     ``h`` at its centre, and its canopy's shadow is the canopy centre projected along the
     sun onto the level plane z = h, not onto the terrain itself: the same ground offset
     as on flat ground, an approximation that shifts a shadow on a slope by the slope
     times that offset.
+
+    Every per-point array is [P] (the trail's segments and the shadowing trees are loops,
+    not a trailing axis: docs/PERF.md, the renderer).
     """
     seed = scene.seed
-    points = xp.stack([gx, gy], axis=-1)
     edge_jitter = (fbm(xp, seed + np.uint32(3), gx * 1.3, gy * 1.3, octaves=2) - 0.5) * 0.7
-    d_main = polyline_distance(xp, points, scene.centreline)
+    d_main = polyline_distance_xy(xp, gx, gy, scene.centreline)
     trail = xp.clip((scene.half_width * (1.0 + edge_jitter) - d_main) / _SOFT_EDGE_M + 0.5, 0.0, 1.0)
-    d_branch = polyline_distance(xp, points, scene.branch)
+    d_branch = polyline_distance_xy(xp, gx, gy, scene.branch)
     branch = xp.clip((scene.branch_half_width * (1.0 + edge_jitter) - d_branch) / _SOFT_EDGE_M + 0.5, 0.0, 1.0)
     trail = xp.maximum(trail, xp.where(scene.branch_on, branch, 0.0))
 
@@ -78,17 +90,97 @@ def ground_colour(xp, scene, gx, gy, config: WorldConfig, trees=None):
     sun_z = xp.maximum(scene.sun_dir[2], 0.15)
     shadow_xy = tree_xy - canopy_z[:, None] * scene.sun_dir[None, :2] / sun_z
     ragged = 0.8 + 0.4 * value_noise(xp, seed + np.uint32(9), gx * 1.7, gy * 1.7)
-    dx = gx[:, None] - shadow_xy[None, :, 0]
-    dy = gy[:, None] - shadow_xy[None, :, 1]
-    radius = canopy_radius[None, :] * ragged[:, None]
-    in_tree_shadow = (dx * dx + dy * dy < radius * radius) & tree_on[None, :]
-    tree_shadow = xp.max(in_tree_shadow.astype(xp.float32), axis=-1)
+    tree_shadow = _tree_shadow(xp, gx, gy, shadow_xy[:, 0], shadow_xy[:, 1], canopy_radius, tree_on, ragged)
     # Dappled light: about ``shadow_density`` of the ground under a noise threshold.
     cut = 0.5 + 0.5 * (0.5 - config.shadow_density)
     dapple = smoothstep(xp, cut - 0.03, cut + 0.03, fbm(xp, seed + np.uint32(10), gx * 0.35, gy * 0.35))
     shadow = xp.maximum(tree_shadow, dapple)
     light = (0.55 + 0.45 * scene.sun_dir[2]) * (1.0 - scene.shadow_strength * shadow)
     return albedo * light[:, None], trail
+
+
+class _Hits(NamedTuple):
+    """Per ray [P]: the distance to the nearest trunk hit and the Lambert term
+    ``normal . sun`` there, and the same for the nearest canopy hit. A distance of at
+    least ``_INF`` is no hit (its Lambert term is then meaningless but finite)."""
+
+    t_trunk: object
+    trunk_facing: object
+    t_canopy: object
+    canopy_facing: object
+
+
+def _tree_hits(xp, o, dx, dy, dz, sun, c, r, floor, trunk_top, trunk_on, centre_z, big_r, on) -> _Hits:
+    """The first trunk and the first canopy hit of rays from ``o`` along unit ``(dx, dy, dz)``
+    [P], over the objects ``c`` [K, 2] (trunk axes and canopy centres' x, y), trunk radii
+    ``r``, trunk spans ``floor`` (a scalar or [K]) to ``trunk_top``, canopy centres' z
+    ``centre_z`` and radii ``big_r``, masks ``trunk_on`` and ``on`` [K]; ``sun`` [3] lights them.
+
+    Two passes over the objects, one after another (K is static and small), so that every
+    array stays [P] (docs/PERF.md, the renderer):
+
+    1. the nearest hit of each kind: the near root ``(-b - sqrt(b^2 - 4 a c)) / 2a`` of each
+       trunk's and canopy's quadratic, keeping the nearest numerator (``2a`` is the same for
+       every object of a kind, and positive) and dividing once at the end;
+    2. the Lambert term at that hit point ``h``: the normal of the object on whose surface
+       ``h`` lies (the object with the smallest ``| |h - centre|^2 - radius^2 |``, zero up
+       to rounding for the object hit; two surfaces through one point only where they cut).
+
+    XLA:CPU stores the result of a division or a square root that several computations
+    read, but copies cheap elementwise work into each reader: ending each pass in a
+    division stores its result once, where a loop ending in a select was copied into every
+    reader and stored each object's square root instead (about 6x slower).
+    """
+    zeros = xp.zeros_like(dx)
+    # 1. The nearest hits. Trunks: vertical cylinders from ``floor`` up to the canopy's middle.
+    a = dx * dx + dy * dy + 1e-12
+    two_a = 2.0 * a
+    inv_two_a = 1.0 / two_a
+    aa = dx * dx + dy * dy + dz * dz  # 1 up to rounding: canopies' quadratic, written in general form
+    q_trunk = zeros + 4.0 * _INF  # no hit: q / 2a >= _INF
+    q_canopy = zeros + 2.0 * _INF
+    for k in range(c.shape[0]):  # static, small: unrolled
+        ocx, ocy = o[0] - c[k, 0], o[1] - c[k, 1]
+        b = 2.0 * (dx * ocx + dy * ocy)
+        disc = b * b - 4.0 * a * (ocx * ocx + ocy * ocy - r[k] * r[k])
+        q = -b - xp.sqrt(xp.maximum(disc, 0.0))
+        t = q * inv_two_a
+        z = o[2] + t * dz
+        floor_k = floor if np.ndim(floor) == 0 else floor[k]
+        hit = trunk_on[k] & (disc > 0) & (t > 0.05) & (z >= floor_k) & (z <= trunk_top[k] + 0.5 * big_r[k])
+        q_trunk = xp.where(hit & (q < q_trunk), q, q_trunk)
+        ocz = o[2] - centre_z[k]
+        bb = dx * ocx + dy * ocy + dz * ocz
+        c2 = ocx * ocx + ocy * ocy + ocz * ocz - big_r[k] * big_r[k]
+        disc2 = bb * bb - aa * c2
+        q = -bb - xp.sqrt(xp.maximum(disc2, 0.0))
+        hit = on[k] & (disc2 > 0) & (q > 0.05 * aa) & (c2 > 0)
+        q_canopy = xp.where(hit & (q < q_canopy), q, q_canopy)
+    t_trunk = q_trunk / two_a
+    t_canopy = q_canopy / aa
+
+    # 2. The Lambert terms at the hit points (clamped: a far or missing hit stays finite).
+    t = xp.minimum(t_trunk, 1e3)
+    hx, hy = o[0] + t * dx, o[1] + t * dy
+    t = xp.minimum(t_canopy, 1e3)
+    px, py, pz = o[0] + t * dx, o[1] + t * dy, o[2] + t * dz
+    inf = zeros + np.inf
+    res_trunk, res_canopy = inf, inf
+    lit_trunk, r_trunk, lit_canopy, r_canopy = zeros, zeros + 1.0, zeros, zeros + 1.0
+    for k in range(c.shape[0]):
+        ex, ey = hx - c[k, 0], hy - c[k, 1]
+        res = xp.where(trunk_on[k], xp.abs(ex * ex + ey * ey - r[k] * r[k]), np.inf)
+        closer = res < res_trunk
+        res_trunk = xp.where(closer, res, res_trunk)
+        lit_trunk = xp.where(closer, ex * sun[0] + ey * sun[1], lit_trunk)
+        r_trunk = xp.where(closer, r[k], r_trunk)
+        ex, ey, ez = px - c[k, 0], py - c[k, 1], pz - centre_z[k]
+        res = xp.where(on[k], xp.abs(ex * ex + ey * ey + ez * ez - big_r[k] * big_r[k]), np.inf)
+        closer = res < res_canopy
+        res_canopy = xp.where(closer, res, res_canopy)
+        lit_canopy = xp.where(closer, ex * sun[0] + ey * sun[1] + ez * sun[2], lit_canopy)
+        r_canopy = xp.where(closer, big_r[k], r_canopy)
+    return _Hits(t_trunk, lit_trunk / r_trunk, t_canopy, lit_canopy / xp.maximum(r_canopy, 1e-3))
 
 
 def render_view(xp, scene, camera: Camera, noise, config: WorldConfig, gain=1.0, occluders=None, hills=None):
@@ -119,8 +211,8 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig, gain=1.0,
     """
     height, width = config.image_size
     dirs = ray_directions(xp, camera, height, width)  # [P, 3]
+    dx, dy, dz = dirs[:, 0], dirs[:, 1], dirs[:, 2]
     o = camera.origin
-    dz = dirs[:, 2]
     if hills is None:
         t_ground = xp.where(dz < -1e-4, -o[2] / xp.minimum(dz, -1e-4), _INF)
     else:
@@ -134,7 +226,7 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig, gain=1.0,
     big_r = scene.canopy_radius[idx]
     on = scene.tree_on[idx]
     trunk_on = on
-    floor = 0  # the trunks' bottoms; ``top``, the canopies' bases, both in world z
+    floor = 0.0  # the trunks' bottoms; ``top``, the canopies' bases, both in world z
     if hills is not None:
         base = height_at(xp, hills, c)
         floor = base - _TRUNK_SINK_M
@@ -149,71 +241,44 @@ def render_view(xp, scene, camera: Camera, noise, config: WorldConfig, gain=1.0,
         big_r = xp.concatenate([big_r, xp.maximum(occluders[:, 3], 1e-3)])
         on = xp.concatenate([on, occluders[:, 3] > 0])
         trunk_on = xp.concatenate([trunk_on, xp.zeros(n_occ, dtype=bool)])
-    if hills is not None:
-        floor = floor[None, :]
-    ocx, ocy = o[0] - c[:, 0], o[1] - c[:, 1]
-    a = dirs[:, 0:1] ** 2 + dirs[:, 1:2] ** 2 + 1e-12
-    b = 2.0 * (dirs[:, 0:1] * ocx[None, :] + dirs[:, 1:2] * ocy[None, :])
-    cc = ocx * ocx + ocy * ocy - r * r
-    disc = b * b - 4.0 * a * cc[None, :]
-    t_trunk = (-b - xp.sqrt(xp.maximum(disc, 0.0))) / (2.0 * a)
-    z_trunk = o[2] + t_trunk * dirs[:, 2:3]
-    trunk_hit = trunk_on[None, :] & (disc > 0) & (t_trunk > 0.05) & (z_trunk >= floor) & (z_trunk <= top[None, :] + 0.5 * big_r[None, :])
-    t_trunk = xp.where(trunk_hit, t_trunk, _INF)
-
-    centre = xp.stack([c[:, 0], c[:, 1], top + big_r], axis=-1)  # [K, 3]; canopy base at ``top``
-    oc = o[None, :] - centre
-    bb = dirs @ oc.T  # [P, K]
-    c2 = xp.sum(oc * oc, axis=-1) - big_r * big_r
-    disc2 = bb * bb - c2[None, :]
-    t_canopy = -bb - xp.sqrt(xp.maximum(disc2, 0.0))
-    canopy_hit = on[None, :] & (disc2 > 0) & (t_canopy > 0.05) & (c2[None, :] > 0)
-    t_canopy = xp.where(canopy_hit, t_canopy, _INF)
-
-    t_trunk_min = xp.min(t_trunk, axis=-1)
-    t_canopy_min = xp.min(t_canopy, axis=-1)
+    hits = _tree_hits(xp, o, dx, dy, dz, scene.sun_dir, c, r, floor, top, trunk_on, top + big_r, big_r, on)
+    t_trunk_min, t_canopy_min = hits.t_trunk, hits.t_canopy
     t_tree = xp.minimum(t_trunk_min, t_canopy_min)
-    is_ground = t_ground < t_tree
-    is_trunk = ~is_ground & (t_trunk_min <= t_canopy_min) & (t_tree < _INF)
-    is_canopy = ~is_ground & ~is_trunk & (t_tree < _INF)
+    hit_tree = t_tree < _INF
+    is_ground = (t_ground < t_tree) & (t_ground < _INF)
+    is_trunk = ~is_ground & (t_trunk_min <= t_canopy_min) & hit_tree
+    is_canopy = ~is_ground & ~is_trunk & hit_tree
     is_sky = ~is_ground & ~is_trunk & ~is_canopy
 
     seed = scene.seed
-    sun = scene.sun_dir
     # Trunk shading: Lambert on the cylinder's normal, bark noise.
-    w_trunk = _first_hit_weights(xp, t_trunk, t_trunk_min)
     t_tr = xp.minimum(t_trunk_min, 1e3)
-    hx = o[0] + t_tr * dirs[:, 0]
-    hy = o[1] + t_tr * dirs[:, 1]
-    hz = o[2] + t_tr * dirs[:, 2]
-    nx = (hx[:, None] - c[None, :, 0]) / r[None, :]
-    ny = (hy[:, None] - c[None, :, 1]) / r[None, :]
-    facing = xp.sum(w_trunk * (nx * sun[0] + ny * sun[1]), axis=-1)
+    hx = o[0] + t_tr * dx
+    hy = o[1] + t_tr * dy
+    hz = o[2] + t_tr * dz
     bark = value_noise(xp, seed + np.uint32(11), (hx + hy) * 7.0, hz * 2.0)
-    trunk_rgb = scene.trunk_rgb[None, :] * ((0.45 + 0.4 * xp.maximum(facing, 0.0)) * (0.75 + 0.5 * bark))[:, None]
+    trunk_rgb = scene.trunk_rgb[None, :] * ((0.45 + 0.4 * xp.maximum(hits.trunk_facing, 0.0)) * (0.75 + 0.5 * bark))[:, None]
 
     # Canopy shading: Lambert on the sphere's normal, leafy noise.
-    w_canopy = _first_hit_weights(xp, t_canopy, t_canopy_min)
     t_ca = xp.minimum(t_canopy_min, 1e3)
-    px_ = o[None, :] + t_ca[:, None] * dirs  # [P, 3]
-    centre_hit = w_canopy @ centre  # [P, 3]
-    radius_hit = xp.maximum(w_canopy @ big_r, 1e-3)
-    normal = (px_ - centre_hit) / radius_hit[:, None]
-    lambert = xp.maximum(xp.sum(normal * sun[None, :], axis=-1), 0.0)
-    leaves = value_noise(xp, seed + np.uint32(12), px_[:, 0] * 3.0 + px_[:, 2], px_[:, 1] * 3.0 - px_[:, 2])
+    px = o[0] + t_ca * dx
+    py = o[1] + t_ca * dy
+    pz = o[2] + t_ca * dz
+    lambert = xp.maximum(hits.canopy_facing, 0.0)
+    leaves = value_noise(xp, seed + np.uint32(12), px * 3.0 + pz, py * 3.0 - pz)
     canopy_rgb = scene.leaf_rgb[None, :] * ((0.4 + 0.6 * lambert) * (0.55 + 0.9 * leaves))[:, None]
 
     # Ground.
     t_gr = xp.minimum(t_ground, 1e3)
-    gx = o[0] + t_gr * dirs[:, 0]
-    gy = o[1] + t_gr * dirs[:, 1]
+    gx = o[0] + t_gr * dx
+    gy = o[1] + t_gr * dy
     ground_rgb, trail = ground_colour(xp, scene, gx, gy, config, trees=idx)
 
     # Sky: a gradient from the horizon up, with soft clouds.
     up = xp.clip(dz, 0.0, 1.0)
     sky = scene.horizon_rgb[None, :] + (scene.zenith_rgb - scene.horizon_rgb)[None, :] * xp.sqrt(up)[:, None]
-    cloud_u = dirs[:, 0] / (dz + 0.15)
-    cloud_v = dirs[:, 1] / (dz + 0.15)
+    cloud_u = dx / (dz + 0.15)
+    cloud_v = dy / (dz + 0.15)
     clouds = smoothstep(xp, 0.5, 0.8, fbm(xp, seed + np.uint32(13), cloud_u * 1.5, cloud_v * 1.5, octaves=2))
     sky = sky + (0.95 - sky) * (0.7 * clouds)[:, None]
 
