@@ -46,7 +46,7 @@ def _image_policy(run, world_cfg):
     lat = policies.latencies("measured", io.read_json(os.path.join(stages["latency"], "summary.json")))
     row = policies.row(policies.GATED, 0, threshold, lat, "decision")
     row = policies.PolicyRow(*(jnp.asarray(v) for v in row))
-    return (policies.make_policy(gm, am, combos), policies.PolicyParams(gp, ap, (combos[0].params,), row),
+    return (policies.make_policy(gm, am, combos), policies.policy_params(gp, ap, combos, row),
             f"the run's gated svm_decision at {threshold:.2f}")
 
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from jaxtrail import drive, fusion, models, world
-from jaxtrail.drive import policies
+from jaxtrail.drive import policies, robot
+from jaxtrail.fusion import calibrate
 
 WORLD = world.WorldConfig(image_size=(16, 16))
 ENV = drive.TrailEnv(WORLD, render=True, flat=True)
@@ -23,22 +24,28 @@ def setup():
     probs = np.eye(3, dtype=np.float32)[labels] * 0.6 + 0.4 * rng.dirichlet(np.ones(3), 60).astype(np.float32)
     head = fusion.make("softmax")
     fitted = head.fit(jax.random.key(0), (probs, probs[::-1]), jnp.asarray(labels))
-    combos = [policies.Combo("softmax_decision", head, "decision", fitted)]
+    svm = fusion.make("svm")
+    svm_fitted = svm.fit(jax.random.key(0), (probs, probs[::-1]), jnp.asarray(labels))
+    slope = float(calibrate.fit_slope(svm.predict(svm_fitted, (probs, probs[::-1])), labels))
+    combos = [policies.Combo("softmax_decision", head, "decision", fitted),
+              policies.Combo("svm_decision", svm, "decision", svm_fitted, slope)]
     policy = policies.make_policy(ground, aerial, combos)
     rows = [policies.row(policies.GATED, 0, 0.0, LAT, "decision"), policies.row(policies.GATED, 0, 1.0, LAT, "decision"),
-            policies.row(policies.GATED, 0, 0.6, LAT, "decision"), policies.row(policies.AERIAL, 0, 0.0, LAT, "decision")]
-    table = policies.PolicyParams(g_params, a_params, (fitted,), policies.stack_rows(rows))
+            policies.row(policies.GATED, 0, 0.6, LAT, "decision"), policies.row(policies.AERIAL, 0, 0.0, LAT, "decision"),
+            policies.row(policies.GATED, 1, 1.0, LAT, "decision")]
+    table = policies.policy_params(g_params, a_params, combos, policies.stack_rows(rows))
     params = ENV.params(drive.course("straight100"), jax.random.key(0), max_steps_in_episode=8)
     out = jax.device_get(drive.run_episodes(jax.random.key(4), ENV, params, policy, 2, table,
                                             row_axes=policies.ROW_AXES))
     return {"out": out, "ground": (ground, g_params), "aerial": (aerial, a_params), "combos": combos,
-            "head": (head, fitted), "params": params, "policy": policy, "table": table}
+            "head": (head, fitted), "svm": (svm, svm_fitted, slope), "params": params, "policy": policy,
+            "table": table}
 
 
 def test_thresholds_zero_and_one_are_ground_alone_and_always_fused(setup):
     out = setup["out"]
     fused = np.asarray(out.fused)  # [R, E, T]
-    assert out.position.shape[:2] == (4, 2)
+    assert out.position.shape[:2] == (5, 2)
     assert not fused[0].any() and fused[1].all() and not fused[3].any()
     np.testing.assert_allclose(out.latency_s[0], 0.01, atol=1e-7)  # l_g
     np.testing.assert_allclose(out.latency_s[1], 0.51, atol=1e-6)  # l_g + l_extra
@@ -49,20 +56,40 @@ def test_thresholds_zero_and_one_are_ground_alone_and_always_fused(setup):
 
 def test_each_decision_is_the_networks_and_heads_on_what_was_seen(setup):
     """Decision 0 of each row, from the reset's images: ground probabilities alone, the head's
-    one-hot class when fused, the aerial probabilities for the aerial row."""
+    class probabilities when fused (SOFTMAX's own, the SVM's calibrated with its slope), the
+    aerial probabilities for the aerial row; a fused row steers by command(those probabilities)."""
     key = jax.random.split(jax.random.key(4), 2)[0]
-    obs, _ = ENV.reset_env(jax.random.split(key)[0], setup["params"])
+    obs, start = ENV.reset_env(jax.random.split(key)[0], setup["params"])
     (g_model, g_params), (a_model, a_params) = setup["ground"], setup["aerial"]
     p_g = g_model.apply(g_params, models.prepare_images(obs.ground[None], 16))[1]["probs"][0]
     p_a = a_model.apply(a_params, models.prepare_images(obs.aerial[None], 16))[1]["probs"][0]
     head, fitted = setup["head"]
-    fused = jax.nn.one_hot(head.predict_labels(fitted, (p_g[None], p_a[None]))[0], 3)
-    probs = setup["out"].probs[:, 0, 0]
+    fused = head.predict_proba(fitted, (p_g[None], p_a[None]))[0]
+    svm, svm_fitted, slope = setup["svm"]
+    svm_scores = svm.predict(svm_fitted, (p_g[None], p_a[None]))
+    svm_probs = calibrate.calibrated_proba(svm_scores, slope)[0]
+    assert int(jnp.argmax(svm_probs)) == int(svm.predict_labels(svm_fitted, (p_g[None], p_a[None]))[0])
+    assert 0.0 < float(jnp.max(svm_probs)) < 1.0  # a confidence, not a one-hot class
+    out = setup["out"]
+    probs = out.probs[:, 0, 0]
     np.testing.assert_allclose(probs[0], p_g, atol=1e-5)
-    np.testing.assert_allclose(probs[1], fused, atol=1e-6)
+    np.testing.assert_allclose(probs[1], fused, atol=1e-5)
     np.testing.assert_allclose(probs[3], p_a, atol=1e-5)
     expect = fused if float(jnp.max(p_g)) < 0.6 else p_g
     np.testing.assert_allclose(probs[2], expect, atol=1e-5)
+    np.testing.assert_allclose(probs[4], svm_probs, atol=1e-5)
+    # Steering: the fused rows' first metre is the controller's command of the head's probabilities.
+    for r, p in ((1, fused), (4, svm_probs)):
+        moved, _ = robot.advance(start.robot, *robot.command(p, setup["params"].controller), out.latency_s[r, 0, 0])
+        np.testing.assert_allclose(out.position[r, 0, 0], np.asarray(moved.position), atol=1e-4)
+        assert float(out.yaw[r, 0, 0]) == pytest.approx(float(moved.yaw), abs=1e-5)
+
+
+def test_a_head_that_gives_scores_needs_its_slope(setup):
+    svm, svm_fitted, _ = setup["svm"]
+    with pytest.raises(ValueError, match=r"\['svm_decision'\] give scores, not probabilities"):
+        policies.make_policy(setup["ground"][0], setup["aerial"][0],
+                             [policies.Combo("svm_decision", svm, "decision", svm_fitted)])
 
 
 def test_latency_profiles():

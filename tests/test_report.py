@@ -236,7 +236,8 @@ SECTION_SOURCES = {"overview": ("overview",), "claims": ("claims",), "table3": (
                    "threshold_surface": ("threshold_surface",), "threshold_choice": ("threshold_choice",),
                    "confidence": ("confidence",),
                    "theorem1": ("theorem1", "overview"), "theorem2": ("theorem2",), "latency": ("latency",),
-                   "samples": ("samples",), "deviations": ("deviations",), "closed_loop": ("closed_loop",)}
+                   "samples": ("samples",), "deviations": ("deviations",), "closed_loop": ("closed_loop",),
+                   "classifier_seeds": ("classifier_seeds",)}
 
 
 def _short_leaves(payload, limit=12) -> list[float]:
@@ -503,7 +504,8 @@ def test_deviations_name_the_worlds_calibration_and_the_controller(run):
     assert "no pose within 6 degrees of a class boundary" in text
     assert "foliage by the drone's lens on 25%" in text and "a bush in front of the ground robot on 30%" in text
     assert "the aerial robot keeps a basic move-left / move-right pose" in text
-    assert "heading error beyond 60 degrees" in text and "one-hot of the head's class" in text
+    assert "heading error beyond 60 degrees" in text and "one-hot" not in text
+    assert "for the SVM, which gives decision values, the softmax of its values times one slope" in text
     values = np.asarray(_short_leaves(d) + [0.0])
     missing = [t for t in numbers_in(text) if not explained(t, values)]
     assert not missing, missing

@@ -109,6 +109,24 @@ def test_fuse_trains_on_the_fusion_split(features, tmp_path):
     assert np.all((p >= 0) & (p <= 1)) and np.allclose(p.sum(axis=1), 1.0, atol=1e-6)
     np.testing.assert_array_equal(np.asarray(first_argmax(p)), split["oof__svm_decision"])
 
+    # The closed loop's controller steers by that slope: the drive stage reads it with the head;
+    # the final head's calibrated probabilities lie in [0, 1], sum to one and keep its decisions
+    # on the fusion split; a heads file without it is an error naming the file and the key.
+    from jaxtrail import fusion
+    from jaxtrail.drive import policies
+    from jaxtrail.stages.drive import fit_combos
+
+    cfg = configs.FusionConfig(heads=("svm",), inputs=("decision",), seeds=2)
+    (combo,), agree = fit_combos(str(root), str(out), ["svm_decision"], cfg, 0, log=lambda m: None)
+    assert combo.calibration == pytest.approx(slope) and agree == {"svm_decision": 1.0}
+    inputs = fusion.select_inputs(split, "decision")
+    p = np.asarray(policies.head_proba(combo.head, combo.params, inputs, combo.calibration))
+    assert np.all((p >= 0) & (p <= 1)) and np.allclose(p.sum(axis=1), 1.0, atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(first_argmax(p)), np.asarray(combo.head.predict_labels(combo.params, inputs)))
+    np.savez(out / "heads.npz", **{k: v for k, v in heads.items() if not k.startswith("calibration__")})
+    with pytest.raises(ValueError, match=r"heads\.npz has no 'calibration__svm_decision'"):
+        fit_combos(str(root), str(out), ["svm_decision"], cfg, 0, log=lambda m: None)
+
 
 def test_cli_falls_back_to_train_without_fusion_and_says_so(features, tmp_path, capsys):
     root, _, seen = features

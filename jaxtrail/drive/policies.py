@@ -11,10 +11,13 @@ in one vmapped call (:func:`jaxtrail.drive.episodes.run_episodes` with ``rows=Tr
   the papers' **gated** system, and any grid of thresholds a sweep.
 * ``mode`` 1, **aerial alone**: the aerial robot's CNN decides.
 
-What the controller steers by: the ground CNN's probabilities for a decision it takes
-alone (or the aerial CNN's); for a fused decision the one-hot of the head's class (the
-heads are classifiers: the SVM gives decision values, not probabilities, and every head is
-treated the same).
+What the controller steers by, for every row the same way: class probabilities. The ground
+CNN's for a decision it takes alone (or the aerial CNN's); for a fused decision the fusion
+head's: SOFTMAX's and the DNN's own probabilities (``Head.predict_proba``), and for the SVM,
+whose scores are one-vs-rest decision values, ``softmax(a f)`` of its decision values ``f``
+with the slope ``a`` the fuse stage fitted once on the fusion split's out-of-fold scores
+(:mod:`jaxtrail.fusion.calibrate`, ``calibration__<name>`` in ``PRED_DIR/heads.npz``), which
+keeps the SVM's decision (its argmax) and gives it a confidence.
 
 A decision's latency: ``l_g`` alone, ``l_g + l_extra`` (the input kind's fusion path: the
 aerial view's extraction, the modelled transfer and the head) when fused, and ``l_aerial``
@@ -35,6 +38,7 @@ import numpy as np
 
 from jaxtrail import models, paper
 from jaxtrail.drive.episodes import Decision
+from jaxtrail.fusion import calibrate
 from jaxtrail.fusion.head import Head
 from jaxtrail.latency import WifiLink
 
@@ -82,12 +86,26 @@ def latencies(profile: str, summary: dict | None = None, link: WifiLink = WifiLi
 
 
 class Combo(NamedTuple):
-    """A fitted head: ``name`` (``<head>_<input>``), the ``head``, its ``kind`` and ``params``."""
+    """A fitted head: ``name`` (``<head>_<input>``), the ``head``, its ``kind`` and ``params``;
+    ``calibration``: the slope ``a`` of ``softmax(a * scores)`` for a head whose scores are
+    not probabilities (the SVM; :mod:`jaxtrail.fusion.calibrate`), ``None`` for the others."""
 
     name: str
     head: Head
     kind: str
     params: object
+    calibration: float | None = None
+
+
+def head_proba(head: Head, params, inputs, slope=None) -> jax.Array:
+    """The class probabilities ``[m, 3]`` a fused decision steers by (module docstring):
+    ``head.predict_proba`` where its scores are probabilities, else
+    ``calibrate.calibrated_proba(head.predict(...), slope)``."""
+    if head.scores_are_probabilities:
+        return head.predict_proba(params, inputs)
+    if slope is None:
+        raise ValueError(f"head_proba: the {head.name} head's scores are not probabilities; give its calibration slope")
+    return calibrate.calibrated_proba(head.predict(params, inputs), slope)
 
 
 class PolicyRow(NamedTuple):
@@ -116,16 +134,25 @@ def stack_rows(rows: Sequence[PolicyRow]) -> PolicyRow:
 
 class PolicyParams(NamedTuple):
     """The arrays an image policy needs: both classifiers' parameters, every combo's head
-    parameters, and the row (rows stacked: pass :data:`ROW_AXES` as ``row_axes``)."""
+    parameters, every combo's calibration slope (``slopes``, f32 ``[]`` each; 1 for a head
+    whose scores are probabilities, where it is unused) and the row (rows stacked: pass
+    :data:`ROW_AXES` as ``row_axes``). Build it with :func:`policy_params`."""
 
     ground: object
     aerial: object
     heads: tuple
+    slopes: tuple
     row: PolicyRow
 
 
 #: ``run_episodes(..., row_axes=ROW_AXES)``: only the rows carry the leading axis.
-ROW_AXES = PolicyParams(None, None, None, 0)
+ROW_AXES = PolicyParams(None, None, None, None, 0)
+
+
+def policy_params(ground, aerial, combos: Sequence[Combo], rows: PolicyRow) -> PolicyParams:
+    """:class:`PolicyParams` for ``combos`` (their head parameters and slopes, in order)."""
+    return PolicyParams(ground, aerial, tuple(c.params for c in combos),
+                        tuple(jnp.float32(1.0 if c.calibration is None else c.calibration) for c in combos), rows)
 
 
 def make_policy(ground_model: models.Model, aerial_model: models.Model, combos: Sequence[Combo]):
@@ -134,6 +161,10 @@ def make_policy(ground_model: models.Model, aerial_model: models.Model, combos: 
     combos = tuple(combos)
     if not combos:
         raise ValueError("combos: the policy needs at least one fitted head")
+    missing = [c.name for c in combos if not c.head.scores_are_probabilities and c.calibration is None]
+    if missing:
+        raise ValueError(f"combos: {missing} give scores, not probabilities, and have no calibration slope "
+                         "(Combo.calibration: the fuse stage's calibration__<name> in heads.npz)")
     heads = tuple((c.head, c.kind) for c in combos)
 
     def classify(model, params, image):
@@ -145,8 +176,8 @@ def make_policy(ground_model: models.Model, aerial_model: models.Model, combos: 
         p_g, f_g = classify(ground_model, policy_params.ground, obs.ground)
         p_a, f_a = classify(aerial_model, policy_params.aerial, obs.aerial)
         inputs = {"decision": (p_g[None], p_a[None]), "feature": (f_g[None], f_a[None])}
-        fused = jnp.stack([jax.nn.one_hot(head.predict_labels(params, inputs[kind])[0], 3)
-                           for (head, kind), params in zip(heads, policy_params.heads)])
+        fused = jnp.stack([head_proba(head, params, inputs[kind], slope)[0]
+                           for (head, kind), params, slope in zip(heads, policy_params.heads, policy_params.slopes)])
         r = policy_params.row
         psi = jnp.max(p_g)
         fuse = (psi < r.threshold) | (r.threshold >= 1.0)
@@ -159,5 +190,5 @@ def make_policy(ground_model: models.Model, aerial_model: models.Model, combos: 
     return policy
 
 
-__all__ = ["AERIAL", "Combo", "GATED", "LATENCY_PROFILES", "Latencies", "PolicyParams", "PolicyRow", "ROW_AXES", "latencies",
-           "make_policy", "row", "stack_rows"]
+__all__ = ["AERIAL", "Combo", "GATED", "LATENCY_PROFILES", "Latencies", "PolicyParams", "PolicyRow", "ROW_AXES",
+           "head_proba", "latencies", "make_policy", "policy_params", "row", "stack_rows"]

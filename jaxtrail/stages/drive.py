@@ -56,6 +56,12 @@ def fit_combos(features_dir: str, predictions_dir: str, names, fusion_cfg: Fusio
     Read from ``PRED_DIR/heads.npz`` (in the structure of the head's fit on the training
     split's shapes); a run without that file gets them refitted (same key, data and
     options as the fuse stage's first seed), which takes as long as the fuse stage did.
+    A head whose scores are not probabilities (the SVM) also gets its calibration slope,
+    ``calibration__<name>`` of ``heads.npz``, the one the fuse stage fitted on the fusion
+    split's out-of-fold scores (:mod:`jaxtrail.fusion.calibrate`): the controller steers by
+    ``softmax(slope * scores)`` (:mod:`jaxtrail.drive.policies`). Without ``heads.npz`` the
+    slope is fitted again the fuse stage's way, on ``PRED_DIR/fusion.npz``'s
+    ``oof_scores__<name>``.
 
     Returns:
       ``(combos, agreement)``: the fitted :class:`jaxtrail.drive.policies.Combo` list and,
@@ -63,7 +69,8 @@ def fit_combos(features_dir: str, predictions_dir: str, names, fusion_cfg: Fusio
 
     Raises:
       ValueError: a name the run did not fit, naming the run's combos; a heads file
-        whose arrays do not fit the head.
+        whose arrays do not fit the head; an SVM combo without its slope (naming the file
+        and the key).
     """
     from jaxtrail import contracts, fusion
     from jaxtrail.stages.fuse import load_split
@@ -93,13 +100,35 @@ def fit_combos(features_dir: str, predictions_dir: str, names, fusion_cfg: Fusio
         else:
             params = jax.device_get(jax.jit(head.fit)(key, inputs, labels, section.hparams()))
             how = f"refitted on {train_split} ({heads_path} not found)"
+        slope = None
+        if not head.scores_are_probabilities:
+            slope = _calibration(stored, heads_path, predictions_dir, name)
+            log(f"drive: {name} steers by softmax({slope:.4g} x its decision values), the fuse stage's slope")
         classes = np.asarray(jax.jit(head.predict_labels)(params, fusion.select_inputs(test, kind)))
         reference = np.asarray(predicted[f"pred__{name}"])
         reference = reference[0] if reference.ndim == 2 else reference
         agreement[name] = float(np.mean(classes == reference))
         log(f"drive: {name} {how}; gives the fuse stage's class on {100 * agreement[name]:.1f}% of test pairs")
-        combos.append(policies.Combo(name, head, kind, params))
+        combos.append(policies.Combo(name, head, kind, params, slope))
     return combos, agreement
+
+
+def _calibration(stored, heads_path: str, predictions_dir: str, name: str) -> float:
+    """The calibration slope of combo ``name`` (see :func:`fit_combos`)."""
+    from jaxtrail.fusion import calibrate
+
+    key = f"calibration__{name}"
+    if stored is not None:
+        if key not in stored:
+            raise ValueError(f"drive: {heads_path} has no '{key}', the probability slope the controller steers "
+                             f"{name} by; run the fuse stage again (it stores the slope with the heads)")
+        return float(np.asarray(stored[key]))
+    split_path = os.path.join(predictions_dir, "fusion.npz")
+    split = io.read_npz(split_path) if os.path.isfile(split_path) else {}
+    if f"oof_scores__{name}" not in split:
+        raise ValueError(f"drive: neither {heads_path} ('{key}') nor {split_path} ('oof_scores__{name}') is there "
+                         f"to give {name}'s probability slope; run the fuse stage again")
+    return float(calibrate.fit_slope(split[f"oof_scores__{name}"], split["label"]))
 
 
 def policy_rows(combos, threshold: float, cfg: DriveConfig, main: policies.Latencies,
@@ -229,7 +258,7 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
     meta, rows = policy_rows(combos, threshold, drive_cfg, main, grid)
     table = policies.stack_rows(rows)
     policy = policies.make_policy(ground_model, aerial_model, combos)
-    policy_params = policies.PolicyParams(ground_params, aerial_params, tuple(c.params for c in combos), table)
+    policy_params = policies.policy_params(ground_params, aerial_params, combos, table)
 
     courses = [drive.course(name, drive_cfg.width_m) for name in drive_cfg.courses]
     plans, steps = plan_courses(seed, courses, world_cfg, drive_cfg)
@@ -279,6 +308,7 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
         "courses": per_course,
         "latencies": {"main": main._asdict(), "grid": grid._asdict()},
         "head_agreement": agreement,
+        "calibration": {c.name: c.calibration for c in combos if c.calibration is not None},
         "episodes": drive_cfg.episodes,
         "steps_cap": steps,
         "config": {k: list(v) if isinstance(v, tuple) else v for k, v in vars(drive_cfg).items()},

@@ -120,9 +120,10 @@ def render(results) -> str:
         items.append(
             "- **The closed loop's controller.** The papers' reactive controller turns "
             f"{dr['yaw_gain']:g} rad/s per unit of P(MR) - P(ML) and drives {dr['speed_gain']:g} m/s per unit of "
-            f"P(GS) (at least {dr['min_speed']:g} m/s; the papers give no gains). A fused decision steers by the "
-            "one-hot of the head's class, a decision taken alone by the classifier's probabilities (the papers' "
-            "controller takes the SOFTMAX head's probabilities), which makes fused rows steer harder. The robot "
+            f"P(GS) (at least {dr['min_speed']:g} m/s; the papers give no gains). Every decision steers by class "
+            "probabilities: a decision taken alone by the classifier's, a fused one by the head's (SOFTMAX's and "
+            "the DNN's own; for the SVM, which gives decision values, the softmax of its values times one slope "
+            "fitted on the fusion split's out-of-fold values, which keeps the SVM's decisions). The robot "
             "travels blind under its previous command for at most one metre per decision, whatever the latency. A "
             f"departure (an intervention) is a lateral offset beyond half the {dr['width_m']:g} m trail plus "
             f"{dr['margin_m']:g} m, or a heading error beyond {dr['max_heading_error_deg']:g} degrees, so a robot "
