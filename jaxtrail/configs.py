@@ -72,6 +72,13 @@ class ClassifierConfig:
     lr_decay: float = paper.SOLVER["lr_decay"]  # learning rate factor per epoch
     momentum: float = paper.SOLVER["momentum"]
     weight_decay: float = paper.SOLVER["weight_decay"]
+    # Classifiers trained per robot (seeds seed, seed + 1, ...): the first feeds every stage,
+    # the others only measure the spread of the robots' accuracies over classifier seeds.
+    seeds: int = 1
+
+    def __post_init__(self):
+        if isinstance(self.seeds, bool) or int(self.seeds) != self.seeds or int(self.seeds) < 1:
+            raise ValueError(f"classifier.seeds: expected an int >= 1, got {self.seeds!r}")
 
     def hparams(self) -> train.HParams:
         """The solver's values as :class:`jaxtrail.train.HParams` arrays."""

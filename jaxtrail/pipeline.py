@@ -1,6 +1,7 @@
 """``jaxtrail reproduce``: every stage of the papers' experiments, cached and resumable.
 
-dataset -> ground and aerial classifiers -> extraction -> fusion heads (SVM, SOFTMAX,
+dataset -> ground and aerial classifiers (and, with ``classifier.seeds`` > 1, more seeds of
+both, for the spread of their accuracies) -> extraction -> fusion heads (SVM, SOFTMAX,
 DNN x decision, feature x seeds) -> latency -> surface and theorems -> the closed loop on the
 papers' courses (drive) -> report.
 
@@ -31,7 +32,7 @@ from jaxtrail.configs import RunConfig
 DONE = "DONE.json"
 CONFIG_FILE = "config.json"
 #: The stages of a reproduction, in the order they run.
-STAGE_NAMES = ("data", "train_ground", "train_aerial", "extract", "fuse", "latency", "analyze", "drive", "report")
+STAGE_NAMES = ("data", "train_ground", "train_aerial", "seeds", "extract", "fuse", "latency", "analyze", "drive", "report")
 _log = logging.getLogger("jaxtrail.pipeline")
 
 
@@ -180,8 +181,11 @@ def stage_config(cfg: RunConfig, name: str) -> dict:
     from jaxtrail.stages.latency import LATENCY_HEADS
 
     if name in ("train_ground", "train_aerial"):
-        return {"view": name.removeprefix("train_"), "classifier": configs.section_key(cfg.classifier),
-                "seed": cfg.seed}
+        # The count of seeds is the seeds stage's: a run's own classifiers stay cached.
+        return {"view": name.removeprefix("train_"),
+                "classifier": configs.section_key(dataclasses.replace(cfg.classifier, seeds=1)), "seed": cfg.seed}
+    if name == "seeds":
+        return {"classifier": configs.section_key(cfg.classifier), "seed": cfg.seed}
     if name == "fuse":
         return {"fusion": configs.section_key(cfg.fusion), "analysis": configs.section_key(cfg.analysis),
                 "seed": cfg.seed}
@@ -211,6 +215,22 @@ def _train_stage(stages: Stages, cfg: RunConfig, data_dir: Path, data_key: Path,
                          arrays=arrays_cache["train"], log=stages.log)
 
     return stages.run(f"train_{view}", stage_config(cfg, f"train_{view}"), [data_key], fn)
+
+
+def _seeds_stage(stages: Stages, cfg: RunConfig, data_dir: Path, data_key: Path, ground_run: Path, aerial_run: Path,
+                 arrays_cache: dict) -> Path:
+    """The classifiers' other seeds (``classifier.seeds`` > 1): :func:`jaxtrail.stages.seeds.run_seeds`."""
+    from jaxtrail import data
+    from jaxtrail.stages.seeds import run_seeds
+
+    def fn(folder: Path):
+        if "train" not in arrays_cache:
+            arrays_cache["train"] = data.load_arrays(str(data_dir), "train")
+        run_seeds(folder, data_dir=data_dir, ground_run=ground_run, aerial_run=aerial_run,
+                  classifier_cfg=cfg.classifier, seed=cfg.seed, progress=cfg.progress, arrays=arrays_cache["train"],
+                  log=stages.log)
+
+    return stages.run("seeds", stage_config(cfg, "seeds"), [data_key, ground_run, aerial_run], fn)
 
 
 def _extract_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run) -> Path:
@@ -276,12 +296,13 @@ def _drive_stage(stages, cfg: RunConfig, ground_run, aerial_run, features, predi
                       fn)
 
 
-def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analysis, latency, drive=None) -> Path:
+def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analysis, latency, drive=None,
+                  seeds=None) -> Path:
     from jaxtrail.stages.report import outputs_missing, write_run_report
 
-    inputs = [features, predictions, analysis, latency] + ([drive] if drive is not None else [])
+    inputs = [features, predictions, analysis, latency] + [p for p in (drive, seeds) if p is not None]
     fn = lambda folder: write_run_report(folder, out, data_dir=data_dir, features=features, predictions=predictions,
-                                         analysis=analysis, latency=latency, drive=drive)
+                                         analysis=analysis, latency=latency, drive=drive, seeds=seeds)
     # A deleted output (the report, results.json or a figure it links) is written again.
     folder = stages.folder("report", stage_config(cfg, "report"), inputs)
     if (folder / DONE).is_file() and outputs_missing(folder, out):
@@ -317,7 +338,8 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
     configs.save(cfg, out / CONFIG_FILE)
     _use_compilation_cache(out / ".xla-cache")
     stages = Stages(out, log=log)
-    bar = tqdm(total=len(STAGE_NAMES) - (not cfg.drive.enabled), desc="reproduce", unit="stage", disable=not cfg.progress, position=0)
+    skipped_stages = (not cfg.drive.enabled) + (cfg.classifier.seeds == 1)
+    bar = tqdm(total=len(STAGE_NAMES) - skipped_stages, desc="reproduce", unit="stage", disable=not cfg.progress, position=0)
     folders: dict[str, Path] = {}
 
     def step(name, value):
@@ -332,6 +354,9 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
         arrays_cache: dict = {}
         ground = step("train_ground", _train_stage(stages, cfg, data_dir, data_key, "ground", arrays_cache))
         aerial = step("train_aerial", _train_stage(stages, cfg, data_dir, data_key, "aerial", arrays_cache))
+        seeds = None
+        if cfg.classifier.seeds > 1:
+            seeds = step("seeds", _seeds_stage(stages, cfg, data_dir, data_key, ground, aerial, arrays_cache))
         arrays_cache.clear()
         features = step("extract", _extract_stage(stages, cfg, data_dir, data_key, ground, aerial))
         predictions = step("fuse", _fuse_stage(stages, cfg, features))
@@ -341,7 +366,8 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
         driven = None
         if cfg.drive.enabled:
             driven = step("drive", _drive_stage(stages, cfg, ground, aerial, features, predictions, latency))
-        step("report", _report_stage(stages, cfg, out, data_dir, features, predictions, analysis, latency, driven))
+        step("report", _report_stage(stages, cfg, out, data_dir, features, predictions, analysis, latency, driven,
+                                     seeds))
     finally:
         bar.close()
     summary = {"out": str(out), "stages": {k: str(v) for k, v in folders.items()}, "data_dir": str(data_dir),

@@ -87,7 +87,8 @@ def test_each_stage_key_hashes_only_its_own_sections():
 
     assert changed({"fusion.svm.C": 100.0}) == ["fuse", "latency"]  # the SVM is timed (decision fusion)
     assert changed({"fusion.softmax.l2": 0.1}) == ["fuse"]
-    assert changed({"classifier.train.epochs": 2}) == ["train_ground", "train_aerial"]
+    assert changed({"classifier.train.epochs": 2}) == ["train_ground", "train_aerial", "seeds"]
+    assert changed({"classifier.seeds": 3}) == ["seeds"]  # the run's own classifiers stay cached
     assert changed({"analysis.eq7_smoothing": 1.0}) == ["fuse", "analyze"]
     # The fuse stage chooses eq. 7's threshold and records the analysis section for analyze; the
     # folds of the out-of-fold predictions are the fuse stage's alone.

@@ -11,6 +11,7 @@ from jaxtrail.report.context import prepare
 from jaxtrail.report.inputs import ReportInputs
 from jaxtrail.report.sections import (
     claims,
+    classifier_seeds,
     closed_loop,
     confidence,
     confusion,
@@ -31,6 +32,7 @@ from jaxtrail.report.sections import (
 SECTIONS: dict[str, Callable[[Mapping[str, Any]], str]] = {
     "overview": overview.render,
     "claims": claims.render,
+    "classifier_seeds": classifier_seeds.render,
     "table3": table3.render,
     "error_overlap": error_overlap.render,
     "confusion": confusion.render,
@@ -55,7 +57,8 @@ def build_results(inputs: ReportInputs) -> dict:
 
     Returns:
       A JSON-serialisable dict (no NaN or inf; missing values are None) with the
-      sections ``overview``, ``claims`` (each claim of the papers with a verdict), ``table3``,
+      sections ``overview``, ``claims`` (each claim of the papers with a verdict),
+      ``classifier_seeds`` (the robots' accuracies per classifier seed, where measured), ``table3``,
       ``confusion``, ``limited_view``, ``threshold_surface``, ``threshold_choice``, ``confidence``
       (DL-Cooper Fig. 5b), ``theorem1``, ``theorem2``,
       ``latency``, ``closed_loop``, ``samples`` and ``paper`` (the papers' numbers, ``jaxtrail.paper``);
@@ -73,6 +76,7 @@ def build_results(inputs: ReportInputs) -> dict:
     return {
         "overview": overview.compute(run),
         "claims": claims.compute(run, choice, latency_results),
+        "classifier_seeds": classifier_seeds.compute(run),
         "table3": table3_results,
         "confusion": confusion.compute(run),
         "limited_view": limited_view.compute(run),

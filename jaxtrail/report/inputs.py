@@ -33,6 +33,8 @@ class RunPaths:
         (then ``meta.json``'s ``data_dir`` is tried).
       drive_dir: DRIVE_DIR of ``jaxtrail drive`` (``drive.json``, ``figures/``), or None
         (the closed-loop section says it was not run).
+      seeds_dir: the classifier-seeds stage's folder (``seeds.json``), or None (the run
+        trained one classifier per robot).
     """
 
     predictions_dir: str
@@ -41,6 +43,7 @@ class RunPaths:
     latency_file: str | None = None
     data_dir: str | None = None
     drive_dir: str | None = None
+    seeds_dir: str | None = None
 
 
 def _walk(root: str, max_depth: int = 4):
@@ -65,12 +68,13 @@ def _from_stages_json(run_dir: str) -> RunPaths | None:
     return RunPaths(predictions_dir=stages["fuse"], analysis_dir=stages["analyze"],
                     features_dir=stages.get("extract"),
                     latency_file=None if latency is None else os.path.join(latency, "latency.json"),
-                    data_dir=recorded["data_dir"], drive_dir=stages.get("drive"))
+                    data_dir=recorded["data_dir"], drive_dir=stages.get("drive"), seeds_dir=stages.get("seeds"))
 
 
 def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis_dir: str | None = None,
                    features_dir: str | None = None, latency_file: str | None = None,
-                   data_dir: str | None = None, drive_dir: str | None = None) -> RunPaths:
+                   data_dir: str | None = None, drive_dir: str | None = None,
+                   seeds_dir: str | None = None) -> RunPaths:
     """Finds the stage outputs of a run; arguments override.
 
     A ``jaxtrail reproduce`` run is located from its ``stages.json`` (the folder of each
@@ -92,9 +96,10 @@ def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis
                         analysis_dir=analysis_dir or recorded.analysis_dir,
                         features_dir=features_dir or recorded.features_dir,
                         latency_file=latency_file or recorded.latency_file,
-                        data_dir=data_dir or recorded.data_dir, drive_dir=drive_dir or recorded.drive_dir)
+                        data_dir=data_dir or recorded.data_dir, drive_dir=drive_dir or recorded.drive_dir,
+                        seeds_dir=seeds_dir or recorded.seeds_dir)
     found: dict[str, list[tuple[float, str]]] = {"predictions": [], "analysis": [], "features": [], "latency": [],
-                                                 "drive": []}
+                                                 "drive": [], "seeds": []}
     for folder, files in _walk(run_dir):
         if {"manifest.json", "test.npz"} <= files:
             found["predictions"].append((os.path.getmtime(os.path.join(folder, "manifest.json")), folder))
@@ -102,6 +107,8 @@ def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis
             found["analysis"].append((os.path.getmtime(os.path.join(folder, "surface.json")), folder))
         if "drive.json" in files:
             found["drive"].append((os.path.getmtime(os.path.join(folder, "drive.json")), folder))
+        if "seeds.json" in files:
+            found["seeds"].append((os.path.getmtime(os.path.join(folder, "seeds.json")), folder))
         if {"meta.json", "test.npz"} <= files and "manifest.json" not in files:
             found["features"].append((os.path.getmtime(os.path.join(folder, "meta.json")), folder))
         for name in sorted(files):
@@ -125,7 +132,7 @@ def find_run_paths(run_dir: str, *, predictions_dir: str | None = None, analysis
     return RunPaths(predictions_dir=predictions_dir, analysis_dir=analysis_dir,
                     features_dir=features_dir or newest("features"),
                     latency_file=latency_file or newest("latency"), data_dir=data_dir,
-                    drive_dir=drive_dir or newest("drive"))
+                    drive_dir=drive_dir or newest("drive"), seeds_dir=seeds_dir or newest("seeds"))
 
 
 class ReportInputs(NamedTuple):
@@ -146,6 +153,8 @@ class ReportInputs(NamedTuple):
       drive: the drive stage's ``drive.json`` or None.
       world: the synthetic world's knobs the run's data was rendered with
         (``dataclasses.asdict`` of its ``WorldConfig``), or None (real data, or no data dir).
+      seeds: the classifier-seeds stage's ``seeds.json`` (:mod:`jaxtrail.stages.seeds`), or
+        None (one classifier per robot).
     """
 
     predictions: Mapping[str, np.ndarray]
@@ -159,6 +168,7 @@ class ReportInputs(NamedTuple):
     fusion_split: Mapping[str, np.ndarray] | None = None
     drive: Mapping[str, Any] | None = None
     world: Mapping[str, Any] | None = None
+    seeds: Mapping[str, Any] | None = None
 
 
 def _load_world(data_dir: str | None) -> dict | None:
@@ -241,6 +251,9 @@ def load_inputs(paths: RunPaths) -> ReportInputs:
     drive = None
     if paths.drive_dir is not None and os.path.isfile(os.path.join(paths.drive_dir, "drive.json")):
         drive = _read_json(os.path.join(paths.drive_dir, "drive.json"))
+    seeds = None
+    if paths.seeds_dir is not None and os.path.isfile(os.path.join(paths.seeds_dir, "seeds.json")):
+        seeds = _read_json(os.path.join(paths.seeds_dir, "seeds.json"))
     data_dir = paths.data_dir or (meta or {}).get("data_dir") or None
     return ReportInputs(predictions, manifest, surface, theorems, threshold, meta, latency, recorded, fusion_split,
-                        drive, _load_world(data_dir))
+                        drive, _load_world(data_dir), seeds)

@@ -16,13 +16,15 @@ from jaxtrail import io
 WRITTEN = "written.json"
 
 
-def write_run_report(stage_dir, out, *, data_dir, features, predictions, analysis, latency, drive=None) -> dict:
+def write_run_report(stage_dir, out, *, data_dir, features, predictions, analysis, latency, drive=None,
+                     seeds=None) -> dict:
     """Writes the report of a run into ``out`` and ``written.json`` into ``stage_dir``."""
     from jaxtrail import report
 
     paths = report.RunPaths(predictions_dir=str(predictions), analysis_dir=str(analysis),
                             features_dir=str(features), latency_file=str(Path(latency) / "latency.json"),
-                            data_dir=str(data_dir), drive_dir=None if drive is None else str(drive))
+                            data_dir=str(data_dir), drive_dir=None if drive is None else str(drive),
+                            seeds_dir=None if seeds is None else str(seeds))
     written = report.write_report(paths, str(out))
     io.write_json(Path(stage_dir) / WRITTEN, written)
     return written

@@ -138,6 +138,21 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     redrawn = pipeline.reproduce(cfg, log=lambda m: None)
     assert redrawn["ran"] == ["report"] and (out / "figures" / "fig7_threshold_surface.png").is_file()
 
+    # More classifier seeds: the run's own classifiers and every stage they feed stay cached; the
+    # seeds stage trains one more per robot, and the report gives both seeds' accuracies.
+    seeded = pipeline.reproduce(configs.replace(cfg, {"classifier.seeds": 2}), log=lambda m: None)
+    assert seeded["ran"] == ["seeds", "report"]
+    payload = json.loads((out / seeded["stages"]["seeds"] / "seeds.json").read_text())
+    assert payload["seeds"] == [0, 1] and len(payload["per_seed"]) == 2
+    first = payload["per_seed"][0]
+    meta = json.loads((out / stages["extract"] / "meta.json").read_text())["accuracies"]["test"]
+    assert first["ground_accuracy"] == pytest.approx(meta["ground_accuracy"])  # the run's own, measured alike
+    assert first["aerial_accuracy_limited_view"] == pytest.approx(meta["aerial_accuracy_limited_view"])
+    seeded_results = json.loads((out / "results.json").read_text())["classifier_seeds"]
+    assert seeded_results["available"] and seeded_results["seeds"] == [0, 1]
+    assert "## Classifier seeds" in (out / "REPORT.md").read_text()
+    pipeline.reproduce(cfg, log=lambda m: None)  # back to one seed: the report again
+
     # Changed code is never served from the cache: every stage's key holds the source's hash.
     probe = pipeline.Stages(tmp_path / "keys", log=lambda m: None)
     ran = []

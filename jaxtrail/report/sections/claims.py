@@ -68,6 +68,20 @@ def _gated(run: RunData, combo: dict, threshold: float) -> np.ndarray:
     return (decision == run.label[None]).mean(axis=0)
 
 
+def _newly_fused(run: RunData, combo: dict, t_from: float, t_to: float) -> dict:
+    """The test pairs a threshold step from ``t_from`` to ``t_to`` sends to fusion (``psi`` in
+    ``[t_from, t_to)``), and how many of them the head decides otherwise than the ground robot,
+    right and wrong (means over its seeds): a step that fuses pairs where the head agrees with
+    the ground robot moves no accuracy."""
+    psi = np.asarray(run.inputs.predictions["ground_confidence"], np.float32)
+    step = (psi >= np.float32(t_from)) & ((psi < np.float32(t_to)) | (t_to >= 1.0))
+    changed = combo["pred"][:, step] != run.ground_pred[None, step]
+    fixed = changed & (combo["pred"][:, step] == run.label[None, step])
+    broken = changed & run.ground_correct[None, step]  # the ground robot was right
+    return {"n_step": int(step.sum()), "changed": float(changed.sum(axis=1).mean()),
+            "fixed": float(fixed.sum(axis=1).mean()), "broken": float(broken.sum(axis=1).mean())}
+
+
 def _interval(replicates) -> tuple[float | None, float | None]:
     return bootstrap.interval(replicates, LEVEL)
 
@@ -237,6 +251,8 @@ def compute(run: RunData, choice: Mapping[str, Any], latency_results: Mapping[st
             if t is not None and f"svm@{t}" not in stats.correct:
                 stats.add(f"svm@{t}", _gated(run, svm, t))
         point, reps = diff(subset, f"svm@{t_a}", "ground" if t_b is None else f"svm@{t_b}")
+        if cid.startswith("fig7_"):
+            params = {**params, **_newly_fused(run, svm, params["t_from"], params["t_to"])}
         rows.append(_row(cid, source, kind, point, reps, **params))
     rows.append(_untestable("eq7_threshold", "DL-Cooper section V.C", "direction",
                             "eq. 7's threshold is a property of the ground classifier's confidences on the papers' "
@@ -298,6 +314,15 @@ def _method(name: str | None) -> str:
     return f"{HEAD_LABELS.get(head, head)} {kind}"
 
 
+def _step_note(p) -> str:
+    """What a Fig. 7 threshold step does to the pairs it newly fuses (:func:`_newly_fused`)."""
+    if p.get("n_step") is None:
+        return ""
+    return (f"{p['n_step']} test pairs have psi in [{frac(p['t_from'], 2)}, {frac(p['t_to'], 2)}); fusion changes "
+            f"{frac(p['changed'], 1)} of their decisions ({frac(p['fixed'], 1)} to right, {frac(p['broken'], 1)} "
+            "from right; seed means)")
+
+
 def _texts(row) -> tuple[str, str, str]:
     """(claim, the papers' number, note) of a row, from its params."""
     p, cid = row["params"], row["id"]
@@ -334,10 +359,10 @@ def _texts(row) -> tuple[str, str, str]:
             f"{_method(g('head'))}: {frac(g('corrected'), 1)} of {g('both_wrong')} both-wrong pairs (seed mean)"),
         "fig7_flat": (
             f"SVM decision accuracy is flat from threshold {frac(g('t_from'), 2)} to {frac(g('t_to'), 2)} "
-            f"(within ±{margin} points, every test pair)", "\"barely rises\"", ""),
+            f"(within ±{margin} points, every test pair)", "\"barely rises\"", _step_note(p)),
         "fig7_rise": (
             f"SVM decision accuracy rises from threshold {frac(g('t_from'), 2)} to {frac(g('t_to'), 2)} "
-            "(every test pair)", "\"rises sharply\"", ""),
+            "(every test pair)", "\"rises sharply\"", _step_note(p)),
         "dl_cooper_threshold": (
             f"At threshold {frac(g('t'), 2)}, SVM decision fusion beats the ground robot alone (basic pairs)",
             f"{pct(g('paper_gain'), sign=True)} ({pct(g('paper_ground'))} → {pct(g('paper_svm'))}, simulation)",
@@ -392,7 +417,8 @@ def render(results) -> str:
         f"limited-view strata ({c['n_boot']} replicates over {c['n_units']} locations; pairs of one location are "
         "alike, so a binomial interval would be too narrow). Differences are paired on the same replicates, fusion "
         "heads enter with their mean over the fusion seeds, and the latency rows resample the timed decisions (the "
-        "spread over classifier seeds is not in these intervals: each robot's classifier is trained once). The "
+        "spread over classifier seeds is not in these intervals: they are those of the run's own classifiers, and "
+        "the section \"Classifier seeds\" gives the spread where the run trains more). The "
         "verdict follows from the interval alone: a claim that a difference is positive is **reproduced** if the "
         "whole interval lies above zero, **reversed** if it lies below, and **not reproduced** if it holds zero "
         f"(the run cannot tell); a claim that an accuracy holds is reproduced if the interval lies above "
