@@ -80,17 +80,43 @@ def test_policy_rows_vmap_like_separate_calls():
     assert blind[0] == 0 and blind[0] < blind[1] < blind[2]  # a longer latency, more metres blind
 
 
-def test_a_command_takes_effect_exactly_after_its_latency():
-    state = robot.RobotState(jnp.zeros(2), jnp.float32(0.0), jnp.float32(0.5), jnp.float32(0.0))
-    moved, blind = robot.advance(state, jnp.float32(0.5), jnp.float32(0.3), jnp.float32(1.2))
-    assert float(blind) == pytest.approx(0.6)  # 0.5 m/s for 1.2 s under the old, straight command
-    straight, yaw = robot._drive(jnp.zeros(2), jnp.float32(0.0), 0.5, 0.0, 0.6)
-    np.testing.assert_allclose(np.asarray(straight), [0.6, 0.0], atol=1e-6)
-    expected, expected_yaw = robot._drive(straight, yaw, 0.5, 0.3, 0.4)
-    np.testing.assert_allclose(np.asarray(moved.position), np.asarray(expected), atol=1e-6)
-    assert float(moved.yaw) == pytest.approx(float(expected_yaw)) == pytest.approx(0.3 * 0.4 / 0.5)
-    _, capped = robot.advance(state, jnp.float32(0.5), jnp.float32(0.3), jnp.float32(10.0))
-    assert float(capped) == 1.0  # a latency longer than the metre's travel is cut at the metre
+def _arc(position, yaw, speed, yaw_rate, metres):
+    """The exact pose after ``metres`` at constant speed and yaw rate (a circular arc)."""
+    turn = yaw_rate * metres / speed
+    if abs(turn) < 1e-9:
+        return position + metres * np.array([np.cos(yaw), np.sin(yaw)]), yaw
+    radius = metres / turn
+    return position + radius * np.array([np.sin(yaw + turn) - np.sin(yaw), np.cos(yaw) - np.cos(yaw + turn)]), yaw + turn
+
+
+@pytest.mark.parametrize("latency", [1.2, 5.0])  # 0.6 m and 2.5 m of blind travel at 0.5 m/s
+def test_a_command_takes_effect_exactly_after_its_latency(latency):
+    """The stale command lasts the whole latency, under or over a metre's travel: the robot
+    drives the old command for speed x latency metres, then one metre under the new one, and
+    the cycle's seconds and metres say so."""
+    old_speed, old_turn, new_speed, new_turn = 0.5, 0.1, 0.8, -0.15
+    state = robot.RobotState(jnp.asarray([1.0, 2.0]), jnp.float32(0.3), jnp.float32(old_speed), jnp.float32(old_turn))
+    moved, blind = robot.advance(state, jnp.float32(new_speed), jnp.float32(new_turn), jnp.float32(latency))
+    assert float(blind) == pytest.approx(old_speed * latency, rel=1e-6)
+    stale, stale_yaw = _arc(np.array([1.0, 2.0]), 0.3, old_speed, old_turn, old_speed * latency)
+    expected, expected_yaw = _arc(stale, stale_yaw, new_speed, new_turn, 1.0)
+    np.testing.assert_allclose(np.asarray(moved.position), expected, atol=2e-4)
+    assert float(moved.yaw) == pytest.approx(expected_yaw, abs=1e-5)
+    assert (float(moved.speed), float(moved.yaw_rate)) == pytest.approx((new_speed, new_turn))
+    # In the environment: the cycle's metres and seconds, and the drone's follow over them.
+    params = _params(drive.course("straight100"))
+    start = GEOMETRY.reset_env(jax.random.key(0), params)[1]
+    start = start._replace(robot=start.robot._replace(speed=jnp.float32(old_speed), yaw_rate=jnp.float32(0.0)))
+    action = jnp.asarray([0.0, 1.0, 0.0, latency])  # GS: 1 m/s, straight
+    _, after, reward, _, info = GEOMETRY.step_env(jax.random.key(1), start, action, params)
+    assert float(info["blind_m"]) == pytest.approx(old_speed * latency, rel=1e-6)
+    assert float(info["metres"]) == pytest.approx(old_speed * latency + 1.0, rel=1e-6)
+    assert float(info["dt"]) == pytest.approx(latency + 1.0, rel=1e-6) == pytest.approx(float(after.time_s))
+    assert float(reward) == pytest.approx(old_speed * latency + 1.0, abs=1e-4)  # straight along the course
+    result = drive.run_episode(jax.random.key(0), GEOMETRY, params._replace(max_steps_in_episode=5),
+                               drive.always(1, latency))
+    np.testing.assert_allclose(float(result.metres), float(np.sum(np.asarray(result.blind_m) + 1.0)), rtol=1e-6)
+    assert float(result.metres) > 5.0  # more than a metre per decision
 
 
 def test_the_controller_steers_right_for_mr_and_slows_in_turns():

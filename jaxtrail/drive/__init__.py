@@ -3,9 +3,9 @@
 * :mod:`jaxtrail.drive.courses`: the papers' three field courses as named, fixed centrelines
   (``straight100``, ``zigzag300``, ``zigzag500`` over two hills), random courses from a seed,
   and each course's own key (``course_key``).
-* :mod:`jaxtrail.drive.robot`: unicycle kinematics, one decision per metre, a command that
-  takes effect after its latency, the papers' reactive controller, and the aerial robot's
-  station keeping.
+* :mod:`jaxtrail.drive.robot`: unicycle kinematics, a decision's cycle (its latency under the
+  previous command, then a metre under its own), the papers' reactive controller, and the
+  aerial robot's station keeping.
 * :mod:`jaxtrail.drive.scenery`: a course's forest and both cameras' views of a decision.
 * :mod:`jaxtrail.drive.env`: the course as an environment with gymnax's interface.
 * :mod:`jaxtrail.drive.episodes`: episodes as loops over ``TrailEnv.step_env``, vmapped over

@@ -17,8 +17,11 @@ wrappers (``gymnax.wrappers.LogWrapper``, ...) wrap it.
   controller turns into a command, and the decision's latency in seconds (how long the
   robot drives on under its previous command). A 3-value action takes
   ``params.latency_s``.
-* **Step**: one decision, one metre (:func:`jaxtrail.drive.robot.advance`); the aerial
-  robot keeps station (:func:`jaxtrail.drive.robot.follow`). A departure (lateral offset
+* **Step**: one decision's cycle (:func:`jaxtrail.drive.robot.advance`): the whole latency
+  under the previous command (``speed x latency`` metres, blind), then one metre under the new
+  one, ``blind + 1`` metres in ``latency + 1 / speed`` seconds; the next observation is taken
+  at the end of the cycle. The aerial robot keeps station over the cycle's seconds
+  (:func:`jaxtrail.drive.robot.follow`). A departure (lateral offset
   beyond half the trail's width plus ``margin_m``, or a heading error beyond
   ``max_heading_error_deg``) is an intervention: the robot is put back on the centreline
   at its nearest point, heading along it, and its drone on its station. The episode
@@ -206,9 +209,10 @@ class TrailEnv:
 
         Returns:
           ``(obs, state, reward, terminated, info)``; ``info``: ``intervened`` (bool),
-          ``blind_m`` (metres under the previous command), ``lateral`` (after the metre,
-          0 after an intervention), ``dt`` (seconds the decision took), ``latency_s``,
-          ``active`` (the decision was taken before the end).
+          ``blind_m`` (metres under the previous command), ``metres`` (the cycle's,
+          ``blind_m + 1``), ``lateral`` (at the cycle's end, 0 after an intervention),
+          ``dt`` (seconds the cycle took, ``latency_s + 1 / speed``), ``latency_s``,
+          ``active`` (the decision was taken before the end); each 0 (False) when inactive.
         """
         action = jnp.asarray(action, jnp.float32)
         if action.shape not in ((3,), (4,)):
@@ -217,7 +221,7 @@ class TrailEnv:
         speed, yaw_rate = command(action[:3], params.controller)
         robot = state.robot
         moved, blind = advance(robot, speed, yaw_rate, latency)
-        dt = blind / jnp.maximum(robot.speed, 1e-6) + (1.0 - blind) / jnp.maximum(speed, 1e-6)
+        dt = jnp.maximum(latency, 0.0) + 1.0 / jnp.maximum(speed, 1e-6)  # blind / robot.speed = latency
         drone = follow(state.drone, robot, moved, dt, latency, self._station(params))
         view = _view(params, moved)
         half_width = params.width_m / 2 + params.rules.margin_m
@@ -243,6 +247,7 @@ class TrailEnv:
         info = {
             "intervened": departed & active,
             "blind_m": jnp.where(active, blind, 0.0),
+            "metres": jnp.where(active, blind + 1.0, 0.0),
             "lateral": jnp.where(active & ~departed, view.lateral, 0.0),
             "dt": jnp.where(active, dt, 0.0),
             "latency_s": jnp.where(active, latency, 0.0),

@@ -50,7 +50,8 @@ class EpisodeResult(NamedTuple):
       lateral: ``[T]`` offset after the metre (0 after an intervention). intervened: ``[T]``.
       blind_m: ``[T]`` metres under a stale command. latency_s: ``[T]``. fused: ``[T]``.
       probs: ``[T, 3]`` what the controller steered by. active: ``[T]`` before the end.
-      interventions: total. metres: travelled (one per active decision). progress_m: the
+      interventions: total. metres: travelled (a decision's cycle: its blind metres and one
+      under its own command, :func:`jaxtrail.drive.robot.advance`). progress_m: the
       arclength reached. time_s: to finish (or to the last decision). finished: reached
       the end before the step cap.
     """
@@ -122,11 +123,11 @@ def run_episode(key, env: TrailEnv, params: EnvParams, policy: Callable, policy_
                "active": zeros(dtype=bool)}
 
     def cond(carry):
-        i, _, state, _ = carry
+        i, _, state, _, _ = carry
         return (i < steps) & ~state.done
 
     def body(carry):
-        i, obs, state, records = carry
+        i, obs, state, records, metres = carry
         k_policy, k_env = jax.random.split(jax.random.fold_in(k_loop, i))
         decision = policy(policy_params, k_policy, obs, state)
         action = jnp.concatenate([jnp.asarray(decision.probs, jnp.float32),
@@ -138,11 +139,12 @@ def run_episode(key, env: TrailEnv, params: EnvParams, policy: Callable, policy_
                "fused": jnp.asarray(decision.fused, bool) & info["active"], "probs": action[:3],
                "active": info["active"]}
         records = {k: records[k].at[i].set(row[k]) for k in records}
-        return i + 1, obs, state, records
+        return i + 1, obs, state, records, metres + info["metres"]
 
-    _, _, state, records = jax.lax.while_loop(cond, body, (jnp.int32(0), obs, state, records))
+    _, _, state, records, metres = jax.lax.while_loop(
+        cond, body, (jnp.int32(0), obs, state, records, jnp.float32(0.0)))
     return EpisodeResult(
-        **records, interventions=state.interventions, metres=jnp.sum(records["active"]).astype(jnp.float32),
+        **records, interventions=state.interventions, metres=metres,
         progress_m=state.view.s, time_s=state.time_s,
         finished=state.view.s >= params.scenery.length_m - 1.0)
 

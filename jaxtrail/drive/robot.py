@@ -6,13 +6,16 @@ Frame: x, y on the ground, yaw counter-clockwise from +x (as :mod:`jaxtrail.worl
   ``P(MR) - P(ML)``, positive steering right (clockwise), and speed proportional to ``P(GS)``
   with a floor: ``speed = max(min_speed, speed_gain P(GS))``,
   ``yaw_rate = -yaw_gain (P(MR) - P(ML))``.
-* **One decision per metre**: each decision moves the robot 1 m along its path. A decision's
-  command takes effect after its latency ``L``: for the first ``min(1, v_prev L)`` metres the
-  robot moves on under the previous command (travelling blind), then under the new one. A
-  latency longer than a metre's travel is cut at that metre: the next decision's image is taken
-  at the end of it, as in the papers' one-decision-per-metre runs.
+* **A decision's cycle**: a decision's image is taken at the end of the previous cycle; its
+  command takes effect after its latency ``L``, the robot moving on under the previous command
+  (speed ``v_prev``, travelling blind) for the whole latency, ``v_prev L`` metres, with no cap;
+  then it drives one metre under the new command, and the next image is taken at the end of
+  that metre. A cycle is ``v_prev L + 1`` metres and ``L + 1 / v_new`` seconds: one decision per
+  metre driven under its own command, as in the papers' one-decision-per-metre runs, and a
+  latency that only delays the command (at ``L = 0`` a cycle is the metre).
 * **Kinematics**: constant speed and yaw rate over a stretch of ``d`` metres turn the heading
-  by ``yaw_rate d / speed``; positions are integrated in :data:`SUBSTEPS` midpoint steps.
+  by ``yaw_rate d / speed`` along a circular arc, integrated exactly (the chord
+  ``d sinc(turn / 2)`` along the stretch's mean heading), however long the stretch.
 * **The aerial robot** (:class:`Station`, :func:`follow`): a following drone keeps station
   ``back_m`` behind its partner along the partner's heading and ``height_m`` above the
   ground beneath it, facing the partner's heading. Its position and yaw controllers are
@@ -34,9 +37,6 @@ import jax
 import jax.numpy as jnp
 
 from jaxtrail.labels import GS, ML, MR
-
-SUBSTEPS = 4
-
 
 class Controller(NamedTuple):
     """The reactive controller's gains (rad/s per unit probability; m/s)."""
@@ -87,9 +87,8 @@ def follow(drone: DroneState, before: RobotState, moved: RobotState, dt, latency
 
     Station keeping moves it ``1 - exp(-dt / time_constant_s)`` of the way to its station
     behind ``moved`` (position, and yaw along the shorter arc). With
-    ``station.same_command`` it flies the partner's commands as its own unicycle: a metre
-    under the old command for the latency's share, then under the new one
-    (:func:`advance` from its own pose).
+    ``station.same_command`` it flies the partner's cycle as its own unicycle: the latency
+    under the old command, then a metre under the new one (:func:`advance` from its own pose).
     """
     if station.same_command:
         own = RobotState(drone.position, drone.yaw, before.speed, before.yaw_rate)
@@ -110,29 +109,25 @@ def command(probs, controller: Controller = Controller()):
 
 
 def _drive(position, yaw, speed, yaw_rate, distance):
-    """Moves ``distance`` metres at constant speed and yaw rate (midpoint sub-steps)."""
-    turn = yaw_rate * distance / jnp.maximum(speed, 1e-6) / SUBSTEPS
-    step = distance / SUBSTEPS
-
-    def body(carry, _):
-        p, y = carry
-        mid = y + 0.5 * turn
-        return (p + step * jnp.stack([jnp.cos(mid), jnp.sin(mid)]), y + turn), None
-
-    (position, yaw), _ = jax.lax.scan(body, (position, yaw), None, length=SUBSTEPS)
-    return position, yaw
+    """Moves ``distance`` metres at constant speed and yaw rate: the exact circular arc."""
+    turn = yaw_rate * distance / jnp.maximum(speed, 1e-6)
+    mid = yaw + 0.5 * turn
+    chord = distance * jnp.sinc(0.5 * turn / jnp.pi)  # jnp.sinc(x) = sin(pi x) / (pi x)
+    return position + chord * jnp.stack([jnp.cos(mid), jnp.sin(mid)]), yaw + turn
 
 
 def advance(state: RobotState, speed, yaw_rate, latency_s) -> tuple[RobotState, jax.Array]:
-    """One decision: a metre of travel, the new command taking effect after ``latency_s``.
+    """One decision's cycle (module docstring): ``latency_s`` seconds under the previous
+    command (``state.speed x latency_s`` metres, no cap), then one metre under the new one.
 
     Returns:
       ``(state, blind_m)``: the state with the new command in effect, and the metres
-      travelled under the previous command.
+      travelled under the previous command (the cycle drove ``blind_m + 1`` metres in
+      ``latency_s + 1 / speed`` seconds).
     """
-    blind = jnp.clip(state.speed * latency_s, 0.0, 1.0)
+    blind = jnp.maximum(state.speed * jnp.asarray(latency_s, jnp.float32), 0.0)
     position, yaw = _drive(state.position, state.yaw, state.speed, state.yaw_rate, blind)
-    position, yaw = _drive(position, yaw, speed, yaw_rate, 1.0 - blind)
+    position, yaw = _drive(position, yaw, speed, yaw_rate, 1.0)
     return RobotState(position, yaw, jnp.asarray(speed, jnp.float32), jnp.asarray(yaw_rate, jnp.float32)), blind
 
 
@@ -166,5 +161,5 @@ def relative_to_course(vertices, position, yaw, lookahead_m: float = 5.0):
     return s, lateral, heading_error, alpha
 
 
-__all__ = ["Controller", "DroneState", "RobotState", "SUBSTEPS", "Station", "advance", "command", "follow",
+__all__ = ["Controller", "DroneState", "RobotState", "Station", "advance", "command", "follow",
            "relative_to_course", "station_of"]

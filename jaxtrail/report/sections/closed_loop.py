@@ -100,7 +100,8 @@ def render(results) -> str:
     cfg = section["config"]
     lines.append(
         f"The run's classifiers and fusion heads drive the papers' courses ({section['episodes']} episode(s) per "
-        f"course and policy, one decision per metre, the papers' reactive controller: speed max({cfg['min_speed']}, "
+        f"course and policy; a decision's cycle drives its latency under the previous command, then a metre under "
+        f"its own; the papers' reactive controller: speed max({cfg['min_speed']}, "
         f"{cfg['speed_gain']} P(GS)) m/s, yaw rate {cfg['yaw_gain']} (P(ML) - P(MR)) rad/s). A departure "
         f"(lateral offset beyond {section['departure_m']:g} m or a heading error beyond "
         f"{cfg['max_heading_error_deg']:g} degrees) is an intervention: the robot is put back on the centreline. "

@@ -124,7 +124,8 @@ def render(results) -> str:
             "probabilities: a decision taken alone by the classifier's, a fused one by the head's (SOFTMAX's and "
             "the DNN's own; for the SVM, which gives decision values, the softmax of its values times one slope "
             "fitted on the fusion split's out-of-fold values, which keeps the SVM's decisions). The robot "
-            "travels blind under its previous command for at most one metre per decision, whatever the latency. A "
+            "travels blind under its previous command for the whole of a decision's latency, then a metre under "
+            "the new one, so at long latencies a decision covers more than the papers' metre. A "
             f"departure (an intervention) is a lateral offset beyond half the {dr['width_m']:g} m trail plus "
             f"{dr['margin_m']:g} m, or a heading error beyond {dr['max_heading_error_deg']:g} degrees, so a robot "
             "turned as far as a limited-view pose is reset at once.")
