@@ -265,7 +265,13 @@ class DriveConfig:
     speed_gain: float = 1.0  # controller: m/s per unit of P(GS)
     min_speed: float = 0.4  # controller: speed floor, m/s
     margin_m: float = 0.5  # a departure: beyond half the width plus this margin, metres
-    max_heading_error_deg: float = 60.0  # a departure: heading error beyond this, degrees
+    max_heading_error_deg: float = 60.0  # a departure: heading error beyond this, degrees, held for heading_hold_s
+    heading_hold_s: float = 5.0  # a departure: seconds the heading error stays beyond that angle (0: at once)
+    disturbance_rate: float = 2.0  # disturbances per 100 m of course (0: none), seeded from each episode's key
+    disturbance_deg: tuple[float, float] = (60.0, 90.0)  # a disturbance turns the ground robot this far from the trail
+    disturbance_min_gap_m: float = 20.0  # no two disturbances closer than this, metres of course
+    recovery_heading_deg: float = 15.0  # recovered: heading error back within this, degrees
+    recovery_lateral_m: float = 1.0  # recovered: lateral offset back within this, metres
     drone_back_m: float = 0.25  # the aerial robot's station behind its partner, metres
     drone_height_m: float = 4.0  # its height above the ground, metres
     drone_time_constant_s: float = 0.5  # its station keeping's first-order time constant, seconds
@@ -276,7 +282,7 @@ class DriveConfig:
         from jaxtrail.drive.courses import COURSES
         from jaxtrail.drive.policies import LATENCY_PROFILES
 
-        for name in ("courses", "policies", "combos", "threshold_grid", "grid_combos"):
+        for name in ("courses", "policies", "combos", "threshold_grid", "grid_combos", "disturbance_deg"):
             value = getattr(self, name)
             if isinstance(value, str):
                 value = (value,)
@@ -299,9 +305,35 @@ class DriveConfig:
         for name in ("width_m", "yaw_gain", "speed_gain", "min_speed", "drone_height_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"drive.{name}: must be > 0, got {getattr(self, name)!r}")
-        for name in ("margin_m", "drone_back_m", "drone_time_constant_s"):
+        for name in ("margin_m", "drone_back_m", "drone_time_constant_s", "heading_hold_s", "disturbance_rate",
+                     "disturbance_min_gap_m"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"drive.{name}: must be >= 0, got {getattr(self, name)!r}")
+        for name in ("max_heading_error_deg", "recovery_heading_deg", "recovery_lateral_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"drive.{name}: must be > 0, got {getattr(self, name)!r}")
+        low_high = self.disturbance_deg
+        if len(low_high) != 2 or not 0 < low_high[0] <= low_high[1] <= 180:
+            raise ValueError(f"drive.disturbance_deg: expected two angles 0 < low <= high <= 180, got {list(low_high)}")
+        if self.disturbance_rate > 0 and not 100.0 / self.disturbance_rate > self.disturbance_min_gap_m:
+            raise ValueError(f"drive.disturbance_rate: {self.disturbance_rate!r} per 100 m leaves a mean gap of "
+                             f"{100.0 / self.disturbance_rate:g} m, not more than drive.disturbance_min_gap_m "
+                             f"{self.disturbance_min_gap_m!r}")
+
+    def disturbances(self):
+        """The :class:`jaxtrail.drive.disturbances.Disturbances` of these settings."""
+        from jaxtrail.drive.disturbances import Disturbances
+
+        return Disturbances(float(self.disturbance_rate), float(self.disturbance_deg[0]),
+                            float(self.disturbance_deg[1]), float(self.disturbance_min_gap_m))
+
+    def rules(self):
+        """The :class:`jaxtrail.drive.env.Rules` of these settings."""
+        from jaxtrail.drive.env import Rules
+
+        return Rules(margin_m=self.margin_m, max_heading_error_deg=self.max_heading_error_deg,
+                     heading_hold_s=self.heading_hold_s, recovery_heading_deg=self.recovery_heading_deg,
+                     recovery_lateral_m=self.recovery_lateral_m)
 
 
 @dataclass(frozen=True)

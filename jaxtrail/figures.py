@@ -414,7 +414,8 @@ _POLICY_COLOUR = {"ground": "tab:gray", "aerial": "tab:brown", "always": "tab:re
 def plot_drive_course(drive: Mapping[str, Any], arrays: Mapping[str, np.ndarray], course: str, path: str,
                       rows: list[int] | None = None) -> str:
     """Top-down: the course's centreline and trail, and every drawn policy row's
-    trajectories (all episodes), interventions marked with crosses.
+    trajectories (all episodes), interventions marked with crosses and disturbances (where
+    ``arrays`` has ``<course>__disturbed``) with triangles.
 
     ``drive`` is the drive stage's ``drive.json`` payload, ``arrays`` its ``trajectories.npz``.
     """
@@ -445,6 +446,9 @@ def plot_drive_course(drive: Mapping[str, Any], arrays: Mapping[str, np.ndarray]
             line, = ax.plot(position[r, e, keep, 0], position[r, e, keep, 1], color=colour, lw=0.7, alpha=0.6)
             hits = keep & intervened[r, e]
             ax.plot(position[r, e, hits, 0], position[r, e, hits, 1], "x", color=colour, ms=5)
+            if f"{course}__disturbed" in arrays:
+                turned = keep & np.asarray(arrays[f"{course}__disturbed"], bool)[r, e]
+                ax.plot(position[r, e, turned, 0], position[r, e, turned, 1], "^", color=colour, ms=4, mfc="none")
             handles.setdefault(meta["label"], line)
     if straight:
         ax.set_ylim(vertices[:, 1].min() - 4 * width, vertices[:, 1].max() + 4 * width)
@@ -455,7 +459,8 @@ def plot_drive_course(drive: Mapping[str, Any], arrays: Mapping[str, np.ndarray]
     edge_handles, edge_labels = ax.get_legend_handles_labels()
     ax.legend(edge_handles + list(handles.values()), edge_labels + list(handles), fontsize=7, loc="best", ncol=2)
     ax.set_title(f"{course}: trajectories of {len(rows)} policies x {position.shape[1]} episode(s); "
-                 "x: interventions", fontsize=9)
+                 "x: interventions" + ("; triangles: disturbances" if f"{course}__disturbed" in arrays else ""),
+                 fontsize=9)
     return _save(figure, path)
 
 

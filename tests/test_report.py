@@ -132,20 +132,30 @@ def write_fake_drive(folder: Path, rng) -> dict:
                       for k in metrics.METRICS}
             values["metres"] = length + rng.integers(0, 5, 2).astype(float)
             values["finished"] = np.ones(2)
+            values["disturbances"] = np.full(2, length / 50)
+            values["recovered"] = rng.integers(0, 3, 2).astype(float)
+            values["failed"] = values["disturbances"] - values["recovered"]
+            values["recovery_m_total"] = values["recovered"] * 4.5
             stats = metrics.summarize(values)
             rows.append({"policy": policy, "combo": combo, "threshold": tau, "latency": profile,
                          "label": f"{policy} {combo}", "episodes": {k: v.tolist() for k, v in values.items()},
-                         **{k: {"mean": stats[k]["mean"], "std": stats[k]["std"]} for k in stats}})
+                         **{k: {"mean": stats[k]["mean"], "std": stats[k]["std"]} for k in stats},
+                         "recovery": metrics.recovery(values)})
+        oracle = {"disturbances": np.full(2, length / 50), "recovered": np.full(2, length / 100),
+                  "failed": np.full(2, length / 100), "recovery_m_total": np.full(2, length / 25)}
         courses[name] = {"length_m": length, "hilly": False, "rows": rows, "decisions": 7 * length,
-                         "oracle": {"interventions": [0, 1], "metres": [length, length]}, "seconds": 12.5}
-    payload = {"format": "jaxtrail.drive/1", "threshold": 0.81, "courses": courses, "episodes": 2,
+                         "oracle": {"interventions": [0, 1], "metres": [length, length]}, "seconds": 12.5,
+                         "oracle_disturbed": {"recovery": metrics.recovery(oracle)}}
+    payload = {"format": "jaxtrail.drive/2", "threshold": 0.81, "courses": courses, "episodes": 2,
                "latencies": {"main": {"ground": 0.0008, "aerial": 0.0058, "extra": {"decision": 0.006},
                                       "profile": "measured"},
                              "grid": {"ground": 0.18, "aerial": 0.185, "extra": {"decision": 1.74},
                                       "profile": "papers"}},
                "head_agreement": {"svm_decision": 1.0}, "steps_cap": 450, "figures": {},
                "config": {"width_m": 2.0, "margin_m": 0.5, "max_heading_error_deg": 60.0, "yaw_gain": 0.2,
-                          "speed_gain": 1.0, "min_speed": 0.4, "grid_combos": ["svm_decision"]},
+                          "speed_gain": 1.0, "min_speed": 0.4, "grid_combos": ["svm_decision"], "heading_hold_s": 5.0,
+                          "disturbance_rate": 2.0, "disturbance_deg": [60.0, 90.0], "disturbance_min_gap_m": 20.0,
+                          "recovery_heading_deg": 15.0, "recovery_lateral_m": 1.0},
                "seconds": 40.5}
     folder.mkdir(parents=True, exist_ok=True)
     io.write_json(folder / "drive.json", payload)
@@ -490,6 +500,22 @@ def test_experiment_scripts(run, script, tmp_path, monkeypatch, capsys):
         assert os.listdir(tmp_path / "figures")
 
 
+def test_the_closed_loop_gives_each_rows_recovery_from_disturbances(run):
+    results = json.loads((run["out"] / "results.json").read_text())
+    text = report.render_section(results, "closed_loop")
+    assert "Disturbances: 2 per 100 m of course on average (at least 20 m apart)" in text
+    assert "| disturbances | recovered | metres to recover |" in text and "held for 5 s" in text
+    assert "Recovered from disturbances (recovered / resolved): ground alone " in text and "the oracle 2/4 (50%)" in text
+    # A drive without disturbances (an older drive.json) has no recovery columns.
+    section = results["closed_loop"]
+    section["disturbance_rate"] = 0.0
+    for course in section["courses"]:
+        for row in course["rows"]:
+            row["recovery"] = None
+    text = report.render_section(results, "closed_loop")
+    assert "recovered" not in text and "Disturbances:" not in text and "without disturbances" not in text
+
+
 def test_deviations_name_the_worlds_calibration_and_the_controller(run):
     import dataclasses
 
@@ -504,7 +530,8 @@ def test_deviations_name_the_worlds_calibration_and_the_controller(run):
     assert "no pose within 6 degrees of a class boundary" in text
     assert "foliage by the drone's lens on 25%" in text and "a bush in front of the ground robot on 30%" in text
     assert "the aerial robot keeps a basic move-left / move-right pose" in text
-    assert "heading error beyond 60 degrees" in text and "one-hot" not in text
+    assert "heading error beyond 60 degrees held for 5 s" in text and "one-hot" not in text
+    assert "each turning the ground robot 60 to 90 degrees from the trail" in text
     assert "for the SVM, which gives decision values, the softmax of its values times one slope" in text
     values = np.asarray(_short_leaves(d) + [0.0])
     missing = [t for t in numbers_in(text) if not explained(t, values)]

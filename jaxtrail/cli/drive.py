@@ -24,7 +24,11 @@ def run(args: argparse.Namespace) -> int:
     changes = {name: value for name, value in (
         ("courses", args.course), ("policies", args.policies), ("episodes", args.episodes),
         ("combos", args.combos), ("latency", args.latency), ("threshold_grid", args.thresholds),
-        ("grid_combos", args.grid_combos), ("grid_latency", args.grid_latency)) if value is not None}
+        ("grid_combos", args.grid_combos), ("grid_latency", args.grid_latency),
+        ("disturbance_rate", args.disturbances), ("disturbance_deg", args.disturbance_deg),
+        ("disturbance_min_gap_m", args.disturbance_min_gap), ("max_heading_error_deg", args.max_heading_error),
+        ("heading_hold_s", args.heading_hold), ("recovery_heading_deg", args.recovery_heading),
+        ("recovery_lateral_m", args.recovery_lateral)) if value is not None}
     if args.no_video:
         changes["video"] = False
     if args.same_command:
@@ -61,6 +65,23 @@ def register(subparsers) -> None:
                         help="heads driven over the threshold grid (default svm_decision)")
     parser.add_argument("--grid-latency", default=None, choices=("measured", "papers"),
                         help="latencies of the threshold grid's rows (default papers)")
+    parser.add_argument("--disturbances", type=float, default=None, metavar="RATE",
+                        help="disturbances per 100 m of course, each turning the ground robot away from the trail "
+                        "(0: none; default: the run's, 2)")
+    parser.add_argument("--disturbance-deg", nargs=2, type=float, default=None, metavar=("LOW", "HIGH"),
+                        help="how far a disturbance turns the ground robot from the trail, degrees (default 60 90)")
+    parser.add_argument("--disturbance-min-gap", type=float, default=None, metavar="M",
+                        help="no two disturbances closer than this, metres of course (default 20)")
+    parser.add_argument("--max-heading-error", type=float, default=None, metavar="DEG",
+                        help="a departure: a heading error beyond this many degrees, held --heading-hold seconds "
+                        "(default 60)")
+    parser.add_argument("--heading-hold", type=float, default=None, metavar="S",
+                        help="seconds the heading error must stay beyond --max-heading-error to be a departure "
+                        "(0: at once; default 5)")
+    parser.add_argument("--recovery-heading", type=float, default=None, metavar="DEG",
+                        help="a disturbance is recovered when the heading error is back within this (default 15)")
+    parser.add_argument("--recovery-lateral", type=float, default=None, metavar="M",
+                        help="... and the lateral offset within this many metres (default 1)")
     parser.add_argument("--same-command", action="store_true",
                         help="the drone flies the ground robot's commands instead of keeping station")
     parser.add_argument("--no-video", action="store_true", help="skip the GIF")

@@ -21,12 +21,20 @@ wrappers (``gymnax.wrappers.LogWrapper``, ...) wrap it.
   under the previous command (``speed x latency`` metres, blind), then one metre under the new
   one, ``blind + 1`` metres in ``latency + 1 / speed`` seconds; the next observation is taken
   at the end of the cycle. The aerial robot keeps station over the cycle's seconds
-  (:func:`jaxtrail.drive.robot.follow`). A departure (lateral offset
-  beyond half the trail's width plus ``margin_m``, or a heading error beyond
-  ``max_heading_error_deg``) is an intervention: the robot is put back on the centreline
-  at its nearest point, heading along it, and its drone on its station. The episode
-  terminates at the course's end (arclength within 1 m of it) and is truncated after
-  ``max_steps_in_episode`` decisions.
+  (:func:`jaxtrail.drive.robot.follow`).
+* **Departures** (:class:`Rules`), judged at the end of each cycle: a lateral offset beyond half
+  the trail's width plus ``margin_m``, or a heading error beyond ``max_heading_error_deg`` held
+  for ``heading_hold_s`` seconds (counted from the first cycle end where it is beyond the angle,
+  over consecutive cycle ends where it still is; 0: the first such end). A departure is an
+  intervention: the robot is put back on the centreline at its nearest point, heading along it,
+  and its drone on its station.
+* **Disturbances** (``params.disturbances``, :mod:`jaxtrail.drive.disturbances`): seeded events
+  at fixed arclengths of the course, drawn from the reset's key, that turn the ground robot
+  60 to 90 degrees away from the trail at the end of a cycle; each is then recovered (heading
+  and lateral offset back within ``Rules.recovery_heading_deg`` and ``recovery_lateral_m``),
+  failed (an intervention first) or unresolved at the episode's end.
+* **End**: the episode terminates at the course's end (arclength within 1 m of it) and is
+  truncated after ``max_steps_in_episode`` decisions.
 * **Reward**: progress along the centreline in metres (arclength gained).
 
 After an episode ends (``state.done``: terminated or truncated), ``step_env`` leaves the
@@ -42,7 +50,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxtrail.drive import disturbances as _disturbances
 from jaxtrail.drive.courses import Course, course as named_course
+from jaxtrail.drive.disturbances import Disturbances
 from jaxtrail.drive.robot import (Controller, DroneState, RobotState, Station, advance, command, follow,
                                   relative_to_course, station_of)
 from jaxtrail.drive.scenery import Scenery, course_scenery, render_views
@@ -50,11 +60,15 @@ from jaxtrail.world.config import WorldConfig, validate
 
 
 class Rules(NamedTuple):
-    """The departure rule and the oracle's look-ahead (metres, degrees)."""
+    """The departure rule (module docstring), the oracle's look-ahead, and when a disturbed
+    robot is back on the trail (metres, degrees, seconds)."""
 
     margin_m: float = 0.5
     max_heading_error_deg: float = 60.0
     lookahead_m: float = 5.0
+    heading_hold_s: float = 5.0
+    recovery_heading_deg: float = 15.0
+    recovery_lateral_m: float = 1.0
 
 
 class EnvParams(NamedTuple):
@@ -68,6 +82,7 @@ class EnvParams(NamedTuple):
     station: Station = Station()
     latency_s: float = 0.0
     max_steps_in_episode: int = 750
+    disturbances: Disturbances = Disturbances()
 
 
 class View(NamedTuple):
@@ -82,8 +97,16 @@ class View(NamedTuple):
 
 class EnvState(NamedTuple):
     """The robot, its drone, where the robot stands (``view``), the seconds driven, the
-    decisions taken (``time``, gymnax's step count), the interventions so far, and
-    ``done`` (terminated or truncated)."""
+    decisions taken (``time``, gymnax's step count), the interventions so far, ``done``
+    (terminated or truncated), and the departure rule's and the disturbances' state:
+
+    * ``heading_over_s``: seconds the heading error has been beyond the rule's angle;
+    * ``events_seed`` (uint32), ``next_event_s``, ``next_event_deg``: the disturbances' seed,
+      the next event's arclength (``inf``: none) and the heading error it sets;
+    * ``disturbances``, ``recoveries``: events fired and recovered so far;
+    * ``pending``: a fired disturbance is neither recovered nor failed yet, ``pending_m`` the
+      metres driven since it fired.
+    """
 
     robot: RobotState
     drone: DroneState
@@ -92,6 +115,14 @@ class EnvState(NamedTuple):
     time: jax.Array
     interventions: jax.Array
     done: jax.Array
+    heading_over_s: jax.Array
+    events_seed: jax.Array
+    next_event_s: jax.Array
+    next_event_deg: jax.Array
+    disturbances: jax.Array
+    recoveries: jax.Array
+    pending: jax.Array
+    pending_m: jax.Array
 
 
 class Observation(NamedTuple):
@@ -157,6 +188,8 @@ class TrailEnv:
                 raise ValueError("params: give a key for the course's scenery, or scenery=")
             scenery = course_scenery(key, course, self.world)
         fields.setdefault("max_steps_in_episode", int(round(1.5 * course.length_m)))
+        if "disturbances" in fields:
+            _disturbances.check(fields["disturbances"])
         return EnvParams(scenery, jnp.float32(course.width_m), **fields)
 
     def observation_space(self, params: EnvParams | None = None):
@@ -183,19 +216,23 @@ class TrailEnv:
     def _station(self, params: EnvParams) -> Station:
         return params.station._replace(same_command=self.same_command)
 
-    def initial_state(self, params: EnvParams) -> EnvState:
+    def initial_state(self, params: EnvParams, key=None) -> EnvState:
         """The robot at the course's start heading along it, its drone on station, at rest
-        (speed ``min_speed``, no turn)."""
+        (speed ``min_speed``, no turn); its disturbances drawn from ``key`` (the reset's key,
+        :func:`jaxtrail.drive.disturbances.seed_of`; ``None``: seed 0)."""
         vertices = params.scenery.scene.centreline
         start = vertices[1] - vertices[0]
         robot = RobotState(vertices[0], jnp.arctan2(start[1], start[0]),
                            jnp.float32(params.controller.min_speed), jnp.float32(0.0))
+        seed = jnp.uint32(0) if key is None else _disturbances.seed_of(key)
+        gap, deg = _disturbances.event(seed, 0, params.disturbances)
         return EnvState(robot, station_of(robot, params.station), _view(params, robot), jnp.float32(0.0),
-                        jnp.int32(0), jnp.int32(0), jnp.bool_(False))
+                        jnp.int32(0), jnp.int32(0), jnp.bool_(False), jnp.float32(0.0), seed, gap, deg,
+                        jnp.int32(0), jnp.int32(0), jnp.bool_(False), jnp.float32(0.0))
 
     def reset_env(self, key, params: EnvParams):
-        """:meth:`initial_state` and its observation."""
-        state = self.initial_state(params)
+        """:meth:`initial_state` (its disturbances from ``key``) and its observation."""
+        state = self.initial_state(params, key)
         return self.observe(key, state, None, params), state
 
     def is_truncated(self, state: EnvState, params: EnvParams):
@@ -207,51 +244,87 @@ class TrailEnv:
     def step_env(self, key, state: EnvState, action, params: EnvParams):
         """One decision without the automatic reset (see the module docstring).
 
+        In order: the cycle (robot, then drone); the departure rule and, on a departure, the
+        put-back; a pending disturbance recovered or failed; then a due disturbance fired
+        (none on a cycle that ended in an intervention or while one is pending).
+
         Returns:
           ``(obs, state, reward, terminated, info)``; ``info``: ``intervened`` (bool),
           ``blind_m`` (metres under the previous command), ``metres`` (the cycle's,
           ``blind_m + 1``), ``lateral`` (at the cycle's end, 0 after an intervention),
           ``dt`` (seconds the cycle took, ``latency_s + 1 / speed``), ``latency_s``,
-          ``active`` (the decision was taken before the end); each 0 (False) when inactive.
+          ``active`` (the decision was taken before the end), ``disturbed`` (a disturbance
+          fired at the cycle's end), ``disturbance_deg`` (the heading error it set, 0 if
+          none), ``recovered`` (a pending disturbance was recovered at the cycle's end),
+          ``recovery_m`` (the metres that took, 0 if none), ``failed`` (a pending
+          disturbance ended in this cycle's intervention); each 0 (False) when inactive.
         """
         action = jnp.asarray(action, jnp.float32)
         if action.shape not in ((3,), (4,)):
             raise ValueError(f"action: expected 3 probabilities and an optional latency, got shape {action.shape}")
         latency = action[3] if action.shape == (4,) else jnp.float32(params.latency_s)
+        rules = params.rules
         speed, yaw_rate = command(action[:3], params.controller)
         robot = state.robot
         moved, blind = advance(robot, speed, yaw_rate, latency)
         dt = jnp.maximum(latency, 0.0) + 1.0 / jnp.maximum(speed, 1e-6)  # blind / robot.speed = latency
         drone = follow(state.drone, robot, moved, dt, latency, self._station(params))
         view = _view(params, moved)
-        half_width = params.width_m / 2 + params.rules.margin_m
-        departed = (jnp.abs(view.lateral) > half_width) | (
-            jnp.abs(view.heading_error) > jnp.deg2rad(params.rules.max_heading_error_deg))
+        # The departure rule: the lateral offset at once, the heading error held.
+        half_width = params.width_m / 2 + rules.margin_m
+        angle = jnp.deg2rad(rules.max_heading_error_deg)
+        over = jnp.abs(view.heading_error) > angle
+        held = jnp.where(over & (jnp.abs(state.view.heading_error) > angle), state.heading_over_s + dt, 0.0)
+        departed = (jnp.abs(view.lateral) > half_width) | (over & (held >= rules.heading_hold_s))
         vertices = params.scenery.scene.centreline
         i = jnp.clip(jnp.floor(view.s).astype(jnp.int32), 0, vertices.shape[0] - 2)
         tangent = vertices[i + 1] - vertices[i]
         put_back = RobotState(vertices[i] + (view.s - i) * tangent, jnp.arctan2(tangent[1], tangent[0]),
                               moved.speed, jnp.float32(0.0))
-        pick = lambda a, b: jax.tree.map(lambda x, y: jnp.where(departed, x, y), a, b)
-        moved = pick(put_back, moved)
-        drone = pick(station_of(moved, params.station), drone)
-        view = pick(_view(params, moved), view)
+        pick = lambda c, a, b: jax.tree.map(lambda x, y: jnp.where(c, x, y), a, b)
+        moved = pick(departed, put_back, moved)
+        drone = pick(departed, station_of(moved, params.station), drone)
+        view = pick(departed, _view(params, moved), view)
+        held = jnp.where(departed, 0.0, held)
+        # A pending disturbance: recovered (back within the bounds) or failed (an intervention).
+        metres = blind + 1.0
+        pending_m = state.pending_m + metres
+        failed = state.pending & departed
+        back = ((jnp.abs(view.heading_error) <= jnp.deg2rad(rules.recovery_heading_deg))
+                & (jnp.abs(view.lateral) <= rules.recovery_lateral_m))
+        recovered = state.pending & ~departed & back
+        pending = state.pending & ~failed & ~recovered
+        # A due disturbance: the heading error set to the event's, position and command kept.
+        fire = ~pending & ~departed & (view.s >= state.next_event_s)
+        turned = moved._replace(yaw=moved.yaw - view.heading_error + jnp.deg2rad(state.next_event_deg))
+        moved = pick(fire, turned, moved)
+        view = pick(fire, _view(params, moved), view)
+        gap, deg = _disturbances.event(state.events_seed, state.disturbances + 1, params.disturbances)
         time_ = state.time + 1
         terminated = view.s >= params.scenery.length_m - 1.0
         done = terminated | (time_ >= params.max_steps_in_episode)
-        new = EnvState(moved, drone, view, state.time_s + dt, time_,
-                       state.interventions + departed.astype(jnp.int32), done)
+        new = EnvState(moved, drone, view, state.time_s + dt, time_, state.interventions + departed.astype(jnp.int32),
+                       done, jnp.where(fire, 0.0, held), state.events_seed,
+                       jnp.where(fire, state.next_event_s + gap, state.next_event_s),
+                       jnp.where(fire, deg, state.next_event_deg), state.disturbances + fire.astype(jnp.int32),
+                       state.recoveries + recovered.astype(jnp.int32), pending | fire,
+                       jnp.where(fire, 0.0, jnp.where(pending, pending_m, 0.0)))
         active = ~state.done
         new = jax.tree.map(lambda x, y: jnp.where(active, x, y), new, state)
         reward = jnp.where(active, new.view.s - state.view.s, 0.0)
         info = {
             "intervened": departed & active,
             "blind_m": jnp.where(active, blind, 0.0),
-            "metres": jnp.where(active, blind + 1.0, 0.0),
+            "metres": jnp.where(active, metres, 0.0),
             "lateral": jnp.where(active & ~departed, view.lateral, 0.0),
             "dt": jnp.where(active, dt, 0.0),
             "latency_s": jnp.where(active, latency, 0.0),
             "active": active,
+            "disturbed": fire & active,
+            "disturbance_deg": jnp.where(fire & active, state.next_event_deg, 0.0),
+            "recovered": recovered & active,
+            "recovery_m": jnp.where(recovered & active, pending_m, 0.0),
+            "failed": failed & active,
         }
         return self.observe(key, new, action, params), new, reward, terminated & active, info
 

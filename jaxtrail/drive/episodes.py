@@ -15,7 +15,9 @@ Decision ``i`` sees the images rendered with key ``observation_key(key, i)`` (
 
 An episode takes at most ``params.max_steps_in_episode`` decisions and stops at the course's end; its
 per-decision records are ``[steps]`` arrays whose entries after the end are inactive
-(``active`` False). The loop is a ``while_loop``, not a scan, so that a batch of episodes
+(``active`` False). Its disturbances (:mod:`jaxtrail.drive.disturbances`) are drawn from its
+reset key, the key of decision 0's images, so every policy row that drives the episode's key
+meets the same events at the same arclengths. The loop is a ``while_loop``, not a scan, so that a batch of episodes
 stops when its last episode finishes rather than at the step cap (under ``vmap``, finished
 episodes wait, unchanged, for the rest).
 """
@@ -50,7 +52,13 @@ class EpisodeResult(NamedTuple):
       lateral: ``[T]`` offset after the metre (0 after an intervention). intervened: ``[T]``.
       blind_m: ``[T]`` metres under a stale command. latency_s: ``[T]``. fused: ``[T]``.
       probs: ``[T, 3]`` what the controller steered by. active: ``[T]`` before the end.
-      interventions: total. metres: travelled (a decision's cycle: its blind metres and one
+      disturbed: ``[T]`` a disturbance fired at the decision's end
+      (:mod:`jaxtrail.drive.disturbances`), ``disturbance_deg`` ``[T]`` the heading error it
+      set; recovered: ``[T]`` a pending disturbance recovered there, ``recovery_m`` ``[T]``
+      the metres that took; failed: ``[T]`` a pending disturbance ended in that decision's
+      intervention.
+      interventions: total. disturbances, recoveries: totals (a disturbance neither
+      recovered nor failed is unresolved at the end). metres: travelled (a decision's cycle: its blind metres and one
       under its own command, :func:`jaxtrail.drive.robot.advance`). progress_m: the
       arclength reached. time_s: to finish (or to the last decision). finished: reached
       the end before the step cap.
@@ -68,7 +76,14 @@ class EpisodeResult(NamedTuple):
     fused: jax.Array
     probs: jax.Array
     active: jax.Array
+    disturbed: jax.Array
+    disturbance_deg: jax.Array
+    recovered: jax.Array
+    recovery_m: jax.Array
+    failed: jax.Array
     interventions: jax.Array
+    disturbances: jax.Array
+    recoveries: jax.Array
     metres: jax.Array
     progress_m: jax.Array
     time_s: jax.Array
@@ -120,7 +135,8 @@ def run_episode(key, env: TrailEnv, params: EnvParams, policy: Callable, policy_
     records = {"position": zeros(2), "yaw": zeros(), "drone": zeros(2), "drone_yaw": zeros(), "s": zeros(),
                "lateral": zeros(), "intervened": zeros(dtype=bool),
                "blind_m": zeros(), "latency_s": zeros(), "fused": zeros(dtype=bool), "probs": zeros(3),
-               "active": zeros(dtype=bool)}
+               "active": zeros(dtype=bool), "disturbed": zeros(dtype=bool), "disturbance_deg": zeros(),
+               "recovered": zeros(dtype=bool), "recovery_m": zeros(), "failed": zeros(dtype=bool)}
 
     def cond(carry):
         i, _, state, _, _ = carry
@@ -137,14 +153,16 @@ def run_episode(key, env: TrailEnv, params: EnvParams, policy: Callable, policy_
                "drone_yaw": state.drone.yaw, "s": state.view.s, "lateral": info["lateral"],
                "intervened": info["intervened"], "blind_m": info["blind_m"], "latency_s": info["latency_s"],
                "fused": jnp.asarray(decision.fused, bool) & info["active"], "probs": action[:3],
-               "active": info["active"]}
+               "active": info["active"],
+               **{k: info[k] for k in ("disturbed", "disturbance_deg", "recovered", "recovery_m", "failed")}}
         records = {k: records[k].at[i].set(row[k]) for k in records}
         return i + 1, obs, state, records, metres + info["metres"]
 
     _, _, state, records, metres = jax.lax.while_loop(
         cond, body, (jnp.int32(0), obs, state, records, jnp.float32(0.0)))
     return EpisodeResult(
-        **records, interventions=state.interventions, metres=metres,
+        **records, interventions=state.interventions, disturbances=state.disturbances,
+        recoveries=state.recoveries, metres=metres,
         progress_m=state.view.s, time_s=state.time_s,
         finished=state.view.s >= params.scenery.length_m - 1.0)
 
@@ -158,7 +176,7 @@ def _episodes(keys, params, policy_params, *, env, policy, steps, row_axes):
     return jax.vmap(over_keys, in_axes=(None, row_axes))(keys, policy_params)
 
 
-_TOTALS = ("interventions", "metres", "progress_m", "time_s", "finished")
+_TOTALS = ("interventions", "disturbances", "recoveries", "metres", "progress_m", "time_s", "finished")
 
 
 def first_records(result: EpisodeResult, steps: int) -> EpisodeResult:
@@ -183,7 +201,8 @@ def run_episodes(key, env: TrailEnv, params: EnvParams, policy: Callable, episod
       row_axes: ``None``, or a pytree prefix of ``policy_params`` (as ``jax.vmap``'s
         ``in_axes``) marking the leaves with a leading axis ``R`` of policy rows (say,
         thresholds) to vmap over too: the results are then ``[R, episodes, ...]``, else
-        ``[episodes, ...]``. Every row drives the same episodes' keys (common random numbers).
+        ``[episodes, ...]``. Every row drives the same episodes' keys (common random numbers),
+        so the same disturbances.
       steps: the records' length ``T`` (static), at least the step cap
         ``params.max_steps_in_episode`` (a Python int); ``None``: the cap. The cap is passed
         traced, so courses of different caps share one compiled call of one ``T`` (the

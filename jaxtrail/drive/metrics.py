@@ -11,7 +11,16 @@ batch axes):
 * ``mu``: the fraction of decisions fused;
 * ``mean_latency_s``: mean latency per decision;
 * ``blind_m``: metres travelled under a stale command (the decisions' latencies);
-* ``time_s``: time to finish (or to the step cap); ``finished``: reached the end.
+* ``time_s``: time to finish (or to the step cap); ``finished``: reached the end;
+* ``disturbances``: disturbances met (:mod:`jaxtrail.drive.disturbances`); ``recovered``: those
+  the robot got back from without an intervention; ``failed``: those that ended in an
+  intervention (the rest were unresolved at the episode's end); ``recovery_m_total``: the
+  metres to recover, summed over the recovered ones.
+
+Every per-episode number is finite (an episode with no disturbance has counts 0). The recovery
+rate and the mean metres to recover are pooled over episodes by :func:`recovery`:
+``recovered / (recovered + failed)`` and ``recovery_m_total / recovered`` (``None`` where the
+denominator is 0).
 """
 
 from __future__ import annotations
@@ -19,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 METRICS = ("interventions_per_100m", "mean_abs_lateral_m", "metres", "mu", "mean_latency_s", "blind_m", "time_s",
-           "finished")
+           "finished", "disturbances", "recovered", "failed", "recovery_m_total")
 
 
 def episode_metrics(result) -> dict:
@@ -38,7 +47,28 @@ def episode_metrics(result) -> dict:
         "blind_m": (np.asarray(result.blind_m, np.float64) * active).sum(axis=-1),
         "time_s": np.asarray(result.time_s, np.float64),
         "finished": np.asarray(result.finished, bool).astype(np.float64),
+        "disturbances": np.asarray(result.disturbances, np.float64),
+        "recovered": np.asarray(result.recoveries, np.float64),
+        "failed": (np.asarray(result.failed, bool) & active).sum(axis=-1).astype(np.float64),
+        "recovery_m_total": (np.asarray(result.recovery_m, np.float64) * active).sum(axis=-1),
     }
+
+
+def recovery(values: dict) -> dict:
+    """Recovery from disturbances pooled over the last axis (the episodes) of
+    :func:`episode_metrics`' values: ``{"disturbances", "recovered", "failed", "unresolved",
+    "rate", "metres_mean"}`` as floats or lists (``rate``, ``metres_mean``: ``None`` where
+    nothing was resolved or recovered)."""
+    total = {k: np.asarray(values[k], np.float64).sum(axis=-1) for k in
+             ("disturbances", "recovered", "failed", "recovery_m_total")}
+    resolved = total["recovered"] + total["failed"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = np.where(resolved > 0, total["recovered"] / resolved, np.nan)
+        metres = np.where(total["recovered"] > 0, total["recovery_m_total"] / total["recovered"], np.nan)
+    plain = lambda a: (None if np.isnan(a) else float(a)) if np.ndim(a) == 0 else [plain(x) for x in a]
+    return {"disturbances": plain(total["disturbances"]), "recovered": plain(total["recovered"]),
+            "failed": plain(total["failed"]), "unresolved": plain(total["disturbances"] - resolved),
+            "rate": plain(rate), "metres_mean": plain(metres)}
 
 
 def summarize(values: dict) -> dict:
@@ -52,4 +82,4 @@ def summarize(values: dict) -> dict:
     return out
 
 
-__all__ = ["METRICS", "episode_metrics", "summarize"]
+__all__ = ["METRICS", "episode_metrics", "recovery", "summarize"]

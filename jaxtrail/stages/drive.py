@@ -6,18 +6,21 @@ Reads the run's two classifier folders, ``FEATURES_DIR`` (the heads' training sp
 ``summary.json``, and writes into ``DRIVE_DIR`` (docs/CONTRACTS.md, drive):
 
 * ``drive.json``: per course and policy row the episodes' metrics
-  (:mod:`jaxtrail.drive.metrics`) and their mean and std, the rows, the latencies, the
-  oracle's check, the heads' refit check and the timings;
+  (:mod:`jaxtrail.drive.metrics`), their mean and std and the recovery from disturbances
+  pooled over the episodes, the rows, the latencies, the oracle's check (on the course without
+  disturbances) and the disturbed oracle's (the controller's ceiling), the heads' refit check,
+  their calibration slopes and the timings;
 * ``metrics.csv``: one row per course x policy x episode;
 * ``trajectories.npz``: per course the robots' positions ``[R, E, T, 2]`` and the
-  decisions' flags, for the figures;
+  decisions' flags (active, intervened, fused, disturbed), for the figures;
 * ``figures/``: each course's trajectories (interventions marked), the trade-off of
   interventions per 100 m against mean latency over the threshold grid, and
   ``episode.gif`` (one gated episode: map, both views, the probabilities, the gate).
 
 The heads are the fuse stage's first seeds (``PRED_DIR/heads.npz``), checked against its
 test predictions (``head_agreement``: the share of test pairs given the same class). Every policy
-row of a course drives in one vmapped call. A course's episodes are the same whichever
+row of a course drives in one vmapped call, over the same episodes' keys and so the same
+disturbances (``drive.disturbance_rate``, :mod:`jaxtrail.drive.disturbances`): paired rows. A course's episodes are the same whichever
 courses are driven with it, in any order (:func:`plan_courses`, docs/METHOD.md, control and
 platform): its scenery and episode keys are its own (:func:`jaxtrail.drive.courses.course_key`),
 its step cap is 1.5 x its own length, and it renders flat or hilly by its own terrain. The
@@ -196,7 +199,9 @@ def plan_courses(seed: int, courses, world_cfg: WorldConfig, drive_cfg: DriveCon
     Nothing of a plan but its arrays' padding depends on the other courses or their order:
     the course's scenery and its episodes' key are both drawn from its own key,
     :func:`jaxtrail.drive.courses.course_key` of ``key(seed)`` (the keys the default
-    courses had at their places in ``COURSES``); its cap is 1.5 x its length; the renderer
+    courses had at their places in ``COURSES``), and so are its disturbances (drawn from its
+    episodes' keys, :mod:`jaxtrail.drive.disturbances`, and the same for every policy row);
+    its cap is 1.5 x its length; the renderer
     is the flat one unless the course has hills (``render=False``: geometry only); and the
     padding (:func:`jaxtrail.drive.scenery.pad`) changes nothing the robot sees.
     """
@@ -205,7 +210,7 @@ def plan_courses(seed: int, courses, world_cfg: WorldConfig, drive_cfg: DriveCon
     sceneries = drive.sceneries(root, courses, world_cfg)
     fields = dict(
         controller=drive.Controller(drive_cfg.yaw_gain, drive_cfg.speed_gain, drive_cfg.min_speed),
-        rules=drive.Rules(drive_cfg.margin_m, drive_cfg.max_heading_error_deg),
+        rules=drive_cfg.rules(), disturbances=drive_cfg.disturbances(),
         station=drive.Station(drive_cfg.drone_back_m, drive_cfg.drone_height_m, drive_cfg.drone_time_constant_s))
     envs = {flat: drive.TrailEnv(world_cfg, render=render, flat=flat, same_command=drive_cfg.same_command)
             for flat in (True, False)}
@@ -225,6 +230,12 @@ def drive_course(plan: CoursePlan, steps: int, policy: Callable, episodes: int, 
     out = run_episodes(plan.key, plan.env if env is None else env, plan.params, policy, episodes, policy_params,
                        row_axes=row_axes, steps=steps)
     return first_records(jax.device_get(out), plan.cap)
+
+
+def _share(recovery: dict) -> str:
+    if recovery["rate"] is None:
+        return "n/a"
+    return f"{recovery['recovered']:.0f}/{recovery['recovered'] + recovery['failed']:.0f}"
 
 
 def _label(m: dict) -> str:
@@ -274,14 +285,17 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
         t0 = time.perf_counter()
         out = drive_course(plan, steps, policy, drive_cfg.episodes, policy_params, row_axes=policies.ROW_AXES)
         timings[course.name] = time.perf_counter() - t0
-        check = drive_course(plan, steps, oracle, drive_cfg.episodes, env=geometric)
+        undisturbed = plan._replace(params=plan.params._replace(disturbances=drive.Disturbances()))
+        check = drive_course(undisturbed, steps, oracle, drive_cfg.episodes, env=geometric)
         values = metrics.episode_metrics(out)  # [R, E]
         stats = metrics.summarize(values)
+        recovery = metrics.recovery(values)
         rows_out = []
         for r, m in enumerate(meta):
             rows_out.append({**m, "label": _label(m),
                              "episodes": {k: np.asarray(v[r]).tolist() for k, v in values.items()},
-                             **{k: {"mean": stats[k]["mean"][r], "std": stats[k]["std"][r]} for k in stats}})
+                             **{k: {"mean": stats[k]["mean"][r], "std": stats[k]["std"][r]} for k in stats},
+                             "recovery": {k: v[r] for k, v in recovery.items()}})
         oracle_values = metrics.episode_metrics(check)
         per_course[course.name] = {
             "length_m": course.length_m, "hilly": course.hilly, "steps_cap": plan.cap,
@@ -291,19 +305,33 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
             "seconds": timings[course.name],
             "decisions": int(np.asarray(out.active).sum()),
         }
+        if drive_cfg.disturbance_rate > 0:  # the controller's ceiling: the oracle, disturbed as every row
+            disturbed = drive_course(plan, steps, oracle, drive_cfg.episodes, env=geometric)
+            disturbed_values = metrics.episode_metrics(disturbed)
+            per_course[course.name]["oracle_disturbed"] = {
+                **{k: np.asarray(v).tolist() for k, v in disturbed_values.items()},
+                "interventions": np.asarray(disturbed.interventions).tolist(),
+                "recovery": metrics.recovery(disturbed_values)}
         arrays[f"{course.name}__position"] = np.asarray(out.position, np.float32)
         arrays[f"{course.name}__active"] = np.asarray(out.active)
         arrays[f"{course.name}__intervened"] = np.asarray(out.intervened)
         arrays[f"{course.name}__fused"] = np.asarray(out.fused)
+        arrays[f"{course.name}__disturbed"] = np.asarray(out.disturbed)
         arrays[f"{course.name}__vertices"] = np.asarray(course.vertices, np.float32)
         results.append(out)
         worst = max(rows_out, key=lambda row: row["interventions_per_100m"]["mean"])
         log(f"drive: {course.name}: {per_course[course.name]['decisions']} decisions in {timings[course.name]:.1f} s; "
             f"oracle interventions {np.asarray(check.interventions).tolist()}; most interventions: "
             f"{worst['label']} {worst['interventions_per_100m']['mean']:.2f} per 100 m")
+        if drive_cfg.disturbance_rate > 0:
+            rec = per_course[course.name]["oracle_disturbed"]["recovery"]
+            most = max(rows_out, key=lambda row: row["recovery"]["rate"] or 0.0)
+            log(f"drive: {course.name}: {rec['disturbances']:.0f} disturbance(s) per row; recovered (of resolved): "
+                f"{rows_out[0]['label']} {_share(rows_out[0]['recovery'])}, most: {most['label']} "
+                f"{_share(most['recovery'])}; the oracle {_share(rec)}")
 
     payload = {
-        "format": "jaxtrail.drive/1",
+        "format": "jaxtrail.drive/2",
         "threshold": threshold,
         "courses": per_course,
         "latencies": {"main": main._asdict(), "grid": grid._asdict()},

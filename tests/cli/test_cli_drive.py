@@ -31,6 +31,9 @@ def test_a_run_without_the_stages_is_named(tmp_path, capsys):
     (["--episodes", "0"], "drive.episodes: must be an integer >= 1, got 0"),
     (["--policies", "random"], "unknown or no policy(ies) ['random']"),
     (["--thresholds", "1.5"], "drive.threshold_grid: thresholds must be in [0, 1]"),
+    (["--disturbances", "-1"], "drive.disturbance_rate: must be >= 0, got -1.0"),
+    (["--disturbance-deg", "80", "70"], "drive.disturbance_deg: expected two angles 0 < low <= high <= 180"),
+    (["--heading-hold", "-2"], "drive.heading_hold_s: must be >= 0"),
 ])
 def test_bad_settings_are_named(tmp_path, capsys, flags, message):
     stages = {n: str(tmp_path / n) for n in ("train_ground", "train_aerial", "extract", "fuse", "latency")}

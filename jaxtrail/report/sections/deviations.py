@@ -41,7 +41,8 @@ def compute(run: RunData, choice: dict) -> dict:
 WORLD_KNOBS = ("label_margin_deg", "shadow_density", "trail_width_range", "exposure_sigma", "bush_probability",
                "bush_radius_range", "leaf_probability", "leaf_radius_range", "yaw_offsets_deg", "yaw_jitter_deg",
                "limited_view_yaw_deg", "limited_view_aerial", "limited_view_max_trail_pixels")
-DRIVE_KNOBS = ("yaw_gain", "speed_gain", "min_speed", "margin_m", "max_heading_error_deg", "width_m")
+DRIVE_KNOBS = ("yaw_gain", "speed_gain", "min_speed", "margin_m", "max_heading_error_deg", "width_m", "heading_hold_s",
+               "disturbance_rate", "disturbance_deg")
 
 
 def _world(world) -> dict | None:
@@ -53,7 +54,7 @@ def _world(world) -> dict | None:
 def _drive(config) -> dict | None:
     if not config:
         return None
-    return {k: config[k] for k in DRIVE_KNOBS if k in config}
+    return {k: list(config[k]) if isinstance(config[k], tuple) else config[k] for k in DRIVE_KNOBS if k in config}
 
 
 def render(results) -> str:
@@ -127,6 +128,11 @@ def render(results) -> str:
             "travels blind under its previous command for the whole of a decision's latency, then a metre under "
             "the new one, so at long latencies a decision covers more than the papers' metre. A "
             f"departure (an intervention) is a lateral offset beyond half the {dr['width_m']:g} m trail plus "
-            f"{dr['margin_m']:g} m, or a heading error beyond {dr['max_heading_error_deg']:g} degrees, so a robot "
-            "turned as far as a limited-view pose is reset at once.")
+            f"{dr['margin_m']:g} m, or a heading error beyond {dr['max_heading_error_deg']:g} degrees"
+            + (f" held for {dr['heading_hold_s']:g} s, so a robot turned as far as a limited-view pose has that long "
+               "to turn back (the papers give no rule)."
+               if dr.get("heading_hold_s") else ", so a robot turned as far as a limited-view pose is reset at once.")
+            + (f" Disturbances the papers did not stage ({dr['disturbance_rate']:g} per 100 m of course, each "
+               f"turning the ground robot {dr['disturbance_deg'][0]:g} to {dr['disturbance_deg'][1]:g} degrees "
+               "from the trail) put it in that pose." if dr.get("disturbance_rate") else ""))
     return "\n".join(["## Deviations from the papers", "", *items])
