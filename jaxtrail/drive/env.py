@@ -28,11 +28,12 @@ wrappers (``gymnax.wrappers.LogWrapper``, ...) wrap it.
   over consecutive cycle ends where it still is; 0: the first such end). A departure is an
   intervention: the robot is put back on the centreline at its nearest point, heading along it,
   and its drone on its station.
-* **Disturbances** (``params.disturbances``, :mod:`jaxtrail.drive.disturbances`): seeded events
-  at fixed arclengths of the course, drawn from the reset's key, that turn the ground robot
-  60 to 90 degrees away from the trail at the end of a cycle; each is then recovered (heading
-  and lateral offset back within ``Rules.recovery_heading_deg`` and ``recovery_lateral_m``),
-  failed (an intervention first) or unresolved at the episode's end.
+* **Disturbances** (``params.disturbances``, :mod:`jaxtrail.drive.disturbances`; none by
+  default, rate 0): seeded events at fixed arclengths of the course, drawn from the reset's
+  key, that turn the ground robot ``low_deg`` to ``high_deg`` degrees (60 to 90 by default)
+  away from the trail at the end of a cycle; each is then recovered (heading and lateral
+  offset back within ``Rules.recovery_heading_deg`` and ``recovery_lateral_m``), failed (an
+  intervention first) or unresolved at the episode's end.
 * **End**: the episode terminates at the course's end (arclength within 1 m of it) and is
   truncated after ``max_steps_in_episode`` decisions.
 * **Reward**: progress along the centreline in metres (arclength gained).
