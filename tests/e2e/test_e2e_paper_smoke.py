@@ -61,7 +61,8 @@ def test_the_profile_is_the_papers_configuration_shrunk():
 
 
 def test_every_stage_ran_and_wrote_its_files(run):
-    stages = [n for n in pipeline.STAGE_NAMES if n != "drive"]  # the closed loop is off in paper-smoke
+    # The closed loop is off in paper-smoke, and it trains one classifier per robot (no seeds stage).
+    stages = [n for n in pipeline.STAGE_NAMES if n not in ("drive", "seeds")]
     assert run["summary"]["ran"] == stages
     for name in stages:
         assert (run["stages"][name] / pipeline.DONE).is_file(), name
