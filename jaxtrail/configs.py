@@ -263,7 +263,9 @@ class DriveConfig:
     width_m: float = 2.0  # trail width of the courses, metres
     yaw_gain: float = 0.2  # controller: rad/s of turn per unit of P(MR) - P(ML)
     speed_gain: float = 1.0  # controller: m/s per unit of P(GS)
-    min_speed: float = 0.4  # controller: speed floor, m/s
+    min_speed: float = 0.4  # controller: speed floor of a command that is not a turn, m/s
+    turn_slowdown: float = 0.75  # controller: the floor falls by this x |P(MR) - P(ML)| (0: a fixed floor; 1: clear turns on the spot)
+    max_cycle_s: float = 2.5  # a decision drives a metre or this many seconds under its own command, whichever first
     margin_m: float = 0.5  # a departure: beyond half the width plus this margin, metres
     max_heading_error_deg: float = 60.0  # a departure: heading error beyond this, degrees, held for heading_hold_s
     heading_hold_s: float = 5.0  # a departure: seconds the heading error stays beyond that angle (0: at once)
@@ -302,7 +304,9 @@ class DriveConfig:
         bad = [t for t in self.threshold_grid if not 0.0 <= t <= 1.0]
         if bad:
             raise ValueError(f"drive.threshold_grid: thresholds must be in [0, 1], got {bad}")
-        for name in ("width_m", "yaw_gain", "speed_gain", "min_speed", "drone_height_m"):
+        if not 0.0 <= self.turn_slowdown <= 1.0:
+            raise ValueError(f"drive.turn_slowdown: must be in [0, 1], got {self.turn_slowdown!r}")
+        for name in ("width_m", "yaw_gain", "speed_gain", "min_speed", "drone_height_m", "max_cycle_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"drive.{name}: must be > 0, got {getattr(self, name)!r}")
         for name in ("margin_m", "drone_back_m", "drone_time_constant_s", "heading_hold_s", "disturbance_rate",

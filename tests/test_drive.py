@@ -96,8 +96,10 @@ def test_a_command_takes_effect_exactly_after_its_latency(latency):
     the cycle's seconds and metres say so."""
     old_speed, old_turn, new_speed, new_turn = 0.5, 0.1, 0.8, -0.15
     state = robot.RobotState(jnp.asarray([1.0, 2.0]), jnp.float32(0.3), jnp.float32(old_speed), jnp.float32(old_turn))
-    moved, blind = robot.advance(state, jnp.float32(new_speed), jnp.float32(new_turn), jnp.float32(latency))
+    moved, blind, own_m, own_s = robot.advance(state, jnp.float32(new_speed), jnp.float32(new_turn),
+                                               jnp.float32(latency))
     assert float(blind) == pytest.approx(old_speed * latency, rel=1e-6)
+    assert (float(own_m), float(own_s)) == pytest.approx((1.0, 1.0 / new_speed), rel=1e-6)
     stale, stale_yaw = _arc(np.array([1.0, 2.0]), 0.3, old_speed, old_turn, old_speed * latency)
     expected, expected_yaw = _arc(stale, stale_yaw, new_speed, new_turn, 1.0)
     np.testing.assert_allclose(np.asarray(moved.position), expected, atol=2e-4)
@@ -120,10 +122,42 @@ def test_a_command_takes_effect_exactly_after_its_latency(latency):
 
 
 def test_the_controller_steers_right_for_mr_and_slows_in_turns():
+    """The floor holds for an uncertain command and falls with |P(MR) - P(ML)|: a clear turn runs
+    at (1 - turn_slowdown) of it, on a 0.5 m radius at the defaults (a fixed floor: 2 m)."""
+    c = robot.Controller()
     speed, yaw_rate = robot.command(jnp.asarray([0.0, 0.0, 1.0]))
-    assert float(yaw_rate) < 0 and float(speed) == pytest.approx(robot.Controller().min_speed)
+    assert float(yaw_rate) == pytest.approx(-c.yaw_gain)
+    assert float(speed) == pytest.approx(c.min_speed * (1 - c.turn_slowdown))
+    assert float(speed) / abs(float(yaw_rate)) == pytest.approx(0.5)
     speed, yaw_rate = robot.command(jnp.asarray([0.0, 1.0, 0.0]))
     assert float(yaw_rate) == 0.0 and float(speed) == pytest.approx(1.0)
+    speed, yaw_rate = robot.command(jnp.asarray([0.45, 0.1, 0.45]))  # unsure, not a turn: the floor
+    assert float(yaw_rate) == pytest.approx(0.0) and float(speed) == pytest.approx(c.min_speed)
+    speed, _ = robot.command(jnp.asarray([0.0, 0.2, 0.8]))  # max(0.4 (1 - 0.75 x 0.8), 0.2)
+    assert float(speed) == pytest.approx(0.2)
+    fixed = c._replace(turn_slowdown=0.0)
+    speed, yaw_rate = robot.command(jnp.asarray([1.0, 0.0, 0.0]), fixed)
+    assert float(speed) == pytest.approx(c.min_speed) and float(speed) / float(yaw_rate) == pytest.approx(2.0)
+
+
+def test_a_decision_ends_after_a_metre_or_its_clock():
+    """Under its own command a decision drives a metre or max_cycle_s, whichever comes first: a
+    turn on the spot (speed 0) turns yaw_rate x max_cycle_s and drives no metre; in the
+    environment the cycle's seconds and metres say so."""
+    assert float(robot.own_seconds(0.8, 2.5)) == pytest.approx(1.25)
+    assert float(robot.own_seconds(0.2, 2.5)) == pytest.approx(2.5)
+    assert float(robot.own_seconds(0.0, 2.5)) == pytest.approx(2.5)
+    state = robot.RobotState(jnp.asarray([1.0, 2.0]), jnp.float32(0.3), jnp.float32(0.0), jnp.float32(0.0))
+    moved, blind, own_m, own_s = robot.advance(state, jnp.float32(0.0), jnp.float32(0.2), 0.5, 2.5)
+    np.testing.assert_allclose(np.asarray(moved.position), [1.0, 2.0], atol=1e-6)
+    assert float(moved.yaw) == pytest.approx(0.3 + 0.2 * 2.5) and float(blind) == 0.0 and float(own_m) == 0.0
+    params = _params(drive.course("straight100"))
+    params = params._replace(controller=params.controller._replace(turn_slowdown=1.0))
+    start = GEOMETRY.reset_env(jax.random.key(0), params)[1]
+    _, after, _, _, info = GEOMETRY.step_env(jax.random.key(1), start, jnp.asarray([1.0, 0.0, 0.0, 0.5]), params)
+    # the latency under the start's command (0.4 m/s, straight), then 2.5 s on the spot
+    assert float(info["dt"]) == pytest.approx(3.0) and float(info["metres"]) == pytest.approx(0.2, rel=1e-5)
+    assert float(after.robot.yaw) == pytest.approx(0.5, abs=1e-5)
 
 
 def test_the_drone_keeps_station_or_flies_the_same_commands():

@@ -30,9 +30,9 @@ def test_a_disturbed_ground_robot_with_the_oracle_recovers_and_one_driving_strai
     assert np.asarray(out.interventions).tolist() == [0, 0] and not np.asarray(out.failed).any()
     assert np.asarray(out.recoveries).tolist() == np.asarray(out.disturbances).tolist()
     metres = np.asarray(out.recovery_m)[np.asarray(out.recovered)]
-    assert np.all((metres > 1.0) & (metres < 15.0))
+    assert np.all((metres > 0.0) & (metres < 15.0))  # a clear turn is slow: a metre or less
     pooled = metrics.recovery(metrics.episode_metrics(out))
-    assert pooled["rate"] == 1.0 and pooled["unresolved"] == 0 and 1.0 < pooled["metres_mean"] < 15.0
+    assert pooled["rate"] == 1.0 and pooled["unresolved"] == 0 and 0.0 < pooled["metres_mean"] < 15.0
 
     straight = jax.device_get(drive.run_episodes(jax.random.key(2), GEOMETRY, params, drive.always(1), 2))
     assert np.asarray(straight.recoveries).sum() == 0
@@ -105,3 +105,20 @@ def test_bad_disturbance_settings_are_named():
     with pytest.raises(ValueError, match="disturbances.min_gap_m"):
         GEOMETRY.params(drive.course("straight100"), jax.random.key(0),
                         disturbances=drive.Disturbances(1.0, 60.0, 90.0, -2.0))
+
+
+def test_a_clear_turn_undoes_a_90_degree_disturbance_where_a_fixed_floor_cannot():
+    """85-90 degree events on straight100 at a few milliseconds' latency: the controller slows
+    in a clear turn (0.5 m radius), so the oracle recovers from nearly every one (not from one
+    that comes while it still runs 1 m off the centre, inside its dead band, after the last);
+    with the old fixed floor (turn_slowdown 0, a 2 m radius) it swings out past the 1.5 m margin
+    and fails."""
+    params = _params("straight100", disturbances=drive.Disturbances(4.0, 85.0, 90.0, 10.0))
+    late = drive.oracle(latency_s=0.006)
+    out = jax.device_get(drive.run_episodes(jax.random.key(3), GEOMETRY, params, late, 2))
+    pooled = metrics.recovery(metrics.episode_metrics(out))
+    assert pooled["disturbances"] >= 4 and pooled["rate"] >= 0.8
+    fixed = params._replace(controller=params.controller._replace(turn_slowdown=0.0))
+    old = metrics.recovery(metrics.episode_metrics(jax.device_get(
+        drive.run_episodes(jax.random.key(3), GEOMETRY, fixed, late, 2))))
+    assert old["failed"] >= old["recovered"]

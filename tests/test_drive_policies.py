@@ -80,7 +80,10 @@ def test_each_decision_is_the_networks_and_heads_on_what_was_seen(setup):
     np.testing.assert_allclose(probs[4], svm_probs, atol=1e-5)
     # Steering: the fused rows' first metre is the controller's command of the head's probabilities.
     for r, p in ((1, fused), (4, svm_probs)):
-        moved, _ = robot.advance(start.robot, *robot.command(p, setup["params"].controller), out.latency_s[r, 0, 0])
+        controller = setup["params"].controller
+        speed, yaw_rate = robot.command(p, controller)
+        moved, *_ = robot.advance(start.robot, speed, yaw_rate, out.latency_s[r, 0, 0],
+                                  robot.own_seconds(speed, controller.max_cycle_s))
         np.testing.assert_allclose(out.position[r, 0, 0], np.asarray(moved.position), atol=1e-4)
         assert float(out.yaw[r, 0, 0]) == pytest.approx(float(moved.yaw), abs=1e-5)
 

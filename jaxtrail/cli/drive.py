@@ -28,7 +28,8 @@ def run(args: argparse.Namespace) -> int:
         ("disturbance_rate", args.disturbances), ("disturbance_deg", args.disturbance_deg),
         ("disturbance_min_gap_m", args.disturbance_min_gap), ("max_heading_error_deg", args.max_heading_error),
         ("heading_hold_s", args.heading_hold), ("recovery_heading_deg", args.recovery_heading),
-        ("recovery_lateral_m", args.recovery_lateral)) if value is not None}
+        ("recovery_lateral_m", args.recovery_lateral), ("turn_slowdown", args.turn_slowdown),
+        ("max_cycle_s", args.max_cycle)) if value is not None}
     if args.no_video:
         changes["video"] = False
     if args.same_command:
@@ -82,6 +83,12 @@ def register(subparsers) -> None:
                         help="a disturbance is recovered when the heading error is back within this (default 15)")
     parser.add_argument("--recovery-lateral", type=float, default=None, metavar="M",
                         help="... and the lateral offset within this many metres (default 1)")
+    parser.add_argument("--turn-slowdown", type=float, default=None, metavar="K",
+                        help="the speed floor falls by K x |P(MR) - P(ML)|, so a clear turn is slow (0: a fixed "
+                        "floor; 1: clear turns on the spot; default 0.75)")
+    parser.add_argument("--max-cycle", type=float, default=None, metavar="S",
+                        help="a decision drives a metre or this many seconds under its own command, whichever "
+                        "comes first (default 2.5)")
     parser.add_argument("--same-command", action="store_true",
                         help="the drone flies the ground robot's commands instead of keeping station")
     parser.add_argument("--no-video", action="store_true", help="skip the GIF")

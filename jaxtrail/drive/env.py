@@ -18,9 +18,10 @@ wrappers (``gymnax.wrappers.LogWrapper``, ...) wrap it.
   robot drives on under its previous command). A 3-value action takes
   ``params.latency_s``.
 * **Step**: one decision's cycle (:func:`jaxtrail.drive.robot.advance`): the whole latency
-  under the previous command (``speed x latency`` metres, blind), then one metre under the new
-  one, ``blind + 1`` metres in ``latency + 1 / speed`` seconds; the next observation is taken
-  at the end of the cycle. The aerial robot keeps station over the cycle's seconds
+  under the previous command (``speed x latency`` metres, blind), then one metre or
+  ``controller.max_cycle_s`` seconds under the new one, whichever comes first
+  (:func:`jaxtrail.drive.robot.own_seconds`; a turn on the spot drives no metre), ``blind + own``
+  metres in ``latency + own`` seconds; the next observation is taken at the end of the cycle. The aerial robot keeps station over the cycle's seconds
   (:func:`jaxtrail.drive.robot.follow`).
 * **Departures** (:class:`Rules`), judged at the end of each cycle: a lateral offset beyond half
   the trail's width plus ``margin_m``, or a heading error beyond ``max_heading_error_deg`` held
@@ -55,7 +56,7 @@ from jaxtrail.drive import disturbances as _disturbances
 from jaxtrail.drive.courses import Course, course as named_course
 from jaxtrail.drive.disturbances import Disturbances
 from jaxtrail.drive.robot import (Controller, DroneState, RobotState, Station, advance, command, follow,
-                                  relative_to_course, station_of)
+                                  own_seconds, relative_to_course, station_of)
 from jaxtrail.drive.scenery import Scenery, course_scenery, render_views
 from jaxtrail.world.config import WorldConfig, validate
 
@@ -252,8 +253,9 @@ class TrailEnv:
         Returns:
           ``(obs, state, reward, terminated, info)``; ``info``: ``intervened`` (bool),
           ``blind_m`` (metres under the previous command), ``metres`` (the cycle's,
-          ``blind_m + 1``), ``lateral`` (at the cycle's end, 0 after an intervention),
-          ``dt`` (seconds the cycle took, ``latency_s + 1 / speed``), ``latency_s``,
+          ``blind_m`` plus those under its own command: 1, or less where the clock ended it),
+          ``lateral`` (at the cycle's end, 0 after an intervention), ``dt`` (seconds the cycle
+          took, ``latency_s + min(1 / speed, max_cycle_s)``), ``latency_s``,
           ``active`` (the decision was taken before the end), ``disturbed`` (a disturbance
           fired at the cycle's end), ``disturbance_deg`` (the heading error it set, 0 if
           none), ``recovered`` (a pending disturbance was recovered at the cycle's end),
@@ -267,8 +269,9 @@ class TrailEnv:
         rules = params.rules
         speed, yaw_rate = command(action[:3], params.controller)
         robot = state.robot
-        moved, blind = advance(robot, speed, yaw_rate, latency)
-        dt = jnp.maximum(latency, 0.0) + 1.0 / jnp.maximum(speed, 1e-6)  # blind / robot.speed = latency
+        own_s = own_seconds(speed, params.controller.max_cycle_s)
+        moved, blind, own_m, own_s = advance(robot, speed, yaw_rate, latency, own_s)
+        dt = jnp.maximum(latency, 0.0) + own_s  # blind / robot.speed = latency
         drone = follow(state.drone, robot, moved, dt, latency, self._station(params))
         view = _view(params, moved)
         # The departure rule: the lateral offset at once, the heading error held.
@@ -288,7 +291,7 @@ class TrailEnv:
         view = pick(departed, _view(params, moved), view)
         held = jnp.where(departed, 0.0, held)
         # A pending disturbance: recovered (back within the bounds) or failed (an intervention).
-        metres = blind + 1.0
+        metres = blind + own_m
         pending_m = state.pending_m + metres
         failed = state.pending & departed
         back = ((jnp.abs(view.heading_error) <= jnp.deg2rad(rules.recovery_heading_deg))

@@ -58,8 +58,8 @@ class EpisodeResult(NamedTuple):
       the metres that took; failed: ``[T]`` a pending disturbance ended in that decision's
       intervention.
       interventions: total. disturbances, recoveries: totals (a disturbance neither
-      recovered nor failed is unresolved at the end). metres: travelled (a decision's cycle: its blind metres and one
-      under its own command, :func:`jaxtrail.drive.robot.advance`). progress_m: the
+      recovered nor failed is unresolved at the end). metres: travelled (a decision's cycle: its blind metres and its metre
+      under its own command, or less where the clock ended it, :func:`jaxtrail.drive.robot.advance`). progress_m: the
       arclength reached. time_s: to finish (or to the last decision). finished: reached
       the end before the step cap.
     """

@@ -6,8 +6,8 @@ batch axes):
 * ``interventions_per_100m``: interventions per 100 m travelled;
 * ``mean_abs_lateral_m``: mean absolute lateral offset after each decision that did not
   end in an intervention;
-* ``metres``: metres travelled (a decision's cycle: its blind metres, then one under its own
-  command; :func:`jaxtrail.drive.robot.advance`);
+* ``metres``: metres travelled (a decision's cycle: its blind metres, then its metre under its
+  own command, or less where the clock ended it; :func:`jaxtrail.drive.robot.advance`);
 * ``mu``: the fraction of decisions fused;
 * ``mean_latency_s``: mean latency per decision;
 * ``blind_m``: metres travelled under a stale command (the decisions' latencies);

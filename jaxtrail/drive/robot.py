@@ -1,21 +1,37 @@
-"""The ground robot: unicycle kinematics, one decision per metre, and the papers' controller.
+"""The ground robot: unicycle kinematics, one decision per metre (or per clock), and the papers' controller.
 
 Frame: x, y on the ground, yaw counter-clockwise from +x (as :mod:`jaxtrail.world`).
 
 * **Controller** (docs/METHOD.md, control and platform): yaw rate proportional to
   ``P(MR) - P(ML)``, positive steering right (clockwise), and speed proportional to ``P(GS)``
-  with a floor: ``speed = max(min_speed, speed_gain P(GS))``,
-  ``yaw_rate = -yaw_gain (P(MR) - P(ML))``.
+  with a floor that falls as the command becomes a clear turn:
+  ``speed = max(min_speed (1 - turn_slowdown |P(MR) - P(ML)|), speed_gain P(GS))``,
+  ``yaw_rate = -yaw_gain (P(MR) - P(ML))``. An uncertain command (``P(ML) = P(MR)``, little
+  ``P(GS)``) still creeps on at ``min_speed``; a clear turn (``|P(MR) - P(ML)|`` near 1, so
+  ``P(GS)`` near 0) is made slowly, nearly on the spot, as a differential-drive robot (the
+  papers' TurtleBot) turns, closer to the papers' literal speed ``~ P(GS)`` there. At the
+  default ``turn_slowdown = 0.75`` a clear turn runs at a quarter of the floor (0.1 m/s) on a
+  ``min_speed (1 - turn_slowdown) / yaw_gain`` = 0.5 m radius, so undoing a 90 degree turn from
+  the trail's centre takes half a metre sideways, inside the 1 m a recovery allows and the
+  1.5 m margin. ``turn_slowdown = 0`` is a fixed floor (a 2 m radius, which from the centre
+  cannot undo a turn of more than about 75 degrees inside a 1.5 m margin); ``1`` turns on the
+  spot, where a latency longer than about a second keeps turning past the straight-ahead
+  window under the stale command and can swing in place for ever without a metre of progress
+  (the oracle did at 1.92 s on zigzag300's first turn).
 * **A decision's cycle**: a decision's image is taken at the end of the previous cycle; its
   command takes effect after its latency ``L``, the robot moving on under the previous command
   (speed ``v_prev``, travelling blind) for the whole latency, ``v_prev L`` metres, with no cap;
-  then it drives one metre under the new command, and the next image is taken at the end of
-  that metre. A cycle is ``v_prev L + 1`` metres and ``L + 1 / v_new`` seconds: one decision per
-  metre driven under its own command, as in the papers' one-decision-per-metre runs, and a
-  latency that only delays the command (at ``L = 0`` a cycle is the metre).
-* **Kinematics**: constant speed and yaw rate over a stretch of ``d`` metres turn the heading
-  by ``yaw_rate d / speed`` along a circular arc, integrated exactly (the chord
-  ``d sinc(turn / 2)`` along the stretch's mean heading), however long the stretch.
+  then it drives under the new command for one metre or ``max_cycle_s`` seconds, whichever comes
+  first (``t = min(1 / v, max_cycle_s)``, ``v t`` metres: a robot turning on the spot travels no
+  metre, so a clock ends its decision), and the next image is taken at that end. A cycle is
+  ``v_prev L + v t`` metres and ``L + t`` seconds: one decision per metre at any speed of at
+  least ``1 / max_cycle_s`` (0.4 m/s at the default 2.5 s, the old floor, so no cycle at or above
+  it changed), as in the papers' one-decision-per-metre runs, and a latency that only delays the
+  command (at ``L = 0`` a cycle is the metre or the clock's seconds).
+* **Kinematics**: constant speed and yaw rate over a stretch of ``t`` seconds turn the heading
+  by ``yaw_rate t`` along a circular arc of ``d = speed t`` metres, integrated exactly (the chord
+  ``d sinc(turn / 2)`` along the stretch's mean heading; speed 0 turns on the spot), however
+  long the stretch.
 * **The aerial robot** (:class:`Station`, :func:`follow`): a following drone keeps station
   ``back_m`` behind its partner along the partner's heading and ``height_m`` above the
   ground beneath it, facing the partner's heading. Its position and yaw controllers are
@@ -39,11 +55,17 @@ import jax.numpy as jnp
 from jaxtrail.labels import GS, ML, MR
 
 class Controller(NamedTuple):
-    """The reactive controller's gains (rad/s per unit probability; m/s)."""
+    """The reactive controller (module docstring): its gains (rad/s and m/s per unit
+    probability), the speed floor ``min_speed`` (m/s) for a command that is not a turn, how
+    far that floor falls with ``|P(MR) - P(ML)|`` (``turn_slowdown``, 0 to 1; 0: a fixed floor)
+    and the longest decision ``max_cycle_s`` under the decision's own command (seconds; the
+    decision ends after a metre or these seconds, whichever comes first)."""
 
     yaw_gain: float = 0.2
     speed_gain: float = 1.0
     min_speed: float = 0.4
+    turn_slowdown: float = 0.75
+    max_cycle_s: float = 2.5
 
 
 class RobotState(NamedTuple):
@@ -88,11 +110,13 @@ def follow(drone: DroneState, before: RobotState, moved: RobotState, dt, latency
     Station keeping moves it ``1 - exp(-dt / time_constant_s)`` of the way to its station
     behind ``moved`` (position, and yaw along the shorter arc). With
     ``station.same_command`` it flies the partner's cycle as its own unicycle: the latency
-    under the old command, then a metre under the new one (:func:`advance` from its own pose).
+    under the old command, then the decision's own ``dt - latency_s`` seconds under the new one
+    (:func:`advance` from its own pose).
     """
     if station.same_command:
         own = RobotState(drone.position, drone.yaw, before.speed, before.yaw_rate)
-        flown, _ = advance(own, moved.speed, moved.yaw_rate, latency_s)
+        flown, _, _, _ = advance(own, moved.speed, moved.yaw_rate, latency_s,
+                                 jnp.maximum(jnp.asarray(dt, jnp.float32) - latency_s, 0.0))
         return DroneState(flown.position, flown.yaw)
     target = station_of(moved, station)
     gain = 1.0 - jnp.exp(-jnp.asarray(dt, jnp.float32) / jnp.maximum(station.time_constant_s, 1e-6))
@@ -103,32 +127,48 @@ def follow(drone: DroneState, before: RobotState, moved: RobotState, dt, latency
 def command(probs, controller: Controller = Controller()):
     """``(speed, yaw_rate)`` of the reactive controller for class probabilities ``[3]``."""
     probs = jnp.asarray(probs, jnp.float32)
-    speed = jnp.maximum(controller.min_speed, controller.speed_gain * probs[GS])
-    yaw_rate = -controller.yaw_gain * (probs[MR] - probs[ML])
+    steer = probs[MR] - probs[ML]
+    floor = controller.min_speed * jnp.clip(1.0 - controller.turn_slowdown * jnp.abs(steer), 0.0, 1.0)
+    speed = jnp.maximum(floor, controller.speed_gain * probs[GS])
+    yaw_rate = -controller.yaw_gain * steer
     return speed, yaw_rate
 
 
-def _drive(position, yaw, speed, yaw_rate, distance):
-    """Moves ``distance`` metres at constant speed and yaw rate: the exact circular arc."""
-    turn = yaw_rate * distance / jnp.maximum(speed, 1e-6)
+def own_seconds(speed, max_cycle_s) -> jax.Array:
+    """Seconds a decision drives under its own command at ``speed``: a metre or
+    ``max_cycle_s``, whichever comes first (``max_cycle_s`` at speed 0)."""
+    speed = jnp.asarray(speed, jnp.float32)
+    cap = jnp.asarray(max_cycle_s, jnp.float32)
+    return jnp.where(speed * cap > 1.0, 1.0 / jnp.maximum(speed, 1e-6), cap)
+
+
+def _drive(position, yaw, speed, yaw_rate, seconds):
+    """Moves ``seconds`` at constant speed and yaw rate: the exact circular arc (on the spot at
+    speed 0)."""
+    turn = yaw_rate * seconds
     mid = yaw + 0.5 * turn
-    chord = distance * jnp.sinc(0.5 * turn / jnp.pi)  # jnp.sinc(x) = sin(pi x) / (pi x)
+    chord = speed * seconds * jnp.sinc(0.5 * turn / jnp.pi)  # jnp.sinc(x) = sin(pi x) / (pi x)
     return position + chord * jnp.stack([jnp.cos(mid), jnp.sin(mid)]), yaw + turn
 
 
-def advance(state: RobotState, speed, yaw_rate, latency_s) -> tuple[RobotState, jax.Array]:
+def advance(state: RobotState, speed, yaw_rate, latency_s, own_s=None):
     """One decision's cycle (module docstring): ``latency_s`` seconds under the previous
-    command (``state.speed x latency_s`` metres, no cap), then one metre under the new one.
+    command (``state.speed x latency_s`` metres, no cap), then ``own_s`` seconds under the new
+    one (``None``: one metre, ``1 / speed``; :func:`own_seconds` gives the metre-or-clock rule).
 
     Returns:
-      ``(state, blind_m)``: the state with the new command in effect, and the metres
-      travelled under the previous command (the cycle drove ``blind_m + 1`` metres in
-      ``latency_s + 1 / speed`` seconds).
+      ``(state, blind_m, own_m, own_s)``: the state with the new command in effect, the metres
+      travelled under the previous command, and the metres and seconds under the new one (the
+      cycle drove ``blind_m + own_m`` metres in ``latency_s + own_s`` seconds).
     """
-    blind = jnp.maximum(state.speed * jnp.asarray(latency_s, jnp.float32), 0.0)
-    position, yaw = _drive(state.position, state.yaw, state.speed, state.yaw_rate, blind)
-    position, yaw = _drive(position, yaw, speed, yaw_rate, 1.0)
-    return RobotState(position, yaw, jnp.asarray(speed, jnp.float32), jnp.asarray(yaw_rate, jnp.float32)), blind
+    latency = jnp.maximum(jnp.asarray(latency_s, jnp.float32), 0.0)
+    speed = jnp.asarray(speed, jnp.float32)
+    own_s = 1.0 / jnp.maximum(speed, 1e-6) if own_s is None else jnp.asarray(own_s, jnp.float32)
+    blind = state.speed * latency
+    position, yaw = _drive(state.position, state.yaw, state.speed, state.yaw_rate, latency)
+    position, yaw = _drive(position, yaw, speed, yaw_rate, own_s)
+    moved = RobotState(position, yaw, speed, jnp.asarray(yaw_rate, jnp.float32))
+    return moved, blind, speed * own_s, own_s
 
 
 def relative_to_course(vertices, position, yaw, lookahead_m: float = 5.0):
@@ -162,4 +202,4 @@ def relative_to_course(vertices, position, yaw, lookahead_m: float = 5.0):
 
 
 __all__ = ["Controller", "DroneState", "RobotState", "Station", "advance", "command", "follow",
-           "relative_to_course", "station_of"]
+           "own_seconds", "relative_to_course", "station_of"]

@@ -209,7 +209,8 @@ def plan_courses(seed: int, courses, world_cfg: WorldConfig, drive_cfg: DriveCon
     root = jax.random.key(seed)
     sceneries = drive.sceneries(root, courses, world_cfg)
     fields = dict(
-        controller=drive.Controller(drive_cfg.yaw_gain, drive_cfg.speed_gain, drive_cfg.min_speed),
+        controller=drive.Controller(drive_cfg.yaw_gain, drive_cfg.speed_gain, drive_cfg.min_speed,
+                                    drive_cfg.turn_slowdown, drive_cfg.max_cycle_s),
         rules=drive_cfg.rules(), disturbances=drive_cfg.disturbances(),
         station=drive.Station(drive_cfg.drone_back_m, drive_cfg.drone_height_m, drive_cfg.drone_time_constant_s))
     envs = {flat: drive.TrailEnv(world_cfg, render=render, flat=flat, same_command=drive_cfg.same_command)

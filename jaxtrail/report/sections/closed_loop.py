@@ -134,8 +134,11 @@ def render(results) -> str:
     lines.append(
         f"The run's classifiers and fusion heads drive the papers' courses ({section['episodes']} episode(s) per "
         f"course and policy; a decision's cycle drives its latency under the previous command, then a metre under "
-        f"its own; the papers' reactive controller: speed max({cfg['min_speed']}, "
-        f"{cfg['speed_gain']} P(GS)) m/s, yaw rate {cfg['yaw_gain']} (P(ML) - P(MR)) rad/s). A departure "
+        + (f"its own, or {cfg['max_cycle_s']:g} s of it if that comes first" if cfg.get("max_cycle_s") else "its own")
+        + f"; the papers' reactive controller: speed max({cfg['min_speed']}, {cfg['speed_gain']} P(GS)) m/s"
+        + (f", the floor less {cfg['turn_slowdown']:g} of itself per unit of |P(MR) - P(ML)| (a clear turn is slow)"
+           if cfg.get("turn_slowdown") else "")
+        + f", yaw rate {cfg['yaw_gain']} (P(ML) - P(MR)) rad/s). A departure "
         f"(lateral offset beyond {section['departure_m']:g} m or a heading error beyond "
         f"{cfg['max_heading_error_deg']:g} degrees{held}) is an intervention: the robot is put back on the centreline. "
         f"The gate fuses below the run's eq. 7 threshold {frac(section['threshold'], 2)}. Latencies: "

@@ -41,8 +41,8 @@ def compute(run: RunData, choice: dict) -> dict:
 WORLD_KNOBS = ("label_margin_deg", "shadow_density", "trail_width_range", "exposure_sigma", "bush_probability",
                "bush_radius_range", "leaf_probability", "leaf_radius_range", "yaw_offsets_deg", "yaw_jitter_deg",
                "limited_view_yaw_deg", "limited_view_aerial", "limited_view_max_trail_pixels")
-DRIVE_KNOBS = ("yaw_gain", "speed_gain", "min_speed", "margin_m", "max_heading_error_deg", "width_m", "heading_hold_s",
-               "disturbance_rate", "disturbance_deg")
+DRIVE_KNOBS = ("yaw_gain", "speed_gain", "min_speed", "turn_slowdown", "max_cycle_s", "margin_m",
+               "max_heading_error_deg", "width_m", "heading_hold_s", "disturbance_rate", "disturbance_deg")
 
 
 def _world(world) -> dict | None:
@@ -121,7 +121,12 @@ def render(results) -> str:
         items.append(
             "- **The closed loop's controller.** The papers' reactive controller turns "
             f"{dr['yaw_gain']:g} rad/s per unit of P(MR) - P(ML) and drives {dr['speed_gain']:g} m/s per unit of "
-            f"P(GS) (at least {dr['min_speed']:g} m/s; the papers give no gains). Every decision steers by class "
+            f"P(GS) (the papers give no gains), at least {dr['min_speed']:g} m/s for an unsure command"
+            + (f", a floor that falls by {dr['turn_slowdown']:g} of itself per unit of |P(MR) - P(ML)| so that a clear "
+               "turn is made slowly (the papers' speed is P(GS) alone)" if dr.get("turn_slowdown") else "")
+            + (f"; a decision ends after a metre or {dr['max_cycle_s']:g} s under its own command, whichever comes "
+               "first" if dr.get("max_cycle_s") else "")
+            + ". Every decision steers by class "
             "probabilities: a decision taken alone by the classifier's, a fused one by the head's (SOFTMAX's and "
             "the DNN's own; for the SVM, which gives decision values, the softmax of its values times one slope "
             "fitted on the fusion split's out-of-fold values, which keeps the SVM's decisions). The robot "
