@@ -363,12 +363,17 @@ class RunConfig:
 def quick() -> RunConfig:
     """CPU minutes: the quick world (48 x 48), the tiny CNN for 5 epochs (learning rate 0.02:
     the tiny CNN has no pretrained scale), every head and input with 5 seeds; the closed loop
-    on all three courses, 2 episodes, each head gated (always fused only on the trade-off
-    curve, to keep the drive stage within about 3 minutes on 2 cores)."""
+    on all three courses with 16 paired episodes per course and policy (enough for the paired
+    comparisons' intervals), for four rows only: ground alone, aerial alone, and one head,
+    ``svm_decision``, always fused and gated. The other heads' rows and the threshold grid
+    (``drive.combos``, ``"grid"`` in ``drive.policies``) are off here, to keep the drive stage
+    within about 3 minutes on 2 cores; ``jaxtrail drive --run RUN --combos ... --policies ...``
+    drives them on a finished run."""
     train_cfg, solver = train.PROFILES["quick"]
     return RunConfig(out="runs/quick", data=DataConfig(preset="quick"), world=world.PRESETS["quick"].world,
                      classifier=ClassifierConfig(train=train_cfg, **solver),
-                     drive=DriveConfig(policies=("ground", "aerial", "gated", "grid")))
+                     drive=DriveConfig(policies=("ground", "aerial", "always", "gated"), combos=("svm_decision",),
+                                       episodes=16))
 
 
 def paper_profile() -> RunConfig:

@@ -118,7 +118,7 @@ def make_run(root: Path, seed: int = 0, *, latency: bool = True, drive: bool = T
 
 def write_fake_drive(folder: Path, rng) -> dict:
     """A drive stage's drive.json (docs/CONTRACTS.md, drive) with random episodes."""
-    from jaxtrail.drive import metrics
+    from jaxtrail.drive import compare, metrics
 
     rows_meta = [("ground", None, 0.0, "measured"), ("aerial", None, 0.0, "measured"),
                  ("always", "svm_decision", 1.0, "measured"), ("gated", "svm_decision", 0.81, "measured"),
@@ -136,24 +136,35 @@ def write_fake_drive(folder: Path, rng) -> dict:
             values["recovered"] = rng.integers(0, 3, 2).astype(float)
             values["failed"] = values["disturbances"] - values["recovered"]
             values["recovery_m_total"] = values["recovered"] * 4.5
+            values["interventions"] = values["failed"] + rng.integers(0, 2, 2)
             stats = metrics.summarize(values)
             rows.append({"policy": policy, "combo": combo, "threshold": tau, "latency": profile,
                          "label": f"{policy} {combo}", "episodes": {k: v.tolist() for k, v in values.items()},
                          **{k: {"mean": stats[k]["mean"], "std": stats[k]["std"]} for k in stats},
                          "recovery": metrics.recovery(values)})
+        values = {k: np.asarray([r["episodes"][k] for r in rows]) for k in rows[0]["episodes"]}
+        references = [0 if profile == "measured" else 5 for _, _, _, profile in rows_meta]
+        for r, p in zip(rows, compare.paired(values, references, n_boot=50)):
+            r["paired"] = {**p, "reference": rows[p["reference"]]["label"]}
         oracle = {"disturbances": np.full(2, length / 50), "recovered": np.full(2, length / 100),
                   "failed": np.full(2, length / 100), "recovery_m_total": np.full(2, length / 25)}
+        papers = {**oracle, "recovered": np.zeros(2), "failed": np.full(2, length / 50)}
         courses[name] = {"length_m": length, "hilly": False, "rows": rows, "decisions": 7 * length,
                          "oracle": {"interventions": [0, 1], "metres": [length, length]}, "seconds": 12.5,
-                         "oracle_disturbed": {"recovery": metrics.recovery(oracle)}}
-    payload = {"format": "jaxtrail.drive/2", "threshold": 0.81, "courses": courses, "episodes": 2,
+                         "oracle_disturbed": {"recovery": metrics.recovery(oracle), "latency_s": 0.0068,
+                                              "latency": "measured"},
+                         "oracle_disturbed_papers": {"recovery": metrics.recovery(papers), "latency_s": 1.92,
+                                                     "latency": "papers"}}
+    payload = {"format": "jaxtrail.drive/3", "threshold": 0.81, "courses": courses, "episodes": 2,
+               "paired": {"method": "paired bootstrap over episodes", "n_boot": 50, "seed": 0, "level": 0.95},
                "latencies": {"main": {"ground": 0.0008, "aerial": 0.0058, "extra": {"decision": 0.006},
                                       "profile": "measured"},
                              "grid": {"ground": 0.18, "aerial": 0.185, "extra": {"decision": 1.74},
                                       "profile": "papers"}},
                "head_agreement": {"svm_decision": 1.0}, "steps_cap": 450, "figures": {},
                "config": {"width_m": 2.0, "margin_m": 0.5, "max_heading_error_deg": 60.0, "yaw_gain": 0.2,
-                          "speed_gain": 1.0, "min_speed": 0.4, "grid_combos": ["svm_decision"], "heading_hold_s": 5.0,
+                          "speed_gain": 1.0, "min_speed": 0.4, "turn_slowdown": 0.75, "max_cycle_s": 2.5,
+                          "grid_combos": ["svm_decision"], "heading_hold_s": 5.0,
                           "disturbance_rate": 2.0, "disturbance_deg": [60.0, 90.0], "disturbance_min_gap_m": 20.0,
                           "recovery_heading_deg": 15.0, "recovery_lateral_m": 1.0},
                "seconds": 40.5}

@@ -3,7 +3,7 @@
 From an :class:`jaxtrail.drive.episodes.EpisodeResult` (NumPy or JAX arrays, any leading
 batch axes):
 
-* ``interventions_per_100m``: interventions per 100 m travelled;
+* ``interventions_per_100m``: interventions per 100 m travelled; ``interventions``: their count;
 * ``mean_abs_lateral_m``: mean absolute lateral offset after each decision that did not
   end in an intervention;
 * ``metres``: metres travelled (a decision's cycle: its blind metres, then its metre under its
@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-METRICS = ("interventions_per_100m", "mean_abs_lateral_m", "metres", "mu", "mean_latency_s", "blind_m", "time_s",
+METRICS = ("interventions_per_100m", "interventions", "mean_abs_lateral_m", "metres", "mu", "mean_latency_s", "blind_m", "time_s",
            "finished", "disturbances", "recovered", "failed", "recovery_m_total")
 
 
@@ -40,6 +40,7 @@ def episode_metrics(result) -> dict:
     lateral = np.abs(np.asarray(result.lateral, np.float64))
     return {
         "interventions_per_100m": 100.0 * np.asarray(result.interventions, np.float64) / np.maximum(metres, 1.0),
+        "interventions": np.asarray(result.interventions, np.float64),
         "mean_abs_lateral_m": (lateral * kept).sum(axis=-1) / np.maximum(kept.sum(axis=-1), 1),
         "metres": metres,
         "mu": (np.asarray(result.fused, bool) & active).sum(axis=-1) / steps,

@@ -7,9 +7,12 @@ Reads the run's two classifier folders, ``FEATURES_DIR`` (the heads' training sp
 
 * ``drive.json``: per course and policy row the episodes' metrics
   (:mod:`jaxtrail.drive.metrics`), their mean and std and the recovery from disturbances
-  pooled over the episodes, the rows, the latencies, the oracle's check (on the course without
-  disturbances) and the disturbed oracle's (the controller's ceiling), the heads' refit check,
-  their calibration slopes and the timings;
+  pooled over the episodes, each row's paired comparison with ground alone of its latency profile
+  (recovery rate, interventions per 100 m from disturbances and from other departures, each
+  difference with a 95% paired-bootstrap interval over the episodes, :mod:`jaxtrail.drive.compare`),
+  the rows, the latencies, the oracle's check (on the course without disturbances) and the
+  disturbed oracle's (the controller's ceiling) at the main profile's fused latency and at the
+  papers' 1.92 s, the heads' refit check, their calibration slopes and the timings;
 * ``metrics.csv``: one row per course x policy x episode;
 * ``trajectories.npz``: per course the robots' positions ``[R, E, T, 2]`` and the
   decisions' flags (active, intervened, fused, disturbed), for the figures;
@@ -41,9 +44,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import drive, io, train
+from jaxtrail import bootstrap, drive, io, train
 from jaxtrail.configs import DriveConfig, FusionConfig, LatencyConfig
-from jaxtrail.drive import metrics, policies
+from jaxtrail.drive import compare, metrics, policies
 from jaxtrail.drive.episodes import episode_keys, first_records, run_episodes
 from jaxtrail.world.config import WorldConfig
 
@@ -180,6 +183,23 @@ def policy_rows(combos, threshold: float, cfg: DriveConfig, main: policies.Laten
     return meta, rows
 
 
+def reference_rows(meta: list[dict]) -> list[int]:
+    """Per policy row, the row it is compared with (:mod:`jaxtrail.drive.compare`): ground alone
+    of the same latency profile, else the first ground row, else itself."""
+    grounds = {m["latency"]: i for i, m in reversed(list(enumerate(meta))) if m["policy"] == "ground"}
+    first = next((i for i, m in enumerate(meta) if m["policy"] == "ground"), None)
+    return [grounds.get(m["latency"], r if first is None else first) for r, m in enumerate(meta)]
+
+
+def _late_oracle(oracle: Callable) -> Callable:
+    """``oracle`` with its latency from ``policy_params`` (one compiled call for many latencies)."""
+
+    def policy(latency_s, key, obs, state):
+        return oracle(None, key, obs, state)._replace(latency_s=jnp.asarray(latency_s, jnp.float32))
+
+    return policy
+
+
 class CoursePlan(NamedTuple):
     """How one course drives (:func:`plan_courses`): its ``env`` (the flat renderer unless
     it has hills), its ``params`` (its own scenery, padded; its own step cap), ``key`` (its
@@ -276,6 +296,11 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
     plans, steps = plan_courses(seed, courses, world_cfg, drive_cfg)
     geometric = drive.TrailEnv(world_cfg, render=False, same_command=drive_cfg.same_command)
     oracle = drive.oracle(world_cfg.beta_deg)
+    late_oracle = _late_oracle(drive.oracle(world_cfg.beta_deg))
+    papers = policies.latencies("papers", summary, latency_cfg.link())
+    first_kind = combos[0].kind
+    oracle_latencies = {"main": main.ground + main.extra[first_kind], "papers": papers.ground + papers.extra[first_kind]}
+    references = reference_rows(meta)
     log(f"drive: {len(rows)} policy rows x {drive_cfg.episodes} episode(s) on {len(courses)} course(s), "
         f"eq. 7 threshold {threshold:.2f}, latencies {main.profile} (grid: {grid.profile})")
 
@@ -291,12 +316,14 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
         values = metrics.episode_metrics(out)  # [R, E]
         stats = metrics.summarize(values)
         recovery = metrics.recovery(values)
+        pairs = compare.paired(values, references)
         rows_out = []
         for r, m in enumerate(meta):
             rows_out.append({**m, "label": _label(m),
                              "episodes": {k: np.asarray(v[r]).tolist() for k, v in values.items()},
                              **{k: {"mean": stats[k]["mean"][r], "std": stats[k]["std"][r]} for k in stats},
-                             "recovery": {k: v[r] for k, v in recovery.items()}})
+                             "recovery": {k: v[r] for k, v in recovery.items()},
+                             "paired": {**pairs[r], "reference": _label(meta[references[r]])}})
         oracle_values = metrics.episode_metrics(check)
         per_course[course.name] = {
             "length_m": course.length_m, "hilly": course.hilly, "steps_cap": plan.cap,
@@ -306,13 +333,17 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
             "seconds": timings[course.name],
             "decisions": int(np.asarray(out.active).sum()),
         }
-        if drive_cfg.disturbance_rate > 0:  # the controller's ceiling: the oracle, disturbed as every row
-            disturbed = drive_course(plan, steps, oracle, drive_cfg.episodes, env=geometric)
+        if drive_cfg.disturbance_rate > 0:  # the controller's ceiling: the oracle, disturbed as every row,
+            # at the main profile's fused latency and at the papers' (one call, two rows)
+            lats = jnp.asarray([oracle_latencies["main"], oracle_latencies["papers"]], jnp.float32)
+            disturbed = drive_course(plan, steps, late_oracle, drive_cfg.episodes, lats, row_axes=0, env=geometric)
             disturbed_values = metrics.episode_metrics(disturbed)
-            per_course[course.name]["oracle_disturbed"] = {
-                **{k: np.asarray(v).tolist() for k, v in disturbed_values.items()},
-                "interventions": np.asarray(disturbed.interventions).tolist(),
-                "recovery": metrics.recovery(disturbed_values)}
+            disturbed_recovery = metrics.recovery(disturbed_values)
+            for r, (name, profile) in enumerate((("oracle_disturbed", main.profile), ("oracle_disturbed_papers", "papers"))):
+                per_course[course.name][name] = {
+                    **{k: np.asarray(v[r]).tolist() for k, v in disturbed_values.items()},
+                    "latency_s": float(lats[r]), "latency": profile,
+                    "recovery": {k: v[r] for k, v in disturbed_recovery.items()}}
         arrays[f"{course.name}__position"] = np.asarray(out.position, np.float32)
         arrays[f"{course.name}__active"] = np.asarray(out.active)
         arrays[f"{course.name}__intervened"] = np.asarray(out.intervened)
@@ -329,16 +360,21 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
             most = max(rows_out, key=lambda row: row["recovery"]["rate"] or 0.0)
             log(f"drive: {course.name}: {rec['disturbances']:.0f} disturbance(s) per row; recovered (of resolved): "
                 f"{rows_out[0]['label']} {_share(rows_out[0]['recovery'])}, most: {most['label']} "
-                f"{_share(most['recovery'])}; the oracle {_share(rec)}")
+                f"{_share(most['recovery'])}; the oracle {_share(rec)} at {1000 * oracle_latencies['main']:.1f} ms, "
+                f"{_share(per_course[course.name]['oracle_disturbed_papers']['recovery'])} at the papers' "
+                f"{oracle_latencies['papers']:.2f} s")
 
     payload = {
-        "format": "jaxtrail.drive/2",
+        "format": "jaxtrail.drive/3",
         "threshold": threshold,
         "courses": per_course,
         "latencies": {"main": main._asdict(), "grid": grid._asdict()},
         "head_agreement": agreement,
         "calibration": {c.name: c.calibration for c in combos if c.calibration is not None},
         "episodes": drive_cfg.episodes,
+        "paired": {"method": "paired bootstrap over episodes (jaxtrail.drive.compare)", "n_boot": bootstrap.N_BOOT,
+                   "seed": bootstrap.SEED, "level": 0.95},
+        "oracle_latencies": oracle_latencies,
         "steps_cap": steps,
         "config": {k: list(v) if isinstance(v, tuple) else v for k, v in vars(drive_cfg).items()},
         "seconds": time.perf_counter() - start,
@@ -377,4 +413,5 @@ def _csv(per_course: dict) -> str:
     return buffer.getvalue()
 
 
-__all__ = ["DRIVE_FILE", "CoursePlan", "drive_course", "fit_combos", "plan_courses", "policy_rows", "run_drive"]
+__all__ = ["DRIVE_FILE", "CoursePlan", "drive_course", "fit_combos", "plan_courses", "policy_rows", "reference_rows",
+           "run_drive"]

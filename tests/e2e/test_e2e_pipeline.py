@@ -103,7 +103,8 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     assert [(r["policy"], r["latency"]) for r in course["rows"]] == [
         ("ground", "measured"), ("gated", "measured"), ("ground", "papers"), ("grid", "papers"), ("gated", "papers"),
         ("always", "papers")]
-    assert results["closed_loop"]["available"] and "## Closed loop" in report
+    assert [r["paired"]["reference"] for r in course["rows"]] == ["ground (measured)"] * 2 + ["ground (papers)"] * 4
+    assert results["closed_loop"]["available"] and "## Closed loop" in report and "**What this shows.**" in report
     for name in ("trajectories_straight100.png", "drive_tradeoff.png", "episode.gif"):
         assert (out / "figures" / name).stat().st_size > 1000, name
     with pytest.raises(ValueError, match=r"has no head\(s\) \['softmax_decision'\]; it fitted"):
