@@ -54,10 +54,12 @@ def register(subparsers) -> None:
     parser.add_argument("--course", nargs="+", default=None, metavar="NAME",
                         help="courses: straight100 zigzag300 zigzag500 (default: the run's, all three)")
     parser.add_argument("--policies", nargs="+", default=None, metavar="NAME",
-                        help="policy rows: ground aerial always gated grid (default: all)")
-    parser.add_argument("--episodes", type=int, default=None, help="episodes per course and policy (default 2)")
+                        help="policy rows: ground aerial always gated grid (default: the run's; the quick profile "
+                        "ground aerial always gated)")
+    parser.add_argument("--episodes", type=int, default=None, help="episodes per course and policy (default: the run's; the quick profile 16)")
     parser.add_argument("--combos", nargs="+", default=None, metavar="HEAD_INPUT",
-                        help="heads driven always-fused and gated, e.g. svm_decision dnn_feature (default: all)")
+                        help="heads driven always-fused and gated, e.g. svm_decision dnn_feature (default: the run's: "
+                        "svm_decision in the quick profile, all the run fitted where its config names none)")
     parser.add_argument("--latency", default=None, choices=("measured", "papers"),
                         help="latencies: the run's latency stage (measured) or the papers' 0.18 s / 1.92 s")
     parser.add_argument("--thresholds", nargs="+", type=float, default=None, metavar="T",
