@@ -35,8 +35,9 @@ METRICS = ("interventions_per_100m", "mean_abs_lateral_m", "mu", "mean_latency_s
 #: Titles and captions of the drive stage's figures, which the report copies.
 FIGURES = {
     "drive_tradeoff": ("Interventions per 100 m against mean latency over the gate's thresholds",
-                       "Each curve runs from the ground robot alone (threshold 0) through the threshold grid and "
-                       "the run's eq. 7 threshold to always fused; mean over episodes, bars one std."),
+                       "Each curve runs from the ground robot alone (threshold 0) through the threshold grid (where "
+                       "the drive had one) and the run's eq. 7 threshold to always fused; mean over episodes, bars "
+                       "one std."),
     "video": ("One gated episode", "The map, both camera views, the controller's probabilities and the gate's "
               "state at every other decision."),
 }
