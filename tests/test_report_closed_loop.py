@@ -47,9 +47,17 @@ def test_the_paragraph_ranks_only_intervals_clear_of_zero():
     assert "always svm_decision (measured) more (2.00, +0.50 [+0.10, +0.90])" in text
     assert "aerial (measured) no difference shown (the intervals hold zero)" in text
     assert "fusion pays for gated svm_decision @0.80 (measured)" in text
-    assert "fusion does not pay for always svm_decision (measured): it is worse than ground alone" in text
+    assert "fusion does not pay for always svm_decision (measured): worse than ground alone on a measure" in text
     assert "the disturbed oracle recovered 38/40 (95%) on zigzag300 at 6.20 ms and 10/40 (25%) at the papers' 1.92 s" in text
     assert "At the papers' latency fewer recover even with a perfect classifier" in text
+    # a drive at the papers' latencies: one oracle latency, said once
+    section = _section(rows, _rec(10, 40), _rec(10, 40))
+    section["courses"][0]["oracle_latency_s"] = 1.92
+    text = closed_loop.what_this_shows(section)
+    assert "recovered 10/40 (25%) on zigzag300 at 1920.00 ms." in text and "at the papers' 1.92 s" not in text
+    mixed = [rows[0], _row("always", 14, 40, _q(0.35, 0.30, 0.12, 0.47), _q(2.0, 0.5, 0.1, 0.9), "svm_decision", 1.0)]
+    assert "fusion is mixed for always svm_decision (measured): better than ground alone on one measure" in (
+        closed_loop.what_this_shows(_section(mixed)))
 
 
 def test_the_paragraph_says_when_nothing_is_shown():

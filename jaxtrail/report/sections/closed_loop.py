@@ -290,10 +290,11 @@ def _intervention_and_fusion_sentences(course, ground, others) -> list[str]:
             parts.append(f"fusion pays for {_names(kinds['pays'])} (better than ground alone on a measure, worse on "
                          "none)")
         if kinds["costs"]:
-            parts.append(f"fusion does not pay for {_names(kinds['costs'])}: it is worse than ground alone and better "
-                         "on no measure")
+            parts.append(f"fusion does not pay for {_names(kinds['costs'])}: worse than ground alone on a measure and "
+                         "better on none")
         if kinds["mixed"]:
-            parts.append(f"{_names(kinds['mixed'])} is better on one measure and worse on the other")
+            parts.append(f"fusion is mixed for {_names(kinds['mixed'])}: better than ground alone on one measure and "
+                         "worse on the other")
         if kinds["none"]:
             parts.append(f"fusion shows no gain for {_names(kinds['none'])}: neither measure differs from ground "
                          "alone by an interval clear of zero")
@@ -319,7 +320,8 @@ def what_this_shows(section: Mapping[str, Any]) -> str:
         if _disturbed(c) and main and main["rate"] is not None and c.get("oracle_latency_s") is not None:
             text = (f"the disturbed oracle recovered {_share(main)} on {c['name']} at "
                     f"{1000 * c['oracle_latency_s']:.2f} ms")
-            if papers and papers["rate"] is not None and c.get("oracle_latency_papers_s") is not None:
+            if (papers and papers["rate"] is not None and c.get("oracle_latency_papers_s") is not None
+                    and c["oracle_latency_papers_s"] != c["oracle_latency_s"]):
                 text += f" and {_share(papers)} at the papers' {c['oracle_latency_papers_s']:.2f} s"
                 slower = slower or papers["rate"] < main["rate"]
             lat.append(text)
@@ -328,6 +330,7 @@ def what_this_shows(section: Mapping[str, Any]) -> str:
                          + (" At the papers' latency fewer recover even with a perfect classifier: the robot drives "
                             "on blind under its old command, off the trail, before the first turn acts." if slower
                             else ""))
+
     return "**What this shows.** " + " ".join(sentences)
 
 
