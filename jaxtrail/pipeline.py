@@ -15,6 +15,7 @@ reproduction, rerun, continues where it stopped and gives the same numbers.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -310,13 +311,33 @@ def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analy
     return stages.run("report", stage_config(cfg, "report"), inputs, fn)
 
 
-def _use_compilation_cache(folder: Path) -> None:
-    """A persistent XLA cache under the run folder: a rerun skips recompiling."""
+_CACHE_OPTIONS = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")
+
+
+@contextlib.contextmanager
+def _compilation_cache(folder: Path):
+    """A persistent XLA cache under the run folder while the reproduction runs: a rerun skips
+    recompiling.
+
+    The process's own settings come back afterwards, so a reproduction called from a notebook,
+    a script or a test leaves no cache switched on behind it (JAX opens its cache once per
+    process at the first compilation: it is reset on the way in, for this run's folder, and on
+    the way out).
+    """
     import jax
+    from jax.experimental.compilation_cache import compilation_cache
 
     folder.mkdir(parents=True, exist_ok=True)
+    saved = {name: getattr(jax.config, name) for name in _CACHE_OPTIONS}
+    compilation_cache.reset_cache()
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    try:
+        yield
+    finally:
+        compilation_cache.reset_cache()
+        for name, value in saved.items():
+            jax.config.update(name, value)
 
 
 def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
@@ -328,15 +349,19 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
     Returns:
       ``{"out": ..., "stages": {name: folder}, "ran": [...], "skipped": [...], "config": {...}}``.
     """
-    from tqdm.auto import tqdm
-
     if not isinstance(cfg, RunConfig):
         raise ValueError(f"cfg: expected a jaxtrail.configs.RunConfig, got {type(cfg).__name__}")
     log = log or _log.info
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     configs.save(cfg, out / CONFIG_FILE)
-    _use_compilation_cache(out / ".xla-cache")
+    with _compilation_cache(out / ".xla-cache"):
+        return _reproduce(cfg, out, log)
+
+
+def _reproduce(cfg: RunConfig, out: Path, log: Callable[[str], None]) -> dict:
+    from tqdm.auto import tqdm
+
     stages = Stages(out, log=log)
     skipped_stages = (not cfg.drive.enabled) + (cfg.classifier.seeds == 1)
     bar = tqdm(total=len(STAGE_NAMES) - skipped_stages, desc="reproduce", unit="stage", disable=not cfg.progress, position=0)

@@ -132,6 +132,11 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
 
     again = pipeline.reproduce(cfg, log=lambda m: None)
     assert again["ran"] == []
+    # The run's XLA cache was used, and the process's cache settings are back as they were.
+    import jax
+
+    assert any((out / ".xla-cache").iterdir())
+    assert jax.config.jax_compilation_cache_dir is None
     assert (out / "REPORT.md").read_text() == report
 
     # A deleted figure the report links is drawn again (the report stage reruns, nothing else).
