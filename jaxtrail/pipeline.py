@@ -204,16 +204,23 @@ def stage_config(cfg: RunConfig, name: str) -> dict:
     raise ValueError(f"stage: unknown stage {name!r}; known: {list(STAGE_NAMES)}")
 
 
+def _train_arrays(arrays_cache: dict, data_dir: Path) -> dict:
+    """The ``train`` split, read once for the classifier stages that run (the two robots' and
+    the seeds')."""
+    from jaxtrail import data
+
+    if "train" not in arrays_cache:
+        arrays_cache["train"] = data.load_arrays(str(data_dir), "train")
+    return arrays_cache["train"]
+
+
 def _train_stage(stages: Stages, cfg: RunConfig, data_dir: Path, data_key: Path, view: str,
                  arrays_cache: dict) -> Path:
-    from jaxtrail import data
     from jaxtrail.stages.classifier import train_classifier
 
     def fn(folder: Path):
-        if "train" not in arrays_cache:
-            arrays_cache["train"] = data.load_arrays(str(data_dir), "train")
         train_classifier(data_dir, folder, view, cfg.classifier, seed=cfg.seed, progress=cfg.progress,
-                         arrays=arrays_cache["train"], log=stages.log)
+                         arrays=_train_arrays(arrays_cache, data_dir), log=stages.log)
 
     return stages.run(f"train_{view}", stage_config(cfg, f"train_{view}"), [data_key], fn)
 
@@ -221,15 +228,12 @@ def _train_stage(stages: Stages, cfg: RunConfig, data_dir: Path, data_key: Path,
 def _seeds_stage(stages: Stages, cfg: RunConfig, data_dir: Path, data_key: Path, ground_run: Path, aerial_run: Path,
                  arrays_cache: dict) -> Path:
     """The classifiers' other seeds (``classifier.seeds`` > 1): :func:`jaxtrail.stages.seeds.run_seeds`."""
-    from jaxtrail import data
     from jaxtrail.stages.seeds import run_seeds
 
     def fn(folder: Path):
-        if "train" not in arrays_cache:
-            arrays_cache["train"] = data.load_arrays(str(data_dir), "train")
         run_seeds(folder, data_dir=data_dir, ground_run=ground_run, aerial_run=aerial_run,
-                  classifier_cfg=cfg.classifier, seed=cfg.seed, progress=cfg.progress, arrays=arrays_cache["train"],
-                  log=stages.log)
+                  classifier_cfg=cfg.classifier, seed=cfg.seed, progress=cfg.progress,
+                  arrays=_train_arrays(arrays_cache, data_dir), log=stages.log)
 
     return stages.run("seeds", stage_config(cfg, "seeds"), [data_key, ground_run, aerial_run], fn)
 

@@ -29,7 +29,7 @@ import numpy as np
 from jaxtrail import io, labels, train
 from jaxtrail.configs import ClassifierConfig
 from jaxtrail.stages.classifier import train_classifier
-from jaxtrail.stages.extract import _read_batch, make_predict
+from jaxtrail.stages.extract import _accuracies, _read_batch, make_predict
 
 _log = logging.getLogger(__name__)
 
@@ -41,7 +41,7 @@ SUBSETS = {"all": "", "basic": "_basic", "limited_view": "_limited_view"}
 def test_accuracies(source, ground: tuple, aerial: tuple, *, batch_size: int = 64, where: str = "test") -> dict:
     """Each robot's accuracy on ``source`` (random-access examples, as the extract stage
     reads them), on all, basic and limited-view pairs (the last two only when the split
-    has both kinds).
+    has both kinds): the extract stage's ``meta.json`` accuracies, by the same code.
 
     Args:
       source: the split (``len``, ``[i]`` -> dict with ``ground``, ``aerial``, ``label``,
@@ -52,31 +52,26 @@ def test_accuracies(source, ground: tuple, aerial: tuple, *, batch_size: int = 6
 
     Returns:
       ``{"num_examples", "num_limited_view", "<view>_accuracy", "<view>_accuracy_basic",
-      "<view>_accuracy_limited_view"}`` for ``view`` in ``ground``, ``aerial``.
+      "<view>_accuracy_limited_view"}`` for ``view`` in ``ground``, ``aerial``, and
+      ``both_wrong`` (the share of pairs where both robots are wrong).
     """
     total = len(source)
     if total == 0:
         raise ValueError(f"{where}: the split is empty")
     predicts = {view: (make_predict(model), params) for view, (model, params) in (("ground", ground),
                                                                                      ("aerial", aerial))}
-    preds = {view: np.empty(total, np.int32) for view in predicts}
-    label = np.empty(total, np.int32)
-    limited = np.empty(total, bool)
+    arrays = {f"{view}_probs": np.empty((total, labels.NUM_CLASSES), np.float32) for view in predicts}
+    arrays["label"] = np.empty(total, np.int32)
+    arrays["limited_view"] = np.empty(total, bool)
     for start in range(0, total, batch_size):
         batch, count = _read_batch(source, start, batch_size)
         rows = slice(start, start + count)
         for view, (predict, params) in predicts.items():
             probs, _ = jax.device_get(predict(params, jnp.asarray(batch[view])))
-            preds[view][rows] = np.asarray(probs[:count]).argmax(axis=-1)
-        label[rows] = labels.check_labels(batch["label"][:count], where=f"{where} labels")
-        limited[rows] = np.asarray(batch["limited_view"][:count], bool)
-    stats = {"num_examples": int(total), "num_limited_view": int(limited.sum())}
-    for view, pred in preds.items():
-        for subset, suffix in SUBSETS.items():
-            mask = {"all": np.ones(total, bool), "basic": ~limited, "limited_view": limited}[subset]
-            if subset == "all" or (limited.any() and (~limited).any()):
-                stats[f"{view}_accuracy{suffix}"] = float(np.mean(pred[mask] == label[mask]))
-    return stats
+            arrays[f"{view}_probs"][rows] = probs[:count]
+        arrays["label"][rows] = labels.check_labels(batch["label"][:count], where=f"{where} labels")
+        arrays["limited_view"][rows] = np.asarray(batch["limited_view"][:count], bool)
+    return _accuracies(arrays)
 
 
 def spread(values) -> dict:
@@ -102,7 +97,7 @@ def summarize(per_seed: list[dict]) -> dict:
 
 
 def run_seeds(out_dir, *, data_dir, ground_run, aerial_run, classifier_cfg: ClassifierConfig = ClassifierConfig(),
-              seed: int = 0, seeds: int | None = None, progress: bool = True, arrays: dict | None = None,
+              seed: int = 0, progress: bool = True, arrays: dict | None = None,
               log: Callable[[str], None] = _log.info) -> dict:
     """Trains the extra seeds' classifiers into ``out_dir`` and writes ``seeds.json`` there.
 
@@ -111,9 +106,9 @@ def run_seeds(out_dir, *, data_dir, ground_run, aerial_run, classifier_cfg: Clas
         checkpoint).
       data_dir: the dataset (its ``train`` and ``test`` splits).
       ground_run, aerial_run: the run's own classifiers (seed ``seed``).
-      classifier_cfg: the classifiers' settings (the train stages').
+      classifier_cfg: the classifiers' settings (the train stages'); ``classifier_cfg.seeds``
+        is how many seeds in all.
       seed: the run's seed, the first of the seeds.
-      seeds: how many seeds in all (``None``: ``classifier_cfg.seeds``), at least 1.
       progress: progress bars.
       arrays: the ``train`` split already loaded (``data.load_arrays``), or ``None``.
       log: messages.
@@ -123,18 +118,15 @@ def run_seeds(out_dir, *, data_dir, ground_run, aerial_run, classifier_cfg: Clas
     """
     from jaxtrail import data
 
-    count = classifier_cfg.seeds if seeds is None else seeds
-    if isinstance(count, bool) or int(count) != count or count < 1:
-        raise ValueError(f"classifier.seeds: expected an int >= 1, got {count!r}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = {0: {"ground": str(ground_run), "aerial": str(aerial_run)}}
-    for k in range(1, int(count)):
+    if classifier_cfg.seeds > 1 and arrays is None:
+        arrays = data.load_arrays(str(data_dir), "train")
+    for k in range(1, classifier_cfg.seeds):
         runs[k] = {}
         for view in train.VIEWS:
             folder = out_dir / f"{view}-seed{seed + k}"
-            if arrays is None:
-                arrays = data.load_arrays(str(data_dir), "train")
             log(f"seeds: training the {view} classifier with seed {seed + k} -> {folder}")
             train_classifier(data_dir, folder, view, classifier_cfg, seed=seed + k, progress=progress, arrays=arrays,
                              log=log)

@@ -60,11 +60,15 @@ def verdict(kind: str, lo: float | None, hi: float | None, margin: float = HOLD_
     raise ValueError(f"claims: unknown claim kind {kind!r}")
 
 
+def _fused(run: RunData, threshold: float) -> np.ndarray:
+    """``Bool[Array, "N"]``: the test pairs the gate sends to fusion at ``threshold``."""
+    psi = np.asarray(run.inputs.predictions["ground_confidence"], np.float32)
+    return (psi < np.float32(threshold)) | (threshold >= 1.0)  # jaxtrail.gate.fuse_mask
+
+
 def _gated(run: RunData, combo: dict, threshold: float) -> np.ndarray:
     """``Float[Array, "N"]``: the share of the combo's seeds whose gated decision is right."""
-    psi = np.asarray(run.inputs.predictions["ground_confidence"], np.float32)
-    fuse = (psi < np.float32(threshold)) | (threshold >= 1.0)  # jaxtrail.gate.fuse_mask
-    decision = np.where(fuse[None], combo["pred"], run.ground_pred[None])
+    decision = np.where(_fused(run, threshold)[None], combo["pred"], run.ground_pred[None])
     return (decision == run.label[None]).mean(axis=0)
 
 
@@ -73,8 +77,7 @@ def _newly_fused(run: RunData, combo: dict, t_from: float, t_to: float) -> dict:
     ``[t_from, t_to)``), and how many of them the head decides otherwise than the ground robot,
     right and wrong (means over its seeds): a step that fuses pairs where the head agrees with
     the ground robot moves no accuracy."""
-    psi = np.asarray(run.inputs.predictions["ground_confidence"], np.float32)
-    step = (psi >= np.float32(t_from)) & ((psi < np.float32(t_to)) | (t_to >= 1.0))
+    step = _fused(run, t_to) & ~_fused(run, t_from)
     changed = combo["pred"][:, step] != run.ground_pred[None, step]
     fixed = changed & (combo["pred"][:, step] == run.label[None, step])
     broken = changed & run.ground_correct[None, step]  # the ground robot was right

@@ -214,6 +214,15 @@ def paired_table(course: Mapping[str, Any], level: float) -> str:
     return table(header, body)
 
 
+#: What "What this shows" says of the fused rows of each kind (``{}``: the rows' names), in its order.
+_FUSION_VERDICTS = {
+    "pays": "fusion pays for {} (better than ground alone on a measure, worse on none)",
+    "costs": "fusion does not pay for {}: worse than ground alone on a measure and better on none",
+    "mixed": "fusion is mixed for {}: better than ground alone on one measure and worse on the other",
+    "none": "fusion shows no gain for {}: neither measure differs from ground alone by an interval clear of zero",
+}
+
+
 def _names(rows) -> str:
     names = [_label(r) for r in rows]
     return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
@@ -280,24 +289,12 @@ def _intervention_and_fusion_sentences(course, ground, others) -> list[str]:
     # Where fusion pays.
     fused = [r for r in others if r["policy"] in ("always", "gated")]
     if fused:
-        kinds = {"pays": [], "costs": [], "mixed": [], "none": []}
+        kinds = {kind: [] for kind in _FUSION_VERDICTS}
         for r in fused:
             v = {verdict(r["recovery_rate"], "higher"), verdict(r["interventions_per_100m"], "lower")}
             kinds["mixed" if {"better", "worse"} <= v else "pays" if "better" in v else
                   "costs" if "worse" in v else "none"].append(r)
-        parts = []
-        if kinds["pays"]:
-            parts.append(f"fusion pays for {_names(kinds['pays'])} (better than ground alone on a measure, worse on "
-                         "none)")
-        if kinds["costs"]:
-            parts.append(f"fusion does not pay for {_names(kinds['costs'])}: worse than ground alone on a measure and "
-                         "better on none")
-        if kinds["mixed"]:
-            parts.append(f"fusion is mixed for {_names(kinds['mixed'])}: better than ground alone on one measure and "
-                         "worse on the other")
-        if kinds["none"]:
-            parts.append(f"fusion shows no gain for {_names(kinds['none'])}: neither measure differs from ground "
-                         "alone by an interval clear of zero")
+        parts = [text.format(_names(kinds[kind])) for kind, text in _FUSION_VERDICTS.items() if kinds[kind]]
         out.append(f"On {course['name']} " + "; ".join(parts) + ".")
     return out
 
