@@ -29,7 +29,7 @@ import time
 import jax
 import numpy as np
 
-from jaxtrail import fusion, train, world
+from jaxtrail import configs, fusion, train, world
 from jaxtrail.stages import extract
 from jaxtrail.world import probe
 
@@ -82,7 +82,8 @@ def main(argv=None):
     data = {s: render(preset, s, args.seed, os.path.join(out, f"{s}.npz")) for s in world.SPLITS}
     print(f"rendered in {time.time() - t0:.0f} s: " + ", ".join(f"{s} {len(d['label'])}" for s, d in data.items()))
 
-    train_cfg, hparams = train.profile("quick")
+    classifier = configs.quick().classifier
+    train_cfg, hparams = classifier.train, classifier.hparams()
     preds = {s: {} for s in world.SPLITS}
     for view in train.VIEWS:
         run_dir = os.path.join(out, f"train_{view}")

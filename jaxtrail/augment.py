@@ -22,47 +22,14 @@ The three augmentations of the papers (SF-Cooper section 5.1, DL-Cooper section 
 
 from __future__ import annotations
 
-import dataclasses
-import math
-
 import jax
 import jax.numpy as jnp
 
 from jaxtrail import labels
+from jaxtrail.specs import AugmentConfig  # a plain dataclass, no JAX (jaxtrail.specs)
 
 #: Batch keys that hold images; every one present is augmented.
 IMAGE_KEYS = ("ground", "aerial", "image")
-
-
-@dataclasses.dataclass(frozen=True)
-class AugmentConfig:
-    """Which augmentations to apply and how strong (defaults: docs/METHOD.md, data).
-
-    Attributes:
-      mirror_prob: probability of the label-swapping left/right mirror.
-      affine: whether to apply the random affine distortion.
-      max_translate: largest shift as a fraction of the image width/height.
-      max_rotate_deg: largest rotation in degrees (either direction).
-      max_scale: largest relative zoom in or out (0.1 means scale in [0.9, 1.1]).
-      noise_variance: variance of the additive Gaussian noise (0 disables it).
-    """
-
-    mirror_prob: float = 0.5
-    affine: bool = True
-    max_translate: float = 0.1
-    max_rotate_deg: float = 15.0
-    max_scale: float = 0.1
-    noise_variance: float = 0.01
-
-    def __post_init__(self):
-        if not 0.0 <= self.mirror_prob <= 1.0:
-            raise ValueError(f"AugmentConfig.mirror_prob must be in [0, 1], got {self.mirror_prob}")
-        for field in ("max_translate", "max_rotate_deg", "noise_variance"):
-            value = getattr(self, field)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"AugmentConfig.{field} must be finite and >= 0, got {value}")
-        if not 0.0 <= self.max_scale < 1.0:
-            raise ValueError(f"AugmentConfig.max_scale must be in [0, 1), got {self.max_scale}")
 
 
 #: No augmentation at all (evaluation, tests).

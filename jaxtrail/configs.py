@@ -11,14 +11,14 @@ A run is one :class:`RunConfig` made of sections, one per part of the method::
               latency=LatencyConfig(...),        the timed gated run and the link model
               drive=DriveConfig(...))            the closed loop: courses, policies, robots
 
-Profiles are functions returning a whole config (:func:`quick`, :func:`paper_profile`,
-:func:`paper_smoke`; :data:`PROFILES` by name). The command line sets any field by its dotted path
-(``jaxtrail reproduce --config quick --fusion.svm.C 100 --classifier.train.epochs 3``);
+``RunConfig()`` is the quick profile (:func:`quick`); the other profiles are documented
+changes to it (:func:`paper_profile`, :func:`paper_smoke`; :data:`PROFILES` by name). The
+command line sets any field by its dotted path (``jaxtrail reproduce --config quick --fusion.svm.C 100 --classifier.train.epochs 3``);
 the resolved config is written as ``config.json`` into the run folder, and
 ``jaxtrail reproduce --config RUN/config.json`` restarts from it (:func:`load`).
 Each stage's cache key hashes only its own sections (:mod:`jaxtrail.pipeline`).
 
-The command line is made by tyro from these dataclasses (their field comments are the
+The command line is made by tyro from these dataclasses (each field's docstring is its
 help text): typed, nested, frozen dataclasses stay the one source of truth, and tyro
 needs no global flag registry (ml_collections' config flags live in absl's).
 """
@@ -27,14 +27,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import types
 import typing
 from dataclasses import dataclass, field
 from typing import Literal
 
-from jaxtrail import io, paper, train, world
-from jaxtrail.fusion import dnn, softmax, svm
+from jaxtrail import io, paper, specs, world  # world: its package loads jaxtrail.world.config only here
 
 HeadName = Literal["svm", "softmax", "dnn"]
 InputKind = Literal["decision", "feature"]
@@ -44,11 +44,16 @@ InputKind = Literal["decision", "feature"]
 class DataConfig:
     """Where the pairs come from: the synthetic world (default), real pairs, or a built dataset."""
 
-    preset: str = "quick"  # synthetic world preset: its splits' sizes (its world is the world section)
-    seed: int = 0  # synthetic world seed
-    data_dir: str | None = None  # an existing dataset (any source: jaxtrail data build); no data stage
-    manual_dir: str | None = None  # real pairs in the paired folder layout (docs/DATA.md), built here
-    image_size: tuple[int, int] | None = None  # (H, W) stored for real images; None: the classifier's
+    preset: str = "quick"
+    """Synthetic world preset: its splits' sizes (its world is the world section)."""
+    seed: int = 0
+    """Synthetic world seed."""
+    data_dir: str | None = None
+    """An existing dataset (any source: jaxtrail data build); no data stage."""
+    manual_dir: str | None = None
+    """Real pairs in the paired folder layout (docs/DATA.md), built here."""
+    image_size: tuple[int, int] | None = None
+    """(H, W) stored for real images; None: the classifier's."""
 
     def __post_init__(self):
         if self.data_dir and self.manual_dir:
@@ -67,21 +72,27 @@ class DataConfig:
 class ClassifierConfig:
     """The per-robot CNNs (docs/METHOD.md, per-robot classifiers): network, epochs, augmentation, solver."""
 
-    train: train.TrainConfig = train.TrainConfig()
-    learning_rate: float = paper.SOLVER["learning_rate"]  # SGD step size in the first epoch
-    lr_decay: float = paper.SOLVER["lr_decay"]  # learning rate factor per epoch
+    train: specs.TrainConfig = specs.TrainConfig()
+    """Network, epochs, batch and augmentation (the static choices of the compiled training program)."""
+    learning_rate: float = 0.02
+    """SGD step size in the first epoch (the papers' 0.005 in the paper profile; the tiny CNN has no pretrained scale)."""
+    lr_decay: float = paper.SOLVER["lr_decay"]
+    """Learning rate factor per epoch."""
     momentum: float = paper.SOLVER["momentum"]
+    """SGD momentum."""
     weight_decay: float = paper.SOLVER["weight_decay"]
-    # Classifiers trained per robot (seeds seed, seed + 1, ...): the first feeds every stage,
-    # the others only measure the spread of the robots' accuracies over classifier seeds.
+    """L2 weight decay on the weights (not the biases)."""
     seeds: int = 1
+    """Classifiers trained per robot (seeds seed, seed + 1, ...): the first feeds every stage, the others only measure the spread of the robots' accuracies over classifier seeds."""
 
     def __post_init__(self):
         if isinstance(self.seeds, bool) or int(self.seeds) != self.seeds or int(self.seeds) < 1:
             raise ValueError(f"classifier.seeds: expected an int >= 1, got {self.seeds!r}")
 
-    def hparams(self) -> train.HParams:
+    def hparams(self):
         """The solver's values as :class:`jaxtrail.train.HParams` arrays."""
+        from jaxtrail import train
+
         return train.default_hparams(learning_rate=self.learning_rate, lr_decay=self.lr_decay,
                                      momentum=self.momentum, weight_decay=self.weight_decay)
 
@@ -90,18 +101,31 @@ class ClassifierConfig:
 class SVMConfig:
     """The RBF SVM head (docs/METHOD.md, the fusion heads)."""
 
-    C: float = svm.DEFAULTS["C"]  # box constraint
-    gamma: float = svm.DEFAULTS["gamma"]  # RBF width
-    tol: float = svm.DEFAULTS["tol"]  # stop when the largest KKT violation is below this
-    max_iter: int = svm.DEFAULTS["max_iter"]  # SMO steps allowed per binary problem and round
-    refreshes: int = svm.DEFAULTS["refreshes"]  # exact-gradient restarts after the first SMO run
-    kernel: Literal["auto", "precomputed", "columns"] = "auto"  # kernel matrix held or computed per step
-    shrinking: bool = True  # libsvm-style shrinking of bound variables
+    C: float = paper.SVM_HPARAMS["C"]
+    """Box constraint."""
+    gamma: float = paper.SVM_HPARAMS["gamma"]
+    """RBF width."""
+    tol: float = 1e-3
+    """Stop when the largest KKT violation is below this."""
+    max_iter: int = 1_000_000
+    """SMO steps allowed per binary problem and round."""
+    refreshes: int = 3
+    """Exact-gradient restarts after the first SMO run."""
+    kernel: Literal["auto", "precomputed", "columns"] = "auto"
+    """Kernel matrix held or computed per step."""
+    shrinking: bool = True
+    """Libsvm-style shrinking of bound variables."""
 
     def head(self):
+        """The SVM :class:`jaxtrail.fusion.head.Head`, its static options bound."""
+        from jaxtrail.fusion import svm
+
         return svm.head(kernel=self.kernel, shrinking=self.shrinking)
 
-    def hparams(self) -> svm.SVMHParams:
+    def hparams(self):
+        """The :class:`jaxtrail.fusion.svm.SVMHParams` of these values."""
+        from jaxtrail.fusion import svm
+
         return svm.SVMHParams(C=self.C, gamma=self.gamma, tol=self.tol, max_iter=self.max_iter,
                               refreshes=self.refreshes)
 
@@ -110,15 +134,25 @@ class SVMConfig:
 class SoftmaxConfig:
     """The SOFTMAX head: multinomial logistic regression fitted by Newton (decision inputs) or L-BFGS."""
 
-    l2: float = softmax.DEFAULTS["l2"]  # weight penalty lambda of lambda/2 |W|^2
-    max_steps: int = softmax.DEFAULTS["max_steps"]  # solver iterations allowed (Newton or L-BFGS)
-    tol: float = softmax.DEFAULTS["tol"]  # stop when the gradient norm is below this
-    init_scale: float = softmax.DEFAULTS["init_scale"]  # std of the random initial weights
+    l2: float = 1e-4
+    """Weight penalty lambda of lambda/2 |W|^2."""
+    max_steps: int = 500
+    """Solver iterations allowed (Newton or L-BFGS)."""
+    tol: float = 1e-5
+    """Stop when the gradient norm is below this."""
+    init_scale: float = 0.01
+    """Std of the random initial weights."""
 
     def head(self):
+        """The SOFTMAX :class:`jaxtrail.fusion.head.Head`."""
+        from jaxtrail.fusion import softmax
+
         return softmax.head()
 
-    def hparams(self) -> softmax.SoftmaxHParams:
+    def hparams(self):
+        """The :class:`jaxtrail.fusion.softmax.SoftmaxHParams` of these values."""
+        from jaxtrail.fusion import softmax
+
         return softmax.SoftmaxHParams(l2=self.l2, max_steps=self.max_steps, tol=self.tol,
                                       init_scale=self.init_scale)
 
@@ -127,23 +161,41 @@ class SoftmaxConfig:
 class DNNSection:
     """The four-layer DNN head: its hyperparameters and its static shape and loop choices."""
 
-    learning_rate: float = dnn.DEFAULTS["learning_rate"]  # SGD step size
-    l2: float = dnn.DEFAULTS["l2"]  # lambda of the weight penalty
-    tol: float = dnn.DEFAULTS["tol"]  # early stop when the training error changes less than this
-    transform_units: int = dnn.DNNConfig.transform_units  # units of each view's transformation layer
-    fusion_units: int = dnn.DNNConfig.fusion_units  # units of the fusion layer
-    max_epochs: int = dnn.DNNConfig.max_epochs  # epochs allowed
-    window: int = dnn.DNNConfig.window  # epochs over which the change of the error is measured
-    batch_size: int = dnn.DNNConfig.batch_size  # SGD mini-batch size (clipped to n)
-    standardize: bool = dnn.DNNConfig.standardize  # standardise inputs with the training statistics
+    learning_rate: float = paper.DNN_HPARAMS["learning_rate"]
+    """SGD step size."""
+    l2: float = paper.DNN_HPARAMS["lambda"]
+    """Lambda of the weight penalty."""
+    tol: float = paper.DNN_HPARAMS["tol"]
+    """Early stop when the training error changes less than this."""
+    transform_units: int = 256
+    """Units of each view's transformation layer."""
+    fusion_units: int = 256
+    """Units of the fusion layer."""
+    max_epochs: int = 300
+    """Epochs allowed."""
+    window: int = 10
+    """Epochs over which the change of the error is measured."""
+    batch_size: int = 128
+    """SGD mini-batch size (clipped to n)."""
+    standardize: bool = True
+    """Standardise inputs with the training statistics."""
 
-    def config(self) -> dnn.DNNConfig:
+    def config(self):
+        """The static :class:`jaxtrail.fusion.dnn.DNNConfig` of these values."""
+        from jaxtrail.fusion import dnn
+
         return dnn.DNNConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(dnn.DNNConfig)})
 
     def head(self):
+        """The DNN :class:`jaxtrail.fusion.head.Head`, its static shape bound."""
+        from jaxtrail.fusion import dnn
+
         return dnn.head(self.config())
 
-    def hparams(self) -> dnn.DNNHParams:
+    def hparams(self):
+        """The :class:`jaxtrail.fusion.dnn.DNNHParams` of these values."""
+        from jaxtrail.fusion import dnn
+
         return dnn.DNNHParams(learning_rate=self.learning_rate, l2=self.l2, tol=self.tol)
 
 
@@ -152,9 +204,12 @@ class FusionConfig:
     """The fusion heads: which are fitted, on which inputs, with how many seeds, and each head's options."""
 
     heads: tuple[HeadName, ...] = ("svm", "softmax", "dnn")
-    inputs: tuple[InputKind, ...] = ("decision", "feature")  # decision: 3+3 probabilities; feature: both vectors
-    seeds: int = 5  # seeds per (head, input)
-    out_of_fold_folds: int = 5  # location folds of the out-of-fold predictions (Theorem 1's prediction)
+    inputs: tuple[InputKind, ...] = ("decision", "feature")
+    """Decision: 3+3 probabilities; feature: both vectors."""
+    seeds: int = 5
+    """Seeds per (head, input)."""
+    out_of_fold_folds: int = 5
+    """Location folds of the out-of-fold predictions (Theorem 1's prediction)."""
     svm: SVMConfig = SVMConfig()
     softmax: SoftmaxConfig = SoftmaxConfig()
     dnn: DNNSection = DNNSection()
@@ -195,10 +250,14 @@ class FusionConfig:
 class AnalysisConfig:
     """The accuracy/threshold surface, the run's one threshold choice (eq. 7) and Theorem 1's extra rows."""
 
-    threshold_steps: int = 101  # thresholds 0..1 in this many even steps (101: a step of 0.01)
-    eq7_smoothing: float = 0.5  # pseudo-count added to eq. 7's counts (docs/METHOD.md, threshold choice)
-    eq7_min_count: int = 5  # eq. 7 candidates: correct/wrong sent/kept each >= this (0 or 1: interior only)
-    theorem1_thresholds: tuple[float, ...] = (0.75, 0.85)  # Theorem 1 rows beside eq. 7's and 1 (nearest grid value)
+    threshold_steps: int = 101
+    """Thresholds 0..1 in this many even steps (101: a step of 0.01)."""
+    eq7_smoothing: float = 0.5
+    """Pseudo-count added to eq. 7's counts (docs/METHOD.md, threshold choice)."""
+    eq7_min_count: int = 5
+    """Eq. 7 candidates: correct/wrong sent/kept each >= this (0 or 1: interior only)."""
+    theorem1_thresholds: tuple[float, ...] = (0.75, 0.85)
+    """Theorem 1 rows beside eq. 7's and 1 (nearest grid value)."""
 
     def __post_init__(self):
         if int(self.threshold_steps) != self.threshold_steps or self.threshold_steps < 2:
@@ -216,6 +275,7 @@ class AnalysisConfig:
         object.__setattr__(self, "theorem1_thresholds", tuple(float(t) for t in values))
 
     def thresholds(self):
+        """The threshold grid (:func:`jaxtrail.analysis.threshold_grid`)."""
         from jaxtrail import analysis
 
         return analysis.threshold_grid(self.threshold_steps)
@@ -225,12 +285,18 @@ class AnalysisConfig:
 class LatencyConfig:
     """The timed gated run (Fig. 12, Theorem 2) and the modelled ground-aerial link."""
 
-    threshold: float | None = None  # gate threshold; None: the run's eq. 7 threshold
-    decisions: int = 300  # decisions in the timed run (one per metre)
-    repeats: int = 50  # extra timed calls of each stage behind the diagnostic stage medians (Theorem 2 uses means)
-    bandwidth_bps: float = 20e6  # link throughput, bits per second (an assumption; docs/METHOD.md)
-    round_trip_s: float = 5e-3  # link round trip, seconds
-    value_bytes: int = 4  # bytes per transmitted value
+    threshold: float | None = None
+    """Gate threshold; None: the run's eq. 7 threshold."""
+    decisions: int = 300
+    """Decisions in the timed run (one per metre)."""
+    repeats: int = 50
+    """Extra timed calls of each stage behind the diagnostic stage medians (Theorem 2 uses means)."""
+    bandwidth_bps: float = 20e6
+    """Link throughput, bits per second (an assumption; docs/METHOD.md)."""
+    round_trip_s: float = 5e-3
+    """Link round trip, seconds."""
+    value_bytes: int = 4
+    """Bytes per transmitted value."""
 
     def __post_init__(self):
         for name in ("decisions", "repeats"):
@@ -238,9 +304,16 @@ class LatencyConfig:
                 raise ValueError(f"latency.{name}: must be >= 1, got {getattr(self, name)}")
         if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
             raise ValueError(f"latency.threshold: must be in [0, 1], got {self.threshold}")
-        self.link()  # validates the link's fields
+        # The link's checks (jaxtrail.latency.WifiLink's), here so that a config needs no kernel.
+        if not (math.isfinite(self.bandwidth_bps) and self.bandwidth_bps > 0):
+            raise ValueError(f"latency.bandwidth_bps: must be a finite number > 0, got {self.bandwidth_bps!r}")
+        if not (math.isfinite(self.round_trip_s) and self.round_trip_s >= 0):
+            raise ValueError(f"latency.round_trip_s: must be a finite number >= 0, got {self.round_trip_s!r}")
+        if int(self.value_bytes) != self.value_bytes or self.value_bytes < 1:
+            raise ValueError(f"latency.value_bytes: must be a positive integer, got {self.value_bytes!r}")
 
     def link(self):
+        """The :class:`jaxtrail.latency.WifiLink` of these settings."""
         from jaxtrail import latency
 
         return latency.WifiLink(bandwidth_bps=self.bandwidth_bps, round_trip_s=self.round_trip_s,
@@ -251,39 +324,65 @@ class LatencyConfig:
 class DriveConfig:
     """The closed loop (docs/METHOD.md, closed loop): courses, episodes, policies and robots."""
 
-    enabled: bool = True  # run the drive stage in jaxtrail reproduce
-    courses: tuple[str, ...] = ("straight100", "zigzag300", "zigzag500")  # named courses to drive
-    episodes: int = 2  # episodes per course and policy (mean +- std over them)
-    policies: tuple[str, ...] = ("ground", "aerial", "always", "gated", "grid")  # policy rows: grid = the trade-off curve
-    combos: tuple[str, ...] = ()  # head_input combos driven gated and always-fused (empty: all the run fitted)
-    latency: str = "measured"  # latencies of the policies: measured (the latency stage) or papers (0.18 s, 1.92 s)
-    threshold_grid: tuple[float, ...] = (0.7, 0.9)  # extra gate thresholds driven for grid_combos
-    grid_combos: tuple[str, ...] = ("svm_decision",)  # combos driven over the threshold grid
-    grid_latency: str = "papers"  # latencies of the threshold grid's rows: measured or papers
-    width_m: float = 2.0  # trail width of the courses, metres
-    yaw_gain: float = 0.2  # controller: rad/s of turn per unit of P(MR) - P(ML)
-    speed_gain: float = 1.0  # controller: m/s per unit of P(GS)
-    min_speed: float = 0.4  # controller: speed floor of a command that is not a turn, m/s
-    turn_slowdown: float = 0.75  # controller: the floor falls by this x |P(MR) - P(ML)| (0: a fixed floor; 1: clear turns on the spot)
-    max_cycle_s: float = 2.5  # a decision drives a metre or this many seconds under its own command, whichever first
-    margin_m: float = 0.5  # a departure: beyond half the width plus this margin, metres
-    max_heading_error_deg: float = 60.0  # a departure: heading error beyond this, degrees, held for heading_hold_s
-    heading_hold_s: float = 5.0  # a departure: seconds the heading error stays beyond that angle (0: at once)
-    disturbance_rate: float = 2.0  # disturbances per 100 m of course (0: none), seeded from each episode's key
-    disturbance_deg: tuple[float, float] = (60.0, 90.0)  # a disturbance turns the ground robot this far from the trail
-    disturbance_min_gap_m: float = 20.0  # no two disturbances closer than this, metres of course
-    recovery_heading_deg: float = 15.0  # recovered: heading error back within this, degrees
-    recovery_lateral_m: float = 1.0  # recovered: lateral offset back within this, metres
-    drone_back_m: float = 0.25  # the aerial robot's station behind its partner, metres
-    drone_height_m: float = 4.0  # its height above the ground, metres
-    drone_time_constant_s: float = 0.5  # its station keeping's first-order time constant, seconds
-    same_command: bool = False  # the drone flies the ground robot's commands instead of keeping station
-    video: bool = True  # write a GIF of one gated episode
+    enabled: bool = True
+    """Run the drive stage in jaxtrail reproduce."""
+    courses: tuple[str, ...] = ("straight100", "zigzag300", "zigzag500")
+    """Named courses to drive."""
+    episodes: int = 16
+    """Episodes per course and policy (mean +- std over them; paired over policies)."""
+    policies: tuple[str, ...] = ("ground", "aerial", "always", "gated")
+    """Policy rows: grid = the trade-off curve."""
+    combos: tuple[str, ...] = ("svm_decision",)
+    """Head_input combos driven gated and always-fused (empty: all the run fitted)."""
+    latency: str = "measured"
+    """Latencies of the policies: measured (the latency stage) or papers (0.18 s, 1.92 s)."""
+    threshold_grid: tuple[float, ...] = (0.7, 0.9)
+    """Extra gate thresholds driven for grid_combos."""
+    grid_combos: tuple[str, ...] = ("svm_decision",)
+    """Combos driven over the threshold grid."""
+    grid_latency: str = "papers"
+    """Latencies of the threshold grid's rows: measured or papers."""
+    width_m: float = 2.0
+    """Trail width of the courses, metres."""
+    yaw_gain: float = 0.2
+    """Controller: rad/s of turn per unit of P(MR) - P(ML)."""
+    speed_gain: float = 1.0
+    """Controller: m/s per unit of P(GS)."""
+    min_speed: float = 0.4
+    """Controller: speed floor of a command that is not a turn, m/s."""
+    turn_slowdown: float = 0.75
+    """Controller: the floor falls by this x |P(MR) - P(ML)| (0: a fixed floor; 1: clear turns on the spot)."""
+    max_cycle_s: float = 2.5
+    """A decision drives a metre or this many seconds under its own command, whichever first."""
+    margin_m: float = 0.5
+    """A departure: beyond half the width plus this margin, metres."""
+    max_heading_error_deg: float = 60.0
+    """A departure: heading error beyond this, degrees, held for heading_hold_s."""
+    heading_hold_s: float = 5.0
+    """A departure: seconds the heading error stays beyond that angle (0: at once)."""
+    disturbance_rate: float = 2.0
+    """Disturbances per 100 m of course (0: none), seeded from each episode's key."""
+    disturbance_deg: tuple[float, float] = (60.0, 90.0)
+    """A disturbance turns the ground robot this far from the trail."""
+    disturbance_min_gap_m: float = 20.0
+    """No two disturbances closer than this, metres of course."""
+    recovery_heading_deg: float = 15.0
+    """Recovered: heading error back within this, degrees."""
+    recovery_lateral_m: float = 1.0
+    """Recovered: lateral offset back within this, metres."""
+    drone_back_m: float = 0.25
+    """The aerial robot's station behind its partner, metres."""
+    drone_height_m: float = 4.0
+    """Its height above the ground, metres."""
+    drone_time_constant_s: float = 0.5
+    """Its station keeping's first-order time constant, seconds."""
+    same_command: bool = False
+    """The drone flies the ground robot's commands instead of keeping station."""
+    video: bool = True
+    """Write a GIF of one gated episode."""
 
     def __post_init__(self):
-        from jaxtrail.drive.courses import COURSES
-        from jaxtrail.drive.policies import LATENCY_PROFILES
-
+        COURSES, LATENCY_PROFILES = specs.COURSES, specs.LATENCY_PROFILES  # noqa: N806
         for name in ("courses", "policies", "combos", "threshold_grid", "grid_combos", "disturbance_deg"):
             value = getattr(self, name)
             if isinstance(value, str):
@@ -342,18 +441,32 @@ class DriveConfig:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """What ``jaxtrail reproduce`` runs: every stage's settings, in sections."""
+    """What ``jaxtrail reproduce`` runs: every stage's settings, in sections.
 
-    out: str = "runs/quick"  # run folder: stage folders, REPORT.md, results.json, figures/, config.json
-    seed: int = 0  # root seed of the classifiers and the fusion heads
-    progress: bool = True  # progress bars
+    The defaults are the quick profile (:func:`quick`); the other profiles are documented
+    changes to them (:func:`paper_profile`, :func:`paper_smoke`).
+    """
+
+    out: str = "runs/quick"
+    """Run folder: stage folders, REPORT.md, results.json, figures/, config.json."""
+    seed: int = 0
+    """Root seed of the classifiers and the fusion heads."""
+    progress: bool = True
+    """Progress bars."""
     data: DataConfig = DataConfig()
+    """Where the pairs come from."""
     world: world.WorldConfig = field(default_factory=lambda: world.PRESETS["quick"].world)
+    """The synthetic world's knobs (those of data.preset's world by default)."""
     classifier: ClassifierConfig = ClassifierConfig()
+    """The per-robot CNNs and their solver."""
     fusion: FusionConfig = FusionConfig()
+    """The fusion heads, their inputs, seeds and options."""
     analysis: AnalysisConfig = AnalysisConfig()
+    """The threshold grid and eq. 7's choice."""
     latency: LatencyConfig = LatencyConfig()
+    """The timed gated run and the link model."""
     drive: DriveConfig = DriveConfig()
+    """The closed loop: courses, policies, robots."""
 
     def to_dict(self) -> dict:
         """JSON-ready nested dict (tuples become lists); :func:`from_dict` inverts it."""
@@ -361,36 +474,42 @@ class RunConfig:
 
 
 def quick() -> RunConfig:
-    """CPU minutes: the quick world (48 x 48), the tiny CNN for 5 epochs (learning rate 0.02:
-    the tiny CNN has no pretrained scale), every head and input with 5 seeds; the closed loop
-    on all three courses with 16 paired episodes per course and policy (enough for the paired
-    comparisons' intervals), for four rows only: ground alone, aerial alone, and one head,
-    ``svm_decision``, always fused and gated. The other heads' rows and the threshold grid
-    (``drive.combos``, ``"grid"`` in ``drive.policies``) are off here, to keep the drive stage
-    within about 3 minutes on 2 cores; ``jaxtrail drive --run RUN --combos ... --policies ...``
-    drives them on a finished run."""
-    train_cfg, solver = train.PROFILES["quick"]
-    return RunConfig(out="runs/quick", data=DataConfig(preset="quick"), world=world.PRESETS["quick"].world,
-                     classifier=ClassifierConfig(train=train_cfg, **solver),
-                     drive=DriveConfig(policies=("ground", "aerial", "always", "gated"), combos=("svm_decision",),
-                                       episodes=16))
+    """The quick profile: ``RunConfig()``, every default. CPU minutes: the quick world (48 x 48),
+    the tiny CNN for 5 epochs (learning rate 0.02: the tiny CNN has no pretrained scale), every
+    head and input with 5 seeds; the closed loop on all three courses with 16 paired episodes
+    per course and policy (enough for the paired comparisons' intervals), for four rows only:
+    ground alone, aerial alone, and one head, ``svm_decision``, always fused and gated. The
+    other heads' rows and the threshold grid (``drive.combos``, ``"grid"`` in
+    ``drive.policies``) are off here, to keep the drive stage within about 3 minutes on 2
+    cores; ``jaxtrail drive --run RUN --combos ... --policies ...`` drives them on a finished
+    run."""
+    return RunConfig()
 
 
 def paper_profile() -> RunConfig:
-    """The papers' sizes and recipe: the paper world (224 x 224), AlexNet for 90 epochs (a GPU)."""
-    train_cfg, solver = train.PROFILES["paper"]
-    return RunConfig(out="runs/paper", data=DataConfig(preset="paper"), world=world.PRESETS["paper"].world,
-                     classifier=ClassifierConfig(train=train_cfg, **solver))
+    """The papers' sizes and recipe, as changes to :func:`quick`: the paper preset and world
+    (224 x 224); AlexNet at 224 x 224 for the papers' 90 epochs at their learning rate 0.005
+    (batch 64: the papers give none; 16 steps per jitted call, so the progress bar moves
+    within an epoch); a GPU. The closed loop drives every row the run fits: all fitted
+    combos (``drive.combos`` empty), the threshold grid (``"grid"`` in ``drive.policies``),
+    with 2 episodes per course and policy (AlexNet at every metre is what costs here)."""
+    return replace(RunConfig(), {
+        "out": "runs/paper", "data.preset": "paper", "world": world.PRESETS["paper"].world,
+        "classifier.train.model": specs.ModelConfig("alexnet", image_size=(224, 224)),
+        "classifier.train.epochs": paper.SOLVER["epochs"], "classifier.train.chunk_steps": 16,
+        "classifier.learning_rate": paper.SOLVER["learning_rate"],
+        "drive.policies": ("ground", "aerial", "always", "gated", "grid"), "drive.combos": (),
+        "drive.episodes": 2})
 
 
 def paper_smoke() -> RunConfig:
     """The paper profile end to end in CPU minutes, a smoke check of its configuration: its
     world (224 x 224), AlexNet (batch, solver), FC7 features (feature fusion on the 8,192
     joined values) for every head and input, the latency stage's 16 KB feature payload.
-    Only sizes and counts shrink: the paper-smoke preset (64 pairs a split), one epoch,
-    2 seeds, 100 DNN epochs at most, 8 timed decisions and 5 timed repeats. The closed loop
-    is off (224 x 224 views and AlexNet at every metre are GPU work; ``--drive.enabled``
-    turns it on)."""
+    Changes to :func:`paper_profile`: only sizes and counts shrink: the paper-smoke preset
+    (64 pairs a split), one epoch, 2 seeds, 100 DNN epochs at most, 8 timed decisions and 5
+    timed repeats. The closed loop is off (224 x 224 views and AlexNet at every metre are GPU
+    work; ``--drive.enabled`` turns it on)."""
     return replace(paper_profile(), {
         "out": "runs/paper-smoke", "data.preset": "paper-smoke", "world": world.PRESETS["paper-smoke"].world,
         "classifier.train.epochs": 1, "fusion.seeds": 2, "fusion.dnn.max_epochs": 100,

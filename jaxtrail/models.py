@@ -43,62 +43,16 @@ import jax
 import jax.numpy as jnp
 
 from jaxtrail import labels
+from jaxtrail import specs
 from jaxtrail.checks import as_image_size
-
-MODEL_NAMES = ("alexnet", "small", "tiny")
+from jaxtrail.specs import MODEL_NAMES, ModelConfig  # plain dataclasses, no JAX (jaxtrail.specs)
 
 # Caffe's AlexNet LRN (docs/METHOD.md, per-robot classifiers): local_size 5, alpha 1e-4, beta 0.75, k 1.
 LRN_SIZE, LRN_ALPHA, LRN_BETA, LRN_K = 5, 1e-4, 0.75, 1.0
 
 
-@dataclasses.dataclass(frozen=True)
-class ModelConfig:
-    """Everything needed to rebuild a model (recorded in each training run).
-
-    Attributes:
-      name: one of :data:`MODEL_NAMES`.
-      num_classes: outputs of the last layer (3: ML, GS, MR).
-      image_size: ``(H, W)`` of the input images.
-      dtype: compute dtype name ("float32" or "bfloat16"); parameters stay float32.
-      lrn: AlexNet only; apply local response normalisation (Caffe: True).
-    """
-
-    name: str = "tiny"
-    num_classes: int = labels.NUM_CLASSES
-    image_size: tuple[int, int] = (48, 48)
-    dtype: str = "float32"
-    lrn: bool = True
-
-    def __post_init__(self):
-        if self.name not in MODEL_NAMES:
-            raise ValueError(f"model name {self.name!r} is not one of {MODEL_NAMES}")
-        if self.num_classes < 2:
-            raise ValueError(f"num_classes must be >= 2, got {self.num_classes}")
-        size = as_image_size(self.image_size)
-        object.__setattr__(self, "image_size", size)
-        if self.dtype not in ("float32", "bfloat16"):
-            raise ValueError(f"dtype must be 'float32' or 'bfloat16', got {self.dtype!r}")
-        minimum = 67 if self.name == "alexnet" else 2 ** (len(_SMALL_FAMILY[self.name][0]))
-        if min(size) < minimum:
-            raise ValueError(f"image_size {size} is too small for {self.name!r} (minimum side {minimum})")
-
-    def to_dict(self) -> dict:
-        return {**dataclasses.asdict(self), "image_size": list(self.image_size)}
-
-    @classmethod
-    def from_dict(cls, values: dict) -> "ModelConfig":
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise ValueError(f"model config has unknown fields {sorted(unknown)}")
-        values = dict(values)
-        if "image_size" in values:
-            values["image_size"] = tuple(values["image_size"])
-        return cls(**values)
-
-
 # name -> (conv widths, hidden width)
-_SMALL_FAMILY = {"small": ((32, 64, 128, 256), 256), "tiny": ((16, 32, 64), 128)}
+_SMALL_FAMILY = specs.SMALL_FAMILY
 
 
 def _lrn_window_sum(v: jax.Array) -> jax.Array:

@@ -37,6 +37,7 @@ import numpy as np
 import optax
 
 from jaxtrail import augment, checkpoint, io, labels, models, paper
+from jaxtrail.specs import TrainConfig  # a plain dataclass, no JAX (jaxtrail.specs)
 
 _log = logging.getLogger(__name__)
 RUN_FILE = "run.json"
@@ -68,73 +69,6 @@ def default_hparams(**overrides) -> HParams:
 def learning_rate(epoch, hparams: HParams) -> jax.Array:
     """Learning rate during ``epoch`` (0-based): ``lr * lr_decay ** epoch``."""
     return hparams.learning_rate * hparams.lr_decay ** jnp.asarray(epoch, jnp.float32)
-
-
-@dataclasses.dataclass(frozen=True)
-class TrainConfig:
-    """Static training choices (they shape the compiled program).
-
-    Attributes:
-      model: the classifier to train.
-      epochs: number of passes over the training set.
-      batch_size: examples per SGD step.
-      augment: augmentation settings (docs/METHOD.md, data).
-      chunk_steps: steps per jitted call in :func:`fit` (0 = a whole epoch);
-        only changes how often the progress bar moves.
-    """
-
-    model: models.ModelConfig = models.ModelConfig()
-    epochs: int = 8
-    batch_size: int = 64
-    augment: augment.AugmentConfig = augment.AugmentConfig()
-    chunk_steps: int = 0
-
-    def __post_init__(self):
-        for field in ("epochs", "batch_size"):
-            if int(getattr(self, field)) < 1:
-                raise ValueError(f"TrainConfig.{field} must be >= 1, got {getattr(self, field)}")
-        if self.chunk_steps < 0:
-            raise ValueError(f"TrainConfig.chunk_steps must be >= 0, got {self.chunk_steps}")
-
-    def to_dict(self) -> dict:
-        return {
-            "model": self.model.to_dict(),
-            "epochs": self.epochs,
-            "batch_size": self.batch_size,
-            "augment": dataclasses.asdict(self.augment),
-            "chunk_steps": self.chunk_steps,
-        }
-
-    @classmethod
-    def from_dict(cls, values: dict) -> "TrainConfig":
-        values = dict(values)
-        return cls(
-            model=models.ModelConfig.from_dict(values.pop("model")),
-            augment=augment.AugmentConfig(**values.pop("augment")),
-            **values,
-        )
-
-
-#: quick: the CPU profile (the "tiny" CNN on the quick preset's 48x48 images, so
-#: both robots' classifiers train in well under 3 minutes on 2 cores); its
-#: learning rate is raised because the tiny CNN has no pretrained scale.
-#: paper: AlexNet at 224x224, 90 epochs, the papers' solver (batch size is not
-#: given in the papers; 64 here).
-PROFILES: dict[str, tuple[TrainConfig, dict]] = {
-    "quick": (TrainConfig(models.ModelConfig("tiny", image_size=(48, 48)), epochs=5, batch_size=64),
-              {"learning_rate": 0.02}),
-    "paper": (TrainConfig(models.ModelConfig("alexnet", image_size=(224, 224)), epochs=paper.SOLVER["epochs"], batch_size=64,
-                          chunk_steps=16),
-              {}),
-}
-
-
-def profile(name: str) -> tuple[TrainConfig, HParams]:
-    """``(TrainConfig, HParams)`` for a profile name ("quick" or "paper")."""
-    if name not in PROFILES:
-        raise ValueError(f"unknown profile {name!r}; known: {sorted(PROFILES)}")
-    cfg, overrides = PROFILES[name]
-    return cfg, default_hparams(**overrides)
 
 
 class TrainState(NamedTuple):

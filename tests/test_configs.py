@@ -2,6 +2,8 @@
 
 import dataclasses
 import json
+import subprocess
+import sys
 
 import pytest
 
@@ -151,3 +153,28 @@ def test_theorem1_eq7_and_fold_fields():
                              "--fusion.out-of-fold-folds", "3"])
     assert again.analysis.eq7_min_count == 2 and again.analysis.theorem1_thresholds == (0.7, 0.8)
     assert again.fusion.out_of_fold_folds == 3
+
+
+def test_run_config_defaults_are_the_quick_profile():
+    assert configs.RunConfig() == configs.quick()
+    assert configs.profile("quick") == configs.RunConfig()
+
+
+def test_profiles_are_documented_changes_to_quick():
+    quick, paper = configs.quick().to_dict(), configs.paper_profile().to_dict()
+    assert paper["classifier"]["train"]["model"]["name"] == "alexnet"
+    assert paper["classifier"]["learning_rate"] == 0.005 and paper["classifier"]["train"]["epochs"] == 90
+    assert paper["fusion"] == quick["fusion"] and paper["analysis"] == quick["analysis"]
+    smoke = configs.paper_smoke()
+    assert smoke.classifier.train.model == configs.paper_profile().classifier.train.model
+    assert not smoke.drive.enabled
+
+
+def test_import_configs_loads_no_kernel():
+    code = ("import sys, jaxtrail.configs as c; c.RunConfig(); c.paper_smoke(); "
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'flax', 'optax', 'orbax') "
+            "or m in ('jaxtrail.models', 'jaxtrail.train', 'jaxtrail.latency', 'jaxtrail.analysis') "
+            "or m.startswith(('jaxtrail.fusion', 'jaxtrail.world.render', 'jaxtrail.drive'))); "
+            "print(bad); sys.exit(bool(bad))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr

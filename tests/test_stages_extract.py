@@ -11,7 +11,7 @@ import pytest
 
 import jaxtrail
 
-from jaxtrail import augment, cli, models, train
+from jaxtrail import augment, cli, configs, models, train
 from jaxtrail.stages import extract
 
 
@@ -104,7 +104,7 @@ def test_cli_train_and_extract(monkeypatch, tmp_path, runs):
     monkeypatch.setitem(sys.modules, "jaxtrail.data", fake)
     # `from jaxtrail import data` reads the package attribute once jaxtrail.data was imported.
     monkeypatch.setattr(jaxtrail, "data", fake, raising=False)
-    monkeypatch.setitem(train.PROFILES, "quick", (CFG, {}))
+    monkeypatch.setitem(configs.PROFILES, "quick", lambda: configs.replace(configs.quick(), {"classifier.train": CFG}))
     out = tmp_path / "ground"
     argv = ["train", "--view", "ground", "--data-dir", "DD", "--out", str(out), "--seed", "1",
             "--compile-cache", "", "--no-progress"]

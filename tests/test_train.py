@@ -42,7 +42,6 @@ def test_learning_rate_schedule():
     np.testing.assert_allclose(train.learning_rate(0, hp), 0.005, rtol=1e-6)
     np.testing.assert_allclose(train.learning_rate(1, hp), 0.00475, rtol=1e-6)
     np.testing.assert_allclose(train.learning_rate(89, hp), 0.005 * 0.95 ** 89, rtol=1e-5)
-    assert train.profile("paper")[0].epochs == 90
     # The optimizer's schedule steps once per epoch (count // steps_per_epoch).
     tx = train.make_optimizer(hp._replace(momentum=jnp.float32(0.0), weight_decay=jnp.float32(0.0)), 4)
     params = {"w": jnp.zeros(())}
@@ -149,5 +148,3 @@ def test_bad_data_raises():
         train.make_trainer(config(), 8)
     with pytest.raises(ValueError, match="aerial"):
         train.view_data({"ground": np.zeros((2, 4, 4, 3), np.uint8), "label": np.zeros(2)}, "aerial")
-    with pytest.raises(ValueError, match="unknown profile"):
-        train.profile("huge")

@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxtrail import specs
 from jaxtrail.world import terrain
 
 
@@ -114,7 +115,7 @@ def _named(name: str) -> tuple[np.ndarray, np.ndarray]:
     raise ValueError(f"course: unknown course {name!r}; choose one of {sorted(COURSES)} or random_course()")
 
 
-COURSES = ("straight100", "zigzag300", "zigzag500")
+COURSES = specs.COURSES  # the names live in jaxtrail.specs, where configs check them without JAX
 
 
 def course(name: str, width_m: float = 2.0) -> Course:

@@ -36,13 +36,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import models, paper
+from jaxtrail import models, paper, specs
 from jaxtrail.drive.episodes import Decision
 from jaxtrail.fusion import calibrate
 from jaxtrail.fusion.head import Head
 from jaxtrail.latency import WifiLink
 
-LATENCY_PROFILES = ("measured", "papers")
+LATENCY_PROFILES = specs.LATENCY_PROFILES  # in jaxtrail.specs, where configs check them without JAX
 GATED, AERIAL = 0, 1
 
 

@@ -1,0 +1,146 @@
+"""The kernels' static choices as plain frozen dataclasses, importable without JAX.
+
+:class:`ModelConfig` (which classifier), :class:`AugmentConfig` (which augmentations) and
+:class:`TrainConfig` (epochs, batch, both of those) shape the compiled programs of
+:mod:`jaxtrail.models`, :mod:`jaxtrail.augment` and :mod:`jaxtrail.train`, which re-export
+them; the run config (:mod:`jaxtrail.configs`) nests them as sections. They live here, with
+the names the drive stage's config checks (:data:`COURSES`, :data:`LATENCY_PROFILES`), so
+that reading or parsing a config imports no kernel (no JAX, Flax or Optax).
+
+Each field's docstring is its help text on the command line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from jaxtrail import labels
+from jaxtrail.checks import as_image_size
+
+#: The classifiers :mod:`jaxtrail.models` builds.
+MODEL_NAMES = ("alexnet", "small", "tiny")
+#: The small CNN family: name -> (conv widths, hidden width); each conv block halves the image.
+SMALL_FAMILY = {"small": ((32, 64, 128, 256), 256), "tiny": ((16, 32, 64), 128)}
+#: AlexNet's smallest input side (its strided convolutions and pools leave nothing below it).
+ALEXNET_MIN_SIDE = 67
+#: The named courses of the closed loop (:mod:`jaxtrail.drive.courses`), in key order.
+COURSES = ("straight100", "zigzag300", "zigzag500")
+#: Where the closed loop's policy latencies come from (:mod:`jaxtrail.drive.policies`).
+LATENCY_PROFILES = ("measured", "papers")
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    """Everything needed to rebuild a model (recorded in each training run)."""
+
+    name: str = "tiny"
+    """The classifier: alexnet, small or tiny."""
+    num_classes: int = labels.NUM_CLASSES
+    """Outputs of the last layer (3: ML, GS, MR)."""
+    image_size: tuple[int, int] = (48, 48)
+    """(H, W) of the input images (images are resized to it)."""
+    dtype: str = "float32"
+    """Compute dtype: float32 or bfloat16 (parameters stay float32)."""
+    lrn: bool = True
+    """AlexNet only: local response normalisation (Caffe: on)."""
+
+    def __post_init__(self):
+        if self.name not in MODEL_NAMES:
+            raise ValueError(f"model name {self.name!r} is not one of {MODEL_NAMES}")
+        if self.num_classes < 2:
+            raise ValueError(f"num_classes must be >= 2, got {self.num_classes}")
+        size = as_image_size(self.image_size)
+        object.__setattr__(self, "image_size", size)
+        if self.dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"dtype must be 'float32' or 'bfloat16', got {self.dtype!r}")
+        minimum = ALEXNET_MIN_SIDE if self.name == "alexnet" else 2 ** (len(SMALL_FAMILY[self.name][0]))
+        if min(size) < minimum:
+            raise ValueError(f"image_size {size} is too small for {self.name!r} (minimum side {minimum})")
+
+    def to_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "image_size": list(self.image_size)}
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "ModelConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ValueError(f"model config has unknown fields {sorted(unknown)}")
+        values = dict(values)
+        if "image_size" in values:
+            values["image_size"] = tuple(values["image_size"])
+        return cls(**values)
+
+
+@dataclasses.dataclass(frozen=True)
+class AugmentConfig:
+    """Which augmentations to apply and how strong (defaults: docs/METHOD.md, data)."""
+
+    mirror_prob: float = 0.5
+    """Probability of the label-swapping left/right mirror."""
+    affine: bool = True
+    """Apply the random affine distortion."""
+    max_translate: float = 0.1
+    """Largest affine shift, a fraction of the image width/height."""
+    max_rotate_deg: float = 15.0
+    """Largest affine rotation in degrees (either direction)."""
+    max_scale: float = 0.1
+    """Largest relative affine zoom in or out (0.1: scale in [0.9, 1.1])."""
+    noise_variance: float = 0.01
+    """Variance of the additive Gaussian noise (0 disables it)."""
+
+    def __post_init__(self):
+        if not 0.0 <= self.mirror_prob <= 1.0:
+            raise ValueError(f"AugmentConfig.mirror_prob must be in [0, 1], got {self.mirror_prob}")
+        for field in ("max_translate", "max_rotate_deg", "noise_variance"):
+            value = getattr(self, field)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"AugmentConfig.{field} must be finite and >= 0, got {value}")
+        if not 0.0 <= self.max_scale < 1.0:
+            raise ValueError(f"AugmentConfig.max_scale must be in [0, 1), got {self.max_scale}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Static training choices (they shape the compiled program)."""
+
+    model: ModelConfig = ModelConfig()
+    """The classifier to train."""
+    epochs: int = 5
+    """Passes over the training set."""
+    batch_size: int = 64
+    """Examples per SGD step."""
+    augment: AugmentConfig = AugmentConfig()
+    """Augmentation settings (docs/METHOD.md, data)."""
+    chunk_steps: int = 0
+    """Steps per jitted call of the resumable trainer (0: a whole epoch); only moves the progress bar."""
+
+    def __post_init__(self):
+        for field in ("epochs", "batch_size"):
+            if int(getattr(self, field)) < 1:
+                raise ValueError(f"TrainConfig.{field} must be >= 1, got {getattr(self, field)}")
+        if self.chunk_steps < 0:
+            raise ValueError(f"TrainConfig.chunk_steps must be >= 0, got {self.chunk_steps}")
+
+    def to_dict(self) -> dict:
+        return {
+            "model": self.model.to_dict(),
+            "epochs": self.epochs,
+            "batch_size": self.batch_size,
+            "augment": dataclasses.asdict(self.augment),
+            "chunk_steps": self.chunk_steps,
+        }
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "TrainConfig":
+        values = dict(values)
+        return cls(
+            model=ModelConfig.from_dict(values.pop("model")),
+            augment=AugmentConfig(**values.pop("augment")),
+            **values,
+        )
+
+
+__all__ = ["ALEXNET_MIN_SIDE", "AugmentConfig", "COURSES", "LATENCY_PROFILES", "MODEL_NAMES", "ModelConfig",
+           "SMALL_FAMILY", "TrainConfig"]
