@@ -93,67 +93,91 @@ class WorldConfig:
     """The synthetic world's knobs. All angles in degrees, distances in metres."""
 
     image_size: tuple[int, int] = (48, 48)
-    # Difficulty knobs (module docstring).
+    """(H, W) of both cameras' images, pixels."""
     trail_contrast: float = 0.85
+    """Colour difference between trail and surroundings (1: natural dirt on grass; 0: an invisible trail)."""
     shadow_density: float = 0.2
+    """Fraction of the ground under dappled canopy shadow, on top of the trees' own shadows."""
     tree_density: float = 0.08
+    """Trees per square metre of forest (a uniform box around the trail; trail and branch kept free)."""
     trail_width_range: tuple[float, float] = (1.2, 3.0)
+    """Trail width, metres, log-uniform: narrow path to forest road."""
     branch_probability: float = 0.3
+    """Chance that a side branch (a distractor: the label follows the main trail) splits off the trail."""
     brightness_range: tuple[float, float] = (0.55, 1.15)
+    """Scene lighting (time of day), sampled per scene and shared by both cameras."""
     fog_range: tuple[float, float] = (0.0, 0.04)
+    """Scene fog density (weather), sampled per scene and shared by both cameras."""
     sensor_noise: float = 0.04
+    """Standard deviation of per-pixel Gaussian noise on [0, 1] images."""
     lookahead_m: float = 5.0
-    # View-specific nuisances (module docstring): each camera's own exposure, and close
-    # occluders that one camera sees large and the other small or not at all.
+    """How far along the centreline the hiker's target lies, metres; alpha points there."""
     exposure_sigma: float = 0.45
+    """Each camera's own auto-exposure: a log-normal gain exp(sigma * N(0, 1)) per camera and pair."""
     bush_probability: float = 0.3
+    """Chance of a bush in front of the ground robot (fills the ground view, small from the air)."""
     bush_radius_range: tuple[float, float] = (0.6, 1.0)
+    """Radius of the bush's sphere of foliage, metres."""
     bush_distance_range: tuple[float, float] = (0.2, 0.8)
+    """Distance of the bush's near side in front of the ground robot, metres."""
     bush_lateral_m: float = 1.0
+    """Largest sideways offset of the bush from the ground robot's axis, metres."""
     leaf_probability: float = 0.25
+    """Chance of foliage by the drone's lens (hides much of the aerial view, unseen from the ground)."""
     leaf_radius_range: tuple[float, float] = (0.35, 0.6)
+    """Radius of the foliage sphere by the drone's lens, metres."""
     leaf_distance_range: tuple[float, float] = (0.05, 0.35)
+    """Distance of the foliage's near side along the aerial camera's optical axis, metres."""
     leaf_lateral_m: float = 0.6
-    # Trees: height of the canopy base and canopy radius. Canopies at the aerial camera's
-    # altitude hide the trail ahead from it; the low ground camera looks under them.
+    """Largest sideways offset of the foliage from the aerial camera's axis, metres."""
     canopy_base_range: tuple[float, float] = (2.6, 5.5)
+    """Height of a tree's canopy base, metres (canopies at the drone's altitude hide the trail from it)."""
     canopy_radius_range: tuple[float, float] = (1.4, 3.2)
+    """Radius of a tree's canopy, metres."""
     beta_deg: float = 15.0
-    # Cameras (docs/METHOD.md, data; SF-Cooper section 5.1: ground 1.7 m, aerial 3.2-4.7 m).
+    """Class boundary beta: alpha beyond +-beta degrees is move-left / move-right, within it go-straight."""
     ground_height: float = 1.7
+    """Ground camera height, metres (SF-Cooper section 5.1: 1.7 m)."""
     ground_pitch_deg: float = 10.0
+    """Ground camera pitch below the horizon, degrees."""
     ground_hfov_deg: float = 52.0
+    """Ground camera horizontal field of view, degrees."""
     aerial_height_range: tuple[float, float] = (3.2, 4.7)
+    """Aerial camera height, metres (SF-Cooper section 5.1: 3.2-4.7 m)."""
     aerial_back_range: tuple[float, float] = (0.0, 1.0)
+    """How far the aerial camera hovers behind the ground robot, metres."""
     aerial_hfov_deg: float = 90.0
-    # Row (fraction of the image height from the top) where the ground robot appears in
-    # the aerial image, at its horizontal centre.
+    """Aerial camera horizontal field of view, degrees."""
     aerial_robot_row: float = 0.96
-    # Poses (module docstring): the papers point the robot 30 deg left, straight and 30
-    # deg right; a fraction of poses may come from a continuum instead.
+    """Row (fraction of the image height from the top) where the ground robot appears in the aerial image."""
     yaw_offsets_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
+    """Pose headings relative to the trail, degrees (the papers: 30 deg left, straight, 30 deg right)."""
     yaw_jitter_deg: float = 6.0
+    """Random jitter added to each pose heading, degrees."""
     yaw_continuum_fraction: float = 0.0
+    """Fraction of poses whose yaw is uniform in +-yaw_continuum_deg instead of the three headings."""
     yaw_continuum_deg: float = 45.0
+    """Half-width of the yaw continuum, degrees."""
     lateral_offset_fraction: float = 0.6
-    # Split poses never have alpha within this many degrees of a class boundary (+-beta).
+    """Largest sideways offset of a pose from the trail centre, a fraction of half the trail width."""
     label_margin_deg: float = 6.0
-    # Limited view: the ground robot turned this far from the trail direction; a pose is
-    # re-drawn until its ground image shows at most ``limited_view_max_trail_pixels``
-    # pixels of trail (any trail weight above zero, soft edges included: a count of
-    # pixels, not a fraction, so the rule is as strict at 224x224 as at 24x24).
+    """Split poses never have alpha within this many degrees of a class boundary (+-beta)."""
     limited_view_yaw_deg: tuple[float, float] = (60.0, 82.0)
+    """Limited view: the ground robot turned this far from the trail direction, degrees."""
     limited_view_max_trail_pixels: int = 2
-    # The aerial robot of a limited-view pair (module docstring, limited view): "basic" keeps
-    # it in a basic move-left / move-right pose, as the papers collected the set; "turned"
-    # turns it with the ground robot.
+    """Limited view: a pose is redrawn until its ground image shows at most this many trail pixels."""
     limited_view_aerial: Literal["basic", "turned"] = "basic"
-    # Scene geometry (static sizes).
+    """The aerial robot of a limited-view pair: basic keeps a basic ML/MR pose, turned turns with the ground robot."""
     trail_segments: int = 64
+    """Segments of the trail's centreline (a static size)."""
     branch_segments: int = 16
+    """Segments of the side branch (a static size)."""
     max_trees: int = 768
+    """Trees a scene holds at most (a static size)."""
     forest_margin_m: float = 25.0
+    """How far the forest box reaches beyond every trail and branch vertex, metres."""
     trees_per_camera: int = 20
+    """Trees the renderer draws per camera: those nearest a point 8 m in front of it."""
 
     def __post_init__(self):
         # Values a user would reasonably pass: an int image size (a square), lists for tuples.
