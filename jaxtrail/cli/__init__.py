@@ -3,8 +3,9 @@
 Each command lives in ``jaxtrail/cli/<name>.py`` and exposes ``register(subparsers)``,
 which adds its parser and sets ``func`` (called with the parsed
 ``argparse.Namespace``; its return value is the exit code). A command parses its
-arguments and makes one call into the library. ``reproduce`` parses its own
-arguments (every config field, through tyro: :mod:`jaxtrail.cli.reproduce`).
+arguments and makes one call into the library. The commands of :data:`TYRO_COMMANDS` parse
+their own arguments through tyro, one flag per config field by its dotted path
+(:mod:`jaxtrail.cli.flags`).
 
 Messages go through :mod:`logging` (logger ``jaxtrail``) to stderr, written through
 tqdm so that they never break a progress bar; ``-q/--quiet`` shows warnings only,
@@ -29,6 +30,8 @@ COMMAND_MODULES = (
     "jaxtrail.cli.sweep",
     "jaxtrail.cli.drive",
 )
+#: Commands that parse their own arguments through tyro, and their modules (each has ``main(argv)``).
+TYRO_COMMANDS = {"reproduce": "jaxtrail.cli.reproduce", "drive": "jaxtrail.cli.drive"}
 QUIET, VERBOSE = ("-q", "--quiet"), ("-v", "--verbose")
 
 
@@ -80,11 +83,10 @@ def main(argv: list[str] | None = None) -> int:
     setup_logging(logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO)
     command = next((a for a in argv if not a.startswith("-")), None)
     try:
-        if command == "reproduce":  # every config field is a flag: parsed by tyro
-            from jaxtrail.cli import reproduce
-
-            index = argv.index("reproduce")
-            return int(reproduce.main(argv[index + 1:]) or 0)
+        if command in TYRO_COMMANDS:  # the command parses its own line (tyro: jaxtrail.cli.flags)
+            module = importlib.import_module(TYRO_COMMANDS[command])
+            index = argv.index(command)
+            return int(module.main(argv[index + 1:]) or 0)
         parser = build_parser()
         args = parser.parse_args(argv)
         return int(args.func(args) or 0)
@@ -93,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-__all__ = ["COMMAND_MODULES", "TqdmHandler", "build_parser", "main", "setup_logging"]
+__all__ = ["COMMAND_MODULES", "TYRO_COMMANDS", "TqdmHandler", "build_parser", "main", "setup_logging"]
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ def _error(capsys, argv) -> str:
         code = cli.main(argv)
         raise SystemExit(code)
     assert stop.value.code != 0
-    return capsys.readouterr().err
+    return " ".join(capsys.readouterr().err.split())  # tyro wraps its messages
 
 
 def test_no_finished_run_is_named(tmp_path, capsys):

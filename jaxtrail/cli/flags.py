@@ -1,0 +1,56 @@
+"""One flag style for every command: tyro over the run config's own dataclasses.
+
+A command's options are a frozen dataclass (its own fields plus the config sections it
+uses, e.g. ``drive: configs.DriveConfig``), parsed by :func:`parse` with the defaults of a
+profile or of a run's ``config.json``: every section field is a dotted flag
+(``--drive.episodes``), its help text is the field's docstring, and its default is never
+retyped here. The short forms kept from the argparse days (``--episodes``) are spelled out
+per command as a ``{short: dotted}`` map and rewritten before tyro sees the line.
+"""
+
+from __future__ import annotations
+
+import os
+import textwrap
+
+# Plain help text (no box drawing, no colours), set before anything imports tyro.
+os.environ.setdefault("PYTHON_TYRO_UTF8_BOXES", "False")
+os.environ.setdefault("PYTHON_TYRO_ANSI_CODES", "False")
+
+
+def expand(argv: list[str], short_flags: dict[str, str]) -> list[str]:
+    """``argv`` with each short flag (also ``--flag=value``) replaced by its dotted path."""
+    out = []
+    for arg in argv:
+        name, eq, value = arg.partition("=")
+        out.append(short_flags[name] + eq + value if name in short_flags else arg)
+    return out
+
+
+def describe(*parts: str, short_flags: dict[str, str] | None = None) -> str:
+    """A help description: paragraphs wrapped at 80 columns, the short forms listed last."""
+    parts = list(parts)
+    if short_flags:
+        parts.append("Short forms: " + ", ".join(f"{k} = {v}" for k, v in short_flags.items()) + ".")
+    return "\n\n".join(textwrap.fill(part, 80) for part in parts)
+
+
+def parse(cls, argv: list[str], *, prog: str, description: str, default=None,
+          short_flags: dict[str, str] | None = None):
+    """An instance of dataclass ``cls`` from ``argv`` (tyro; ``default``: the defaults shown)."""
+    import tyro
+
+    return tyro.cli(cls, default=default, args=expand(list(argv), short_flags or {}), prog=prog,
+                    description=description)
+
+
+def passthrough(subparsers, name: str, help: str, main) -> None:
+    """Lists command ``name`` in ``jaxtrail --help``; its arguments go to ``main(argv)`` unparsed."""
+    import argparse
+
+    parser = subparsers.add_parser(name, add_help=False, help=help)
+    parser.add_argument("args", nargs=argparse.REMAINDER)
+    parser.set_defaults(func=lambda args: main(args.args))
+
+
+__all__ = ["describe", "expand", "parse", "passthrough"]
