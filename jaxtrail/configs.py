@@ -86,6 +86,8 @@ class ClassifierConfig:
     """Classifiers trained per robot (seeds seed, seed + 1, ...): the first feeds every stage, the others only measure the spread of the robots' accuracies over classifier seeds."""
 
     def __post_init__(self):
+        if not self.learning_rate > 0:
+            raise ValueError(f"classifier.learning_rate: must be > 0, got {self.learning_rate!r}")
         if isinstance(self.seeds, bool) or int(self.seeds) != self.seeds or int(self.seeds) < 1:
             raise ValueError(f"classifier.seeds: expected an int >= 1, got {self.seeds!r}")
 

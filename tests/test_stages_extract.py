@@ -116,5 +116,7 @@ def test_cli_train_and_extract(monkeypatch, tmp_path, runs):
     assert cli.main(["extract", "--ground", str(out), "--aerial", runs[1], "--data-dir", "DD",
                      "--out", str(features), "--compile-cache", "", "--no-progress"]) == 0
     assert sorted(os.listdir(features)) == ["meta.json", "test.npz", "train.npz"]
-    assert cli.main(["train", "--view", "aerial", "--data-dir", "DD", "--out", str(tmp_path / "x"),
-                     "--learning-rate", "-1", "--compile-cache", ""]) == 2
+    with pytest.raises(SystemExit) as stop:  # tyro names the field and exits 2
+        cli.main(["train", "--view", "aerial", "--data-dir", "DD", "--out", str(tmp_path / "x"),
+                  "--learning-rate", "-1", "--compile-cache", ""])
+    assert stop.value.code == 2

@@ -31,7 +31,8 @@ COMMAND_MODULES = (
     "jaxtrail.cli.drive",
 )
 #: Commands that parse their own arguments through tyro, and their modules (each has ``main(argv)``).
-TYRO_COMMANDS = {"reproduce": "jaxtrail.cli.reproduce", "drive": "jaxtrail.cli.drive"}
+TYRO_COMMANDS = {"reproduce": "jaxtrail.cli.reproduce", "drive": "jaxtrail.cli.drive",
+                 "train": "jaxtrail.cli.train"}
 QUIET, VERBOSE = ("-q", "--quiet"), ("-v", "--verbose")
 
 

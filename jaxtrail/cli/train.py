@@ -4,38 +4,93 @@
     jaxtrail train --view aerial --profile quick --data-dir DATA --out runs/aerial
     jaxtrail extract --ground runs/ground --aerial runs/aerial --data-dir DATA --out runs/features
 
-``train`` resumes from the latest checkpoint in ``--out`` when there is one.
+``train`` resumes from the latest checkpoint in ``--out`` when there is one. Its options are
+the classifier section's fields (tyro, :mod:`jaxtrail.cli.flags`: ``--classifier.train.epochs``,
+short forms ``--epochs``, ``--model``, ...), their defaults the ``--profile``'s (any of
+:data:`jaxtrail.configs.PROFILES`); ``extract`` still parses with argparse.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
+import sys
+from typing import Literal
 
-from jaxtrail import models
+from jaxtrail import configs
+from jaxtrail.cli import flags
 
 DEFAULT_CACHE = os.path.join(os.path.expanduser("~"), ".cache", "jaxtrail", "xla")
 
 
+#: Short flags kept for the classifier section's fields, and the field each one sets.
+SHORT_FLAGS = {
+    "--model": "--classifier.train.model.name",
+    "--epochs": "--classifier.train.epochs",
+    "--batch-size": "--classifier.train.batch-size",
+    "--learning-rate": "--classifier.learning-rate",
+    "--image-size": "--classifier.train.model.image-size",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainArgs:
+    """``jaxtrail train``'s options."""
+
+    view: Literal["ground", "aerial"]
+    """Which robot's images."""
+    data_dir: str
+    """Folder built by jaxtrail data build."""
+    out: str
+    """Run folder (checkpoints, metrics.json, params); training resumes from its latest checkpoint."""
+    profile: str = "quick"
+    """The profile whose classifier section gives the defaults (jaxtrail.configs.PROFILES)."""
+    seed: int = 0
+    """Seed of the classifier's initialisation and data order."""
+    compile_cache: str = DEFAULT_CACHE
+    """Persistent XLA compilation cache ('' disables)."""
+    progress: bool = True
+    """Progress bars."""
+    classifier: configs.ClassifierConfig = configs.ClassifierConfig()
+    """The classifier and its solver (defaults: the profile's)."""
+
+
+def parse_train(argv: list[str]) -> TrainArgs:
+    """The options of a ``jaxtrail train`` line."""
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--profile", default="quick")
+    known, _ = pre.parse_known_args(argv)
+    base = configs.profile(known.profile)
+    import tyro
+
+    default = TrainArgs(view=tyro.MISSING, data_dir=tyro.MISSING, out=tyro.MISSING, profile=known.profile,
+                        classifier=base.classifier)
+    description = flags.describe("Trains one robot's classifier (checkpoints after every epoch, resumes from the "
+                                 f"latest in --out). --profile ({', '.join(configs.PROFILES)}) picks the "
+                                 "classifier section's defaults; every field below overrides them.",
+                                 short_flags=SHORT_FLAGS)
+    return flags.parse(TrainArgs, argv, prog="jaxtrail train", default=default, short_flags=SHORT_FLAGS,
+                       description=description + f"\n\nDefaults shown: --profile {known.profile}.")
+
+
+def main(argv: list[str]) -> int:
+    """``jaxtrail train``: parse, train one classifier."""
+    from jaxtrail.stages.classifier import train_classifier  # lazily: data pulls in tensorflow-datasets
+
+    args = parse_train(argv)
+    _use_cache(args.compile_cache)
+    _, metrics = train_classifier(args.data_dir, args.out, args.view, args.classifier, seed=args.seed,
+                                  progress=args.progress)
+    if metrics:
+        last = metrics[-1]
+        print(f"{args.view}: {len(metrics)} epochs, last loss {last['loss']:.4f}, "
+              f"train accuracy {last['accuracy']:.3f}; wrote {args.out}")
+    return 0
+
+
 def register(subparsers) -> None:
-    p = subparsers.add_parser("train", help="train one robot's classifier (checkpoints, resume)",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--view", required=True, choices=("ground", "aerial"), help="which robot's images")
-    p.add_argument("--profile", default="quick", choices=("quick", "paper"),
-                   help="quick: tiny CNN for CPU; paper: AlexNet 224, 90 epochs (default quick)")
-    p.add_argument("--data-dir", required=True, help="folder built by jaxtrail data build")
-    p.add_argument("--out", required=True, help="run folder (checkpoints, metrics.json, params)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--model", choices=models.MODEL_NAMES, help="override the profile's model")
-    p.add_argument("--epochs", type=int, help="override the profile's epochs")
-    p.add_argument("--batch-size", type=int, help="override the profile's batch size")
-    p.add_argument("--learning-rate", type=float, help="override the profile's base learning rate")
-    p.add_argument("--image-size", type=int, nargs=2, metavar=("H", "W"),
-                   help="override the model input size (images are resized)")
-    p.add_argument("--compile-cache", default=DEFAULT_CACHE,
-                   help=f"persistent XLA compilation cache ('' disables; default {DEFAULT_CACHE})")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.set_defaults(func=run_train)
+    flags.passthrough(subparsers, "train", "train one robot's classifier (checkpoints, resume)", main)
 
     e = subparsers.add_parser("extract", help="run both classifiers over every split (features for fusion)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -58,34 +113,6 @@ def _use_cache(directory: str) -> None:
     os.makedirs(directory, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", directory)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-
-
-def run_train(args) -> int:
-    from jaxtrail import configs
-    from jaxtrail.stages.classifier import train_classifier  # lazily: data pulls in tensorflow-datasets
-
-    _use_cache(args.compile_cache)
-    changes = {}
-    if args.model:
-        changes["train.model.name"] = args.model
-    if args.image_size:
-        changes["train.model.image_size"] = tuple(args.image_size)
-    if args.epochs is not None:
-        changes["train.epochs"] = args.epochs
-    if args.batch_size is not None:
-        changes["train.batch_size"] = args.batch_size
-    if args.learning_rate is not None:
-        if not args.learning_rate > 0:
-            raise ValueError(f"--learning-rate must be > 0, got {args.learning_rate}")
-        changes["learning_rate"] = args.learning_rate
-    classifier = configs.replace(configs.profile(args.profile).classifier, changes)
-    _, metrics = train_classifier(args.data_dir, args.out, args.view, classifier, seed=args.seed,
-                                  progress=not args.no_progress)
-    if metrics:
-        last = metrics[-1]
-        print(f"{args.view}: {len(metrics)} epochs, last loss {last['loss']:.4f}, "
-              f"train accuracy {last['accuracy']:.3f}; wrote {args.out}")
-    return 0
 
 
 def run_extract(args) -> int:
@@ -117,3 +144,10 @@ def run_extract(args) -> int:
         print(line)
     print(f"wrote {args.out}")
     return 0
+
+
+__all__ = ["SHORT_FLAGS", "TrainArgs", "main", "parse_train", "register", "run_extract"]
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
