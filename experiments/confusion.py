@@ -1,11 +1,11 @@
-"""python experiments/confusion.py --out runs/quick
+"""python experiments/confusion.py --run runs/quick
 
 Confusion matrices like SF-Cooper Tables 4 to 7 (SVM decision and DNN feature fusion, basic
 and limited-view test pairs), beside the paper's counts.
 
-Reads the run's cached stage outputs under --out (with jaxtrail installed, or
+Reads the run's cached stage outputs under --run (with jaxtrail installed, or
 PYTHONPATH=.), writes DEST/tables/confusion.md (DEST = --dest, default
---out). The work is in jaxtrail.report and jaxtrail.figures.
+--run). The work is in jaxtrail.report and jaxtrail.figures.
 """
 
 import sys

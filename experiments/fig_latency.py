@@ -1,11 +1,11 @@
-"""python experiments/fig_latency.py --out runs/quick
+"""python experiments/fig_latency.py --run runs/quick
 
 SF-Cooper Fig. 12 in kind: latency per decision over a run, decision/feature fusion with and
 without the gate, and the Theorem 2 table. Needs the latency stage's JSON.
 
-Reads the run's cached stage outputs under --out (with jaxtrail installed, or
+Reads the run's cached stage outputs under --run (with jaxtrail installed, or
 PYTHONPATH=.), writes DEST/tables/fig_latency.md and DEST/figures/*.png (DEST = --dest, default
---out). The work is in jaxtrail.report and jaxtrail.figures.
+--run). The work is in jaxtrail.report and jaxtrail.figures.
 """
 
 import sys

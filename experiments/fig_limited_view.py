@@ -1,11 +1,11 @@
-"""python experiments/fig_limited_view.py --out runs/quick
+"""python experiments/fig_limited_view.py --run runs/quick
 
 SF-Cooper Figs. 5 and 6 in kind: accuracy as the limited-view test locations are added, for
 every method (single robots, decision and feature fusion).
 
-Reads the run's cached stage outputs under --out (with jaxtrail installed, or
+Reads the run's cached stage outputs under --run (with jaxtrail installed, or
 PYTHONPATH=.), writes DEST/tables/fig_limited_view.md and DEST/figures/*.png (DEST = --dest, default
---out). The work is in jaxtrail.report and jaxtrail.figures.
+--run). The work is in jaxtrail.report and jaxtrail.figures.
 """
 
 import sys

@@ -1,11 +1,11 @@
-"""python experiments/fig_samples.py --out runs/quick
+"""python experiments/fig_samples.py --run runs/quick
 
 A mosaic of test pairs with their true and predicted labels, including pairs where fusion
 corrected the ground robot (the papers' Figs. 8 to 10). Needs the run's data dir.
 
-Reads the run's cached stage outputs under --out (with jaxtrail installed, or
+Reads the run's cached stage outputs under --run (with jaxtrail installed, or
 PYTHONPATH=.), writes DEST/tables/fig_samples.md and DEST/figures/*.png (DEST = --dest, default
---out). The work is in jaxtrail.report and jaxtrail.figures.
+--run). The work is in jaxtrail.report and jaxtrail.figures.
 """
 
 import sys

@@ -1,11 +1,11 @@
-"""python experiments/fig_threshold_choice.py --out runs/quick
+"""python experiments/fig_threshold_choice.py --run runs/quick
 
 DL-Cooper eq. 7: the curve f(t) with the threshold it picks, what that threshold gives, and
 the Theorem 1 table there and at 1.
 
-Reads the run's cached stage outputs under --out (with jaxtrail installed, or
+Reads the run's cached stage outputs under --run (with jaxtrail installed, or
 PYTHONPATH=.), writes DEST/tables/fig_threshold_choice.md and DEST/figures/*.png (DEST = --dest, default
---out). The work is in jaxtrail.report and jaxtrail.figures.
+--run). The work is in jaxtrail.report and jaxtrail.figures.
 """
 
 import sys

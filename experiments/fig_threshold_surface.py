@@ -1,11 +1,11 @@
-"""python experiments/fig_threshold_surface.py --out runs/quick
+"""python experiments/fig_threshold_surface.py --run runs/quick
 
 SF-Cooper Fig. 7 in kind: the SVM's accuracy over thresholds x limited-view locations, as a
 heat map and a line family.
 
-Reads the run's cached stage outputs under --out (with jaxtrail installed, or
+Reads the run's cached stage outputs under --run (with jaxtrail installed, or
 PYTHONPATH=.), writes DEST/tables/fig_threshold_surface.md and DEST/figures/*.png (DEST = --dest, default
---out). The work is in jaxtrail.report and jaxtrail.figures.
+--run). The work is in jaxtrail.report and jaxtrail.figures.
 """
 
 import sys

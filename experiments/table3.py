@@ -1,11 +1,11 @@
-"""python experiments/table3.py --out runs/quick
+"""python experiments/table3.py --run runs/quick
 
 SF-Cooper Table 3 in kind: ground, aerial and every fusion head x input, mean +- std over
 the seeds, on the basic test set at threshold 1 (every pair fused), beside the paper's numbers.
 
-Reads the run's cached stage outputs under --out (with jaxtrail installed, or
+Reads the run's cached stage outputs under --run (with jaxtrail installed, or
 PYTHONPATH=.), writes DEST/tables/table3.md (DEST = --dest, default
---out). The work is in jaxtrail.report and jaxtrail.figures.
+--run). The work is in jaxtrail.report and jaxtrail.figures.
 """
 
 import sys

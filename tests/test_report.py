@@ -499,9 +499,9 @@ def _load_script(name):
                                     "fig_latency", "fig_threshold_choice", "fig_samples"])
 def test_experiment_scripts(run, script, tmp_path, monkeypatch, capsys):
     module = _load_script(script)
-    assert module.__doc__.startswith(f"python experiments/{script}.py --out ")
+    assert module.__doc__.startswith(f"python experiments/{script}.py --run ")
     monkeypatch.setattr(report.write, "open_test_source", lambda data_dir: fake_source(run["label"]))
-    assert module.main(["--out", str(run["root"]), "--dest", str(tmp_path), "--data-dir", "unused"]) == 0
+    assert module.main(["--run", str(run["root"]), "--dest", str(tmp_path), "--data-dir", "unused"]) == 0
     table = tmp_path / "tables" / f"{script}.md"
     assert table.is_file() and table.read_text() in capsys.readouterr().out
     for name in os.listdir(tmp_path / "figures") if (tmp_path / "figures").exists() else []:

@@ -16,19 +16,20 @@ from jaxtrail.report.inputs import RunPaths, find_run_paths, load_inputs
 
 def experiment_arguments(parser) -> None:
     """The arguments every ``experiments/`` script shares (run dir, overrides, destination)."""
-    parser.add_argument("--out", required=True, help="the run directory (`jaxtrail reproduce --out`)")
-    parser.add_argument("--dest", default=None, help="where to write (default: --out; tables in "
+    parser.add_argument("--run", required=True, metavar="RUN",
+                        help="the input run: a jaxtrail reproduce folder (its --out)")
+    parser.add_argument("--dest", default=None, help="where to write (default: --run; tables in "
                         "DEST/tables, figures in DEST/figures)")
-    parser.add_argument("--predictions", default=None, help="PRED_DIR (default: found under --out)")
-    parser.add_argument("--analysis", default=None, help="analysis dir (default: found under --out)")
-    parser.add_argument("--features", default=None, help="FEATURES_DIR (default: found under --out)")
-    parser.add_argument("--latency", default=None, help="latency JSON (default: found under --out)")
+    parser.add_argument("--predictions", default=None, help="PRED_DIR (default: found under --run)")
+    parser.add_argument("--analysis", default=None, help="analysis dir (default: found under --run)")
+    parser.add_argument("--features", default=None, help="FEATURES_DIR (default: found under --run)")
+    parser.add_argument("--latency", default=None, help="latency JSON (default: found under --run)")
     parser.add_argument("--data-dir", default=None, help="data dir (default: the features' meta.json)")
 
 
 def paths_from_arguments(args) -> RunPaths:
     """:class:`RunPaths` from :func:`experiment_arguments`' parsed arguments."""
-    return find_run_paths(args.out, predictions_dir=args.predictions, analysis_dir=args.analysis,
+    return find_run_paths(args.run, predictions_dir=args.predictions, analysis_dir=args.analysis,
                           features_dir=args.features, latency_file=args.latency, data_dir=args.data_dir)
 
 
@@ -62,7 +63,7 @@ def run_experiment(argv, *, name: str, doc: str, sections: Sequence[str] = (),
     paths = paths_from_arguments(args)
     inputs = load_inputs(paths)
     results = build_results(inputs)
-    dest = args.dest or args.out
+    dest = args.dest or args.run
     images = None
     if "samples" in figure_keys:
         data_dir = paths.data_dir or (inputs.meta or {}).get("data_dir")
