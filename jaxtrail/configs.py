@@ -206,6 +206,7 @@ class FusionConfig:
     """The fusion heads: which are fitted, on which inputs, with how many seeds, and each head's options."""
 
     heads: tuple[HeadName, ...] = ("svm", "softmax", "dnn")
+    """Fusion heads to fit."""
     inputs: tuple[InputKind, ...] = ("decision", "feature")
     """Decision: 3+3 probabilities; feature: both vectors."""
     seeds: int = 5
@@ -213,8 +214,11 @@ class FusionConfig:
     out_of_fold_folds: int = 5
     """Location folds of the out-of-fold predictions (Theorem 1's prediction)."""
     svm: SVMConfig = SVMConfig()
+    """The SVM head's options."""
     softmax: SoftmaxConfig = SoftmaxConfig()
+    """The SOFTMAX head's options."""
     dnn: DNNSection = DNNSection()
+    """The DNN head's options."""
 
     def __post_init__(self):
         for name in ("heads", "inputs"):

@@ -17,7 +17,7 @@ def _features_and_config(run: str):
 
     features = contracts.stage_folder(run, "extract")
     config_path = os.path.join(run, "config.json")
-    fusion_cfg = configs.load(config_path).fusion if os.path.isfile(config_path) else configs.FusionConfig()
+    fusion_cfg = (configs.load(config_path) if os.path.isfile(config_path) else configs.RunConfig()).fusion
     return features, fusion_cfg
 
 
@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         from jaxtrail import configs
 
-        features, fusion_cfg = args.features, configs.FusionConfig()
+        features, fusion_cfg = args.features, configs.RunConfig().fusion  # the quick profile's
     if args.seeds < 1:
         raise ValueError(f"--seeds: must be >= 1, got {args.seeds}")
     run_sweep(features, args.out, head=args.head, input_kind=args.input, grid=sweep.parse_grid(args.grid or []),
