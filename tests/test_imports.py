@@ -42,12 +42,33 @@ def is_module(name: str) -> bool:
     return base.with_suffix(".py").is_file() or (base / "__init__.py").is_file()
 
 
+def _dynamic_import(node: ast.Call) -> str | None:
+    """The module an ``importlib.import_module(...)`` / ``import_module(...)`` /
+    ``__import__(...)`` call names: its string, or of an f-string the package its constant
+    head names (``f"jaxtrail.stages.{name}"`` counts as an import of ``jaxtrail.stages``)."""
+    func = node.func
+    called = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", None)
+    if called not in ("import_module", "__import__") or not node.args:
+        return None
+    arg = node.args[0]
+    if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+        return arg.value
+    if isinstance(arg, ast.JoinedStr) and arg.values and isinstance(arg.values[0], ast.Constant):
+        head = str(arg.values[0].value)
+        return head.rstrip(".") if head.endswith(".") else head.rpartition(".")[0] or None
+    return None
+
+
 def imported_modules(source: str, name: str, is_package: bool) -> set[str]:
-    """The ``jaxtrail`` modules that ``source`` (module ``name``) imports."""
+    """The ``jaxtrail`` modules that ``source`` (module ``name``) imports, ``importlib`` calls included."""
     package = name if is_package else name.rpartition(".")[0]
     found = set()
     for node in ast.walk(ast.parse(source)):
-        if isinstance(node, ast.Import):
+        if isinstance(node, ast.Call):
+            dynamic = _dynamic_import(node)
+            if dynamic:
+                found.add(dynamic)
+        elif isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
             if node.level:
@@ -150,15 +171,64 @@ def _under(name: str, prefixes) -> bool:
     return any(name == p or name.startswith(p + ".") for p in prefixes)
 
 
-def test_kernels_stages_pipeline_cli_only_point_down():
+def package_violations(graph: dict[str, set[str]]) -> list[str]:
+    """Every import of ``graph`` (module -> the jaxtrail modules it imports) that breaks
+    :data:`LAYER_RULES`, or a kernel's import of anything in :data:`ABOVE_KERNELS`."""
     problems = []
-    for name, imports in package_imports().items():
+    for name, imports in graph.items():
         if name == "jaxtrail":
             continue  # the package's lazy re-exports
         rules = next((v for k, v in LAYER_RULES.items() if _under(name, (k,))), None)
         forbidden = rules if rules is not None else (() if _under(name, ABOVE_KERNELS) else ABOVE_KERNELS)
         problems += [f"{name} imports {t}" for t in sorted(imports) if _under(t, forbidden)]
+    return problems
+
+
+def test_kernels_stages_pipeline_cli_only_point_down():
+    problems = package_violations(package_imports())
     assert not problems, "\n".join(problems)
+
+
+def test_the_walk_follows_importlib():
+    source = ("import importlib\n"
+              "def f(name):\n"
+              "    importlib.import_module(f'jaxtrail.stages.{name}')\n"
+              "    importlib.import_module('jaxtrail.cli.drive')\n"
+              "    __import__('jaxtrail.report')\n")
+    assert imported_modules(source, "jaxtrail.pipeline", False) == {"jaxtrail.stages", "jaxtrail.cli.drive",
+                                                                   "jaxtrail.report"}
+    # The pipeline's stage table is found: it imports the stages through importlib.
+    assert "jaxtrail.stages" in package_imports()["jaxtrail.pipeline"]
+
+
+# One planted violation per rule: the module, what it imports, and the rule it breaks.
+PLANTED = [
+    ("jaxtrail.configs", "from jaxtrail.stages import fuse"),  # configs is a schema: no stage
+    ("jaxtrail.configs", "from jaxtrail import pipeline"),
+    ("jaxtrail.configs", "import jaxtrail.cli"),
+    ("jaxtrail.configs", "from jaxtrail.report import build"),
+    ("jaxtrail.stages.fuse", "from jaxtrail import pipeline"),  # stages never import the pipeline
+    ("jaxtrail.stages.fuse", "def f():\n    import importlib\n    importlib.import_module('jaxtrail.cli.fuse')"),
+    ("jaxtrail.estimate", "from jaxtrail.pipeline import STAGES"),
+    ("jaxtrail.pipeline", "from jaxtrail.cli import reproduce"),
+    ("jaxtrail.report.build", "from jaxtrail.stages import drive"),
+    ("jaxtrail.report.build", "from jaxtrail import pipeline"),
+    ("jaxtrail.fusion.svm", "from jaxtrail import configs"),  # a kernel imports nothing above kernels
+    ("jaxtrail.world.render", "from jaxtrail.stages import data"),
+    ("jaxtrail.gate", "def f():\n    from jaxtrail.report import write"),
+]
+
+
+@pytest.mark.parametrize("name, source", PLANTED)
+def test_a_planted_violation_is_found(name, source):
+    graph = {name: imported_modules(source, name, False) - {name}}
+    assert package_violations(graph), (name, source, graph)
+
+
+def test_every_rule_has_a_planted_violation():
+    planted = {name for name, _ in PLANTED}
+    assert all(any(_under(n, (rule,)) for n in planted) for rule in LAYER_RULES)
+    assert any(not _under(n, ABOVE_KERNELS) for n in planted)  # the kernels' rule too
 
 
 def find_cycles(edges: dict[str, set[str]]) -> list[list[str]]:
@@ -182,13 +252,20 @@ def find_cycles(edges: dict[str, set[str]]) -> list[list[str]]:
 def test_the_cycle_check_finds_a_cycle():
     assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]
     assert find_cycles({"a": {"b"}, "b": set()}) == []
+    # A submodule importing its package, whose __init__ imports the submodule, is a cycle too.
+    assert find_cycles(cycle_edges({"p": {"p.m"}, "p.m": {"p"}})) == [["p", "p.m", "p"]]
+
+
+def cycle_edges(graph: dict[str, set[str]]) -> dict[str, set[str]]:
+    """The edges the cycle check walks: every import between the package's modules, a
+    submodule's import of its own package included (only the root ``jaxtrail``, whose lazy
+    re-exports name every module, is left out)."""
+    return {n: {t for t in ts if t in graph and t != "jaxtrail"} for n, ts in graph.items() if n != "jaxtrail"}
 
 
 def test_no_import_cycles():
     graph = package_imports()
-    # A package's __init__ re-exporting its submodules is not a cycle with them.
-    edges = {n: {t for t in ts if t in graph and not n.startswith(t + ".")} for n, ts in graph.items()
-             if n != "jaxtrail"}
+    edges = cycle_edges(graph)
     assert sum(len(v) for v in edges.values()) > 50  # the walk sees the package's imports
     cycles = find_cycles(edges)
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
