@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Literal
 
 from jaxtrail import labels
 from jaxtrail.checks import as_image_size
@@ -28,6 +29,8 @@ ALEXNET_MIN_SIDE = 67
 COURSES = ("straight100", "zigzag300", "zigzag500")
 #: Where the closed loop's policy latencies come from (:mod:`jaxtrail.drive.policies`).
 LATENCY_PROFILES = ("measured", "papers")
+#: The sources :func:`jaxtrail.data.build` builds a dataset from (docs/DATA.md).
+DataSource = Literal["synthetic", "folder", "idsia"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,5 +145,5 @@ class TrainConfig:
         )
 
 
-__all__ = ["ALEXNET_MIN_SIDE", "AugmentConfig", "COURSES", "LATENCY_PROFILES", "MODEL_NAMES", "ModelConfig",
+__all__ = ["ALEXNET_MIN_SIDE", "AugmentConfig", "COURSES", "DataSource", "LATENCY_PROFILES", "MODEL_NAMES", "ModelConfig",
            "SMALL_FAMILY", "TrainConfig"]

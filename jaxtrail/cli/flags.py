@@ -6,6 +6,9 @@ profile or of a run's ``config.json``: every section field is a dotted flag
 (``--drive.episodes``), its help text is the field's docstring, and its default is never
 retyped here. The short forms kept from the argparse days (``--episodes``) are spelled out
 per command as a ``{short: dotted}`` map and rewritten before tyro sees the line.
+A command with actions (``jaxtrail data build``) parses through :func:`parse_action`, one
+dataclass per action. An option's check that fails in its dataclass's ``__post_init__`` (a
+config section's too) is a tyro error naming the field (exit code 2).
 """
 
 from __future__ import annotations
@@ -16,6 +19,10 @@ import textwrap
 # Plain help text (no box drawing, no colours), set before anything imports tyro.
 os.environ.setdefault("PYTHON_TYRO_UTF8_BOXES", "False")
 os.environ.setdefault("PYTHON_TYRO_ANSI_CODES", "False")
+
+
+#: The persistent XLA compilation cache of the commands that compile (``--compile-cache``).
+DEFAULT_CACHE = os.path.join(os.path.expanduser("~"), ".cache", "jaxtrail", "xla")
 
 
 def expand(argv: list[str], short_flags: dict[str, str]) -> list[str]:
@@ -44,6 +51,44 @@ def parse(cls, argv: list[str], *, prog: str, description: str, default=None,
                     description=description)
 
 
+def parse_action(actions: dict, argv: list[str], *, prog: str, description: str,
+                 short_flags: dict[str, str] | None = None):
+    """The dataclass instance of the action ``argv`` names (``{name: cls}``; tyro subcommands)."""
+    import tyro
+
+    return tyro.extras.subcommand_cli_from_dict(actions, args=expand(list(argv), short_flags or {}), prog=prog,
+                                                description=description)
+
+
+def run_config(run: str | None):
+    """The config of run folder ``run`` (its ``config.json``), or the quick profile where it has none."""
+    from jaxtrail import configs
+
+    path = os.path.join(run, "config.json") if run else ""
+    return configs.load(path) if path and os.path.isfile(path) else configs.RunConfig()
+
+
+def pre_parse(argv: list[str], name: str, default=None):
+    """The value of option ``name`` on ``argv`` (``--run R`` or ``--run=R``), read before tyro parses the line."""
+    import argparse
+
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument(name, default=default)
+    known, _ = pre.parse_known_args(argv)
+    return getattr(known, name.lstrip("-").replace("-", "_"))
+
+
+def use_compile_cache(directory: str) -> None:
+    """Points JAX's persistent compilation cache at ``directory`` ('' leaves it off)."""
+    if not directory:
+        return
+    import jax
+
+    os.makedirs(directory, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", directory)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
 def passthrough(subparsers, name: str, help: str, main) -> None:
     """Lists command ``name`` in ``jaxtrail --help``; its arguments go to ``main(argv)`` unparsed."""
     import argparse
@@ -53,4 +98,5 @@ def passthrough(subparsers, name: str, help: str, main) -> None:
     parser.set_defaults(func=lambda args: main(args.args))
 
 
-__all__ = ["describe", "expand", "parse", "passthrough"]
+__all__ = ["DEFAULT_CACHE", "describe", "expand", "parse", "parse_action", "passthrough", "pre_parse", "run_config",
+           "use_compile_cache"]

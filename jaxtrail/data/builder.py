@@ -33,6 +33,7 @@ import logging
 import os
 import shutil
 import tempfile
+import typing
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -42,7 +43,7 @@ from etils import epath
 from tensorflow_datasets.core import writer as tfds_writer
 from tensorflow_datasets.proto import tf_example_pb2
 
-from jaxtrail import io
+from jaxtrail import io, specs
 from jaxtrail.labels import CLASS_NAMES, GS, NUM_CLASSES, check_labels
 from jaxtrail.data import folder as folder_layout
 from jaxtrail.data import idsia as idsia_layout
@@ -52,7 +53,7 @@ from jaxtrail.data.tree import SourceTree
 BUILDER_NAME = "paired_trails"
 VERSION = "1.0.0"
 SUMMARY_FILE = "jaxtrail_summary.json"
-SOURCES = ("synthetic", "folder", "idsia")
+SOURCES = typing.get_args(specs.DataSource)
 # Real images are rescaled to the papers' 224x224 unless told otherwise (docs/METHOD.md, per-robot classifiers).
 DEFAULT_REAL_IMAGE_SIZE = (224, 224)
 _WORLD_BATCH = 64

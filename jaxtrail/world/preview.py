@@ -65,3 +65,38 @@ def write_png(path: str, rgb: np.ndarray) -> str:
     if not ok:
         raise ValueError(f"could not encode PNG for {path}")
     return io.write_bytes(path, encoded.tobytes())
+
+
+def write_preview(path: str, n: int, config, *, seed: int = 0, limited_view_fraction: float = 0.25,
+                  pairs_per_location: int = 4, columns: int = 8) -> dict:
+    """Samples ``n`` pairs of world ``config`` and writes their :func:`mosaic` to ``path`` (PNG).
+
+    Args:
+      path: the PNG file to write.
+      n: pairs to draw (>= 1).
+      config: the :class:`jaxtrail.world.WorldConfig` to render.
+      seed: seed of the sampled pairs.
+      limited_view_fraction: share of pairs drawn as limited-view poses.
+      pairs_per_location: pairs sharing one scene.
+      columns: most pairs per row of the mosaic.
+
+    Returns:
+      ``{"path", "n", "image_size", "label_counts" (ML, GS, MR), "limited_view"}``.
+    """
+    import jax
+
+    from jaxtrail.world import config as world_config
+    from jaxtrail.world import pairs as world_pairs
+
+    if n < 1:
+        raise ValueError(f"n: must be >= 1, got {n}")
+    world_config.validate(config)
+    drawn = jax.device_get(world_pairs.sample_pairs(jax.random.PRNGKey(seed), n, config,
+                                                    pairs_per_location=pairs_per_location,
+                                                    limited_view_fraction=limited_view_fraction))
+    image = mosaic(drawn["ground"], drawn["aerial"], drawn["label"], drawn["alpha_deg"], drawn["limited_view"],
+                   columns=min(columns, n))
+    write_png(path, image)
+    return {"path": path, "n": n, "image_size": tuple(config.image_size),
+            "label_counts": np.bincount(drawn["label"], minlength=len(CLASS_NAMES)).tolist(),
+            "limited_view": int(drawn["limited_view"].sum())}
