@@ -1,11 +1,10 @@
 """The ``jaxtrail`` command line: one subcommand per stage.
 
-Each command lives in ``jaxtrail/cli/<name>.py`` and exposes ``register(subparsers)``,
-which adds its parser and sets ``func`` (called with the parsed
-``argparse.Namespace``; its return value is the exit code). A command parses its
-arguments and makes one call into the library. The commands of :data:`TYRO_COMMANDS` parse
-their own arguments through tyro, one flag per config field by its dotted path
-(:mod:`jaxtrail.cli.flags`).
+Each command lives in ``jaxtrail/cli/<name>.py`` and exposes ``main(argv)`` (its return
+value is the exit code) and ``register(subparsers)``, which lists it in ``jaxtrail --help``.
+A command parses its own arguments through tyro, one flag per config field by its dotted
+path (``--fusion.heads``, ``--analysis.eq7-min-count``; :mod:`jaxtrail.cli.flags`), and
+makes one call into the library. :data:`TYRO_COMMANDS` maps each command to its module.
 
 Messages go through :mod:`logging` (logger ``jaxtrail``) to stderr, written through
 tqdm so that they never break a progress bar; ``-q/--quiet`` shows warnings only,
@@ -25,14 +24,14 @@ COMMAND_MODULES = (
     "jaxtrail.cli.world",
     "jaxtrail.cli.data",
     "jaxtrail.cli.train",
+    "jaxtrail.cli.extract",
     "jaxtrail.cli.fuse",
     "jaxtrail.cli.analyze",
     "jaxtrail.cli.sweep",
     "jaxtrail.cli.drive",
 )
-#: Commands that parse their own arguments through tyro, and their modules (each has ``main(argv)``).
-TYRO_COMMANDS = {"reproduce": "jaxtrail.cli.reproduce", "drive": "jaxtrail.cli.drive",
-                 "train": "jaxtrail.cli.train"}
+#: Every command, and its module (each parses its own arguments through tyro in ``main(argv)``).
+TYRO_COMMANDS = {module.rpartition(".")[2]: module for module in COMMAND_MODULES}
 QUIET, VERBOSE = ("-q", "--quiet"), ("-v", "--verbose")
 
 
@@ -88,9 +87,8 @@ def main(argv: list[str] | None = None) -> int:
             module = importlib.import_module(TYRO_COMMANDS[command])
             index = argv.index(command)
             return int(module.main(argv[index + 1:]) or 0)
-        parser = build_parser()
-        args = parser.parse_args(argv)
-        return int(args.func(args) or 0)
+        build_parser().parse_args(argv)  # --help, --version, or an error naming the commands
+        return 2
     except (ValueError, FileNotFoundError, FileExistsError) as err:
         print(f"jaxtrail{' ' + command if command else ''}: error: {err}", file=sys.stderr)
         return 2

@@ -14,7 +14,8 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import textwrap
+
+from jaxtrail.cli import flags
 
 #: Short flags kept for the common settings, and the config field each one sets.
 SHORT_FLAGS = {
@@ -34,32 +35,19 @@ ESTIMATE_FLAGS = {
                         "train split's size and print its images per second and the projected time of all epochs",
 }
 
-DESCRIPTION = "\n\n".join([
-    "Runs every stage of the papers' experiments (data, classifiers, extraction, fusion heads, latency, "
+DESCRIPTION = flags.describe(
+    "Runs every stage of the papers' experiments (data, classifiers, extraction, threshold, fusion heads, latency, "
     "surface and theorems, report), each cached under OUT and skipped when nothing it depends on changed, "
     "and writes OUT/config.json, OUT/REPORT.md, OUT/results.json and OUT/figures/.",
     "--config NAME|FILE picks the defaults: a profile (quick: CPU minutes; paper: the papers' sizes, a GPU; "
     "paper-smoke: the paper profile on a few locations, one epoch, CPU minutes) or a run's config.json, to run "
     "it again. Every field below overrides them.",
     " ".join(f"{flag}: {what}." for flag, what in ESTIMATE_FLAGS.items()),
-    "Short forms: " + ", ".join(f"{k} = {v}" for k, v in SHORT_FLAGS.items()) + ".",
-])
-
-
-def _expand(argv: list[str]) -> list[str]:
-    out = []
-    for arg in argv:
-        name, eq, value = arg.partition("=")
-        out.append(SHORT_FLAGS.get(name, name) + eq + value if name in SHORT_FLAGS else arg)
-    return out
+    short_flags=SHORT_FLAGS)
 
 
 def parse(argv: list[str]):
     """The :class:`jaxtrail.configs.RunConfig` of a ``jaxtrail reproduce`` command line."""
-    os.environ.setdefault("PYTHON_TYRO_UTF8_BOXES", "False")  # plain help text
-    os.environ.setdefault("PYTHON_TYRO_ANSI_CODES", "False")
-    import tyro
-
     from jaxtrail import configs
 
     pre = argparse.ArgumentParser(add_help=False)
@@ -72,10 +60,8 @@ def parse(argv: list[str]):
     else:
         raise ValueError(f"--config: {known.config!r} is neither a profile ({', '.join(configs.PROFILES)}) "
                          "nor a config.json")
-    description = "\n\n".join(textwrap.fill(part, 80) for part in DESCRIPTION.split("\n\n"))
-    description += f"\n\nDefaults shown: --config {known.config}."
-    return tyro.cli(configs.RunConfig, default=base, args=_expand(rest), prog="jaxtrail reproduce",
-                    description=description)
+    return flags.parse(configs.RunConfig, rest, prog="jaxtrail reproduce", default=base, short_flags=SHORT_FLAGS,
+                       description=DESCRIPTION + f"\n\nDefaults shown: --config {known.config}.")
 
 
 def main(argv: list[str]) -> int:
@@ -99,10 +85,7 @@ def main(argv: list[str]) -> int:
 
 def register(subparsers) -> None:
     """Lists the command in ``jaxtrail --help`` (its arguments are parsed by :func:`parse`)."""
-    parser = subparsers.add_parser("reproduce", add_help=False, help="run every stage and write the report",
-                                   description=DESCRIPTION)
-    parser.add_argument("args", nargs=argparse.REMAINDER)
-    parser.set_defaults(func=lambda args: main(args.args))
+    flags.passthrough(subparsers, "reproduce", "run every stage and write the report", main)
 
 
 __all__ = ["ESTIMATE_FLAGS", "SHORT_FLAGS", "main", "parse", "register"]
