@@ -8,6 +8,7 @@ batch_size)`` yielding dicts of NumPy arrays, and ``split_size``.
 from __future__ import annotations
 
 import hashlib
+import json
 import sys
 import types
 from pathlib import Path
@@ -116,17 +117,115 @@ def make_folder_tree(root: Path, layout=None) -> Path:
     return root
 
 
-def run_data_command(argv: list[str]) -> int:
-    """Parses with only the data command registered (other stages are not needed)."""
-    import argparse
+# Frame names in both styles, deliberately out of string order.
+FRAMES = {"lc": ["frame10", "frame9", "frame100"], "sc": ["00000002", "00000010", "00000001"],
+          "rc": ["frame2", "frame1"]}
 
+
+def make_idsia_tree(root: Path, runs=("001", "002", "003")) -> Path:
+    """Each frame's grey value encodes (run, camera, frame number) so order is checkable."""
+    for r, run in enumerate(runs):
+        for c, (camera, names) in enumerate(FRAMES.items()):
+            for name in names:
+                number = int("".join(ch for ch in name if ch.isdigit()))
+                value = 40 * r + 12 * c + {1: 0, 2: 1, 9: 2, 10: 3, 100: 4}[number]
+                write_image(root / run / "videos" / camera / "clip_a" / name, value, (24, 32), ".png")
+    return root
+
+
+def run_data_command(argv: list[str]) -> int:
+    """Runs a ``jaxtrail data ...`` line through the data command alone (its errors raised, not reported)."""
     from jaxtrail.cli import data as data_command
 
-    parser = argparse.ArgumentParser(prog="jaxtrail")
-    subparsers = parser.add_subparsers(dest="command", required=True)
-    data_command.register(subparsers)
-    args = parser.parse_args(argv)
-    return args.func(args)
+    assert argv[0] == "data", argv
+    return data_command.main(argv[1:])
+
+
+def write_predictions(folder: Path) -> dict:
+    """A fusion stage's PRED_DIR (test.npz, manifest.json) of two combos, 90 pairs; returns test.npz's arrays."""
+    rng = np.random.default_rng(5)
+    n = 90
+    label = rng.integers(0, 3, n).astype(np.int32)
+    limited_view = np.arange(n) >= 60
+    location = np.where(limited_view, 100 + (np.arange(n) % 3), 7).astype(np.int32)
+    ground_probs = rng.dirichlet(np.ones(3), n).astype(np.float32)
+    arrays = dict(
+        label=label, location=location, limited_view=limited_view, ground_probs=ground_probs,
+        aerial_probs=rng.dirichlet(np.ones(3), n).astype(np.float32),
+        ground_confidence=ground_probs.max(1), index=np.arange(n, dtype=np.int32),
+        pred__svm_decision=np.where(rng.random((2, n)) < 0.9, label, 0).astype(np.int32),
+        scores__svm_decision=rng.random((2, n, 3)).astype(np.float32),
+        pred__dnn_feature=np.where(rng.random((3, n)) < 0.8, label, 1).astype(np.int32),
+        scores__dnn_feature=rng.random((3, n, 3)).astype(np.float32),
+    )
+    folder.mkdir(parents=True, exist_ok=True)
+    np.savez(folder / "test.npz", **arrays)
+    manifest = {"combos": [{"name": "svm_decision", "head": "svm", "input": "decision", "seeds": 2},
+                           {"name": "dnn_feature", "head": "dnn", "input": "feature", "seeds": 3}],
+                "features_dir": "unused"}
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    return arrays
+
+
+# ----------------------------------------------------------------------------- features for the fusion heads
+#
+# Built with contradicting labels: in fusion.npz and test.npz the label is the class both robots see,
+# in train.npz the next class, (seen + 1) % 3; whichever split the heads fitted shows in the test
+# predictions.
+
+WIDTH = 4  # feature-vector width (unused by --inputs decision, but part of the contract)
+
+
+def make_split(seed, n, *, shift):
+    """A features split (docs/CONTRACTS.md keys) whose label is ``(seen class + shift) % 3``."""
+    rng = np.random.default_rng(seed)
+    seen = rng.integers(0, 3, n)
+
+    def probs():
+        logits = 3.0 * np.eye(3)[seen] + 0.5 * rng.standard_normal((n, 3))
+        p = np.exp(logits)
+        return (p / p.sum(1, keepdims=True)).astype(np.float32)
+
+    ground, aerial = probs(), probs()
+    split = {
+        "ground_probs": ground,
+        "aerial_probs": aerial,
+        "ground_confidence": ground.max(1),
+        "ground_features": rng.random((n, WIDTH), dtype=np.float32),
+        "aerial_features": rng.random((n, WIDTH), dtype=np.float32),
+        "label": ((seen + shift) % 3).astype(np.int32),
+        "location": (np.arange(n) // 10).astype(np.int32),
+        "limited_view": np.zeros(n, bool),
+        "index": np.arange(n, dtype=np.int32) + 1000 * seed,
+    }
+    from jaxtrail import contracts
+
+    assert set(split) == set(contracts.FEATURE_KEYS)
+    return split, seen
+
+
+def write_shifted_features(root: Path):
+    """FEATURES_DIR ``root`` with train (shifted labels: the next class), fusion and test (the class
+    both robots see), from :func:`make_split`; returns ``(root, test split, seen classes of test)``."""
+    root.mkdir(parents=True, exist_ok=True)
+    np.savez(root / "train.npz", **make_split(1, 150, shift=1)[0])
+    np.savez(root / "fusion.npz", **make_split(2, 120, shift=0)[0])
+    test, seen = make_split(3, 90, shift=0)
+    np.savez(root / "test.npz", **test)
+    return root, test, seen
+
+
+def read_outputs(out):
+    """A PRED_DIR's manifest and test.npz arrays."""
+    manifest = json.loads((out / "manifest.json").read_text())
+    with np.load(out / "test.npz", allow_pickle=False) as pred:
+        arrays = {k: pred[k] for k in pred.files}
+    return manifest, arrays
+
+
+def agreement(pred, expected):
+    """The share of ``pred`` [S, N] equal to ``expected`` [N]."""
+    return float(np.mean(pred == expected[None, :]))
 
 
 def decision_data(seed, n, noise=1.6, views=2):
@@ -139,6 +238,84 @@ def decision_data(seed, n, noise=1.6, views=2):
         probs = np.exp(logits)
         out.append((probs / probs.sum(1, keepdims=True)).astype(np.float32))
     return tuple(out), labels
+
+
+def features_split(seed, n, width=5):
+    """A features split (docs/CONTRACTS.md keys) of :func:`decision_data`'s views, ``width`` feature values each."""
+    (ground, aerial), labels = decision_data(seed, n)
+    rng = np.random.default_rng(seed)
+    return {
+        "ground_probs": ground, "aerial_probs": aerial, "ground_confidence": ground.max(1),
+        "ground_features": rng.random((n, width), dtype=np.float32),
+        "aerial_features": rng.random((n, width), dtype=np.float32),
+        "label": labels, "location": np.arange(n, dtype=np.int32) // 10,
+        "limited_view": np.zeros(n, bool), "index": np.arange(n, dtype=np.int32),
+    }
+
+
+# ----------------------------------------------------------------------------- tiny classifier runs
+#
+# Random 16x16 pairs and two one-epoch tiny classifiers (the extraction's and the train and
+# extract commands' tests).
+
+TINY_SIZE = 16
+
+
+def image_pairs(n, seed):
+    """``n`` random pairs of TINY_SIZE images with labels, locations and limited-view flags."""
+    rng = np.random.default_rng(seed)
+    label = rng.integers(0, 3, n).astype(np.int32)
+    return {
+        "ground": rng.integers(0, 256, (n, TINY_SIZE, TINY_SIZE, 3)).astype(np.uint8),
+        "aerial": rng.integers(0, 256, (n, TINY_SIZE, TINY_SIZE, 3)).astype(np.uint8),
+        "label": label,
+        "location": (np.arange(n) // 5).astype(np.int32),
+        "limited_view": (np.arange(n) % 4 == 0) & (label != 1),
+        "alpha_deg": np.zeros(n, np.float32),
+    }
+
+
+def as_source(arrays):
+    """An in-memory random-access source following docs/CONTRACTS.md."""
+    n = len(arrays["label"])
+    return [{k: v[i] for k, v in arrays.items()} for i in range(n)]
+
+
+def tiny_train_config():
+    """One epoch of the tiny CNN at TINY_SIZE, batch 16, no augmentation."""
+    from jaxtrail import augment, models, train
+
+    return train.TrainConfig(models.ModelConfig("tiny", image_size=(TINY_SIZE, TINY_SIZE)), epochs=1, batch_size=16,
+                             augment=augment.NO_AUGMENT)
+
+
+def train_tiny_runs(root: Path) -> tuple[str, str]:
+    """A ground and an aerial run folder under ``root``, each trained on the same 32 pairs."""
+    from jaxtrail import train
+
+    data = image_pairs(32, 0)
+    for view in ("ground", "aerial"):
+        train.fit(tiny_train_config(), train.view_data(data, view), str(root / view), seed=1, view=view,
+                  progress=False)
+    return str(root / "ground"), str(root / "aerial")
+
+
+def install_fake_data(monkeypatch, splits: dict) -> types.ModuleType:
+    """Replaces ``jaxtrail.data`` by a module whose ``load`` serves ``splits`` (name -> arrays) from memory."""
+    import jaxtrail
+
+    def load(data_dir, split):
+        if split not in splits:
+            raise ValueError(f"{data_dir}: no split {split!r}")
+        return as_source(splits[split])
+
+    fake = types.ModuleType("jaxtrail.data")
+    fake.load = load
+    fake.load_arrays = lambda data_dir, split: splits[split]
+    monkeypatch.setitem(sys.modules, "jaxtrail.data", fake)
+    # `from jaxtrail import data` reads the package attribute once jaxtrail.data was imported.
+    monkeypatch.setattr(jaxtrail, "data", fake, raising=False)
+    return fake
 
 
 # ----------------------------------------------------------------------------- renders across machines

@@ -216,10 +216,7 @@ def test_symlink_out_of_the_source_folder_is_refused_unless_allowed(tmp_path, tr
     shutil.move(tree / "test" / "lake", tmp_path / "lake")
     (tree / "test" / "lake").symlink_to(tmp_path / "lake")
     _expect_error(tmp_path / "x", tree, r"test.lake: symlink leaves the source folder")
-    from helpers import run_data_command as _run
-
-    assert _run(["data", "build", "--source", "folder", "--manual-dir", str(tree), "--data-dir",
-                 str(tmp_path / "cli"), "--image-size", "4", "4", "--follow-external-links"]) == 0
+    # Through the command line: tests/cli/test_cli_data.py.
 
 
 def test_dangling_symlink_is_named_and_links_inside_are_read(tmp_path, tree):
@@ -277,17 +274,12 @@ def test_png_with_a_corrupt_chunk_is_named(tmp_path, tree):
     assert "after the IEND" in images.check_image_bytes(png + b"junk", ".png")
 
 
-def test_stray_files_are_skipped_and_counted(tmp_path, tree, capsys):
+def test_stray_files_are_skipped_and_counted(tmp_path, tree):
     strays = ["train/park/ground/Thumbs.db", "train/park/aerial/desktop.ini", "train/park/.DS_Store",
               "test/lake/ground/._c1.jpg", "train/.hidden-notes", ".DS_Store"]
     for name in strays:
         (tree / name).write_bytes(b"\x00junk")
-    from helpers import run_data_command as _run
-
-    assert _run(["data", "build", "--source", "folder", "--manual-dir", str(tree),
-                 "--data-dir", str(tmp_path / "dd"), "--image-size", "4", "4"]) == 0
-    out = capsys.readouterr().out
-    assert "skipped 6 stray file(s)" in out and "Thumbs.db" in out
+    data.build("folder", tmp_path / "dd", manual_dir=tree, image_size=(4, 4))  # the CLI's report: tests/cli
     summary = data.info(tmp_path / "dd")
     assert summary["skipped_files"] == 6
     assert sorted(summary["skipped_examples"]) == sorted(strays)

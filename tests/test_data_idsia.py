@@ -11,22 +11,7 @@ import pytest
 import jaxtrail.data as data
 from jaxtrail.data import idsia
 from jaxtrail.labels import GS, ML, MR
-from helpers import tree_digest, write_image
-
-# Frame names in both styles, deliberately out of string order.
-FRAMES = {"lc": ["frame10", "frame9", "frame100"], "sc": ["00000002", "00000010", "00000001"],
-          "rc": ["frame2", "frame1"]}
-
-
-def make_idsia_tree(root: Path, runs=("001", "002", "003")) -> Path:
-    """Each frame's grey value encodes (run, camera, frame number) so order is checkable."""
-    for r, run in enumerate(runs):
-        for c, (camera, names) in enumerate(FRAMES.items()):
-            for name in names:
-                number = int("".join(ch for ch in name if ch.isdigit()))
-                value = 40 * r + 12 * c + {1: 0, 2: 1, 9: 2, 10: 3, 100: 4}[number]
-                write_image(root / run / "videos" / camera / "clip_a" / name, value, (24, 32), ".png")
-    return root
+from helpers import make_idsia_tree, tree_digest, write_image
 
 
 def test_idsia_labels_order_and_split(tmp_path):
@@ -108,10 +93,7 @@ def test_a_class_missing_in_every_run_is_named_unless_allowed(tmp_path):
                                          r"allow_missing_classes=True \(--allow-missing-classes\)"):
         data.build("idsia", tmp_path / "dd", manual_dir=root, image_size=(8, 8))
     assert data.find_datasets(tmp_path / "dd") == {}
-    from helpers import run_data_command as _run
-
-    assert _run(["data", "build", "--source", "idsia", "--manual-dir", str(root), "--data-dir",
-                 str(tmp_path / "dd"), "--image-size", "8", "8", "--allow-missing-classes"]) == 0
+    data.build("idsia", tmp_path / "dd", manual_dir=root, image_size=(8, 8), allow_missing_classes=True)
     summary = data.info(tmp_path / "dd")
     assert summary["allow_missing_classes"] is True
     assert summary["splits"]["train"]["label_counts"] == {"ML": 0, "GS": 6, "MR": 6}

@@ -6,7 +6,6 @@ import itertools
 import pytest
 
 from jaxtrail import configs, estimate, paper, train
-from jaxtrail.cli import reproduce
 
 
 def _check_consistent(est: estimate.Estimate, cfg: configs.RunConfig):
@@ -84,18 +83,3 @@ def test_time_epoch_trains_one_epoch_through_fit(tmp_path, monkeypatch):
     assert epoch["projected_seconds"] == pytest.approx(tiny.epochs * epoch["seconds"])
     assert "images/s" in estimate.format_epoch(epoch)
     assert not list(tmp_path.iterdir())  # the throwaway run is gone
-
-
-def test_the_command_line_estimates_instead_of_running(monkeypatch, capsys):
-    seen = {}
-
-    def fake(cfg, **_):
-        seen["cfg"] = cfg
-        return "EST"
-
-    monkeypatch.setattr(estimate, "estimate", fake)
-    monkeypatch.setattr(estimate, "format_estimate", lambda est: f"formatted {est}")
-    monkeypatch.setattr("jaxtrail.pipeline.reproduce", lambda cfg: pytest.fail("--estimate must not run the stages"))
-    assert reproduce.main(["--config", "paper", "--estimate", "--classifier.train.epochs", "3"]) == 0
-    assert seen["cfg"] == configs.replace(configs.paper_profile(), {"classifier.train.epochs": 3})
-    assert "formatted EST" in capsys.readouterr().out

@@ -1,6 +1,5 @@
 """Sweeps: every member equals its separate fit, hparams are traced, non-convergence is named."""
 
-import json
 import logging
 import os
 import subprocess
@@ -15,7 +14,7 @@ import numpy as np
 import pytest
 
 from helpers import decision_data
-from jaxtrail import cli, fusion, surface, sweep
+from jaxtrail import fusion, surface, sweep
 from jaxtrail.fusion import dnn
 
 TRAIN, TEST = decision_data(0, 150), decision_data(1, 90)
@@ -107,28 +106,6 @@ def test_bad_arguments_are_named():
     for bad in (["C"], ["C=a,b"], ["C=1", "C=2"], ["=1"]):
         with pytest.raises(ValueError, match="--grid"):
             sweep.parse_grid(bad)
-
-
-def test_sweep_command_writes_its_files(tmp_path):
-    features = tmp_path / "features"
-    features.mkdir()
-    for split, (views, labels) in (("fusion", TRAIN), ("test", TEST)):
-        n = labels.shape[0]
-        np.savez(features / f"{split}.npz", ground_probs=views[0], aerial_probs=views[1],
-                 ground_confidence=views[0].max(1), ground_features=views[0], aerial_features=views[1],
-                 label=labels, location=np.arange(n, dtype=np.int32) // 10, limited_view=np.arange(n) >= n - 20,
-                 index=np.arange(n, dtype=np.int32))
-    out = tmp_path / "sweep"
-    assert cli.main(["sweep", "--features", str(features), "--head", "softmax", "--input", "decision",
-                     "--grid", "l2=1e-4,1e-2", "--seeds", "2", "--out", str(out)]) == 0
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["members"] == 4 and [p["l2"] for p in summary["points"]] == [1e-4, 1e-2]
-    assert (out / "sweep.png").read_bytes()[:4] == b"\x89PNG"
-    header, *rows = (out / "sweep.csv").read_text().splitlines()
-    assert header.startswith("member,seed,l2,") and len(rows) == 4 * 101 * 3  # 2 limited-view locations
-    assert "| l2 |" in (out / "SWEEP.md").read_text()
-    assert cli.main(["sweep", "--features", str(features), "--head", "svm", "--input", "decision",
-                     "--grid", "nonsense", "--out", str(out)]) == 2
 
 
 SHARDED_SWEEP = textwrap.dedent(
