@@ -1,11 +1,28 @@
-"""Each tyro command's ``--help`` shows every field's own docstring (jaxtrail.cli.flags)."""
+"""Every command's ``--help`` shows each of its fields with the field's own docstring (jaxtrail.cli.flags)."""
 
 import dataclasses
 import re
+import typing
 
 import pytest
 
 from jaxtrail import cli, configs, specs, world
+from jaxtrail.cli import analyze, data, drive, extract, fuse, reproduce, sweep, train
+from jaxtrail.cli import world as world_command
+
+#: Each command line (a command, or a command and its action) and the dataclass its options are.
+COMMANDS = {
+    ("reproduce",): configs.RunConfig,
+    ("world", "preview"): world_command.PreviewArgs,
+    ("data", "build"): data.BuildArgs,
+    ("data", "info"): data.InfoArgs,
+    ("train",): train.TrainArgs,
+    ("extract",): extract.ExtractArgs,
+    ("fuse",): fuse.FuseArgs,
+    ("analyze",): analyze.AnalyzeArgs,
+    ("sweep",): sweep.SweepArgs,
+    ("drive",): drive.DriveArgs,
+}
 
 
 def _help(capsys, argv) -> str:
@@ -16,13 +33,14 @@ def _help(capsys, argv) -> str:
 
 
 def _entries(text: str) -> dict[str, str]:
-    """``{flag: help}`` of a tyro help text (a flag line, then its indented help lines)."""
+    """``{flag: help}`` of a tyro help text: a flag line (its metavar, and its help where the
+    help fits beside it), then its indented help lines."""
     entries, flag = {}, None
     for line in text.splitlines():
-        match = re.match(r"^\s{2}(--[\w.-]+)", line)
+        match = re.match(r"^\s{2}(--[\w.-]+)(.*)$", line)
         if match:
             flag = match.group(1)
-            entries[flag] = ""
+            entries[flag] = match.group(2)
         elif flag and line.startswith(" " * 8) and line.strip():
             entries[flag] += " " + line.strip()
         else:
@@ -58,6 +76,36 @@ def test_help_shows_each_fields_docstring(capsys, argv, fields):
     entries = _entries(_help(capsys, argv))
     for flag, (cls, name) in fields.items():
         assert flag in entries, flag
+        assert " ".join(_first_line(cls, name).split()) in entries[flag], (flag, entries[flag])
+
+
+def _flags(cls, prefix="") -> dict[str, tuple[type, str]]:
+    """``{flag: (class, field)}`` of every leaf field of dataclass ``cls``, nested sections by dotted path."""
+    hints = typing.get_type_hints(cls)
+    out = {}
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            out.update(_flags(hints[f.name], f"{prefix}{f.name}."))
+        else:
+            out["--" + prefix + f.name.replace("_", "-")] = (cls, f.name)
+    return out
+
+
+def test_every_command_is_checked():
+    commands = {line[0] for line in COMMANDS}
+    assert commands == set(cli.TYRO_COMMANDS)
+    for name, module in (("data", data), ("world", world_command)):
+        assert {line[1] for line in COMMANDS if line[0] == name} == set(module.ACTIONS)
+    assert reproduce.SHORT_FLAGS  # the module is the reproduce command's
+
+
+@pytest.mark.parametrize("argv", list(COMMANDS), ids=" ".join)
+def test_every_field_is_listed_with_its_own_docstring(capsys, argv):
+    entries = _entries(_help(capsys, list(argv)))
+    flags = _flags(COMMANDS[argv])
+    assert flags
+    for flag, (cls, name) in flags.items():
+        assert flag in entries, (flag, sorted(entries))
         assert " ".join(_first_line(cls, name).split()) in entries[flag], (flag, entries[flag])
 
 
