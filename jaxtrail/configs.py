@@ -103,19 +103,19 @@ class ClassifierConfig:
 class SVMConfig:
     """The RBF SVM head (docs/METHOD.md, the fusion heads)."""
 
-    C: float = paper.SVM_HPARAMS["C"]
+    C: float = specs.SVM_DEFAULTS["C"]
     """Box constraint."""
-    gamma: float = paper.SVM_HPARAMS["gamma"]
+    gamma: float = specs.SVM_DEFAULTS["gamma"]
     """RBF width."""
-    tol: float = 1e-3
+    tol: float = specs.SVM_DEFAULTS["tol"]
     """Stop when the largest KKT violation is below this."""
-    max_iter: int = 1_000_000
+    max_iter: int = specs.SVM_DEFAULTS["max_iter"]
     """SMO steps allowed per binary problem and round."""
-    refreshes: int = 3
+    refreshes: int = specs.SVM_DEFAULTS["refreshes"]
     """Exact-gradient restarts after the first SMO run."""
-    kernel: Literal["auto", "precomputed", "columns"] = "auto"
+    kernel: Literal["auto", "precomputed", "columns"] = specs.SVM_STATIC_DEFAULTS["kernel"]
     """Kernel matrix held or computed per step."""
-    shrinking: bool = True
+    shrinking: bool = specs.SVM_STATIC_DEFAULTS["shrinking"]
     """Libsvm-style shrinking of bound variables."""
 
     def head(self):
@@ -136,13 +136,13 @@ class SVMConfig:
 class SoftmaxConfig:
     """The SOFTMAX head: multinomial logistic regression fitted by Newton (decision inputs) or L-BFGS."""
 
-    l2: float = 1e-4
+    l2: float = specs.SOFTMAX_DEFAULTS["l2"]
     """Weight penalty lambda of lambda/2 |W|^2."""
-    max_steps: int = 500
+    max_steps: int = specs.SOFTMAX_DEFAULTS["max_steps"]
     """Solver iterations allowed (Newton or L-BFGS)."""
-    tol: float = 1e-5
+    tol: float = specs.SOFTMAX_DEFAULTS["tol"]
     """Stop when the gradient norm is below this."""
-    init_scale: float = 0.01
+    init_scale: float = specs.SOFTMAX_DEFAULTS["init_scale"]
     """Std of the random initial weights."""
 
     def head(self):
@@ -163,23 +163,23 @@ class SoftmaxConfig:
 class DNNSection:
     """The four-layer DNN head: its hyperparameters and its static shape and loop choices."""
 
-    learning_rate: float = paper.DNN_HPARAMS["learning_rate"]
+    learning_rate: float = specs.DNN_DEFAULTS["learning_rate"]
     """SGD step size."""
-    l2: float = paper.DNN_HPARAMS["lambda"]
+    l2: float = specs.DNN_DEFAULTS["l2"]
     """Lambda of the weight penalty."""
-    tol: float = paper.DNN_HPARAMS["tol"]
+    tol: float = specs.DNN_DEFAULTS["tol"]
     """Early stop when the training error changes less than this."""
-    transform_units: int = 256
+    transform_units: int = specs.DNN_STATIC_DEFAULTS["transform_units"]
     """Units of each view's transformation layer."""
-    fusion_units: int = 256
+    fusion_units: int = specs.DNN_STATIC_DEFAULTS["fusion_units"]
     """Units of the fusion layer."""
-    max_epochs: int = 300
+    max_epochs: int = specs.DNN_STATIC_DEFAULTS["max_epochs"]
     """Epochs allowed."""
-    window: int = 10
+    window: int = specs.DNN_STATIC_DEFAULTS["window"]
     """Epochs over which the change of the error is measured."""
-    batch_size: int = 128
+    batch_size: int = specs.DNN_STATIC_DEFAULTS["batch_size"]
     """SGD mini-batch size (clipped to n)."""
-    standardize: bool = True
+    standardize: bool = specs.DNN_STATIC_DEFAULTS["standardize"]
     """Standardise inputs with the training statistics."""
 
     def config(self):

@@ -4,8 +4,10 @@
 :class:`TrainConfig` (epochs, batch, both of those) shape the compiled programs of
 :mod:`jaxtrail.models`, :mod:`jaxtrail.augment` and :mod:`jaxtrail.train`, which re-export
 them; the run config (:mod:`jaxtrail.configs`) nests them as sections. They live here, with
-the names the drive stage's config checks (:data:`COURSES`, :data:`LATENCY_PROFILES`), so
-that reading or parsing a config imports no kernel (no JAX, Flax or Optax).
+the names the drive stage's config checks (:data:`COURSES`, :data:`LATENCY_PROFILES`), the
+dataset sources (:data:`DataSource`) and the fusion heads' defaults (:data:`SVM_DEFAULTS`,
+...; the heads and the config's head sections both read them), so that reading or parsing a
+config imports no kernel (no JAX, Flax or Optax).
 
 Each field's docstring is its help text on the command line.
 """
@@ -16,7 +18,7 @@ import dataclasses
 import math
 from typing import Literal
 
-from jaxtrail import labels
+from jaxtrail import labels, paper
 from jaxtrail.checks import as_image_size
 
 #: The classifiers :mod:`jaxtrail.models` builds.
@@ -31,6 +33,24 @@ COURSES = ("straight100", "zigzag300", "zigzag500")
 LATENCY_PROFILES = ("measured", "papers")
 #: The sources :func:`jaxtrail.data.build` builds a dataset from (docs/DATA.md).
 DataSource = Literal["synthetic", "folder", "idsia"]
+
+# The fusion heads' defaults, one home for each number: :mod:`jaxtrail.fusion.svm`,
+# :mod:`~jaxtrail.fusion.softmax` and :mod:`~jaxtrail.fusion.dnn` (their ``DEFAULTS``, their
+# static options) and the config's head sections (:mod:`jaxtrail.configs`) read them here.
+#: The SVM's hyperparameters: the papers' C = 5e3 and gamma = 0.005 (docs/METHOD.md, the
+#: fusion heads), libsvm's tol, the SMO step cap and the exact-gradient restarts.
+SVM_DEFAULTS = {"C": paper.SVM_HPARAMS["C"], "gamma": paper.SVM_HPARAMS["gamma"], "tol": 1e-3,
+                "max_iter": 1_000_000, "refreshes": 3}
+#: The SVM's static options: the kernel matrix held or computed per step, libsvm-style shrinking.
+SVM_STATIC_DEFAULTS = {"kernel": "auto", "shrinking": True}
+#: SOFTMAX's hyperparameters (ours; the papers give none).
+SOFTMAX_DEFAULTS = {"l2": 1e-4, "max_steps": 500, "tol": 1e-5, "init_scale": 0.01}
+#: The DNN's hyperparameters (SF-Cooper's: docs/METHOD.md, the fusion heads).
+DNN_DEFAULTS = {"learning_rate": paper.DNN_HPARAMS["learning_rate"], "l2": paper.DNN_HPARAMS["lambda"],
+                "tol": paper.DNN_HPARAMS["tol"]}
+#: The DNN's static shape and loop choices (:class:`jaxtrail.fusion.dnn.DNNConfig`).
+DNN_STATIC_DEFAULTS = {"transform_units": 256, "fusion_units": 256, "max_epochs": 300, "window": 10,
+                       "batch_size": 128, "standardize": True}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -145,5 +165,6 @@ class TrainConfig:
         )
 
 
-__all__ = ["ALEXNET_MIN_SIDE", "AugmentConfig", "COURSES", "DataSource", "LATENCY_PROFILES", "MODEL_NAMES", "ModelConfig",
+__all__ = ["ALEXNET_MIN_SIDE", "AugmentConfig", "COURSES", "DNN_DEFAULTS", "DNN_STATIC_DEFAULTS", "DataSource",
+           "LATENCY_PROFILES", "SOFTMAX_DEFAULTS", "SVM_DEFAULTS", "SVM_STATIC_DEFAULTS", "MODEL_NAMES", "ModelConfig",
            "SMALL_FAMILY", "TrainConfig"]

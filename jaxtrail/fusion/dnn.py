@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from jaxtrail import paper
+from jaxtrail import specs
 from jaxtrail.fusion._common import check_inputs, check_views, first_argmax, one_hot
 from jaxtrail.fusion.head import Convergence, Head, make_head
 from jaxtrail.labels import NUM_CLASSES
@@ -65,12 +65,12 @@ class DNNConfig:
       standardize: standardise every input feature with the training statistics.
     """
 
-    transform_units: int = 256
-    fusion_units: int = 256
-    max_epochs: int = 300
-    window: int = 10
-    batch_size: int = 128
-    standardize: bool = True
+    transform_units: int = specs.DNN_STATIC_DEFAULTS["transform_units"]
+    fusion_units: int = specs.DNN_STATIC_DEFAULTS["fusion_units"]
+    max_epochs: int = specs.DNN_STATIC_DEFAULTS["max_epochs"]
+    window: int = specs.DNN_STATIC_DEFAULTS["window"]
+    batch_size: int = specs.DNN_STATIC_DEFAULTS["batch_size"]
+    standardize: bool = specs.DNN_STATIC_DEFAULTS["standardize"]
 
     def __post_init__(self):
         for name in ("transform_units", "fusion_units", "max_epochs", "window", "batch_size"):
@@ -129,9 +129,9 @@ class DNNInfo(NamedTuple):
     stopped_early: jax.Array
 
 
-#: :class:`DNNHParams`' defaults as plain numbers (SF-Cooper's: docs/METHOD.md, the fusion heads).
-DEFAULTS = {"learning_rate": paper.DNN_HPARAMS["learning_rate"], "l2": paper.DNN_HPARAMS["lambda"],
-            "tol": paper.DNN_HPARAMS["tol"]}
+#: :class:`DNNHParams`' defaults as plain numbers (SF-Cooper's: docs/METHOD.md, the fusion heads;
+#: their one home: :data:`jaxtrail.specs.DNN_DEFAULTS`).
+DEFAULTS = specs.DNN_DEFAULTS
 
 
 def default_hparams() -> DNNHParams:

@@ -49,6 +49,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jaxtrail import specs
 from jaxtrail.fusion._common import check_inputs, check_views, first_argmax, join_views, one_hot
 from jaxtrail.fusion.head import Convergence, Head, make_head
 from jaxtrail.labels import NUM_CLASSES
@@ -95,8 +96,9 @@ SOLVERS = ("auto", "newton", "lbfgs")
 #: (measured crossover, docs/PERF.md, SOFTMAX).
 NEWTON_MAX_WIDTH = 64
 
-#: :class:`SoftmaxHParams`' defaults as plain numbers (ours; the papers give none).
-DEFAULTS = {"l2": 1e-4, "max_steps": 500, "tol": 1e-5, "init_scale": 0.01}
+#: :class:`SoftmaxHParams`' defaults as plain numbers (ours; the papers give none; their one
+#: home: :data:`jaxtrail.specs.SOFTMAX_DEFAULTS`).
+DEFAULTS = specs.SOFTMAX_DEFAULTS
 
 
 def default_hparams() -> SoftmaxHParams:

@@ -51,7 +51,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxtrail import paper
+from jaxtrail import specs
 from jaxtrail.fusion._common import (
     check_inputs,
     check_views,
@@ -137,8 +137,8 @@ class SVMInfo(NamedTuple):
 
 
 #: :class:`SVMHParams`' defaults as plain numbers: the papers' C = 5e3 and gamma = 0.005
-#: (docs/METHOD.md, the fusion heads), libsvm's tol (one home: ``jaxtrail.configs`` reads them).
-DEFAULTS = {"C": paper.SVM_HPARAMS["C"], "gamma": paper.SVM_HPARAMS["gamma"], "tol": 1e-3, "max_iter": 1_000_000, "refreshes": 3}
+#: (docs/METHOD.md, the fusion heads), libsvm's tol (their one home: :data:`jaxtrail.specs.SVM_DEFAULTS`).
+DEFAULTS = specs.SVM_DEFAULTS
 
 
 def default_hparams() -> SVMHParams:
@@ -668,7 +668,8 @@ def convergence(info: SVMInfo, hparams: SVMHParams | None = None) -> Convergence
     return Convergence(steps=jnp.sum(info.iterations), residual=residual, converged=residual <= GAP_SLACK * hp.tol)
 
 
-def head(*, kernel: str = "auto", shrinking: bool = True) -> Head:
+def head(*, kernel: str = specs.SVM_STATIC_DEFAULTS["kernel"],
+         shrinking: bool = specs.SVM_STATIC_DEFAULTS["shrinking"]) -> Head:
     """The SVM as a :class:`jaxtrail.fusion.head.Head` with its static options bound.
 
     Args:
