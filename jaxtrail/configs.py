@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 import types
 import typing
@@ -297,11 +296,11 @@ class LatencyConfig:
     """Decisions in the timed run (one per metre)."""
     repeats: int = 50
     """Extra timed calls of each stage behind the diagnostic stage medians (Theorem 2 uses means)."""
-    bandwidth_bps: float = 20e6
+    bandwidth_bps: float = specs.LINK_DEFAULTS["bandwidth_bps"]
     """Link throughput, bits per second (an assumption; docs/METHOD.md)."""
-    round_trip_s: float = 5e-3
+    round_trip_s: float = specs.LINK_DEFAULTS["round_trip_s"]
     """Link round trip, seconds."""
-    value_bytes: int = 4
+    value_bytes: int = specs.LINK_DEFAULTS["value_bytes"]
     """Bytes per transmitted value."""
 
     def __post_init__(self):
@@ -310,13 +309,8 @@ class LatencyConfig:
                 raise ValueError(f"latency.{name}: must be >= 1, got {getattr(self, name)}")
         if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
             raise ValueError(f"latency.threshold: must be in [0, 1], got {self.threshold}")
-        # The link's checks (jaxtrail.latency.WifiLink's), here so that a config needs no kernel.
-        if not (math.isfinite(self.bandwidth_bps) and self.bandwidth_bps > 0):
-            raise ValueError(f"latency.bandwidth_bps: must be a finite number > 0, got {self.bandwidth_bps!r}")
-        if not (math.isfinite(self.round_trip_s) and self.round_trip_s >= 0):
-            raise ValueError(f"latency.round_trip_s: must be a finite number >= 0, got {self.round_trip_s!r}")
-        if int(self.value_bytes) != self.value_bytes or self.value_bytes < 1:
-            raise ValueError(f"latency.value_bytes: must be a positive integer, got {self.value_bytes!r}")
+        # The link's checks (jaxtrail.specs, JAX-free: a config needs no kernel).
+        specs.check_link(self.bandwidth_bps, self.round_trip_s, self.value_bytes, "latency")
 
     def link(self):
         """The :class:`jaxtrail.latency.WifiLink` of these settings."""

@@ -48,6 +48,23 @@ SOFTMAX_DEFAULTS = {"l2": 1e-4, "max_steps": 500, "tol": 1e-5, "init_scale": 0.0
 #: The DNN's hyperparameters (SF-Cooper's: docs/METHOD.md, the fusion heads).
 DNN_DEFAULTS = {"learning_rate": paper.DNN_HPARAMS["learning_rate"], "l2": paper.DNN_HPARAMS["lambda"],
                 "tol": paper.DNN_HPARAMS["tol"]}
+#: The modelled ground-aerial link (:class:`jaxtrail.latency.WifiLink`, the config's latency
+#: section): an assumption, not a paper number (docs/METHOD.md): about 20 Mbit/s of effective
+#: throughput, 5 ms round trip, float32 values.
+LINK_DEFAULTS = {"bandwidth_bps": 20e6, "round_trip_s": 5e-3, "value_bytes": 4}
+
+
+def check_link(bandwidth_bps, round_trip_s, value_bytes, where: str) -> None:
+    """Raises ValueError naming ``<where>.<field>`` unless the link's throughput is a finite
+    number > 0, its round trip a finite number >= 0 and its value size a positive integer."""
+    if not (math.isfinite(bandwidth_bps) and bandwidth_bps > 0):
+        raise ValueError(f"{where}.bandwidth_bps: must be a finite number > 0, got {bandwidth_bps!r}")
+    if not (math.isfinite(round_trip_s) and round_trip_s >= 0):
+        raise ValueError(f"{where}.round_trip_s: must be a finite number >= 0, got {round_trip_s!r}")
+    if int(value_bytes) != value_bytes or value_bytes < 1:
+        raise ValueError(f"{where}.value_bytes: must be a positive integer, got {value_bytes!r}")
+
+
 #: The DNN's static shape and loop choices (:class:`jaxtrail.fusion.dnn.DNNConfig`).
 DNN_STATIC_DEFAULTS = {"transform_units": 256, "fusion_units": 256, "max_epochs": 300, "window": 10,
                        "batch_size": 128, "standardize": True}
@@ -166,5 +183,5 @@ class TrainConfig:
 
 
 __all__ = ["ALEXNET_MIN_SIDE", "AugmentConfig", "COURSES", "DNN_DEFAULTS", "DNN_STATIC_DEFAULTS", "DataSource",
-           "LATENCY_PROFILES", "SOFTMAX_DEFAULTS", "SVM_DEFAULTS", "SVM_STATIC_DEFAULTS", "MODEL_NAMES", "ModelConfig",
-           "SMALL_FAMILY", "TrainConfig"]
+           "LATENCY_PROFILES", "LINK_DEFAULTS", "MODEL_NAMES", "ModelConfig", "SMALL_FAMILY", "SOFTMAX_DEFAULTS",
+           "SVM_DEFAULTS", "SVM_STATIC_DEFAULTS", "TrainConfig", "check_link"]
