@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import drive, io, models, world
+from jaxtrail import drive, models, world
 from jaxtrail.drive import policies, scenery
 
 
@@ -42,8 +42,8 @@ def _image_policy(run, world_cfg):
     cfg = configs.load(os.path.join(run, "config.json"))
     combos, _ = fit_combos(stages["extract"], stages["fuse"], ["svm_decision"], cfg.fusion, cfg.seed, log=lambda m: None)
     (gm, gp), (am, ap) = train.load_params(stages["train_ground"]), train.load_params(stages["train_aerial"])
-    threshold = float(io.read_json(os.path.join(stages["fuse"], "threshold.json"))["threshold"])
-    lat = policies.latencies("measured", io.read_json(os.path.join(stages["latency"], "summary.json")))
+    threshold = float(contracts.read_threshold(contracts.stage_folder(run, "threshold"))["threshold"])
+    lat = policies.latencies("measured", contracts.read_latency_summary(stages["latency"]))
     row = policies.row(policies.GATED, 0, threshold, lat, "decision")
     row = policies.PolicyRow(*(jnp.asarray(v) for v in row))
     return (policies.make_policy(gm, am, combos), policies.policy_params(gp, ap, combos, row),

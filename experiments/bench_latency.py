@@ -25,6 +25,7 @@ import numpy as np
 
 from jaxtrail import gate, latency, models, train, world
 from jaxtrail.fusion import HEADS, INPUT_KEYS, make
+from jaxtrail.stages import latency as latency_stage
 
 
 def build_models(args):
@@ -84,7 +85,7 @@ def main() -> None:
     for kind in ("decision", "feature"):
         inputs = tuple(np.asarray(outputs[k]) for k in INPUT_KEYS[kind])
         head_params = head.fit(jax.random.key(args.seed + 2), inputs, np.asarray(pairs["label"]), None)
-        report = latency.measure_latency(
+        report = latency_stage.measure_latency(
             ground_model, ground_params, aerial_model, aerial_params, head.predict, head_params,
             pairs["ground"], pairs["aerial"], input_kind=kind, threshold=threshold, link=link,
             n_warmup=args.warmup, n_repeats=args.repeats)

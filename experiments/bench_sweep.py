@@ -28,8 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import fusion, surface, sweep
-from jaxtrail.stages.fuse import load_split
+from jaxtrail import contracts, fusion, surface, sweep
 
 
 def svm_grid(k):
@@ -163,10 +162,9 @@ def main() -> None:
     except ImportError:
         print("NumPy BLAS: threadpoolctl not installed")
     print(f"JAX {jax.__version__} on {jax.devices()[0].platform}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE')}")
-    from jaxtrail import contracts
 
     features = args.features or contracts.stage_folder(args.run, "extract")
-    train, test = load_split(features, "fusion"), load_split(features, "test")
+    train, test = contracts.read_features(features, "fusion"), contracts.read_features(features, "test")
     limited, n_locations = surface.limited_location_index(test["location"], test["limited_view"])
     confidence = test["ground_probs"].max(1)
     ground_correct = (test["ground_probs"].argmax(1) == test["label"]).astype(np.float64)

@@ -283,6 +283,7 @@ def analyze_predictions(
     latency: Mapping[str, Any] | None = None,
     theorem1_thresholds: Sequence[float] = THEOREM1_THRESHOLDS,
     eq7_min_count: int = theory.EQ7_MIN_COUNT,
+    eq7_smoothing: float = theory.EQ7_SMOOTHING,
 ) -> dict[str, dict]:
     """The surface, the theorem tables and the threshold of a fusion stage's output.
 
@@ -296,7 +297,7 @@ def analyze_predictions(
       thresholds: the gate thresholds of the surface; default 0.00, 0.01, ..., 1.00.
       fusion_arrays: ``PRED_DIR/fusion.npz`` (the heads' training split with each
         head's out-of-fold ``oof__<name>``), or None: no Theorem 1 prediction.
-      threshold_choice: ``PRED_DIR/threshold.json`` (the run's eq. 7 threshold). None:
+      threshold_choice: the threshold stage's ``threshold.json`` (the run's eq. 7 threshold). None:
         chosen here by :func:`jaxtrail.theory.eq7_choice` on ``fusion_arrays``, or, if
         those are absent too, on the test split (marked ``"split": "test"``).
       latency: the latency stage's ``summary.json`` (``kinds``: per input kind ``l_g``,
@@ -304,8 +305,8 @@ def analyze_predictions(
         or None: Theorem 2 with the papers' l_g and l_f and this run's mu.
       theorem1_thresholds: thresholds of Theorem 1's condition rows beside the chosen one
         and 1 (nearest surface value; :func:`theorem1_condition`).
-      eq7_min_count: eq. 7's least count, where the threshold is chosen here (no
-        ``threshold_choice``).
+      eq7_min_count, eq7_smoothing: eq. 7's least count and smoothing, where the threshold
+        is chosen here (no ``threshold_choice``).
 
     Returns:
       ``{"surface": ..., "theorems": ..., "threshold": ...}``, each a JSON-ready dict
@@ -343,8 +344,9 @@ def analyze_predictions(
 
     # The run's one threshold (DL-Cooper eq. 7), chosen on the heads' training split.
     if threshold_choice is None:
-        threshold_choice = (choose_threshold(fusion_arrays, "fusion", min_count=eq7_min_count)
-                            if fusion_arrays is not None else choose_threshold(arrays, "test", min_count=eq7_min_count))
+        options = {"min_count": eq7_min_count, "smoothing": eq7_smoothing}
+        threshold_choice = (choose_threshold(fusion_arrays, "fusion", **options) if fusion_arrays is not None
+                            else choose_threshold(arrays, "test", **options))
     chosen = float(threshold_choice["threshold"])
     # The surface always holds the chosen threshold and 1 (Table 3: every pair fused).
     thresholds = np.unique(np.concatenate([thresholds, [chosen, 1.0]]))

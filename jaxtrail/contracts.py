@@ -1,12 +1,29 @@
-"""Readers of the files passed between stages that more than one stage reads, and of the
-run's record of its stage folders (``stages.json``).
+"""The files passed between stages: one reader (and, where the file has one producer
+that is not a stage body, one writer) per file, with the file's checks at the reader.
 
-The contracts themselves are documented in docs/CONTRACTS.md; a reader here is the one
-place a contract's checks live, shared by every stage that reads that file.
+Every stage that reads a contract reads it here, so a malformed file fails the same way,
+naming the file and the field, wherever it is read. The files themselves are documented in
+docs/CONTRACTS.md:
+
+* features split (``FEATURES_DIR/<split>.npz``): :func:`read_features`, and
+  :func:`fit_split`, the one rule of which split the fusion heads train on;
+* threshold choice (``threshold.json``): :func:`write_threshold`, :func:`read_threshold`;
+* predictions (``PRED_DIR/manifest.json``, ``test.npz``, ``fusion.npz``):
+  :func:`read_manifest`, :func:`read_predictions`, :func:`prediction_combos`,
+  :func:`read_fusion_split`;
+* heads (``PRED_DIR/heads.npz``): :func:`head_arrays`, :func:`read_heads`, :func:`read_head`;
+* latency summary (``summary.json``): :func:`read_latency_summary`;
+* drive metrics (``DRIVE_DIR/drive.json``) and classifier seeds (``seeds.json``):
+  :func:`read_drive`, :func:`read_seeds`;
+* the run's stage folders (``stages.json``): :func:`run_stages`, :func:`stage_folder`.
+
+The classifier run folder's reader is :func:`jaxtrail.train.load_params` (it restores flax
+parameters, so it lives with the trainer).
 """
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any, Mapping
 
@@ -14,11 +31,234 @@ import numpy as np
 
 from jaxtrail import io, labels
 
-#: The fuse stage's fitted heads (each combo's first seed), read by the drive stage.
+#: The fuse stage's fitted heads (each combo's first seed), read by the latency and drive stages.
 HEADS_FILE = "heads.npz"
+#: The threshold stage's eq. 7 choice.
+THRESHOLD_FILE = "threshold.json"
+#: The fuse stage's manifest, test predictions and out-of-fold split.
+MANIFEST_FILE, TEST_FILE, FUSION_FILE = "manifest.json", "test.npz", "fusion.npz"
+#: The latency stage's summary (what the analysis and the closed loop read).
+LATENCY_SUMMARY_FILE = "summary.json"
+#: The drive stage's metrics and the seeds stage's accuracies.
+DRIVE_FILE, SEEDS_FILE = "drive.json", "seeds.json"
 
 #: What ``jaxtrail reproduce`` writes last into its run folder: each stage's folder.
 STAGES_FILE = "stages.json"
+
+#: The splits an extraction may write (``fusion`` is optional).
+FEATURE_SPLITS = ("train", "fusion", "test")
+#: Arrays every features split carries (docs/CONTRACTS.md, extraction -> fusion).
+FEATURE_KEYS = (
+    "ground_probs", "aerial_probs", "ground_confidence", "ground_features",
+    "aerial_features", "label", "location", "limited_view", "index",
+)
+
+
+def fit_split(features_dir: str | os.PathLike) -> str:
+    """The split the fusion heads train on (and eq. 7 chooses the threshold on): ``"fusion"``
+    where ``FEATURES_DIR/fusion.npz`` exists, else ``"train"`` (the classifiers' own split,
+    which a dataset without a fusion split leaves as the only one; docs/METHOD.md)."""
+    return "fusion" if os.path.isfile(os.path.join(os.fspath(features_dir), "fusion.npz")) else "train"
+
+
+def read_features(features_dir: str | os.PathLike, split: str) -> dict:
+    """``FEATURES_DIR/<split>.npz``, loaded without pickles, its arrays checked.
+
+    Raises:
+      FileNotFoundError: the file is missing.
+      ValueError: a key is missing, the arrays' lengths disagree, a label is outside
+        0..2, probabilities are not ``[n, 3]`` in [0, 1], or a value is NaN or inf,
+        naming the file and the key.
+    """
+    path = os.path.join(os.fspath(features_dir), f"{split}.npz")
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such features file")
+    arrays = io.read_npz(path)
+    missing = [k for k in FEATURE_KEYS if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: missing key(s) {missing}")
+    n = arrays["label"].shape[0] if arrays["label"].ndim == 1 else -1
+    if n < 1:
+        raise ValueError(f"{path}: 'label' must be a non-empty vector, got shape {arrays['label'].shape}")
+    for k in FEATURE_KEYS:
+        if arrays[k].shape[:1] != (n,):
+            raise ValueError(f"{path}: '{k}' has {arrays[k].shape[:1]} rows, 'label' has {n}")
+    arrays["label"] = labels.check_labels(arrays["label"], where=f"{path}: 'label'")
+    for k in ("ground_probs", "aerial_probs"):
+        check_probabilities(arrays[k], f"{path}: '{k}'")
+    for k in ("ground_confidence", "ground_features", "aerial_features"):
+        if not np.all(np.isfinite(arrays[k])):
+            raise ValueError(f"{path}: '{k}' holds NaN or inf")
+    return arrays
+
+
+def read_fit_split(features_dir: str | os.PathLike) -> tuple[str, dict]:
+    """``(name, arrays)`` of the split the heads train on (:func:`fit_split`, :func:`read_features`)."""
+    name = fit_split(features_dir)
+    return name, read_features(features_dir, name)
+
+
+def write_threshold(folder: str | os.PathLike, choice: Mapping[str, Any]) -> str:
+    """Writes ``folder/threshold.json`` (atomically) from :func:`jaxtrail.analysis.choose_threshold`'s
+    choice, checked as :func:`read_threshold` checks it; returns the path."""
+    path = os.path.join(os.fspath(folder), THRESHOLD_FILE)
+    _check_threshold(choice, path)
+    io.write_json(path, dict(choice))
+    return path
+
+
+def read_threshold(folder: str | os.PathLike) -> dict:
+    """The eq. 7 choice in ``folder/threshold.json`` (``folder`` may also be the file).
+
+    Returns:
+      The choice as written (docs/CONTRACTS.md, threshold); ``choice["threshold"]`` is the
+      run's gate threshold.
+
+    Raises:
+      FileNotFoundError: no such file.
+      ValueError: not JSON, not an object, or ``threshold`` is not a number in [0, 1],
+        ``split`` not a string or ``thresholds`` not a list of numbers, naming the file and field.
+    """
+    path = os.fspath(folder)
+    if os.path.isdir(path):
+        path = os.path.join(path, THRESHOLD_FILE)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such file (the threshold stage's eq. 7 choice)")
+    choice = io.read_json(path, "threshold")
+    _check_threshold(choice, path)
+    return choice
+
+
+def _check_threshold(choice, where: str) -> None:
+    if not isinstance(choice, Mapping):
+        raise ValueError(f"{where}: expected a JSON object, got {type(choice).__name__}")
+    value = choice.get("threshold")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or not 0.0 <= value <= 1.0:
+        raise ValueError(f"{where}: 'threshold' must be a number in [0, 1], got {value!r}")
+    if not isinstance(choice.get("split"), str):
+        raise ValueError(f"{where}: 'split' must be the name of the split it was chosen on, got "
+                         f"{choice.get('split')!r}")
+    grid = choice.get("thresholds")
+    if not isinstance(grid, list) or not all(isinstance(t, (int, float)) and not isinstance(t, bool) for t in grid):
+        raise ValueError(f"{where}: 'thresholds' must be a list of numbers")
+
+
+def read_manifest(pred_dir: str | os.PathLike) -> dict:
+    """``PRED_DIR/manifest.json``: an object whose ``combos`` is a list of objects with a ``name``.
+
+    Raises:
+      FileNotFoundError: no such file. ValueError: otherwise malformed, naming the file and field.
+    """
+    path = os.path.join(os.fspath(pred_dir), MANIFEST_FILE)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such file (the fuse stage's manifest)")
+    manifest = io.read_json(path, "fuse manifest")
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("combos", []), list):
+        raise ValueError(f"{path}: expected an object with a 'combos' list")
+    for i, combo in enumerate(manifest.get("combos", [])):
+        if not isinstance(combo, dict) or not isinstance(combo.get("name"), str):
+            raise ValueError(f"{path}: 'combos'[{i}] must be an object with a 'name' string")
+    return manifest
+
+
+def read_predictions(pred_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict | None]:
+    """``PRED_DIR/test.npz`` (no pickles) and its manifest (:func:`read_manifest`; None if absent).
+
+    The arrays' combos are checked by :func:`prediction_combos`, where they are used.
+
+    Raises:
+      FileNotFoundError: no ``test.npz``. ValueError: a malformed manifest.
+    """
+    npz_path = os.path.join(os.fspath(pred_dir), TEST_FILE)
+    if not os.path.isfile(npz_path):
+        raise FileNotFoundError(f"{npz_path}: no such file (the fuse stage's test predictions)")
+    arrays = io.read_npz(npz_path)
+    has_manifest = os.path.isfile(os.path.join(os.fspath(pred_dir), MANIFEST_FILE))
+    return arrays, (read_manifest(pred_dir) if has_manifest else None)
+
+
+def read_fusion_split(pred_dir: str | os.PathLike) -> dict | None:
+    """``PRED_DIR/fusion.npz`` (the heads' training split with each head's out-of-fold
+    predictions), or None where the fuse stage wrote none."""
+    path = os.path.join(os.fspath(pred_dir), FUSION_FILE)
+    if not os.path.isfile(path):
+        return None
+    arrays = io.read_npz(path)
+    if "label" not in arrays:
+        raise ValueError(f"{path}: missing key 'label'")
+    labels.check_labels(arrays["label"], where=f"{path}: 'label'")
+    return arrays
+
+
+def read_heads(pred_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], str]:
+    """``(arrays, path)`` of ``PRED_DIR/heads.npz``; a head is rebuilt from them by :func:`read_head`.
+
+    Raises:
+      FileNotFoundError: no such file, naming it.
+    """
+    path = os.path.join(os.fspath(pred_dir), HEADS_FILE)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such file (the fuse stage's fitted heads; run the fuse stage again)")
+    return io.read_npz(path), path
+
+
+_LATENCY_TERMS = ("l_g", "l_extra", "l_f", "mu", "gated_mean")
+
+
+def read_latency_summary(path: str | os.PathLike) -> dict:
+    """The latency stage's ``summary.json`` (``path`` may be its folder).
+
+    Returns:
+      ``{"threshold", "threshold_split", "decisions", "kinds": {kind: {...}}}``; every kind
+      holds the Theorem 2 terms ``l_g``, ``l_extra``, ``l_f``, ``mu``, ``gated_mean`` as
+      finite numbers (seconds; ``mu`` a share in [0, 1]).
+
+    Raises:
+      FileNotFoundError: no such file. ValueError: a missing or non-numeric term, naming
+        the file, the kind and the term.
+    """
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        path = os.path.join(path, LATENCY_SUMMARY_FILE)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such file (the latency stage's summary)")
+    summary = io.read_json(path, "latency summary")
+    kinds = summary.get("kinds") if isinstance(summary, dict) else None
+    if not isinstance(kinds, dict):
+        raise ValueError(f"{path}: expected an object with a 'kinds' object")
+    for kind, values in kinds.items():
+        for term in _LATENCY_TERMS:
+            value = values.get(term) if isinstance(values, dict) else None
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{path}: kinds.{kind}.{term} must be a finite number, got {value!r}")
+        if not 0.0 <= values["mu"] <= 1.0:
+            raise ValueError(f"{path}: kinds.{kind}.mu must be a share in [0, 1], got {values['mu']!r}")
+    return summary
+
+
+def _read_versioned(path: str, what: str, required: tuple[str, ...]) -> dict:
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such file ({what})")
+    payload = io.read_json(path, what)
+    if not isinstance(payload, dict):
+        raise ValueError(f"{path}: expected a JSON object ({what})")
+    missing = [k for k in required if k not in payload]
+    if missing:
+        raise ValueError(f"{path}: missing field(s) {missing} ({what})")
+    return payload
+
+
+def read_drive(drive_dir: str | os.PathLike) -> dict:
+    """``DRIVE_DIR/drive.json`` (docs/CONTRACTS.md, drive); raises naming the file and field."""
+    return _read_versioned(os.path.join(os.fspath(drive_dir), DRIVE_FILE), "the drive stage's metrics",
+                           ("courses",))
+
+
+def read_seeds(seeds_dir: str | os.PathLike) -> dict:
+    """``seeds.json`` of the seeds stage (docs/CONTRACTS.md, classifier seeds)."""
+    return _read_versioned(os.path.join(os.fspath(seeds_dir), SEEDS_FILE), "the seeds stage's accuracies",
+                           ("seeds", "per_seed", "spread"))
 
 
 def run_stages(run_dir: str | os.PathLike) -> dict:
@@ -113,7 +353,6 @@ def check_probabilities(probs, where: str) -> np.ndarray:
     return probs
 
 
-__all__ = ["STAGES_FILE", "check_probabilities", "prediction_combos", "run_stages", "stage_folder"]
 
 
 def head_arrays(name: str, params) -> dict:
@@ -146,3 +385,36 @@ def read_head(arrays: Mapping[str, np.ndarray], name: str, template, where: str)
         out.append(leaf)
     return jax.tree.unflatten(treedef, out)
 
+
+
+def stored_head(stored: Mapping[str, np.ndarray], where: str, name: str, head, hparams, fit_arrays: Mapping,
+                key) -> Any:
+    """Combo ``name`` (``<head>_<input>``) as the fuse stage fitted it, from ``heads.npz``'s arrays.
+
+    The structure is the head's fit on the training split's shapes (``jax.eval_shape``: no
+    fit runs), so a file that does not match the head's options fails naming the leaf.
+
+    Args:
+      stored, where: :func:`read_heads`' arrays and path.
+      name: the combo. head, hparams: the head (:class:`jaxtrail.fusion.Head`) and its options.
+      fit_arrays: the split the heads trained on (:func:`read_fit_split`).
+      key: a PRNG key of the fit's kind (only its shape and dtype matter).
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from jaxtrail import fusion
+
+    kind = name.rsplit("_", 1)[1]
+    inputs = fusion.select_inputs(fit_arrays, kind)
+    template = jax.eval_shape(head.fit, key, inputs, jnp.asarray(fit_arrays["label"], jnp.int32), hparams)
+    return read_head(stored, name, template, where)
+
+
+__all__ = [
+    "DRIVE_FILE", "FEATURE_KEYS", "FEATURE_SPLITS", "FUSION_FILE", "HEADS_FILE", "LATENCY_SUMMARY_FILE",
+    "MANIFEST_FILE", "SEEDS_FILE", "STAGES_FILE", "TEST_FILE", "THRESHOLD_FILE", "check_probabilities",
+    "fit_split", "head_arrays", "stored_head", "prediction_combos", "read_drive", "read_features", "read_fit_split",
+    "read_fusion_split", "read_head", "read_heads", "read_latency_summary", "read_manifest", "read_predictions",
+    "read_seeds", "read_threshold", "run_stages", "stage_folder", "write_threshold",
+]

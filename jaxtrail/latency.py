@@ -29,39 +29,10 @@ The medians of ``n_repeats`` extra stage calls are kept as a diagnostic
 (``stage_medians``: how far outliers on a shared machine pull the means); they are
 no term of Theorem 2.
 
-Timing. Each stage is a jitted function of fixed shapes (a ``[1, H, W, 3]`` frame;
-one trace per model, cached across calls), warmed up ``n_warmup`` times so
-compilation is excluded, and synchronised with the host:
-
-* ground stage: frame -> probabilities and features, plus the read-back of ``psi``
-  and the ground class to the host, because the gate decides there and a confident
-  decision steers with that class;
-* aerial stage: frame -> the payload, copied to the host (it leaves the aerial
-  robot);
-* head stage: ``head_predict(head_params, (ground_payload, aerial_payload))`` ->
-  the fused class, read back.
-
-Every decision ``i`` of the run is timed three ways, in an order that rotates with
-``i`` (so no way is always first), all on frame pair ``i``:
-
-* staged: the three stages back to back, the clock read between them: the
-  decision's ``ground_seconds``, ``aerial_seconds`` and ``head_seconds``, whose means
-  give ``l_g`` and ``l_extra``;
-* ungated, end to end: ground, aerial and head as one timed call (Fig. 12 "without
-  threshold"): ``ungated_latency``, mean ``l_f``;
-* gated, end to end: the ground stage, the real gate on the host, and, where it
-  fuses, the real aerial and head stages, timed as a whole (Fig. 12 "with
-  threshold"): ``gated_latency``, mean ``l_s``; its outcomes are ``fused`` and
-  ``decision``.
-
-So the two Fig. 12 series are not assembled from the stage times: ``l_s = l_g + mu
-l_extra`` is a measured agreement, not an identity. The modelled link time (below)
-is added to each fused decision of every series, since it is not measured. The
-staged, ungated and gated calls of decision ``i`` and the ``n_repeats`` stage-median
-repeats alternate call by call, so a change of load on the shared machine moves
-them alike. The timed loops are Python loops on purpose: a decision's latency is
-the wall time of separate device calls, which a ``lax.scan`` would fuse into one
-program.
+Timing is the latency stage's: :func:`jaxtrail.stages.latency.measure_latency` runs the two
+classifiers and a head on real frames and returns a :class:`LatencyReport` (its docstring says
+how each decision is timed). This module holds what needs no model: the link, the gate's
+latency curves and the report's maths and files.
 
 The link is not measured; its cost is modelled (:class:`WifiLink`):
 ``round_trip_s + 8 * payload_bytes / bandwidth_bps``, the request from the fusing
@@ -83,19 +54,15 @@ reads.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 import math
 import os
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import gate, io, models, theory
-from jaxtrail.fusion._common import first_argmax
+from jaxtrail import gate, io, theory
 
 __all__ = [
     "DEFAULT_LINK",
@@ -108,7 +75,6 @@ __all__ = [
     "gated_latency",
     "latency_curve",
     "load_report",
-    "measure_latency",
     "save_fig12",
     "save_report",
     "transfer_seconds",
@@ -454,264 +420,3 @@ def fig12_summary(reports: Sequence[LatencyReport]) -> dict:
 def save_fig12(reports: Sequence[LatencyReport], path: str | os.PathLike) -> None:
     """Writes :func:`fig12_summary` of ``reports`` to ``path`` atomically."""
     io.write_json(path, fig12_summary(reports))
-
-
-def _cached(builder):
-    """``lru_cache`` for hashable keys; builds afresh for unhashable (duck-typed) ones."""
-    cached = functools.lru_cache(maxsize=32)(builder)
-
-    @functools.wraps(builder)
-    def get(*keys):
-        try:
-            return cached(*keys)
-        except TypeError:  # unhashable model or head: no cache, still one trace per call
-            return builder(*keys)
-
-    return get
-
-
-@_cached
-def _extractor(model) -> Callable:
-    """Jitted ``(params, frame [1,H,W,3]) -> (probs [1,3], features [1,D], psi [], class [])``."""
-
-    def extract(params, frame):
-        _, aux = model.apply(params, models.prepare_images(frame, model.image_size), train=False)
-        probs = aux["probs"]
-        # psi (the gate's confidence) and the ground class (first argmax, as jaxtrail.gate).
-        return probs, aux["features"], gate.confidence(probs)[0], first_argmax(probs)[0]
-
-    return jax.jit(extract)
-
-
-@_cached
-def _fuser(head_predict) -> Callable:
-    """Jitted ``(head_params, ground [1,d], aerial [1,d]) -> (scores [1,3], class [])``."""
-
-    def fuse(head_params, ground_payload, aerial_payload):
-        scores = head_predict(head_params, (ground_payload, aerial_payload))
-        return scores, first_argmax(scores)[0]
-
-    return jax.jit(fuse)
-
-
-def _check_frames(images, name: str) -> np.ndarray:
-    images = np.asarray(images)
-    if images.ndim != 4 or images.shape[-1] != 3 or images.shape[0] == 0:
-        raise ValueError(f"{name}: expected frames [M >= 1, H, W, 3], got shape {images.shape}")
-    if not (images.dtype == np.uint8 or np.issubdtype(images.dtype, np.floating)):
-        raise ValueError(f"{name}: expected uint8 or float frames, got dtype {images.dtype}")
-    return images
-
-
-def _check_count(name: str, value, minimum: int) -> int:
-    if isinstance(value, bool) or int(value) != value or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def measure_latency(
-    ground_model,
-    ground_params,
-    aerial_model,
-    aerial_params,
-    head_predict: Callable,
-    head_params,
-    ground_images,
-    aerial_images,
-    *,
-    input_kind: str,
-    threshold: float,
-    link: WifiLink = DEFAULT_LINK,
-    payload_values: int | None = None,
-    n_warmup: int = 5,
-    n_repeats: int = 50,
-    clock: Callable[[], float] = time.perf_counter,
-) -> LatencyReport:
-    """Times ``l_g``, ``l_extra``, ``l_f`` and a gated run of one decision per frame pair.
-
-    Each frame pair ``i`` is one decision, timed three ways (module docstring):
-    staged (the clock read between ground, aerial and head), ungated end to end, and
-    gated end to end (the real gate on the host, the real fusion path where it fuses).
-    Every Theorem 2 term is the mean over these M decisions (docs/METHOD.md, Theorem 2).
-
-    Args:
-      ground_model: the ground classifier (:func:`jaxtrail.models.create`; anything
-        with ``image_size`` and ``apply(params, images, train=False)``).
-      ground_params: its parameters.
-      aerial_model: the aerial classifier.
-      aerial_params: its parameters.
-      head_predict: a fusion head's ``predict(params, inputs) -> scores [n, 3]``
-        (``jaxtrail.fusion.svm.predict``, ``softmax.predict``, ``dnn.predict``).
-      head_params: the fitted head.
-      ground_images: ``UInt8[Array, "M H W 3"]`` (or float in [0, 1]) ground frames,
-        resized to the model's size inside the timed call.
-      aerial_images: ``[M, H', W', 3]`` aerial partner frames.
-      input_kind: ``"decision"`` (probabilities cross the link) or ``"feature"``.
-      threshold: gate threshold, fuse where ``psi < threshold``; >= 0.
-      link: the transfer model.
-      payload_values: values per reply; default the aerial output's width (3 for a
-        decision, the feature size, 4,096 for AlexNet, for a feature).
-      n_warmup: untimed rounds of every timed path first (>= 1: compilation excluded).
-      n_repeats: extra staged calls behind the diagnostic ``stage_medians`` (>= 1).
-      clock: seconds as a float (``time.perf_counter``; tests inject a fake). Per
-        decision it is read 4 times for the staged call (before ground, after ground,
-        after aerial, after head) and twice (start, end) for each end-to-end call.
-
-    Returns:
-      A :class:`LatencyReport`.
-
-    Raises:
-      ValueError: unknown ``input_kind``, bad threshold, counts or frames, or a
-        head that does not return ``[1, 3]`` scores.
-    """
-    if input_kind not in INPUT_KINDS:
-        raise ValueError(f"input_kind {input_kind!r} is not one of {sorted(INPUT_KINDS)}")
-    try:
-        threshold_value = float(threshold)
-    except (TypeError, ValueError):
-        threshold_value = math.nan
-    if isinstance(threshold, bool) or not math.isfinite(threshold_value) or threshold_value < 0:
-        raise ValueError(f"threshold must be a finite number >= 0, got {threshold!r}")
-    threshold = threshold_value
-    if not isinstance(link, WifiLink):
-        raise ValueError(f"link must be a WifiLink, got {type(link).__name__}")
-    n_warmup = _check_count("n_warmup", n_warmup, 1)
-    n_repeats = _check_count("n_repeats", n_repeats, 1)
-    ground_images = _check_frames(ground_images, "ground_images")
-    aerial_images = _check_frames(aerial_images, "aerial_images")
-    n_decisions = ground_images.shape[0]
-    if aerial_images.shape[0] != n_decisions:
-        raise ValueError(
-            f"ground_images and aerial_images must pair up: {n_decisions} ground frames, "
-            f"{aerial_images.shape[0]} aerial frames"
-        )
-    payload_index = 0 if input_kind == "decision" else 1
-    extract_ground, extract_aerial = _extractor(ground_model), _extractor(aerial_model)
-    fuse = _fuser(head_predict)
-    gate_threshold = np.float32(threshold)  # jaxtrail.gate.fuse_mask compares in psi's dtype, float32
-
-    def ground(i):
-        out = jax.block_until_ready(extract_ground(ground_params, ground_images[i : i + 1]))
-        psi, ground_class = jax.device_get((out[2], out[3]))  # the gate and the steering decide on the host
-        return out[payload_index], float(psi), int(ground_class)
-
-    def aerial(i):
-        out = extract_aerial(aerial_params, aerial_images[i : i + 1])
-        return np.asarray(out[payload_index])  # leaves the aerial robot
-
-    def head(ground_payload, aerial_payload):
-        scores, fused_class = jax.block_until_ready(fuse(head_params, ground_payload, aerial_payload))
-        return scores, int(fused_class)
-
-    def gate_fuses(psi: float) -> bool:
-        # jaxtrail.gate.fuse_mask for one decision, on the host where the gate runs.
-        return bool(np.float32(psi) < gate_threshold or gate_threshold >= 1)
-
-    def staged(i):
-        """The three stages of decision i, each timed: (ground_s, aerial_s, head_s, outputs)."""
-        t0 = clock()
-        ground_payload, psi, ground_class = ground(i)
-        t1 = clock()
-        aerial_payload = aerial(i)
-        t2 = clock()
-        scores, fused_class = head(ground_payload, aerial_payload)
-        t3 = clock()
-        return t1 - t0, t2 - t1, t3 - t2, (psi, ground_class, fused_class, scores, aerial_payload)
-
-    def ungated(i):
-        """Decision i always fused, timed as a whole (the compute; the link is added, modelled)."""
-        start = clock()
-        ground_payload, _, _ = ground(i)
-        head(ground_payload, aerial(i))
-        return clock() - start + transfer_s
-
-    def gated(i):
-        """Decision i through the real gate, timed as a whole: (seconds, fused, decision, psi)."""
-        start = clock()
-        ground_payload, psi, decision = ground(i)
-        fuses = gate_fuses(psi)
-        if fuses:
-            _, decision = head(ground_payload, aerial(i))
-        elapsed = clock() - start
-        return elapsed + (transfer_s if fuses else 0.0), fuses, decision, psi
-
-    first = staged(0)  # the first call compiles
-    scores, aerial_payload = first[3][3], first[3][4]
-    if tuple(scores.shape) != (1, 3):
-        raise ValueError(f"head_predict must return scores [1, 3] for one decision, got {tuple(scores.shape)}")
-    n_values = int(aerial_payload.shape[-1]) if payload_values is None else _check_count("payload_values",
-                                                                                       payload_values, 1)
-    transfer_s = link.transfer_seconds(n_values)
-    for i in range(n_warmup):
-        staged(i % n_decisions)
-        ungated(i % n_decisions)
-        gated(i % n_decisions)
-    # The median repeats and the run (one decision per frame pair, SF-Cooper Fig. 12's one
-    # per metre) alternate call by call, and each decision's three timings rotate their
-    # order, so a change of load on the shared machine moves all alike.
-    repeats, stages, gated_run, ungated_run = [], [None] * n_decisions, [None] * n_decisions, [0.0] * n_decisions
-    for step in range(max(n_repeats, n_decisions)):
-        if step < n_repeats:
-            repeats.append(staged(step % n_decisions)[:3])
-        if step < n_decisions:
-            for way in (("staged", "ungated", "gated") * 2)[step % 3 : step % 3 + 3]:
-                if way == "staged":
-                    stages[step] = staged(step)
-                elif way == "ungated":
-                    ungated_run[step] = ungated(step)
-                else:
-                    gated_run[step] = gated(step)
-    median_g, median_aerial, median_head = (float(v) for v in np.median(np.asarray(repeats, np.float64), axis=0))
-    ground_seconds = np.asarray([r[0] for r in stages], np.float64)
-    aerial_seconds = np.asarray([r[1] for r in stages], np.float64)
-    head_seconds = np.asarray([r[2] for r in stages], np.float64)
-    ground_decision = [r[3][1] for r in stages]
-    fused_decision = [r[3][2] for r in stages]
-    gated_seconds = np.asarray([r[0] for r in gated_run], np.float64)
-    fused = np.asarray([r[1] for r in gated_run], bool)
-    decision = [r[2] for r in gated_run]
-    confidence = np.asarray([r[3] for r in gated_run], np.float32)
-    ungated_seconds = np.asarray(ungated_run, np.float64)
-    if not np.array_equal(fused, np.asarray(gate.fuse_mask(confidence, gate_threshold))):
-        raise RuntimeError("measure_latency: the host gate disagrees with jaxtrail.gate.fuse_mask")
-    # One statistic, the mean over the same M decisions, for every Theorem 2 term (docs/METHOD.md).
-    l_g = float(np.mean(ground_seconds))
-    aerial_s, head_s = float(np.mean(aerial_seconds)), float(np.mean(head_seconds))
-    l_extra = aerial_s + transfer_s + head_s
-    mu = float(np.mean(fused))
-    l_f = float(np.mean(ungated_seconds))  # the papers' l_f: the always-fusing system, measured
-    return LatencyReport(
-        input_kind=input_kind,
-        threshold=float(threshold),
-        link=link.to_dict(),
-        payload_values=n_values,
-        payload_bytes=link.payload_bytes(n_values),
-        n_warmup=n_warmup,
-        n_repeats=n_repeats,
-        statistic=STATISTIC,
-        timing=TIMING,
-        l_g=l_g,
-        aerial_s=aerial_s,
-        transfer_s=transfer_s,
-        head_s=head_s,
-        l_extra=l_extra,
-        l_f=l_f,
-        mu=mu,
-        gated_mean=float(np.mean(gated_seconds)),
-        ungated_mean=l_f,
-        theorem2_gated=float(theory.theorem2_latency(np.float64(l_g), np.float64(mu), np.float64(l_f))),
-        reuse_gated=float(theory.theorem2_reuse_latency(np.float64(l_g), np.float64(mu), np.float64(l_extra))),
-        max_fusion_rate=float(theory.theorem2_max_fusion_rate(np.float64(l_g), np.float64(l_f))),
-        stage_medians={"l_g": median_g, "aerial_s": median_aerial, "head_s": median_head,
-                       "l_extra": median_aerial + transfer_s + median_head},
-        confidence=tuple(float(c) for c in confidence),
-        fused=tuple(bool(f) for f in fused),
-        ground_decision=tuple(ground_decision),
-        fused_decision=tuple(fused_decision),
-        decision=tuple(int(d) for d in decision),
-        ground_seconds=tuple(float(s) for s in ground_seconds),
-        aerial_seconds=tuple(float(s) for s in aerial_seconds),
-        head_seconds=tuple(float(s) for s in head_seconds),
-        gated_latency=tuple(float(s) for s in gated_seconds),
-        ungated_latency=tuple(float(s) for s in ungated_seconds),
-    )

@@ -1,9 +1,11 @@
 """``jaxtrail reproduce``: every stage of the papers' experiments, cached and resumable.
 
 dataset -> ground and aerial classifiers (and, with ``classifier.seeds`` > 1, more seeds of
-both, for the spread of their accuracies) -> extraction -> fusion heads (SVM, SOFTMAX,
-DNN x decision, feature x seeds) -> latency -> surface and theorems -> the closed loop on the
-papers' courses (drive) -> report.
+both, for the spread of their accuracies) -> extraction -> the gate threshold (eq. 7) ->
+fusion heads (SVM, SOFTMAX, DNN x decision, feature x seeds) -> latency -> surface and
+theorems -> the closed loop on the papers' courses (drive) -> report: the table
+:data:`STAGES`, one module of :mod:`jaxtrail.stages` per stage, which declares the stages it
+reads, the config sections it hashes and its ``run``; :func:`reproduce` is a loop over it.
 
 Each stage writes into ``<out>/<stage>-<key>/`` where ``key`` hashes the stage's config,
 the keys of the stages it reads and the package's source (:func:`code_fingerprint`), and
@@ -16,15 +18,15 @@ reproduction, rerun, continues where it stopped and gives the same numbers.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import functools
 import hashlib
+import importlib
 import json
 import logging
-import os
 import time
 from pathlib import Path
-from typing import Callable
+from types import ModuleType
+from typing import Any, Callable, Mapping, NamedTuple
 
 
 from jaxtrail import configs, contracts, io
@@ -32,9 +34,39 @@ from jaxtrail.configs import RunConfig
 
 DONE = "DONE.json"
 CONFIG_FILE = "config.json"
-#: The stages of a reproduction, in the order they run.
-STAGE_NAMES = ("data", "train_ground", "train_aerial", "seeds", "extract", "fuse", "latency", "analyze", "drive", "report")
 _log = logging.getLogger("jaxtrail.pipeline")
+
+
+class Stage(NamedTuple):
+    """One row of the stage table: a stage module (:mod:`jaxtrail.stages`) and its options."""
+
+    name: str
+    #: Declares ``INPUTS``, ``SECTIONS`` and ``run(cfg, inputs, out, ctx, **options)``; may
+    #: declare ``OPTIONAL_INPUTS``, ``config_key(cfg, **options)``, ``enabled(cfg)``,
+    #: ``stale(cfg, folder)`` and, for the data stage, ``existing(cfg)`` and ``output(folder)``.
+    module: str
+    options: Mapping[str, Any] = {}
+
+    def load(self) -> ModuleType:
+        return importlib.import_module(f"jaxtrail.stages.{self.module}")
+
+
+#: The stages of a reproduction, in the order they run; each reads only stages above it.
+STAGES = (
+    Stage("data", "data"),
+    Stage("train_ground", "classifier", {"view": "ground"}),
+    Stage("train_aerial", "classifier", {"view": "aerial"}),
+    Stage("seeds", "seeds"),
+    Stage("extract", "extract"),
+    Stage("threshold", "threshold"),
+    Stage("fuse", "fuse"),
+    Stage("latency", "latency"),
+    Stage("analyze", "analyze"),
+    Stage("drive", "drive"),
+    Stage("report", "report"),
+)
+#: The stages' names, in the order they run.
+STAGE_NAMES = tuple(stage.name for stage in STAGES)
 
 
 @functools.lru_cache(maxsize=1)
@@ -91,228 +123,27 @@ class Stages:
         return folder
 
 
-def content_fingerprint(root: str | os.PathLike) -> dict:
-    """Names, sizes and content hashes of every file under ``root`` (hidden files and
-    folders, such as a build's lock or an unfinished build's scratch, left out), as
-    ``{"files", "bytes", "sha256"}``.
-
-    Part of the data stage's key: an edited image, a changed label, an added location or
-    a rebuilt dataset is never served from the cache. Reads every byte once per run.
-    """
-    root = Path(root)
-    digest, count, total = hashlib.sha256(), 0, 0
-    for folder, dirs, files in os.walk(root):
-        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
-        for name in sorted(f for f in files if not f.startswith(".")):
-            path = Path(folder) / name
-            payload = path.read_bytes()
-            relative = path.relative_to(root).as_posix()
-            digest.update(f"{relative}\0{len(payload)}\0".encode() + hashlib.sha256(payload).digest())
-            count, total = count + 1, total + len(payload)
-    return {"files": count, "bytes": total, "sha256": digest.hexdigest()[:16]}
-
-
-def data_stage_config(cfg: RunConfig) -> dict:
-    """What the data stage's cache key hashes: the source, its settings and its content."""
-    data_cfg = cfg.data
-    if data_cfg.data_dir:
-        from jaxtrail import data
-
-        summary = data.info(data_cfg.data_dir)  # raises a clear error for a bad or unfinished dataset
-        return {"source": "data_dir", "summary": summary, "content": content_fingerprint(data_cfg.data_dir)}
-    if data_cfg.manual_dir:
-        return {"source": "folder", "manual_dir": os.path.abspath(data_cfg.manual_dir),
-                "image_size": list(data_cfg.image_size or cfg.classifier.train.model.image_size),
-                "content": content_fingerprint(data_cfg.manual_dir)}
-    from jaxtrail import world
-
-    preset = world.get_preset(data_cfg.preset)
-    # The world's knobs and splits are part of the key: a changed world is rebuilt.
-    return {"source": "synthetic", "preset": data_cfg.preset, "seed": data_cfg.seed,
-            "world": dataclasses.asdict(cfg.world),
-            "splits": {k: dataclasses.asdict(v) for k, v in preset.splits.items()}}
-
-
-def world_overrides(cfg: RunConfig) -> dict:
-    """The world section's fields that differ from the data preset's world."""
-    from jaxtrail import world
-
-    base = world.get_preset(cfg.data.preset).world
-    return {f.name: getattr(cfg.world, f.name) for f in dataclasses.fields(cfg.world)
-            if getattr(cfg.world, f.name) != getattr(base, f.name)}
-
-
-def _data_stage(stages: Stages, cfg: RunConfig) -> tuple[Path, Path]:
-    """Returns (data_dir, key_path): an existing dataset, or one built here."""
-    from jaxtrail import data
-
-    conf = data_stage_config(cfg)
-    data_cfg = cfg.data
-    if data_cfg.data_dir:
-        key_path = Path(f"data-{_key(conf)}")
-        stages.log(f"[data] using {data_cfg.data_dir} (content {conf['content']['sha256']})")
-        return Path(data_cfg.data_dir), key_path
-    if data_cfg.manual_dir:
-        build = lambda d: data.build("folder", d, manual_dir=data_cfg.manual_dir, image_size=tuple(conf["image_size"]))
-    else:
-        overrides = world_overrides(cfg)
-        extra = {"world": overrides} if overrides else {}
-        build = lambda d: data.build("synthetic", d, preset=data_cfg.preset, seed=data_cfg.seed, **extra)
-
-    def fn(folder: Path):
-        target = folder / "data"
-        if target.exists():  # an earlier attempt may have finished the build but not the stage
-            try:
-                data.info(target)
-                return
-            except (ValueError, FileNotFoundError):
-                pass
-        build(target)
-
-    folder = stages.run("data", conf, [], fn)
-    return folder / "data", folder
-
-
 def stage_config(cfg: RunConfig, name: str) -> dict:
-    """What stage ``name``'s cache key hashes of the config: its own sections only
-    (with the keys of the stages it reads and the code's hash, :meth:`Stages.folder`).
+    """What stage ``name``'s cache key hashes of the config: its own sections only (its
+    module's ``config_key``, else its ``SECTIONS``), with the keys of the stages it reads and
+    the code's hash (:meth:`Stages.folder`).
 
-    ``data`` is :func:`data_stage_config` (it also reads the input's content).
+    The data stage's also hashes the content of the files it reads
+    (:func:`jaxtrail.stages.data.config_key`).
     """
-    from jaxtrail.stages.latency import LATENCY_HEADS
-
-    if name in ("train_ground", "train_aerial"):
-        # The count of seeds is the seeds stage's: a run's own classifiers stay cached.
-        return {"view": name.removeprefix("train_"),
-                "classifier": configs.section_key(dataclasses.replace(cfg.classifier, seeds=1)), "seed": cfg.seed}
-    if name == "seeds":
-        return {"classifier": configs.section_key(cfg.classifier), "seed": cfg.seed}
-    if name == "fuse":
-        return {"fusion": configs.section_key(cfg.fusion), "analysis": configs.section_key(cfg.analysis),
-                "seed": cfg.seed}
-    if name == "latency":
-        timed = [cfg.fusion.section(head) for head in LATENCY_HEADS.values()]
-        return {"latency": configs.section_key(cfg.latency), "heads": LATENCY_HEADS,
-                "head_options": configs.section_key(*timed), "seed": cfg.seed}
-    if name == "analyze":
-        return {"analysis": configs.section_key(cfg.analysis)}
-    if name == "drive":
-        # The heads' and the link's options reach it through the fuse and latency stages' keys.
-        return {"drive": configs.section_key(cfg.drive), "world": configs.section_key(cfg.world), "seed": cfg.seed}
-    if name in ("extract", "report"):
-        return {}
-    raise ValueError(f"stage: unknown stage {name!r}; known: {list(STAGE_NAMES)}")
+    stage = next((s for s in STAGES if s.name == name), None)
+    if stage is None:
+        raise ValueError(f"stage: unknown stage {name!r}; known: {list(STAGE_NAMES)}")
+    module = stage.load()
+    if hasattr(module, "config_key"):
+        return module.config_key(cfg, **stage.options)
+    return {section: (getattr(cfg, section) if section == "seed" else configs.section_key(getattr(cfg, section)))
+            for section in module.SECTIONS}
 
 
-def _train_arrays(arrays_cache: dict, data_dir: Path) -> dict:
-    """The ``train`` split, read once for the classifier stages that run (the two robots' and
-    the seeds')."""
-    from jaxtrail import data
-
-    if "train" not in arrays_cache:
-        arrays_cache["train"] = data.load_arrays(str(data_dir), "train")
-    return arrays_cache["train"]
-
-
-def _train_stage(stages: Stages, cfg: RunConfig, data_dir: Path, data_key: Path, view: str,
-                 arrays_cache: dict) -> Path:
-    from jaxtrail.stages.classifier import train_classifier
-
-    def fn(folder: Path):
-        train_classifier(data_dir, folder, view, cfg.classifier, seed=cfg.seed, progress=cfg.progress,
-                         arrays=_train_arrays(arrays_cache, data_dir), log=stages.log)
-
-    return stages.run(f"train_{view}", stage_config(cfg, f"train_{view}"), [data_key], fn)
-
-
-def _seeds_stage(stages: Stages, cfg: RunConfig, data_dir: Path, data_key: Path, ground_run: Path, aerial_run: Path,
-                 arrays_cache: dict) -> Path:
-    """The classifiers' other seeds (``classifier.seeds`` > 1): :func:`jaxtrail.stages.seeds.run_seeds`."""
-    from jaxtrail.stages.seeds import run_seeds
-
-    def fn(folder: Path):
-        run_seeds(folder, data_dir=data_dir, ground_run=ground_run, aerial_run=aerial_run,
-                  classifier_cfg=cfg.classifier, seed=cfg.seed, progress=cfg.progress,
-                  arrays=_train_arrays(arrays_cache, data_dir), log=stages.log)
-
-    return stages.run("seeds", stage_config(cfg, "seeds"), [data_key, ground_run, aerial_run], fn)
-
-
-def _extract_stage(stages, cfg, data_dir, data_key, ground_run, aerial_run) -> Path:
-    from jaxtrail import data
-    from jaxtrail.stages import extract
-
-    def fn(folder: Path):
-        sources = {}
-        for split in extract.SPLITS:
-            try:
-                sources[split] = data.load(str(data_dir), split)
-            except ValueError:
-                continue  # optional split (fusion) absent
-        extract.extract(str(ground_run), str(aerial_run), sources, str(folder), data_dir=str(data_dir),
-                        progress=cfg.progress)
-
-    return stages.run("extract", stage_config(cfg, "extract"), [data_key, ground_run, aerial_run], fn)
-
-
-def _fuse_stage(stages, cfg: RunConfig, features) -> Path:
-    from jaxtrail.stages.fuse import fuse_features
-
-    conf = stage_config(cfg, "fuse")
-    fn = lambda folder: fuse_features(str(features), str(folder), cfg.fusion, cfg.analysis, seed=cfg.seed,
-                                      log=stages.log)
-    return stages.run("fuse", conf, [features], fn)
-
-
-def _analyze_stage(stages, cfg: RunConfig, predictions, latency) -> Path:
-    from jaxtrail.stages.analyze import analyze_dir
-
-    def fn(folder: Path):
-        analyze_dir(str(predictions), str(folder), thresholds=cfg.analysis.thresholds(),
-                    latency_summary=str(latency / "summary.json"), log=stages.log, analysis_cfg=cfg.analysis)
-
-    return stages.run("analyze", stage_config(cfg, "analyze"), [predictions, latency], fn)
-
-
-def _latency_stage(stages, cfg: RunConfig, data_dir, data_key, ground_run, aerial_run, features, predictions) -> Path:
-    """Times l_g, l_extra, l_f and a gated run (Fig. 12): :func:`jaxtrail.stages.latency.run_latency`.
-
-    The gate threshold is the run's one eq. 7 threshold, which the fuse stage chose on
-    the heads' training split (``threshold.json``), unless ``latency.threshold`` is given.
-    """
-    from jaxtrail.stages.latency import run_latency
-
-    conf = stage_config(cfg, "latency")
-    fn = lambda folder: run_latency(folder, features_dir=features, predictions_dir=predictions, data_dir=data_dir,
-                                    ground_run=ground_run, aerial_run=aerial_run, latency_cfg=cfg.latency,
-                                    fusion_cfg=cfg.fusion, seed=cfg.seed, log=stages.log)
-    return stages.run("latency", conf, [data_key, ground_run, aerial_run, features, predictions], fn)
-
-
-def _drive_stage(stages, cfg: RunConfig, ground_run, aerial_run, features, predictions, latency) -> Path:
-    """The closed loop on the papers' courses: :func:`jaxtrail.stages.drive.run_drive`."""
-    from jaxtrail.stages.drive import run_drive
-
-    fn = lambda folder: run_drive(str(folder), features_dir=str(features), predictions_dir=str(predictions),
-                                  latency_dir=str(latency), ground_run=str(ground_run), aerial_run=str(aerial_run),
-                                  fusion_cfg=cfg.fusion, world_cfg=cfg.world, drive_cfg=cfg.drive,
-                                  latency_cfg=cfg.latency, seed=cfg.seed, log=stages.log)
-    return stages.run("drive", stage_config(cfg, "drive"), [ground_run, aerial_run, features, predictions, latency],
-                      fn)
-
-
-def _report_stage(stages, cfg, out: Path, data_dir, features, predictions, analysis, latency, drive=None,
-                  seeds=None) -> Path:
-    from jaxtrail.stages.report import outputs_missing, write_run_report
-
-    inputs = [features, predictions, analysis, latency] + [p for p in (drive, seeds) if p is not None]
-    fn = lambda folder: write_run_report(folder, out, data_dir=data_dir, features=features, predictions=predictions,
-                                         analysis=analysis, latency=latency, drive=drive, seeds=seeds)
-    # A deleted output (the report, results.json or a figure it links) is written again.
-    folder = stages.folder("report", stage_config(cfg, "report"), inputs)
-    if (folder / DONE).is_file() and outputs_missing(folder, out):
-        (folder / DONE).unlink()
-    return stages.run("report", stage_config(cfg, "report"), inputs, fn)
+def _enabled(stage: Stage, cfg: RunConfig) -> bool:
+    module = stage.load()
+    return module.enabled(cfg) if hasattr(module, "enabled") else True
 
 
 _CACHE_OPTIONS = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")
@@ -366,40 +197,45 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
 def _reproduce(cfg: RunConfig, out: Path, log: Callable[[str], None]) -> dict:
     from tqdm.auto import tqdm
 
+    from jaxtrail.stages import Context
+
     stages = Stages(out, log=log)
-    skipped_stages = (not cfg.drive.enabled) + (cfg.classifier.seeds == 1)
-    bar = tqdm(total=len(STAGE_NAMES) - skipped_stages, desc="reproduce", unit="stage", disable=not cfg.progress, position=0)
-    folders: dict[str, Path] = {}
-
-    def step(name, value):
-        folders[name] = value
-        bar.set_postfix_str(name)
-        bar.update(1)
-        return value
-
+    table = [stage for stage in STAGES if _enabled(stage, cfg)]
+    bar = tqdm(total=len(table), desc="reproduce", unit="stage", disable=not cfg.progress, position=0)
+    keys: dict[str, Path] = {}  # each stage's folder, whose name is its key
+    paths: dict[str, Path] = {}  # what the stages after it read (the data stage: the dataset)
+    ctx = Context(log=log, cache={})
     try:
-        data_dir, data_key = _data_stage(stages, cfg)
-        step("data", data_key)
-        arrays_cache: dict = {}
-        ground = step("train_ground", _train_stage(stages, cfg, data_dir, data_key, "ground", arrays_cache))
-        aerial = step("train_aerial", _train_stage(stages, cfg, data_dir, data_key, "aerial", arrays_cache))
-        seeds = None
-        if cfg.classifier.seeds > 1:
-            seeds = step("seeds", _seeds_stage(stages, cfg, data_dir, data_key, ground, aerial, arrays_cache))
-        arrays_cache.clear()
-        features = step("extract", _extract_stage(stages, cfg, data_dir, data_key, ground, aerial))
-        predictions = step("fuse", _fuse_stage(stages, cfg, features))
-        latency = step("latency", _latency_stage(stages, cfg, data_dir, data_key, ground, aerial, features,
-                                                 predictions))
-        analysis = step("analyze", _analyze_stage(stages, cfg, predictions, latency))
-        driven = None
-        if cfg.drive.enabled:
-            driven = step("drive", _drive_stage(stages, cfg, ground, aerial, features, predictions, latency))
-        step("report", _report_stage(stages, cfg, out, data_dir, features, predictions, analysis, latency, driven,
-                                     seeds))
+        for stage in table:
+            module = stage.load()
+            names = [*module.INPUTS, *(n for n in getattr(module, "OPTIONAL_INPUTS", ()) if n in keys)]
+            missing = [n for n in module.INPUTS if n not in keys]
+            if missing:
+                raise ValueError(f"stage {stage.name}: reads {missing}, which this run does not have")
+            conf = stage_config(cfg, stage.name)
+            existing = module.existing(cfg) if hasattr(module, "existing") else None
+            if existing is not None:  # a dataset read where it is: nothing to run
+                keys[stage.name] = Path(f"{stage.name}-{_key(conf)}")
+                paths[stage.name] = existing
+                log(f"[{stage.name}] using {existing} (content {conf['content']['sha256']})")
+            else:
+                inputs = [keys[n] for n in names]
+                folder = stages.folder(stage.name, conf, inputs)
+                if hasattr(module, "stale") and (folder / DONE).is_file() and module.stale(cfg, folder):
+                    (folder / DONE).unlink()
+                given = {n: paths[n] for n in names}
+                if "data" in paths:
+                    given.setdefault("data", paths["data"])
+                run = functools.partial(module.run, cfg, given, ctx=ctx, **stage.options)
+                keys[stage.name] = stages.run(stage.name, conf, inputs, lambda f, run=run: run(f))
+                paths[stage.name] = module.output(keys[stage.name]) if hasattr(module, "output") else keys[stage.name]
+            bar.set_postfix_str(stage.name)
+            bar.update(1)
     finally:
         bar.close()
-    summary = {"out": str(out), "stages": {k: str(v) for k, v in folders.items()}, "data_dir": str(data_dir),
+        ctx.cache.clear()
+    data_dir = paths["data"]
+    summary = {"out": str(out), "stages": {k: str(v) for k, v in keys.items()}, "data_dir": str(data_dir),
                "ran": stages.ran, "skipped": stages.skipped, "config": cfg.to_dict()}
     io.write_json(out / contracts.STAGES_FILE, summary)
     log(f"reproduce: {len(stages.ran)} stage(s) ran, {len(stages.skipped)} cached; report: {out / 'REPORT.md'}")

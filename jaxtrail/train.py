@@ -23,7 +23,6 @@ seed fixes every number and a resumed run matches an uninterrupted one.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import json
 import logging

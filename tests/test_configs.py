@@ -1,6 +1,5 @@
-"""Nested run configs: profiles, dotted overrides, config.json round trips, the command line."""
+"""Nested run configs: profiles, dotted overrides, config.json round trips (the command line: tests/cli)."""
 
-import dataclasses
 import json
 import subprocess
 import sys
@@ -8,16 +7,6 @@ import sys
 import pytest
 
 from jaxtrail import configs, pipeline, world
-from jaxtrail.cli import reproduce
-
-
-def dotted_fields(config, prefix=""):
-    """Every leaf field of a nested config, as dotted paths."""
-    paths = []
-    for f in dataclasses.fields(config):
-        value = getattr(config, f.name)
-        paths += dotted_fields(value, f"{prefix}{f.name}.") if dataclasses.is_dataclass(value) else [prefix + f.name]
-    return paths
 
 
 def test_profiles_round_trip_through_json(tmp_path):
@@ -72,7 +61,7 @@ def test_sections_build_each_head_with_its_options():
     hparams = fusion_cfg.hparams()
     assert float(hparams["svm"].C) == 7.0 and float(hparams["softmax"].l2) == 0.5
     assert fusion_cfg.dnn.config().max_epochs == 3
-    # The defaults are the head modules' own (one home for each number).
+    # The defaults are jaxtrail.specs' (one home for each number), which the head modules read too.
     from jaxtrail.fusion import dnn, softmax, svm
     assert configs.SVMConfig().hparams() == svm.SVMHParams(**svm.DEFAULTS)
     assert configs.SoftmaxConfig().hparams() == softmax.SoftmaxHParams(**softmax.DEFAULTS)
@@ -87,49 +76,20 @@ def test_each_stage_key_hashes_only_its_own_sections():
         other = configs.replace(base, change)
         return [n for n in names if pipeline.stage_config(base, n) != pipeline.stage_config(other, n)]
 
-    assert changed({"fusion.svm.C": 100.0}) == ["fuse", "latency"]  # the SVM is timed (decision fusion)
+    # The latency stage times the fuse stage's stored heads: their options reach it through the
+    # fuse stage's key, not its own.
+    assert changed({"fusion.svm.C": 100.0}) == ["fuse"]
     assert changed({"fusion.softmax.l2": 0.1}) == ["fuse"]
     assert changed({"classifier.train.epochs": 2}) == ["train_ground", "train_aerial", "seeds"]
     assert changed({"classifier.seeds": 3}) == ["seeds"]  # the run's own classifiers stay cached
-    assert changed({"analysis.eq7_smoothing": 1.0}) == ["fuse", "analyze"]
-    # The fuse stage chooses eq. 7's threshold and records the analysis section for analyze; the
-    # folds of the out-of-fold predictions are the fuse stage's alone.
-    assert changed({"analysis.eq7_min_count": 1}) == ["fuse", "analyze"]
-    assert changed({"analysis.theorem1_thresholds": (0.7,)}) == ["fuse", "analyze"]
+    # Eq. 7's options are the threshold stage's (and the analysis reads them): the heads never refit.
+    assert changed({"analysis.eq7_smoothing": 1.0}) == ["threshold", "analyze"]
+    assert changed({"analysis.eq7_min_count": 1}) == ["threshold", "analyze"]
+    assert changed({"analysis.theorem1_thresholds": (0.7,)}) == ["analyze"]
     assert changed({"fusion.out_of_fold_folds": 2}) == ["fuse"]
     assert changed({"latency.decisions": 10}) == ["latency"]
     assert changed({"drive.episodes": 3, "drive.latency": "papers"}) == ["drive"]
     assert changed({"out": "elsewhere", "progress": False}) == []
-
-
-def test_command_line_sets_any_field_and_short_flags():
-    cfg = reproduce.parse(["--fusion.svm.C", "100", "--classifier.train.epochs", "3", "--fusion.heads", "svm",
-                           "dnn", "--no-progress", "--train-epochs", "2", "--world.sensor-noise", "0.1"])
-    assert cfg.fusion.svm.C == 100.0 and cfg.fusion.heads == ("svm", "dnn") and not cfg.progress
-    assert cfg.classifier.train.epochs == 2  # the later flag wins
-    assert cfg.world.sensor_noise == 0.1 and cfg.out == "runs/quick"
-    assert reproduce.parse(["--config", "paper"]).classifier.train.model.name == "alexnet"
-    with pytest.raises(ValueError, match="neither a profile"):
-        reproduce.parse(["--config", "nonsense"])
-
-
-def test_a_run_restarts_from_its_config_json(tmp_path):
-    cfg = configs.replace(configs.quick(), {"out": str(tmp_path / "run"), "fusion.seeds": 2, "fusion.svm.C": 9.0})
-    configs.save(cfg, tmp_path / "config.json")
-    assert reproduce.parse(["--config", str(tmp_path / "config.json")]) == cfg
-    again = reproduce.parse(["--config", str(tmp_path / "config.json"), "--fusion.seeds", "3"])
-    assert again == configs.replace(cfg, {"fusion.seeds": 3})
-
-
-def test_help_lists_every_config_field(capsys):
-    with pytest.raises(SystemExit):
-        reproduce.parse(["--help"])
-    text = capsys.readouterr().out
-    paths = dotted_fields(configs.RunConfig())
-    assert len(paths) > 80
-    missing = [p for p in paths if "--" + p.replace("_", "-") not in text]
-    assert not missing, missing
-    assert "\u2500" not in text and "\x1b[" not in text  # plain text: no box drawing, no colour codes
 
 
 def test_theorem1_eq7_and_fold_fields():
@@ -149,10 +109,7 @@ def test_theorem1_eq7_and_fold_fields():
             configs.AnalysisConfig(**{field: value})
     with pytest.raises(ValueError, match="out_of_fold_folds: must be >= 2"):
         configs.FusionConfig(out_of_fold_folds=1)
-    again = reproduce.parse(["--analysis.eq7-min-count", "2", "--analysis.theorem1-thresholds", "0.7", "0.8",
-                             "--fusion.out-of-fold-folds", "3"])
-    assert again.analysis.eq7_min_count == 2 and again.analysis.theorem1_thresholds == (0.7, 0.8)
-    assert again.fusion.out_of_fold_folds == 3
+    # On the command line: tests/cli/test_cli_reproduce.py.
 
 
 def test_run_config_defaults_are_the_quick_profile():

@@ -20,6 +20,7 @@ from jax.experimental import io_callback
 from jaxtrail import analysis, gate, latency, models
 from jaxtrail.fusion import dnn, softmax
 from jaxtrail.report.sections import theorem2 as theorem2_section
+from jaxtrail.stages import latency as latency_stage
 
 
 IMAGE_SIZE = (16, 16)
@@ -124,7 +125,7 @@ def measure(s, kind="decision", threshold=0.5, **kwargs):
     head_predict, head = (softmax.predict, s["decision_head"]) if kind == "decision" else \
         (dnn.predict, s["feature_head"])
     kwargs = {"n_warmup": 2, "n_repeats": 3, **kwargs}
-    return latency.measure_latency(
+    return latency_stage.measure_latency(
         kwargs.pop("ground_model", s["model"]), s["ground_params"],
         kwargs.pop("aerial_model", s["model"]), s["aerial_params"],
         kwargs.pop("head_predict", head_predict), head,

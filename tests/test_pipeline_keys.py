@@ -4,6 +4,7 @@ import cv2
 import pytest
 
 from jaxtrail import configs, data, pipeline
+from jaxtrail.stages import data as data_stage
 from helpers import make_folder_tree
 
 SIZE = (12, 16)
@@ -17,7 +18,7 @@ def tree(tmp_path):
 def _key(**overrides) -> str:
     cfg = configs.replace(configs.quick(), {"data.image_size": SIZE, "progress": False,
                                             **{f"data.{k}": v for k, v in overrides.items()}})
-    return pipeline._key(pipeline.data_stage_config(cfg))
+    return pipeline._key(data_stage.config_key(cfg))
 
 
 def _invert(path):
@@ -55,6 +56,6 @@ def test_data_dir_key_follows_a_rebuild(tree, tmp_path):
     _invert(tree / "train" / "park" / "ground" / "a1.jpg")
     data.build("folder", built, manual_dir=tree, image_size=SIZE, overwrite=True)
     assert _key(data_dir=str(built)) != before
-    fingerprint = pipeline.content_fingerprint(built)
+    fingerprint = data_stage.content_fingerprint(built)
     assert fingerprint["files"] > 0 and fingerprint["bytes"] > 0
     assert len(fingerprint["sha256"]) == 16

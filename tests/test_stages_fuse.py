@@ -13,63 +13,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxtrail import cli
-from jaxtrail import configs
+from helpers import agreement, read_outputs, write_shifted_features
+from jaxtrail import configs, contracts
 from jaxtrail.stages import fuse
-
-
-
-
-WIDTH = 4  # feature-vector width (unused by --inputs decision, but part of the contract)
-
-
-def make_split(seed, n, *, shift):
-    """A features split (docs/CONTRACTS.md keys) whose label is ``(seen class + shift) % 3``."""
-    rng = np.random.default_rng(seed)
-    seen = rng.integers(0, 3, n)
-
-    def probs():
-        logits = 3.0 * np.eye(3)[seen] + 0.5 * rng.standard_normal((n, 3))
-        p = np.exp(logits)
-        return (p / p.sum(1, keepdims=True)).astype(np.float32)
-
-    ground, aerial = probs(), probs()
-    split = {
-        "ground_probs": ground,
-        "aerial_probs": aerial,
-        "ground_confidence": ground.max(1),
-        "ground_features": rng.random((n, WIDTH), dtype=np.float32),
-        "aerial_features": rng.random((n, WIDTH), dtype=np.float32),
-        "label": ((seen + shift) % 3).astype(np.int32),
-        "location": (np.arange(n) // 10).astype(np.int32),
-        "limited_view": np.zeros(n, bool),
-        "index": np.arange(n, dtype=np.int32) + 1000 * seed,
-    }
-    assert set(split) == set(fuse.SPLIT_KEYS)
-    return split, seen
 
 
 @pytest.fixture
 def features(tmp_path):
     """FEATURES_DIR with train (shifted labels), fusion and test (true labels)."""
-    root = tmp_path / "features"
-    root.mkdir()
-    np.savez(root / "train.npz", **make_split(1, 150, shift=1)[0])
-    np.savez(root / "fusion.npz", **make_split(2, 120, shift=0)[0])
-    test, seen = make_split(3, 90, shift=0)
-    np.savez(root / "test.npz", **test)
-    return root, test, seen
-
-
-def read_outputs(out):
-    manifest = json.loads((out / "manifest.json").read_text())
-    with np.load(out / "test.npz", allow_pickle=False) as pred:
-        arrays = {k: pred[k] for k in pred.files}
-    return manifest, arrays
-
-
-def agreement(pred, expected):
-    return float(np.mean(pred == expected[None, :]))
+    return write_shifted_features(tmp_path / "features")
 
 
 def test_fuse_trains_on_the_fusion_split(features, tmp_path):
@@ -126,24 +78,6 @@ def test_fuse_trains_on_the_fusion_split(features, tmp_path):
     np.savez(out / "heads.npz", **{k: v for k, v in heads.items() if not k.startswith("calibration__")})
     with pytest.raises(ValueError, match=r"heads\.npz has no 'calibration__svm_decision'"):
         fit_combos(str(root), str(out), ["svm_decision"], cfg, 0, log=lambda m: None)
-
-
-def test_cli_falls_back_to_train_without_fusion_and_says_so(features, tmp_path, capsys):
-    root, _, seen = features
-    (root / "fusion.npz").unlink()
-    out = tmp_path / "pred"
-    code = cli.main(["fuse", "--features", str(root), "--out", str(out), "--heads", "svm",
-                     "--inputs", "decision", "--seeds", "1"])
-    assert code == 0
-    printed = capsys.readouterr().err
-    assert "fusion.npz not found" in printed and "training the heads on the 'train' split" in printed
-    manifest, arrays = read_outputs(out)
-    assert manifest["train_split"] == "train"
-    # Trained on train.npz: its shifted rule shows in the test predictions.
-    pred = arrays["pred__svm_decision"]
-    assert pred.shape == (1, 90)
-    assert agreement(pred, (seen + 1) % 3) >= 0.95
-    assert agreement(pred, seen) <= 0.05
 
 
 def _corrupt(split, key, change):
@@ -260,20 +194,31 @@ def test_out_of_fold_predictions_never_see_the_sample():
     assert np.all(scores[0].argmax(1) == labels)
 
 
-def test_fuse_records_folds_min_count_and_the_analysis_section(features, tmp_path):
+def test_fuse_records_folds_and_leaves_the_threshold_to_its_stage(features, tmp_path):
     root, _, _ = features
     out = tmp_path / "pred"
-    analysis_cfg = configs.AnalysisConfig(eq7_min_count=2, theorem1_thresholds=(0.8,))
     fuse.fuse_features(str(root), str(out), configs.FusionConfig(heads=("softmax",), inputs=("decision",), seeds=1),
-                       analysis_cfg, log=lambda m: None)
+                       log=lambda m: None)
     manifest = json.loads((out / "manifest.json").read_text())
-    threshold = json.loads((out / "threshold.json").read_text())
     assert manifest["out_of_fold_folds"] == 5 and manifest["out_of_fold"]["folds"] == 5
     assert manifest["out_of_fold"]["locations"] == [3, 3, 2, 2, 2]  # 12 locations of 10 pairs
     assert set(manifest["out_of_fold"]["accuracy"]) == {"softmax_decision"}
-    assert manifest["analysis_config"]["eq7_min_count"] == 2
-    assert manifest["analysis_config"]["theorem1_thresholds"] == [0.8]
-    assert threshold["min_count"] == 2 and manifest["threshold"] == threshold["threshold"]
+    assert "analysis_config" not in manifest and not (out / "threshold.json").exists()
     with np.load(out / "fusion.npz") as fusion_split:
         oof = fusion_split["oof__softmax_decision"]
         assert oof.shape == (120,) and set(np.unique(oof)) <= {0, 1, 2}
+
+
+def test_threshold_stage_chooses_eq7_on_the_fit_split(features, tmp_path):
+    from jaxtrail import analysis
+    from jaxtrail.stages import threshold as threshold_stage
+
+    root, _, _ = features
+    cfg = configs.AnalysisConfig(eq7_min_count=2)
+    choice = threshold_stage.choose(str(root), tmp_path / "threshold", cfg, log=lambda m: None)
+    assert choice["split"] == "fusion" and choice["min_count"] == 2
+    assert contracts.read_threshold(tmp_path / "threshold") == json.loads(json.dumps(choice))
+    expected = analysis.choose_threshold(contracts.read_features(root, "fusion"), "fusion", min_count=2)
+    assert choice["threshold"] == expected["threshold"]
+    (root / "fusion.npz").unlink()  # without a fusion split: eq. 7 on train, as the heads train
+    assert threshold_stage.choose(str(root), tmp_path / "t2", cfg, log=lambda m: None)["split"] == "train"

@@ -86,11 +86,11 @@ def main(argv: list[str]) -> int:
 
     args, cfg = parse(argv)
     stages = {name: contracts.stage_folder(args.run, name)
-              for name in ("train_ground", "train_aerial", "extract", "fuse", "latency")}
+              for name in ("train_ground", "train_aerial", "extract", "threshold", "fuse", "latency")}
     run_drive(args.out, features_dir=stages["extract"], predictions_dir=stages["fuse"], latency_dir=stages["latency"],
               ground_run=stages["train_ground"], aerial_run=stages["train_aerial"], fusion_cfg=cfg.fusion,
               world_cfg=cfg.world, drive_cfg=args.drive, latency_cfg=cfg.latency,
-              seed=cfg.seed if args.seed is None else args.seed)
+              seed=cfg.seed if args.seed is None else args.seed, threshold_dir=stages["threshold"])
     return 0
 
 

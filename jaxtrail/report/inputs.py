@@ -14,7 +14,7 @@ from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
-from jaxtrail import contracts, io
+from jaxtrail import contracts
 
 
 ANALYSIS_FILES = ("surface.json", "theorems.json", "threshold.json")
@@ -235,25 +235,22 @@ def load_inputs(paths: RunPaths) -> ReportInputs:
       FileNotFoundError: a required file is missing.
       ValueError: a file cannot be read.
     """
-    npz_path = os.path.join(paths.predictions_dir, "test.npz")
-    predictions = io.read_npz(npz_path)
-    manifest_path = os.path.join(paths.predictions_dir, "manifest.json")
-    manifest = _read_json(manifest_path) if os.path.isfile(manifest_path) else None
-    surface, theorems, threshold = (_read_json(os.path.join(paths.analysis_dir, n)) for n in ANALYSIS_FILES)
+    predictions, manifest = contracts.read_predictions(paths.predictions_dir)
+    surface, theorems = (_read_json(os.path.join(paths.analysis_dir, n)) for n in ANALYSIS_FILES[:2])
+    threshold = contracts.read_threshold(os.path.join(paths.analysis_dir, ANALYSIS_FILES[2]))
     meta = None
     if paths.features_dir is not None:
         meta_path = os.path.join(paths.features_dir, "meta.json")
         meta = _read_json(meta_path) if os.path.isfile(meta_path) else None
     latency = _load_latency(paths.latency_file) if paths.latency_file else None
     recorded = {k: (os.path.abspath(v) if v else None) for k, v in dataclasses.asdict(paths).items()}
-    fusion_path = os.path.join(paths.predictions_dir, "fusion.npz")
-    fusion_split = io.read_npz(fusion_path) if os.path.isfile(fusion_path) else None
+    fusion_split = contracts.read_fusion_split(paths.predictions_dir)
     drive = None
-    if paths.drive_dir is not None and os.path.isfile(os.path.join(paths.drive_dir, "drive.json")):
-        drive = _read_json(os.path.join(paths.drive_dir, "drive.json"))
+    if paths.drive_dir is not None and os.path.isfile(os.path.join(paths.drive_dir, contracts.DRIVE_FILE)):
+        drive = contracts.read_drive(paths.drive_dir)
     seeds = None
-    if paths.seeds_dir is not None and os.path.isfile(os.path.join(paths.seeds_dir, "seeds.json")):
-        seeds = _read_json(os.path.join(paths.seeds_dir, "seeds.json"))
+    if paths.seeds_dir is not None and os.path.isfile(os.path.join(paths.seeds_dir, contracts.SEEDS_FILE)):
+        seeds = contracts.read_seeds(paths.seeds_dir)
     data_dir = paths.data_dir or (meta or {}).get("data_dir") or None
     return ReportInputs(predictions, manifest, surface, theorems, threshold, meta, latency, recorded, fusion_split,
                         drive, _load_world(data_dir), seeds)

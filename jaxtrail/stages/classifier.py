@@ -46,4 +46,34 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, vi
                      hparams=classifier_cfg.hparams(), view=view, progress=progress, log=log)
 
 
+# The train_ground and train_aerial stages of jaxtrail reproduce (jaxtrail.pipeline.STAGES).
+INPUTS = ("data",)
+SECTIONS = ("classifier", "seed")
+
+
+def config_key(cfg, view: str) -> dict:
+    """The key of ``view``'s stage: the classifier section with one seed (the count of seeds is
+    the seeds stage's, so a run's own classifiers stay cached when it changes) and the seed."""
+    import dataclasses
+
+    from jaxtrail import configs
+
+    return {"view": view, "classifier": configs.section_key(dataclasses.replace(cfg.classifier, seeds=1)),
+            "seed": cfg.seed}
+
+
+def train_split(ctx, data_dir) -> dict:
+    """The dataset's ``train`` split, read once per reproduction for the classifier stages (``ctx.cache``)."""
+    if "train" not in ctx.cache:
+        from jaxtrail import data
+
+        ctx.cache["train"] = data.load_arrays(str(data_dir), "train")
+    return ctx.cache["train"]
+
+
+def run(cfg, inputs: dict, out, ctx, view: str) -> None:
+    """Trains ``view``'s classifier on ``inputs["data"]`` into ``out`` (resuming there)."""
+    train_classifier(inputs["data"], out, view, cfg.classifier, seed=cfg.seed, progress=cfg.progress,
+                     arrays=train_split(ctx, inputs["data"]), log=ctx.log)
+
 __all__ = ["train_classifier"]

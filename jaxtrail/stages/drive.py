@@ -2,8 +2,8 @@
 
 Run by ``jaxtrail drive`` (:mod:`jaxtrail.cli.drive`) and by ``jaxtrail reproduce``.
 Reads the run's two classifier folders, ``FEATURES_DIR`` (the heads' training split),
-``PRED_DIR`` (``threshold.json``, ``manifest.json``, ``test.npz``) and the latency stage's
-``summary.json``, and writes into ``DRIVE_DIR`` (docs/CONTRACTS.md, drive):
+``PRED_DIR`` (``manifest.json``, ``heads.npz``, ``test.npz``), the threshold stage's
+``threshold.json`` and the latency stage's ``summary.json``, and writes into ``DRIVE_DIR`` (docs/CONTRACTS.md, drive):
 
 * ``drive.json``: per course and policy row the episodes' metrics
   (:mod:`jaxtrail.drive.metrics`), their mean and std and the recovery from disturbances
@@ -44,7 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import bootstrap, drive, io, train
+from jaxtrail import bootstrap, contracts, drive, io, train
 from jaxtrail.configs import DriveConfig, FusionConfig, LatencyConfig
 from jaxtrail.drive import compare, metrics, policies
 from jaxtrail.drive.episodes import episode_keys, first_records, run_episodes
@@ -52,7 +52,7 @@ from jaxtrail.world.config import WorldConfig
 
 _log = logging.getLogger(__name__)
 
-DRIVE_FILE = "drive.json"
+DRIVE_FILE = contracts.DRIVE_FILE
 
 
 def fit_combos(features_dir: str, predictions_dir: str, names, fusion_cfg: FusionConfig, seed: int,
@@ -79,19 +79,17 @@ def fit_combos(features_dir: str, predictions_dir: str, names, fusion_cfg: Fusio
         and the key).
     """
     from jaxtrail import contracts, fusion
-    from jaxtrail.stages.fuse import load_split
 
-    manifest = io.read_json(os.path.join(predictions_dir, "manifest.json"), "fuse manifest")
+    manifest = contracts.read_manifest(predictions_dir)
     fitted = [c["name"] for c in manifest.get("combos", [])]
     bad = [n for n in names if n not in fitted]
     if bad:
         raise ValueError(f"drive: the run at {predictions_dir} has no head(s) {bad}; it fitted {fitted}")
-    train_split = manifest.get("train_split", "fusion")
-    data = load_split(features_dir, train_split)
-    test = load_split(features_dir, "test")
-    predicted = io.read_npz(os.path.join(predictions_dir, "test.npz"))
+    train_split, data = contracts.read_fit_split(features_dir)
+    test = contracts.read_features(features_dir, "test")
+    predicted, _ = contracts.read_predictions(predictions_dir)
     heads_path = os.path.join(predictions_dir, contracts.HEADS_FILE)
-    stored = io.read_npz(heads_path) if os.path.isfile(heads_path) else None
+    stored = contracts.read_heads(predictions_dir)[0] if os.path.isfile(heads_path) else None
     key = jax.random.split(jax.random.key(seed), fusion_cfg.seeds)[0]
     combos, agreement = [], {}
     for name in names:
@@ -100,8 +98,7 @@ def fit_combos(features_dir: str, predictions_dir: str, names, fusion_cfg: Fusio
         head = section.head()
         inputs, labels = fusion.select_inputs(data, kind), jnp.asarray(data["label"], jnp.int32)
         if stored is not None:
-            template = jax.eval_shape(head.fit, key, inputs, labels, section.hparams())
-            params = contracts.read_head(stored, name, template, heads_path)
+            params = contracts.stored_head(stored, heads_path, name, head, section.hparams(), data, key)
             how = f"read from {heads_path}"
         else:
             params = jax.device_get(jax.jit(head.fit)(key, inputs, labels, section.hparams()))
@@ -129,8 +126,10 @@ def _calibration(stored, heads_path: str, predictions_dir: str, name: str) -> fl
             raise ValueError(f"drive: {heads_path} has no '{key}', the probability slope the controller steers "
                              f"{name} by; run the fuse stage again (it stores the slope with the heads)")
         return float(np.asarray(stored[key]))
-    split_path = os.path.join(predictions_dir, "fusion.npz")
-    split = io.read_npz(split_path) if os.path.isfile(split_path) else {}
+    from jaxtrail import contracts
+
+    split_path = os.path.join(predictions_dir, contracts.FUSION_FILE)
+    split = contracts.read_fusion_split(predictions_dir) or {}
     if f"oof_scores__{name}" not in split:
         raise ValueError(f"drive: neither {heads_path} ('{key}') nor {split_path} ('oof_scores__{name}') is there "
                          f"to give {name}'s probability slope; run the fuse stage again")
@@ -267,8 +266,12 @@ def _label(m: dict) -> str:
 
 def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_dir: str, ground_run: str,
               aerial_run: str, fusion_cfg: FusionConfig, world_cfg: WorldConfig, drive_cfg: DriveConfig,
-              latency_cfg: LatencyConfig = LatencyConfig(), seed: int = 0, log: Callable = _log.info) -> dict:
+              latency_cfg: LatencyConfig = LatencyConfig(), seed: int = 0, threshold_dir: str | None = None,
+              log: Callable = _log.info) -> dict:
     """Drives every course with every policy row; writes ``out_dir`` (module docstring).
+
+    ``threshold_dir``: the threshold stage's folder (its ``threshold.json``); None: the one
+    beside the predictions, where ``jaxtrail fuse`` writes it.
 
     Returns:
       The ``drive.json`` payload.
@@ -280,11 +283,11 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
     os.makedirs(out_dir, exist_ok=True)
     ground_model, ground_params = train.load_params(ground_run)
     aerial_model, aerial_params = train.load_params(aerial_run)
-    threshold = float(io.read_json(os.path.join(predictions_dir, "threshold.json"), "threshold")["threshold"])
+    threshold = float(contracts.read_threshold(threshold_dir or predictions_dir)["threshold"])
     fitted = [f"{h}_{k}" for h in fusion_cfg.heads for k in fusion_cfg.inputs]
     names = list(dict.fromkeys([*(drive_cfg.combos or fitted), *drive_cfg.grid_combos]))
     combos, agreement = fit_combos(features_dir, predictions_dir, names, fusion_cfg, seed, log)
-    summary = io.read_json(os.path.join(latency_dir, "summary.json"), "latency summary")
+    summary = contracts.read_latency_summary(latency_dir)
     main = policies.latencies(drive_cfg.latency, summary, latency_cfg.link())
     grid = policies.latencies(drive_cfg.grid_latency, summary, latency_cfg.link())
     meta, rows = policy_rows(combos, threshold, drive_cfg, main, grid)
@@ -411,6 +414,26 @@ def _csv(per_course: dict) -> str:
                 writer.writerow([course, row["policy"], row["combo"] or "", f"{row['threshold']:.4g}", row["latency"], e,
                                  *(f"{row['episodes'][k][e]:.6g}" for k in names)])
     return buffer.getvalue()
+
+
+# The drive stage of jaxtrail reproduce (jaxtrail.pipeline.STAGES). The heads' and the link's
+# options reach its key through the fuse and latency stages' keys.
+INPUTS = ("train_ground", "train_aerial", "extract", "threshold", "fuse", "latency")
+SECTIONS = ("drive", "world", "seed")
+
+
+def enabled(cfg) -> bool:
+    """The closed loop runs unless ``drive.enabled`` is off."""
+    return cfg.drive.enabled
+
+
+def run(cfg, inputs: dict, out, ctx) -> None:
+    """:func:`run_drive` on the run's classifiers, heads, threshold and latencies."""
+    run_drive(str(out), features_dir=str(inputs["extract"]), predictions_dir=str(inputs["fuse"]),
+              latency_dir=str(inputs["latency"]), ground_run=str(inputs["train_ground"]),
+              aerial_run=str(inputs["train_aerial"]), fusion_cfg=cfg.fusion, world_cfg=cfg.world,
+              drive_cfg=cfg.drive, latency_cfg=cfg.latency, seed=cfg.seed, threshold_dir=str(inputs["threshold"]),
+              log=ctx.log)
 
 
 __all__ = ["DRIVE_FILE", "CoursePlan", "drive_course", "fit_combos", "plan_courses", "policy_rows", "reference_rows",

@@ -215,3 +215,23 @@ def extract(ground_run: str, aerial_run: str, sources: dict, out_dir: str, *, ba
     }
     train.write_json(os.path.join(out_dir, META_FILE), meta)
     return meta
+
+
+# The extract stage of jaxtrail reproduce (jaxtrail.pipeline.STAGES).
+INPUTS = ("data", "train_ground", "train_aerial")
+SECTIONS = ()
+
+
+def run(cfg, inputs: dict, out, ctx) -> None:
+    """:func:`extract` of every split the dataset has (``fusion`` is optional)."""
+    from jaxtrail import data
+
+    ctx.cache.clear()  # the classifier stages' train split is no longer needed
+    sources = {}
+    for split in SPLITS:
+        try:
+            sources[split] = data.load(str(inputs["data"]), split)
+        except ValueError:
+            continue  # optional split (fusion) absent
+    extract(str(inputs["train_ground"]), str(inputs["train_aerial"]), sources, str(out),
+            data_dir=str(inputs["data"]), progress=cfg.progress)

@@ -2,13 +2,13 @@
 
 Run by ``jaxtrail fuse`` (:mod:`jaxtrail.cli.fuse`) and by ``jaxtrail reproduce``.
 Reads ``FEATURES_DIR/<split>.npz`` (docs/CONTRACTS.md), trains on the ``fusion``
-split (falls back to ``train`` when absent, and says so), predicts ``test`` and
-writes, atomically, ``PRED_DIR/test.npz``, ``PRED_DIR/manifest.json``,
-``PRED_DIR/heads.npz`` (each head's first seed, for the closed loop), and from the
-split the heads train on: ``PRED_DIR/fusion.npz`` (each head's out-of-fold
-predictions, for Theorem 1's prediction) and ``PRED_DIR/threshold.json`` (the
-run's one gate threshold, DL-Cooper's eq. 7, :func:`jaxtrail.theory.eq7_choice`).
-The work is :func:`jaxtrail.fusion.fit_predict_all`.
+split (falls back to ``train`` when absent, and says so: :func:`jaxtrail.contracts.fit_split`),
+predicts ``test`` and writes, atomically, ``PRED_DIR/test.npz``, ``PRED_DIR/manifest.json``,
+``PRED_DIR/heads.npz`` (each head's first seed, for the latency stage and the closed loop),
+and from the split the heads train on ``PRED_DIR/fusion.npz`` (each head's out-of-fold
+predictions, for Theorem 1's prediction). The work is :func:`jaxtrail.fusion.fit_predict_all`.
+The gate threshold is not chosen here but by the threshold stage
+(:mod:`jaxtrail.stages.threshold`), so the heads never refit for an analysis option.
 """
 
 from __future__ import annotations
@@ -21,50 +21,14 @@ import time
 import jax
 import numpy as np
 
-from jaxtrail import analysis, contracts, fusion, io, labels
+from jaxtrail import contracts, fusion, io, labels
 from jaxtrail.fusion import calibrate
-from jaxtrail.configs import AnalysisConfig, FusionConfig
+from jaxtrail.configs import FusionConfig
 
 _log = logging.getLogger(__name__)
 
-# Arrays every features split carries (docs/CONTRACTS.md, extraction -> fusion).
-SPLIT_KEYS = (
-    "ground_probs", "aerial_probs", "ground_confidence", "ground_features",
-    "aerial_features", "label", "location", "limited_view", "index",
-)
 # Copied from the features' test split into PRED_DIR/test.npz.
 COPIED_KEYS = ("label", "location", "limited_view", "ground_probs", "aerial_probs", "ground_confidence", "index")
-
-
-def load_split(features_dir: str, split: str) -> dict:
-    """Loads ``features_dir/<split>.npz`` without pickles and checks its arrays.
-
-    Raises:
-      FileNotFoundError: the file is missing.
-      ValueError: a key is missing, the arrays' lengths disagree, a label is outside
-        0..2, probabilities are not ``[n, 3]`` in [0, 1], or a value is NaN or inf,
-        naming the file and the key.
-    """
-    path = os.path.join(features_dir, f"{split}.npz")
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"{path}: no such features file")
-    arrays = io.read_npz(path)
-    missing = [k for k in SPLIT_KEYS if k not in arrays]
-    if missing:
-        raise ValueError(f"{path}: missing key(s) {missing}")
-    n = arrays["label"].shape[0] if arrays["label"].ndim == 1 else -1
-    if n < 1:
-        raise ValueError(f"{path}: 'label' must be a non-empty vector, got shape {arrays['label'].shape}")
-    for k in SPLIT_KEYS:
-        if arrays[k].shape[:1] != (n,):
-            raise ValueError(f"{path}: '{k}' has {arrays[k].shape[:1]} rows, 'label' has {n}")
-    arrays["label"] = labels.check_labels(arrays["label"], where=f"{path}: 'label'")
-    for k in ("ground_probs", "aerial_probs"):
-        contracts.check_probabilities(arrays[k], f"{path}: '{k}'")
-    for k in ("ground_confidence", "ground_features", "aerial_features"):
-        if not np.all(np.isfinite(arrays[k])):
-            raise ValueError(f"{path}: '{k}' holds NaN or inf")
-    return arrays
 
 
 def check_trainable(split: dict, where: str) -> None:
@@ -84,7 +48,7 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict,
     for r in results:
         arrays[f"scores__{r.name}"] = r.scores.astype(np.float32)
         arrays[f"pred__{r.name}"] = r.pred.astype(np.int32)
-    io.write_with(os.path.join(out_dir, "test.npz"), lambda f: np.savez(f, **arrays))
+    io.write_with(os.path.join(out_dir, contracts.TEST_FILE), lambda f: np.savez(f, **arrays))
     heads = {}
     for r in results:
         if r.params is not None:
@@ -110,7 +74,7 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict,
             "train_accuracy": list(r.train_accuracy),
         })
     manifest = {"combos": combos, **manifest_extra}
-    io.write_json(os.path.join(out_dir, "manifest.json"), manifest)
+    io.write_json(os.path.join(out_dir, contracts.MANIFEST_FILE), manifest)
 
 
 def out_of_fold_folds(train: dict, fusion_cfg: FusionConfig, where: str, log=_log.info) -> dict:
@@ -180,12 +144,12 @@ def write_fusion_split(out_dir: str, train: dict, train_split: str, fusion_cfg: 
             accuracy[f"{name}_{kind}"] = float(np.mean(arrays[f"oof__{name}_{kind}"] == train["label"]))
             log(f"fuse: {name}_{kind} out-of-fold accuracy on {train_split} ({folds} folds): "
                 f"{accuracy[f'{name}_{kind}']:.4f} ({seconds[f'{name}_{kind}']:.1f} s)")
-    io.write_with(os.path.join(out_dir, "fusion.npz"), lambda f: np.savez(f, **arrays))
+    io.write_with(os.path.join(out_dir, contracts.FUSION_FILE), lambda f: np.savez(f, **arrays))
     return {"accuracy": accuracy, "seconds": seconds, "calibration": calibration}
 
 
-def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = FusionConfig(),
-                  analysis_cfg: AnalysisConfig = AnalysisConfig(), *, seed: int = 0, log=_log.info) -> dict:
+def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = FusionConfig(), *, seed: int = 0,
+                  log=_log.info) -> dict:
     """Trains the heads on ``features_dir``'s fusion split, predicts its test split, writes
     ``out_dir`` (the predictions contract) and returns the manifest's extra fields.
 
@@ -193,18 +157,14 @@ def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = Fu
       features_dir: FEATURES_DIR of the extraction.
       out_dir: PRED_DIR to write.
       fusion_cfg: heads, inputs, seeds and each head's options.
-      analysis_cfg: the threshold grid, eq. 7's smoothing and least count of the run's threshold
-        choice; recorded in the manifest (``analysis_config``) for ``jaxtrail analyze``.
       seed: root seed of the heads.
       log: progress messages.
     """
-    train_split = "fusion"
-    if not os.path.isfile(os.path.join(features_dir, "fusion.npz")):
-        train_split = "train"
+    train_split, train = contracts.read_fit_split(features_dir)
+    if train_split != "fusion":
         log(f"fuse: {features_dir}/fusion.npz not found; training the heads on the 'train' split instead")
-    train = load_split(features_dir, train_split)
     check_trainable(train, os.path.join(features_dir, f"{train_split}.npz"))
-    test = load_split(features_dir, "test")
+    test = contracts.read_features(features_dir, "test")
     heads = [fusion_cfg.section(name).head() for name in fusion_cfg.heads]
     hparams = {name: fusion_cfg.section(name).hparams() for name in fusion_cfg.heads}
     results = fusion.fit_predict_all(
@@ -218,30 +178,30 @@ def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = Fu
         "root_seed": seed,
         "fusion_config": dataclasses.asdict(fusion_cfg),
     }
-    extra["analysis_config"] = dataclasses.asdict(analysis_cfg)  # what jaxtrail analyze uses (Theorem 1's rows)
-    choice = analysis.choose_threshold(train, train_split, analysis_cfg.thresholds(),
-                                      smoothing=analysis_cfg.eq7_smoothing, min_count=analysis_cfg.eq7_min_count)
-    extra["threshold"] = choice["threshold"]
     folds = out_of_fold_folds(train, fusion_cfg, os.path.join(features_dir, f"{train_split}.npz"), log=log)
     extra["out_of_fold_folds"] = folds["folds"]
     os.makedirs(out_dir, exist_ok=True)
     written = write_fusion_split(out_dir, train, train_split, fusion_cfg, seed=seed, log=log, folds=folds["folds"])
     extra["out_of_fold"] = {**folds, **written, "seconds_total": float(sum(written["seconds"].values()))}
-    io.write_json(os.path.join(out_dir, "threshold.json"), choice)
     write_predictions(out_dir, results, test, extra, calibration=written["calibration"])
-    log(f"fuse: eq. 7 threshold on {train_split}: {choice['threshold']:.2f} (at least "
-        f"{max(analysis_cfg.eq7_min_count, 1)} of each count; without that minimum: "
-        f"{choice['threshold_interior']:.2f}; exact eq. 7: {choice['threshold_exact']:.2f}); wrote {out_dir}/test.npz, "
-        f"fusion.npz, threshold.json, manifest.json ({len(results)} combos)")
+    log(f"fuse: wrote {out_dir}/test.npz, fusion.npz, heads.npz, manifest.json ({len(results)} combos)")
     return extra
+
+
+# The fuse stage of jaxtrail reproduce (jaxtrail.pipeline.STAGES).
+INPUTS = ("extract",)
+SECTIONS = ("fusion", "seed")
+
+
+def run(cfg, inputs: dict, out, ctx) -> None:
+    """:func:`fuse_features` on the extraction."""
+    fuse_features(str(inputs["extract"]), str(out), cfg.fusion, seed=cfg.seed, log=ctx.log)
 
 
 __all__ = [
     "COPIED_KEYS",
-    "SPLIT_KEYS",
     "check_trainable",
     "fuse_features",
-    "load_split",
     "out_of_fold_folds",
     "write_fusion_split",
     "write_predictions",

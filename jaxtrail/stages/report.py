@@ -8,6 +8,7 @@ a deleted output is noticed (:func:`outputs_missing`) and written again.
 
 from __future__ import annotations
 
+import hashlib
 import os
 from pathlib import Path
 
@@ -26,21 +27,54 @@ def write_run_report(stage_dir, out, *, data_dir, features, predictions, analysi
                             data_dir=str(data_dir), drive_dir=None if drive is None else str(drive),
                             seeds_dir=None if seeds is None else str(seeds))
     written = report.write_report(paths, str(out))
+    written["sha256"] = {name: _digest(Path(out) / name) for name in _HASHED}
     io.write_json(Path(stage_dir) / WRITTEN, written)
     return written
 
 
+#: The outputs whose content the stage checks (another config's run into the same folder
+#: overwrites them).
+_HASHED = ("REPORT.md", "results.json")
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
 def outputs_missing(stage_dir, out) -> bool:
-    """Whether an output the stage wrote (the report, results.json, a figure it links) is gone."""
+    """Whether an output the stage wrote (the report, results.json, a figure it links) is gone,
+    or the report and results.json are no longer the ones it wrote (a run of another config
+    into the same folder wrote its own)."""
     out = Path(out)
     try:
         written = io.read_json(Path(stage_dir) / WRITTEN)
         # Paths as written (relative to where the run started): look for them under ``out``.
         outputs = [out / "REPORT.md", out / "results.json",
                    *(out / "figures" / Path(f).name for f in written["figures"])]
+        if not all(os.path.isfile(p) for p in outputs):
+            return True
+        return any(_digest(out / name) != written["sha256"][name] for name in _HASHED)
     except (OSError, ValueError, KeyError, TypeError):
         return True
-    return not all(os.path.isfile(p) for p in outputs)
+
+
+# The report stage of jaxtrail reproduce (jaxtrail.pipeline.STAGES). Its folder holds only
+# written.json; the report goes into the run folder (``cfg.out``).
+INPUTS = ("data", "extract", "fuse", "analyze", "latency")
+OPTIONAL_INPUTS = ("drive", "seeds")
+SECTIONS = ()
+
+
+def stale(cfg, folder) -> bool:
+    """A completed report stage runs again where an output it wrote is gone."""
+    return outputs_missing(folder, cfg.out)
+
+
+def run(cfg, inputs: dict, out, ctx) -> None:
+    """:func:`write_run_report` into the run folder."""
+    write_run_report(out, cfg.out, data_dir=inputs["data"], features=inputs["extract"], predictions=inputs["fuse"],
+                     analysis=inputs["analyze"], latency=inputs["latency"], drive=inputs.get("drive"),
+                     seeds=inputs.get("seeds"))
 
 
 __all__ = ["WRITTEN", "outputs_missing", "write_run_report"]

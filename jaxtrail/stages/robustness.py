@@ -18,7 +18,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxtrail import configs, contracts, fusion, gate, io, models, train, world
-from jaxtrail.stages.fuse import load_split
 
 _log = logging.getLogger(__name__)
 
@@ -30,7 +29,7 @@ def run_robustness(run: str, out_dir: str, *, knobs: dict, pairs: int = 400, see
 
     config_path = os.path.join(run, "config.json")
     world_cfg = configs.load(config_path).world if os.path.isfile(config_path) else world.default_config()
-    threshold = float(io.read_json(os.path.join(contracts.stage_folder(run, "fuse"), "threshold.json"))["threshold"])
+    threshold = float(contracts.read_threshold(contracts.stage_folder(run, "threshold"))["threshold"])
     rendered = world.sample_pairs_over(jax.random.key(seed), pairs, knobs, world_cfg)
     grid_size = int(rendered["label"].shape[0])
     labels = np.asarray(rendered["label"]).reshape(-1)
@@ -40,7 +39,7 @@ def run_robustness(run: str, out_dir: str, *, knobs: dict, pairs: int = 400, see
         images = jnp.asarray(rendered[view]).reshape((-1,) + rendered[view].shape[2:])
         classify = jax.jit(lambda p, x, m=model: m.apply(p, models.prepare_images(x, m.image_size))[1]["probs"])
         probs[view] = np.asarray(classify(params, images))
-    fit_split = load_split(contracts.stage_folder(run, "extract"), "fusion")
+    _, fit_split = contracts.read_fit_split(contracts.stage_folder(run, "extract"))
     head = fusion.make("softmax")
     head_params = jax.jit(head.fit)(jax.random.key(seed), fusion.select_inputs(fit_split, "decision"),
                                     jnp.asarray(fit_split["label"]))

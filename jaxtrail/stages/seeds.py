@@ -145,4 +145,22 @@ def run_seeds(out_dir, *, data_dir, ground_run, aerial_run, classifier_cfg: Clas
     return payload
 
 
+# The seeds stage of jaxtrail reproduce (jaxtrail.pipeline.STAGES).
+INPUTS = ("data", "train_ground", "train_aerial")
+SECTIONS = ("classifier", "seed")
+
+
+def enabled(cfg) -> bool:
+    """The stage runs only where the run asks for more than one classifier seed."""
+    return cfg.classifier.seeds > 1
+
+
+def run(cfg, inputs: dict, out, ctx) -> None:
+    """:func:`run_seeds` on the run's dataset and its own two classifiers."""
+    from jaxtrail.stages.classifier import train_split
+
+    run_seeds(out, data_dir=inputs["data"], ground_run=inputs["train_ground"], aerial_run=inputs["train_aerial"],
+              classifier_cfg=cfg.classifier, seed=cfg.seed, progress=cfg.progress,
+              arrays=train_split(ctx, inputs["data"]), log=ctx.log)
+
 __all__ = ["SEEDS_FILE", "SUBSETS", "run_seeds", "spread", "summarize", "test_accuracies"]

@@ -24,9 +24,8 @@ import os
 import jax
 import numpy as np
 
-from jaxtrail import fusion, io, surface, sweep
+from jaxtrail import contracts, fusion, io, surface, sweep
 from jaxtrail.configs import FusionConfig
-from jaxtrail.stages.fuse import load_split
 
 _log = logging.getLogger(__name__)
 OUTPUT_FILES = ("sweep.csv", "summary.json", "sweep.png", "SWEEP.md")
@@ -98,8 +97,8 @@ def run_sweep(features_dir: str, out_dir: str, *, head: str, input_kind: str, gr
 
     if head not in fusion.HEADS:
         raise ValueError(f"--head: {head!r} is not one of {sorted(fusion.HEADS)}")
-    train_split = "fusion" if os.path.isfile(os.path.join(features_dir, "fusion.npz")) else "train"
-    train, test = load_split(features_dir, train_split), load_split(features_dir, "test")
+    train_split, train = contracts.read_fit_split(features_dir)
+    test = contracts.read_features(features_dir, "test")
     limited, n_locations = surface.limited_location_index(test["location"], test["limited_view"])
     result = sweep.sweep(fusion_cfg.section(head).head(), jax.random.key(seed),
                          fusion.select_inputs(train, input_kind, f"{train_split} split"), train["label"],

@@ -10,6 +10,7 @@ import pytest
 from jaxtrail import configs, pipeline, world
 from jaxtrail.report import inputs as report_inputs
 from jaxtrail.stages.drive import fit_combos
+from jaxtrail.stages import fuse as fuse_stage
 from jaxtrail.stages.robustness import run_robustness
 
 SMOKE = world.Preset(
@@ -57,18 +58,18 @@ def _unreadable(root) -> list[str]:
 
 def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     cfg = _config(tmp_path / "run")
-    real_fuse = pipeline._fuse_stage
+    real_fuse = fuse_stage.run
 
     def crash(*args, **kwargs):
         raise KeyboardInterrupt("simulated interruption during the fuse stage")
 
-    monkeypatch.setattr(pipeline, "_fuse_stage", crash)
+    monkeypatch.setattr(fuse_stage, "run", crash)
     with pytest.raises(KeyboardInterrupt):
         pipeline.reproduce(cfg, log=lambda m: None)
-    monkeypatch.setattr(pipeline, "_fuse_stage", real_fuse)
+    monkeypatch.setattr(fuse_stage, "run", real_fuse)
 
     resumed = pipeline.reproduce(cfg, log=lambda m: None)
-    assert resumed["skipped"] == ["data", "train_ground", "train_aerial", "extract"]
+    assert resumed["skipped"] == ["data", "train_ground", "train_aerial", "extract", "threshold"]
     assert resumed["ran"] == ["fuse", "latency", "analyze", "drive", "report"]
 
     out = tmp_path / "run"
@@ -82,7 +83,8 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
 
     # One eq. 7 threshold, chosen on the fusion split, everywhere: the latency run, the analysis, the report.
     stages = json.loads((out / "stages.json").read_text())["stages"]
-    chosen = json.loads((out / stages["fuse"] / "threshold.json").read_text())
+    chosen = json.loads((out / stages["threshold"] / "threshold.json").read_text())
+    assert not (out / stages["fuse"] / "threshold.json").exists()  # one writer: the threshold stage
     assert chosen["split"] == "fusion"
     assert json.loads((out / stages["latency"] / "summary.json").read_text())["threshold"] == chosen["threshold"]
     assert json.loads((out / stages["analyze"] / "threshold.json").read_text())["threshold"] == chosen["threshold"]
@@ -139,6 +141,15 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     assert jax.config.jax_compilation_cache_dir is None
     assert (out / "REPORT.md").read_text() == report
 
+    # An analysis option reruns only the threshold stage and those after it, never the heads;
+    # Theorem 1's extra rows rerun the analysis alone.
+    smoothed = pipeline.reproduce(configs.replace(cfg, {"analysis.eq7_smoothing": 0.25}), log=lambda m: None)
+    assert smoothed["ran"] == ["threshold", "latency", "analyze", "drive", "report"]
+    assert "fuse" in smoothed["skipped"]
+    rows = pipeline.reproduce(configs.replace(cfg, {"analysis.theorem1_thresholds": (0.7,)}), log=lambda m: None)
+    assert rows["ran"] == ["analyze", "report"]
+    assert pipeline.reproduce(cfg, log=lambda m: None)["ran"] == ["report"]  # the run's own report again
+
     # A deleted figure the report links is drawn again (the report stage reruns, nothing else).
     (out / "figures" / "fig7_threshold_surface.png").unlink()
     redrawn = pipeline.reproduce(cfg, log=lambda m: None)
@@ -157,7 +168,10 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     seeded_results = json.loads((out / "results.json").read_text())["classifier_seeds"]
     assert seeded_results["available"] and seeded_results["seeds"] == [0, 1]
     assert "## Classifier seeds" in (out / "REPORT.md").read_text()
-    pipeline.reproduce(cfg, log=lambda m: None)  # back to one seed: the report again
+    # Back to one seed: the report stage is cached, but the run folder's report is the seeded
+    # run's, so it is written again.
+    assert pipeline.reproduce(cfg, log=lambda m: None)["ran"] == ["report"]
+    assert (out / "REPORT.md").read_text() == report
 
     # Changed code is never served from the cache: every stage's key holds the source's hash.
     probe = pipeline.Stages(tmp_path / "keys", log=lambda m: None)

@@ -25,7 +25,7 @@ The verdict rule (:func:`verdict`), applied to a claim's statistic ``d`` and its
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
