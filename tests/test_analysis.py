@@ -97,6 +97,7 @@ def test_theorem1_condition_takes_the_nearest_grid_value_once():
     assert analysis.theorem1_condition(rows, 0.75, ())["summary"]["n_rows"] == 4
 
 
+@pytest.mark.slow
 def test_prediction_rows_give_the_heads_accuracy_three_ways():
     arrays = _gate_case()
     fusion_arrays = dict(arrays)

@@ -67,6 +67,7 @@ data.build("synthetic", sys.argv[1], preset="tiny", seed=5)
 """
 
 
+@pytest.mark.slow
 def test_same_seed_gives_the_same_bytes_in_another_process(tmp_path):
     """Every file, record files included, is the same in two builds by two processes.
 
@@ -189,6 +190,7 @@ def _real_world():
     return world
 
 
+@pytest.mark.slow
 @pytest.mark.slow
 def test_real_world_small_quick_preset(tmp_path, monkeypatch):
     """The real renderer, through the builder: the quick world with a few pairs per split.

@@ -8,6 +8,9 @@ import pytest
 from jaxtrail import drive, world
 from jaxtrail.drive import robot
 
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 GEOMETRY = drive.TrailEnv(world.WorldConfig(image_size=(16, 16)), render=False)
 ORACLE = drive.oracle()
 

@@ -9,6 +9,9 @@ from jaxtrail import configs, drive, world
 from jaxtrail.drive import disturbances, metrics
 from jaxtrail.drive.env import _view
 
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 GEOMETRY = drive.TrailEnv(world.WorldConfig(image_size=(16, 16)), render=False)
 ORACLE = drive.oracle()
 

@@ -9,6 +9,9 @@ from jaxtrail import drive, world
 from jaxtrail.drive import scenery
 from jaxtrail.world.geometry import polyline_distance
 
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 WORLD = world.WorldConfig(image_size=(16, 16))
 ENV = drive.TrailEnv(WORLD, render=True, flat=True)
 GS = jnp.asarray([0.0, 1.0, 0.0, 0.0])

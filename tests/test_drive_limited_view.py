@@ -18,10 +18,14 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jaxtrail import drive, world
 from jaxtrail.drive import scenery
 from jaxtrail.world import probe
+
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
 
 CONFIG = world.WorldConfig(image_size=(16, 16))
 SCENERIES, POSES = 12, 24  # 288 poses, about half turned each way

@@ -9,6 +9,9 @@ from jaxtrail import drive, fusion, models, world
 from jaxtrail.drive import policies, robot
 from jaxtrail.fusion import calibrate
 
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 WORLD = world.WorldConfig(image_size=(16, 16))
 ENV = drive.TrailEnv(WORLD, render=True, flat=True)
 LAT = policies.Latencies(ground=0.01, aerial=0.02, extra={"decision": 0.5, "feature": 0.7}, profile="test")

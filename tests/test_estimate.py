@@ -7,6 +7,9 @@ import pytest
 
 from jaxtrail import configs, estimate, paper, train
 
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 
 def _check_consistent(est: estimate.Estimate, cfg: configs.RunConfig):
     sizes = est.config["splits"]

@@ -160,6 +160,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 def test_a_kill_lands_in_its_stage_and_takes_the_process_group(faults, tmp_path):
     log = tmp_path / "run.log"
     attempt = faults.run_attempt([sys.executable, "-c", FAKE_RUN], log, target="fuse", delay=0.5, timeout=60)

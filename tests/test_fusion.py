@@ -13,6 +13,7 @@ def test_fit_predict_all_unknown_head():
         fusion.fit_predict_all(jax.random.key(0), features_split(1, 10), features_split(2, 10), heads=("knn",))
 
 
+@pytest.mark.slow
 def test_fit_predict_reports_each_seeds_convergence(caplog):
     import logging
 

@@ -5,9 +5,10 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
+from helpers import decision_data
 
 from jaxtrail.fusion import dnn, softmax
-from helpers import decision_data
 
 SMALL = dnn.DNNConfig(transform_units=8, fusion_units=8, max_epochs=25, batch_size=32)
 
@@ -15,6 +16,7 @@ softmax_fit = jax.jit(softmax.fit_with_info)
 dnn_fit = jax.jit(dnn.fit_with_info, static_argnames="config")
 
 
+@pytest.mark.slow
 def test_dnn_shapes_determinism_and_vmapped_seeds():
     train, labels = decision_data(4, 96)
     keys = jax.random.split(jax.random.key(5), 2)
@@ -87,6 +89,7 @@ def best_single_view_accuracy(view, labels):
     return sum(np.bincount(labels[seen == c], minlength=3).max() for c in range(3)) / labels.shape[0]
 
 
+@pytest.mark.slow
 def test_dnn_learns_a_nonlinear_fusion_with_the_papers_hyperparameters():
     # SF-Cooper section 4.1: lambda 3e-5, learning rate 0.7, at most 300 epochs, stop when
     # the training error changes by < 1e-5 over ten epochs; 256-unit layers (section 3.2).
@@ -111,6 +114,7 @@ def test_dnn_learns_a_nonlinear_fusion_with_the_papers_hyperparameters():
     assert np.mean(np.asarray(softmax.predict_labels(linear, test)) == test_labels) <= test_acc - 0.1
 
 
+@pytest.mark.slow
 def test_dnn_weight_decay_enters_the_loss_as_specified():
     views, labels = decision_data(7, 40)
     params = dnn.init(jax.random.key(0), (3, 3), config=SMALL)

@@ -20,6 +20,7 @@ def _case(seed=0, n=90):
     return (ground, aerial), labels
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(fusion.HEADS))
 def test_every_head_jits_vmaps_and_predicts_the_same_way(name):
     chex.clear_trace_counter()  # every head's fit shares one code object (make_head)

@@ -36,6 +36,7 @@ def test_softmax_agrees_with_sklearn_multinomial(solver):
     np.testing.assert_allclose(np.asarray(probs).sum(-1), 1.0, rtol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver,max_steps", [("newton", 1), ("lbfgs", 5)])
 def test_softmax_seeds_vmapped_equal_separate_and_deterministic(solver, max_steps):
     train, labels = decision_data(2, 120)
@@ -63,6 +64,7 @@ def _assert_same_fit(batched, single, inputs):
     chex.assert_trees_all_close(batched, single, atol=1e-3)
 
 
+@pytest.mark.slow
 def test_newton_members_vmapped_equal_their_separate_fits():
     """Members that stop at different iterations (l2, tol, seeds, a step cap of 2): each
     vmapped member takes its own separate fit's iterations and ends where it does; a member
@@ -94,6 +96,7 @@ def test_newton_members_vmapped_equal_their_separate_fits():
     assert float(capped_info.loss[4]) == float(info.loss[4])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("l2", [1e-4, 1e-2])
 def test_newton_and_lbfgs_reach_the_same_optimum(l2):
     train, labels = decision_data(6, 1200)
@@ -143,6 +146,7 @@ def test_solver_choice_by_width():
     assert fusion.make("softmax", solver="lbfgs").name == "softmax"
 
 
+@pytest.mark.slow
 def test_three_views_and_no_recompile():
     views, labels = decision_data(8, 48, views=3)
     other, other_labels = decision_data(9, 48, views=3)

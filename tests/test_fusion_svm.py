@@ -83,6 +83,7 @@ def test_agrees_with_sklearn_wide_inputs_precomputed():
     assert abs(np.mean(ours == test_labels) - np.mean(theirs == test_labels)) <= 0.005
 
 
+@pytest.mark.slow
 def test_precomputed_and_elementwise_columns_agree(decision_case):
     train, labels, test, _, params, _ = decision_case  # "auto" at n = 300: precomputed
     columns, _ = fit(jax.random.key(0), train, labels, kernel="columns")  # 6 values: elementwise
@@ -103,6 +104,7 @@ def _top_level_primitives(jaxpr):
     return sorted(e.primitive.name for e in jaxpr.jaxpr.eqns if e.primitive.name != "broadcast_in_dim")
 
 
+@pytest.mark.slow
 def test_unused_key_under_vmap_is_one_unbatched_fit(decision_case):
     # Contract (module doc, and Head.uses_key = False relies on it: one fit serves
     # every seed): fit ignores the key, so vmap over keys leaves the solver unbatched.
@@ -122,6 +124,7 @@ def test_unused_key_under_vmap_is_one_unbatched_fit(decision_case):
         chex.assert_trees_all_equal(jax.tree.map(lambda x: x[s], batched_info), info)
 
 
+@pytest.mark.slow
 def test_keys_that_permute_the_rows_reach_the_same_solution(decision_case):
     # Keys with a real effect: each shuffles the training rows, so vmap over keys
     # batches the data (members solved in sequence) and each member solves a
@@ -156,6 +159,7 @@ def test_keys_that_permute_the_rows_reach_the_same_solution(decision_case):
         assert agree >= 0.99
 
 
+@pytest.mark.slow
 def test_vmapped_hyperparameter_grid_equals_separate_fits():
     # n = 300: the shrunk problem moves through the 64/128/256 buckets under vmap.
     train, labels = decision_data(6, 300)
@@ -175,6 +179,7 @@ def test_vmapped_hyperparameter_grid_equals_separate_fits():
         )
 
 
+@pytest.mark.slow
 def test_vmapped_datasets_equal_separate_fits():
     sets = [decision_data(seed, 200) for seed in (20, 21, 22)]
     views = tuple(np.stack([s[0][v] for s in sets]) for v in range(2))
@@ -191,6 +196,7 @@ def test_vmapped_datasets_equal_separate_fits():
         )
 
 
+@pytest.mark.slow
 def test_shrinking_reaches_the_same_solution():
     train, labels = decision_data(24, 1500)
     test, _ = decision_data(25, 1500)

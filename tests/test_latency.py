@@ -173,6 +173,7 @@ def median_threshold(s):
     return float((psi[N_DECISIONS // 2 - 1] + psi[N_DECISIONS // 2]) / 2)
 
 
+@pytest.mark.slow
 def test_theorem2_terms_are_means_of_end_to_end_decisions(setup):
     """Constructed per-decision times: every Theorem 2 term is their mean; the runs are timed end to end."""
     ground_units = np.arange(N_DECISIONS) % 4 + 3  # 3..6 ticks of device work per decision

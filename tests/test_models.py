@@ -267,6 +267,7 @@ def test_lrn_gradient_matches_autodiff_of_the_formula():
     np.testing.assert_allclose(ours, ref, rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_image_sizes_and_dtypes_at_the_boundary():
     from jaxtrail import world
 

@@ -235,6 +235,7 @@ def _replace_numbers(payload, value_float, value_int):
     return value_int if isinstance(payload, int) else value_float
 
 
+@pytest.mark.slow
 def test_files_written_and_json_strict(run):
     out = run["out"]
     assert (out / "REPORT.md").is_file() and (out / "results.json").is_file()
@@ -431,6 +432,7 @@ def test_reads_per_kind_latency_reports(tmp_path):
     assert os.path.basename(report.find_run_paths(str(tmp_path)).latency_file) == "fig12.json"
 
 
+@pytest.mark.slow
 def test_without_latency_or_images(tmp_path):
     make_run(tmp_path, seed=1, latency=False)
     paths = report.find_run_paths(str(tmp_path))

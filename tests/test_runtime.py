@@ -4,6 +4,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from jaxtrail import runtime
 
 FLAG = runtime.CPU_FLAGS[0]
@@ -32,6 +34,7 @@ def test_apply_changes_the_given_environment_once():
         assert runtime.apply(environ) is False and environ["XLA_FLAGS"] == FLAG
 
 
+@pytest.mark.slow
 def test_import_sets_the_flags_before_jax_starts():
     code = ("import os, jaxtrail, jax.numpy as jnp; jnp.zeros(1).block_until_ready(); "
             "from jaxtrail import runtime; print(os.environ.get('XLA_FLAGS', ''), runtime.active(), "

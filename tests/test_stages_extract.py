@@ -20,6 +20,7 @@ def runs(tmp_path_factory):
     return train_tiny_runs(tmp_path_factory.mktemp("runs"))
 
 
+@pytest.mark.slow
 def test_extract_writes_the_contract(runs, tmp_path):
     ground_run, aerial_run = runs
     splits = {"fusion": pairs(37, 1), "test": pairs(21, 2)}  # not multiples of the batch

@@ -24,6 +24,7 @@ def features(tmp_path):
     return write_shifted_features(tmp_path / "features")
 
 
+@pytest.mark.slow
 def test_fuse_trains_on_the_fusion_split(features, tmp_path):
     root, test, seen = features
     out = tmp_path / "pred"
@@ -194,6 +195,7 @@ def test_out_of_fold_predictions_never_see_the_sample():
     assert np.all(scores[0].argmax(1) == labels)
 
 
+@pytest.mark.slow
 def test_fuse_records_folds_and_leaves_the_threshold_to_its_stage(features, tmp_path):
     root, _, _ = features
     out = tmp_path / "pred"

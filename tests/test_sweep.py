@@ -17,6 +17,9 @@ from helpers import decision_data
 from jaxtrail import fusion, surface, sweep
 from jaxtrail.fusion import dnn
 
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 TRAIN, TEST = decision_data(0, 150), decision_data(1, 90)
 
 

@@ -79,6 +79,7 @@ def two_seed_run(data):
     return keys, jax.jit(jax.vmap(train_fn, (0, None, None)))(keys, data, HP)
 
 
+@pytest.mark.slow
 def test_training_lowers_the_loss(two_seed_run):
     _, (params, metrics) = two_seed_run
     assert metrics["loss"].shape == (2, 3)
@@ -86,6 +87,7 @@ def test_training_lowers_the_loss(two_seed_run):
     np.testing.assert_allclose(metrics["learning_rate"][0], 0.05 * 0.95 ** np.arange(3), rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_vmapped_seeds_equal_separate_runs(two_seed_run, data):
     keys, (params, metrics) = two_seed_run
     single = jax.jit(train.make_train(config(epochs=3)))
@@ -96,6 +98,7 @@ def test_vmapped_seeds_equal_separate_runs(two_seed_run, data):
     assert not np.allclose(params["fc2"]["kernel"][0], params["fc2"]["kernel"][1])
 
 
+@pytest.mark.slow
 def test_chunks_do_not_recompile_and_are_deterministic(data):
     cfg = config(chunk_steps=4)
     trainer = train.make_trainer(cfg, 96)
@@ -120,6 +123,7 @@ def test_chunks_do_not_recompile_and_are_deterministic(data):
     np.testing.assert_array_equal(results[0][1], results[1][1])
 
 
+@pytest.mark.slow
 def test_resume_after_crash_gives_the_same_parameters(tmp_path):
     cfg, data = config(epochs=3, chunk_steps=3), toy_data()
     full_params, full_metrics = train.fit(cfg, data, str(tmp_path / "full"), seed=5, hparams=HP, progress=False)

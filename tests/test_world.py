@@ -13,6 +13,9 @@ from jaxtrail.labels import GS, ML, MR
 from jaxtrail.world import pairs, reference
 from jaxtrail.world.render import pair_cameras
 
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 SIZE = (24, 24)
 CONFIG = world.WorldConfig(image_size=SIZE)
 TINY = world.Preset(

@@ -25,6 +25,9 @@ from jaxtrail.world.render import pair_cameras
 from jaxtrail.world.geometry import polyline_distance
 from jaxtrail.world.scene import forest_box
 
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 CONFIG = world.WorldConfig(image_size=(24, 24))
 LOCATIONS, PAIRS = 40, 40  # 1,600 limited-view pairs, 8 test locations per fold
 

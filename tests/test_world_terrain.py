@@ -18,6 +18,9 @@ from jaxtrail.world.render import pair_cameras, render_view, to_uint8
 from jaxtrail.world.terrain import terrain_cameras
 from helpers import assert_images_close, image_difference
 
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 # The flat world's images, stored: ``sample_pairs(PRNGKey(0), 8)`` and pairs 32-63 of the
 # quick test split's first batch (the half whose aerial images move when XLA:CPU compiles
 # without FMA), ground and aerial, uint8, under this suite's JAX settings (conftest.py).

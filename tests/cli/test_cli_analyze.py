@@ -15,6 +15,7 @@ def _read(out) -> dict:
     return {name: json.loads((out / name).read_text()) for name in OUTPUT_FILES}
 
 
+@pytest.mark.slow
 def test_analyze_command(tmp_path):
     arrays = write_predictions(tmp_path / "pred")
     np.testing.assert_allclose(analyze.parse_thresholds(["0.5", "0.7"]), [0.5, 0.7])

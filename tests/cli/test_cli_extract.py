@@ -13,6 +13,7 @@ def runs(tmp_path_factory):
     return train_tiny_runs(tmp_path_factory.mktemp("runs"))
 
 
+@pytest.mark.slow
 def test_cli_extract(monkeypatch, tmp_path, runs, capsys):
     install_fake_data(monkeypatch, {"train": image_pairs(32, 0), "test": image_pairs(10, 4)})
     ground, aerial = runs

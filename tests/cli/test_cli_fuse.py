@@ -16,6 +16,7 @@ def features(tmp_path):
     return write_shifted_features(tmp_path / "features")
 
 
+@pytest.mark.slow
 def test_fuse_command_writes_the_contract(tmp_path, capsys):
     features, out = tmp_path / "features", tmp_path / "pred"
     features.mkdir()
@@ -61,6 +62,7 @@ def fusion_copied():
     return COPIED_KEYS
 
 
+@pytest.mark.slow
 def test_cli_falls_back_to_train_without_fusion_and_says_so(features, tmp_path, capsys):
     root, _, seen = features
     (root / "fusion.npz").unlink()
@@ -79,6 +81,7 @@ def test_cli_falls_back_to_train_without_fusion_and_says_so(features, tmp_path, 
     assert agreement(pred, seen) <= 0.05
 
 
+@pytest.mark.slow
 def test_the_analysis_flags_choose_the_threshold_beside_the_predictions(features, tmp_path):
     root, _, _ = features
     out = tmp_path / "pred"

@@ -8,6 +8,7 @@ from helpers import image_pairs, install_fake_data, tiny_train_config
 from jaxtrail import cli, configs, train
 
 
+@pytest.mark.slow
 def test_cli_train(monkeypatch, tmp_path):
     install_fake_data(monkeypatch, {"train": image_pairs(32, 0), "test": image_pairs(10, 4)})
     monkeypatch.setitem(configs.PROFILES, "quick",

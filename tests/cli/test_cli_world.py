@@ -7,6 +7,7 @@ from jaxtrail import cli
 from jaxtrail.cli import world as world_command
 
 
+@pytest.mark.slow
 def test_preview_writes_a_mosaic(tmp_path, capsys):
     out = tmp_path / "preview.png"
     assert cli.main(["world", "preview", "--out", str(out), "--n", "3", "--image-size", "16", "20",

@@ -19,7 +19,7 @@ import pytest
 
 from jaxtrail import configs, contracts, data, io, labels, models, paper, pipeline, train
 
-pytestmark = pytest.mark.paper_smoke
+pytestmark = [pytest.mark.paper_smoke, pytest.mark.slow]
 
 SIDE = paper.ALEXNET["input_size"]
 FEATURES = paper.ALEXNET["feature_dim"]

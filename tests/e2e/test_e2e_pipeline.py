@@ -13,6 +13,9 @@ from jaxtrail.stages.drive import fit_combos
 from jaxtrail.stages import fuse as fuse_stage
 from jaxtrail.stages.robustness import run_robustness
 
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 SMOKE = world.Preset(
     name="smoke",
     world=world.WorldConfig(image_size=(48, 48)),

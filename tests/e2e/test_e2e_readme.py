@@ -5,6 +5,9 @@ from pathlib import Path
 
 import pytest
 
+#: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 README = (ROOT / "README.md").read_text()
 SNIPPETS = re.findall(r"```python\n(.*?)```", README, flags=re.S)
