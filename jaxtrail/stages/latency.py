@@ -149,7 +149,7 @@ def run_latency(out_dir, *, features_dir, predictions_dir, threshold_dir, data_d
             f"l_extra {report.l_extra * 1e3:.2f} ms, always fusing (l_f) {report.l_f * 1e3:.2f} ms, "
             f"mu {report.mu:.2f}, gated mean {report.gated_mean * 1e3:.2f} ms vs Theorem 2 "
             f"{report.theorem2_gated * 1e3:.2f} ms, reuse {report.reuse_gated * 1e3:.2f} ms")
-    io.write_json(out_dir / "summary.json", summary)
+    io.write_json(out_dir / contracts.LATENCY_SUMMARY_FILE, summary)  # read by contracts.read_latency_summary
     latency.save_fig12(reports, out_dir / "latency.json")  # what the report reads (Fig. 12)
     return summary
 
