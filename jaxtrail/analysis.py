@@ -344,8 +344,9 @@ def analyze_predictions(
 
     # The run's one threshold (DL-Cooper eq. 7), chosen on the heads' training split.
     if threshold_choice is None:
-        options = {"min_count": eq7_min_count, "smoothing": eq7_smoothing}
-        threshold_choice = (choose_threshold(fusion_arrays, "fusion", **options) if fusion_arrays is not None
+        options = {"min_count": eq7_min_count, "smoothing": eq7_smoothing, "thresholds": thresholds}
+        fit_split = str((manifest or {}).get("train_split", "fusion"))  # the split fusion.npz copies
+        threshold_choice = (choose_threshold(fusion_arrays, fit_split, **options) if fusion_arrays is not None
                             else choose_threshold(arrays, "test", **options))
     chosen = float(threshold_choice["threshold"])
     # The surface always holds the chosen threshold and 1 (Table 3: every pair fused).

@@ -154,9 +154,9 @@ def read_manifest(pred_dir: str | os.PathLike) -> dict:
     if not os.path.isfile(path):
         raise FileNotFoundError(f"{path}: no such file (the fuse stage's manifest)")
     manifest = io.read_json(path, "fuse manifest")
-    if not isinstance(manifest, dict) or not isinstance(manifest.get("combos", []), list):
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("combos"), list):
         raise ValueError(f"{path}: expected an object with a 'combos' list")
-    for i, combo in enumerate(manifest.get("combos", [])):
+    for i, combo in enumerate(manifest["combos"]):
         if not isinstance(combo, dict) or not isinstance(combo.get("name"), str):
             raise ValueError(f"{path}: 'combos'[{i}] must be an object with a 'name' string")
     return manifest
@@ -225,8 +225,8 @@ def read_latency_summary(path: str | os.PathLike) -> dict:
         raise FileNotFoundError(f"{path}: no such file (the latency stage's summary)")
     summary = io.read_json(path, "latency summary")
     kinds = summary.get("kinds") if isinstance(summary, dict) else None
-    if not isinstance(kinds, dict):
-        raise ValueError(f"{path}: expected an object with a 'kinds' object")
+    if not isinstance(kinds, dict) or not kinds:
+        raise ValueError(f"{path}: expected an object with a non-empty 'kinds' object (one entry per timed input kind)")
     for kind, values in kinds.items():
         for term in _LATENCY_TERMS:
             value = values.get(term) if isinstance(values, dict) else None

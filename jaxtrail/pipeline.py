@@ -223,9 +223,7 @@ def _reproduce(cfg: RunConfig, out: Path, log: Callable[[str], None]) -> dict:
                 folder = stages.folder(stage.name, conf, inputs)
                 if hasattr(module, "stale") and (folder / DONE).is_file() and module.stale(cfg, folder):
                     (folder / DONE).unlink()
-                given = {n: paths[n] for n in names}
-                if "data" in paths:
-                    given.setdefault("data", paths["data"])
+                given = {n: paths[n] for n in names}  # a stage reads only what it declares
                 run = functools.partial(module.run, cfg, given, ctx=ctx, **stage.options)
                 keys[stage.name] = stages.run(stage.name, conf, inputs, lambda f, run=run: run(f))
                 paths[stage.name] = module.output(keys[stage.name]) if hasattr(module, "output") else keys[stage.name]

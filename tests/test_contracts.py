@@ -92,6 +92,9 @@ def test_predictions_round_trip_and_a_malformed_manifest_is_named(tmp_path):
     io.write_json(tmp_path / "manifest.json", {"combos": [{"head": "svm"}]})
     with pytest.raises(ValueError, match=r"manifest\.json: 'combos'\[0\]"):
         contracts.read_manifest(tmp_path)
+    io.write_json(tmp_path / "manifest.json", {})  # no combos at all: named, not a KeyError later
+    with pytest.raises(ValueError, match=r"manifest\.json: expected an object with a 'combos' list"):
+        contracts.read_manifest(tmp_path)
     io.write_json(tmp_path / "manifest.json", {"combos": {"name": "x"}})
     with pytest.raises(ValueError, match=r"manifest\.json: expected an object with a 'combos' list"):
         contracts.read_predictions(tmp_path)
@@ -134,9 +137,10 @@ def test_latency_summary_is_checked_term_by_term(tmp_path):
         io.write_json(tmp_path / "summary.json", {**summary, "kinds": {"decision": bad}})
         with pytest.raises(ValueError, match=rf"summary\.json: {field}"):
             contracts.read_latency_summary(tmp_path)
-    io.write_json(tmp_path / "summary.json", {"kinds": []})
-    with pytest.raises(ValueError, match="'kinds' object"):
-        contracts.read_latency_summary(tmp_path)
+    for empty in ({"kinds": []}, {"kinds": {}}):  # a latency stage that timed nothing is no summary
+        io.write_json(tmp_path / "summary.json", empty)
+        with pytest.raises(ValueError, match=r"summary\.json: expected an object with a non-empty 'kinds'"):
+            contracts.read_latency_summary(tmp_path)
 
 
 def test_drive_and_seeds_files_name_a_missing_field(tmp_path):

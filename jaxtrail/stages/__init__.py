@@ -13,9 +13,11 @@ Every stage module of a reproduction declares, for the pipeline's table
 
 * ``INPUTS``: the stages whose folders it reads (``OPTIONAL_INPUTS``: those it reads where
   the run has them);
-* ``SECTIONS``: the config sections its cache key hashes (``config_key(cfg)`` where the key
-  needs more than whole sections);
-* ``run(cfg, inputs, out, ctx)``: reads ``inputs`` (stage name -> folder), writes ``out``.
+* ``SECTIONS``: the config sections its cache key hashes (``config_key(cfg, **options)``
+  where the key needs a part of a section or more than whole sections);
+* ``run(cfg, inputs, out, ctx, **options)``: reads ``inputs`` (stage name -> folder, only
+  those it declares), writes ``out``; ``options`` are its row's in the table (the classifier
+  stage's ``view``).
 
 They are called by the command line (``jaxtrail.cli``) or the pipeline and never import either.
 """

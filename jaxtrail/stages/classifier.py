@@ -48,6 +48,7 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, vi
 
 # The train_ground and train_aerial stages of jaxtrail reproduce (jaxtrail.pipeline.STAGES).
 INPUTS = ("data",)
+#: The sections its key draws on; :func:`config_key` hashes the classifier with one seed.
 SECTIONS = ("classifier", "seed")
 
 

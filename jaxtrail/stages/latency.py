@@ -5,7 +5,7 @@ the heads train on (``FEATURES_DIR/fusion.npz``, else ``train.npz``, for the hea
 the run's one threshold (the threshold stage's ``threshold.json``), the papers' best head per
 input kind (:data:`LATENCY_HEADS`) as the fuse stage fitted its first seed
 (``PRED_DIR/heads.npz``) and the first frames of the test split, and times them with
-:func:`jaxtrail.latency.measure_latency`. Writes ``latency_<kind>.json``
+:func:`measure_latency` (below). Writes ``latency_<kind>.json``
 (one :class:`jaxtrail.latency.LatencyReport` each), ``latency.json`` (Fig. 12, what the
 report reads) and ``summary.json`` (what the analysis reads: docs/CONTRACTS.md). Every
 Theorem 2 term in them is a mean over the same timed decisions, and the gated and ungated

@@ -66,7 +66,8 @@ SECTIONS = ()
 
 
 def stale(cfg, folder) -> bool:
-    """A completed report stage runs again where an output it wrote is gone."""
+    """A completed report stage runs again where an output it wrote is gone, or REPORT.md or
+    results.json is no longer the one it wrote (:func:`outputs_missing`)."""
     return outputs_missing(folder, cfg.out)
 
 

@@ -50,6 +50,7 @@ def choose(features_dir: str | os.PathLike, out_dir: str | os.PathLike,
 
 # The threshold stage of jaxtrail reproduce (jaxtrail.pipeline.STAGES).
 INPUTS = ("extract",)
+#: The section its key draws on; :func:`config_key` hashes only eq. 7's three fields of it.
 SECTIONS = ("analysis",)
 
 
