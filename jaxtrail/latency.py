@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 from collections.abc import Sequence
 
@@ -63,6 +62,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxtrail import gate, io, theory
+from jaxtrail.specs import LINK_DEFAULTS, check_link
 
 __all__ = [
     "DEFAULT_LINK",
@@ -118,17 +118,12 @@ class WifiLink:
       value_bytes: bytes per transmitted value (4: float32; 2 models float16).
     """
 
-    bandwidth_bps: float = 20e6
-    round_trip_s: float = 5e-3
-    value_bytes: int = 4
+    bandwidth_bps: float = LINK_DEFAULTS["bandwidth_bps"]
+    round_trip_s: float = LINK_DEFAULTS["round_trip_s"]
+    value_bytes: int = LINK_DEFAULTS["value_bytes"]
 
     def __post_init__(self):
-        if not (math.isfinite(self.bandwidth_bps) and self.bandwidth_bps > 0):
-            raise ValueError(f"WifiLink.bandwidth_bps must be a finite number > 0, got {self.bandwidth_bps!r}")
-        if not (math.isfinite(self.round_trip_s) and self.round_trip_s >= 0):
-            raise ValueError(f"WifiLink.round_trip_s must be a finite number >= 0, got {self.round_trip_s!r}")
-        if int(self.value_bytes) != self.value_bytes or self.value_bytes < 1:
-            raise ValueError(f"WifiLink.value_bytes must be a positive integer, got {self.value_bytes!r}")
+        check_link(self.bandwidth_bps, self.round_trip_s, self.value_bytes, "WifiLink")
 
     def payload_bytes(self, n_values: int) -> int:
         """Bytes of a reply carrying ``n_values`` values."""
