@@ -45,13 +45,30 @@ DRIVE_FILE, SEEDS_FILE = "drive.json", "seeds.json"
 #: What ``jaxtrail reproduce`` writes last into its run folder: each stage's folder.
 STAGES_FILE = "stages.json"
 
-#: The splits an extraction may write (``fusion`` is optional).
-FEATURE_SPLITS = ("train", "fusion", "test")
 #: Arrays every features split carries (docs/CONTRACTS.md, extraction -> fusion).
 FEATURE_KEYS = (
     "ground_probs", "aerial_probs", "ground_confidence", "ground_features",
     "aerial_features", "label", "location", "limited_view", "index",
 )
+
+
+def _existing(path: str | os.PathLike, what: str) -> str:
+    """``path`` of a contract file, which must exist: raises ``FileNotFoundError`` naming it and ``what``."""
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such file ({what})")
+    return path
+
+
+def _in_folder(folder_or_file: str | os.PathLike, name: str) -> str:
+    """``folder_or_file/name`` where it is a folder, else the file itself."""
+    path = os.fspath(folder_or_file)
+    return os.path.join(path, name) if os.path.isdir(path) else path
+
+
+def _finite_number(value) -> bool:
+    """A JSON number (not a bool) that is finite."""
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
 
 
 def fit_split(features_dir: str | os.PathLike) -> str:
@@ -70,9 +87,7 @@ def read_features(features_dir: str | os.PathLike, split: str) -> dict:
         0..2, probabilities are not ``[n, 3]`` in [0, 1], or a value is NaN or inf,
         naming the file and the key.
     """
-    path = os.path.join(os.fspath(features_dir), f"{split}.npz")
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"{path}: no such features file")
+    path = _existing(os.path.join(os.fspath(features_dir), f"{split}.npz"), "a features split")
     arrays = io.read_npz(path)
     missing = [k for k in FEATURE_KEYS if k not in arrays]
     if missing:
@@ -119,11 +134,7 @@ def read_threshold(folder: str | os.PathLike) -> dict:
       ValueError: not JSON, not an object, or ``threshold`` is not a number in [0, 1],
         ``split`` not a string or ``thresholds`` not a list of numbers, naming the file and field.
     """
-    path = os.fspath(folder)
-    if os.path.isdir(path):
-        path = os.path.join(path, THRESHOLD_FILE)
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"{path}: no such file (the threshold stage's eq. 7 choice)")
+    path = _existing(_in_folder(folder, THRESHOLD_FILE), "the threshold stage's eq. 7 choice")
     choice = io.read_json(path, "threshold")
     _check_threshold(choice, path)
     return choice
@@ -133,8 +144,7 @@ def _check_threshold(choice, where: str) -> None:
     if not isinstance(choice, Mapping):
         raise ValueError(f"{where}: expected a JSON object, got {type(choice).__name__}")
     value = choice.get("threshold")
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or not 0.0 <= value <= 1.0:
+    if not _finite_number(value) or not 0.0 <= value <= 1.0:
         raise ValueError(f"{where}: 'threshold' must be a number in [0, 1], got {value!r}")
     if not isinstance(choice.get("split"), str):
         raise ValueError(f"{where}: 'split' must be the name of the split it was chosen on, got "
@@ -150,9 +160,7 @@ def read_manifest(pred_dir: str | os.PathLike) -> dict:
     Raises:
       FileNotFoundError: no such file. ValueError: otherwise malformed, naming the file and field.
     """
-    path = os.path.join(os.fspath(pred_dir), MANIFEST_FILE)
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"{path}: no such file (the fuse stage's manifest)")
+    path = _existing(os.path.join(os.fspath(pred_dir), MANIFEST_FILE), "the fuse stage's manifest")
     manifest = io.read_json(path, "fuse manifest")
     if not isinstance(manifest, dict) or not isinstance(manifest.get("combos"), list):
         raise ValueError(f"{path}: expected an object with a 'combos' list")
@@ -170,9 +178,7 @@ def read_predictions(pred_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray]
     Raises:
       FileNotFoundError: no ``test.npz``. ValueError: a malformed manifest.
     """
-    npz_path = os.path.join(os.fspath(pred_dir), TEST_FILE)
-    if not os.path.isfile(npz_path):
-        raise FileNotFoundError(f"{npz_path}: no such file (the fuse stage's test predictions)")
+    npz_path = _existing(os.path.join(os.fspath(pred_dir), TEST_FILE), "the fuse stage's test predictions")
     arrays = io.read_npz(npz_path)
     has_manifest = os.path.isfile(os.path.join(os.fspath(pred_dir), MANIFEST_FILE))
     return arrays, (read_manifest(pred_dir) if has_manifest else None)
@@ -197,9 +203,8 @@ def read_heads(pred_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], str]
     Raises:
       FileNotFoundError: no such file, naming it.
     """
-    path = os.path.join(os.fspath(pred_dir), HEADS_FILE)
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"{path}: no such file (the fuse stage's fitted heads; run the fuse stage again)")
+    path = _existing(os.path.join(os.fspath(pred_dir), HEADS_FILE),
+                     "the fuse stage's fitted heads; run the fuse stage again")
     return io.read_npz(path), path
 
 
@@ -218,11 +223,7 @@ def read_latency_summary(path: str | os.PathLike) -> dict:
       FileNotFoundError: no such file. ValueError: a missing or non-numeric term, naming
         the file, the kind and the term.
     """
-    path = os.fspath(path)
-    if os.path.isdir(path):
-        path = os.path.join(path, LATENCY_SUMMARY_FILE)
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"{path}: no such file (the latency stage's summary)")
+    path = _existing(_in_folder(path, LATENCY_SUMMARY_FILE), "the latency stage's summary")
     summary = io.read_json(path, "latency summary")
     kinds = summary.get("kinds") if isinstance(summary, dict) else None
     if not isinstance(kinds, dict) or not kinds:
@@ -230,7 +231,7 @@ def read_latency_summary(path: str | os.PathLike) -> dict:
     for kind, values in kinds.items():
         for term in _LATENCY_TERMS:
             value = values.get(term) if isinstance(values, dict) else None
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not _finite_number(value):
                 raise ValueError(f"{path}: kinds.{kind}.{term} must be a finite number, got {value!r}")
         if not 0.0 <= values["mu"] <= 1.0:
             raise ValueError(f"{path}: kinds.{kind}.mu must be a share in [0, 1], got {values['mu']!r}")
@@ -238,8 +239,7 @@ def read_latency_summary(path: str | os.PathLike) -> dict:
 
 
 def _read_versioned(path: str, what: str, required: tuple[str, ...]) -> dict:
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"{path}: no such file ({what})")
+    path = _existing(path, what)
     payload = io.read_json(path, what)
     if not isinstance(payload, dict):
         raise ValueError(f"{path}: expected a JSON object ({what})")
@@ -412,7 +412,7 @@ def stored_head(stored: Mapping[str, np.ndarray], where: str, name: str, head, h
 
 
 __all__ = [
-    "DRIVE_FILE", "FEATURE_KEYS", "FEATURE_SPLITS", "FUSION_FILE", "HEADS_FILE", "LATENCY_SUMMARY_FILE",
+    "DRIVE_FILE", "FEATURE_KEYS", "FUSION_FILE", "HEADS_FILE", "LATENCY_SUMMARY_FILE",
     "MANIFEST_FILE", "SEEDS_FILE", "STAGES_FILE", "TEST_FILE", "THRESHOLD_FILE", "check_probabilities",
     "fit_split", "head_arrays", "stored_head", "prediction_combos", "read_drive", "read_features", "read_fit_split",
     "read_fusion_split", "read_head", "read_heads", "read_latency_summary", "read_manifest", "read_predictions",

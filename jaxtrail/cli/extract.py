@@ -58,21 +58,11 @@ def parse(argv: list[str]) -> ExtractArgs:
 
 def main(argv: list[str]) -> int:
     """``jaxtrail extract``: parse, extract the features."""
-    from jaxtrail import data
     from jaxtrail.stages import extract
 
     args = parse(argv)
     flags.use_compile_cache(args.compile_cache)
-    requested = list(args.splits or world.SPLITS)
-    sources = {}
-    for split in requested:
-        try:
-            sources[split] = data.load(args.data_dir, split)
-        except ValueError:
-            if args.splits:  # asked for explicitly: say what is wrong
-                raise
-    if not sources:
-        raise ValueError(f"{args.data_dir}: none of the splits {requested} is present")
+    sources = extract.load_sources(args.data_dir, args.splits)
     meta = extract.extract(args.ground, args.aerial, sources, args.out, data_dir=args.data_dir,
                            progress=args.progress,
                            **({} if args.batch_size is None else {"batch_size": args.batch_size}))

@@ -26,8 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxtrail import labels, models, train
-
-SPLITS = ("train", "fusion", "test")
+from jaxtrail.world.config import SPLITS  # the dataset's splits, each extracted where present
 META_FILE = "meta.json"
 
 
@@ -222,16 +221,33 @@ INPUTS = ("data", "train_ground", "train_aerial")
 SECTIONS = ()
 
 
-def run(cfg, inputs: dict, out, ctx) -> None:
-    """:func:`extract` of every split the dataset has (``fusion`` is optional)."""
+def load_sources(data_dir, splits: Sequence[str] | None = None) -> dict:
+    """The dataset's splits to extract, as random-access sources (``jaxtrail.data.load``).
+
+    ``splits``: those asked for, each of which must be there (its error is raised); None:
+    every split of :data:`SPLITS` the dataset has (``fusion`` is optional).
+
+    Raises:
+      ValueError: an asked-for split is absent, or the dataset has none of :data:`SPLITS`.
+    """
     from jaxtrail import data
 
-    ctx.cache.clear()  # the classifier stages' train split is no longer needed
+    requested = list(splits or SPLITS)
     sources = {}
-    for split in SPLITS:
+    for split in requested:
         try:
-            sources[split] = data.load(str(inputs["data"]), split)
+            sources[split] = data.load(str(data_dir), split)
         except ValueError:
-            continue  # optional split (fusion) absent
+            if splits:  # asked for explicitly: say what is wrong
+                raise
+    if not sources:
+        raise ValueError(f"{data_dir}: none of the splits {requested} is present")
+    return sources
+
+
+def run(cfg, inputs: dict, out, ctx) -> None:
+    """:func:`extract` of every split the dataset has (``fusion`` is optional)."""
+    ctx.cache.clear()  # the classifier stages' train split is no longer needed
+    sources = load_sources(inputs["data"])
     extract(str(inputs["train_ground"]), str(inputs["train_aerial"]), sources, str(out),
             data_dir=str(inputs["data"]), progress=cfg.progress)
