@@ -152,15 +152,18 @@ def plot_threshold_choice(results: Mapping[str, Any], path: str) -> str:
     ax = figure.add_subplot()
     curves = [("f_exact", "f(t), eq. 7 as written (finite values)", "tab:blue"),
               ("f", f"f(t), counts + {c.get('smoothing', 0.0)} (the choice)", "tab:orange")]
-    for key, label, colour in curves:
-        if key not in c:
-            continue
-        f = np.asarray([np.nan if v is None else v for v in c[key]], np.float64)
-        positive = np.isfinite(f) & (f > 0)
-        if positive.any():
-            ax.semilogy(t[positive], f[positive], marker=".", color=colour, label=label)
-        else:
-            ax.plot(t[np.isfinite(f)], f[np.isfinite(f)], marker=".", color=colour, label=label)
+    series = [(np.asarray([np.nan if v is None else v for v in c[key]], np.float64), label, colour)
+              for key, label, colour in curves if key in c]
+    # One scale for the axes: logarithmic where any curve has a positive value (each curve
+    # then drawn at its positive values), else linear.
+    log = any((np.isfinite(f) & (f > 0)).any() for f, _, _ in series)
+    if log:
+        ax.set_yscale("log")
+    for f, label, colour in series:
+        keep = np.isfinite(f) & ((f > 0) if log else True)
+        if not keep.any():
+            label += " (no value to draw on this scale)"
+        ax.plot(t[keep], f[keep], marker=".", color=colour, label=label)
     ax.axvline(c["chosen"], color="tab:red", label=f"chosen t = {c['chosen']:.2f}")
     ax.axvline(c["paper_threshold"], color="black", linestyle="--",
                label=f"DL-Cooper's t = {c['paper_threshold']:.2f} (paper)")

@@ -2,6 +2,14 @@
 
 XLA's optimisations are off for the whole suite: its fits and trainings are tiny and
 compile-bound, and no test compares timings (benchmarks live in ``experiments/``).
+
+Compiled programs are kept in a persistent XLA cache shared by every test process and module
+(``.pytest_cache/xla`` under the project; ``JAXTRAIL_TEST_XLA_CACHE=DIR`` moves it, ``=''``
+turns it off): most of the suite's time is compiling, and many modules compile the same
+programs (the world's renders, the closed loop's episodes). JAX keys an entry by the program,
+the compile options and the jaxlib version, so an entry is never served to a different
+program; a cap on its size turns on JAX's file lock, so that processes do not read each
+other's half-written entries. A clean clone (CI) starts with an empty cache.
 """
 
 import os
@@ -12,6 +20,15 @@ import jax  # noqa: E402
 
 jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_disable_most_optimizations", True)
+
+_XLA_CACHE = os.environ.get("JAXTRAIL_TEST_XLA_CACHE",
+                            os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), ".pytest_cache",
+                                         "xla"))
+if _XLA_CACHE:
+    jax.config.update("jax_compilation_cache_dir", _XLA_CACHE)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    jax.config.update("jax_compilation_cache_max_size", 4 << 30)  # a cap: JAX then locks the folder
 
 
 import gc  # noqa: E402

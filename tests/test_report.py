@@ -551,3 +551,18 @@ def test_deviations_name_the_worlds_calibration_and_the_controller(run):
     assert not missing, missing
     d["world"]["limited_view_aerial"] = "turned"
     assert "which the papers did not do" in report.render_section(results, "deviations")
+
+
+@pytest.mark.parametrize("f_exact, scale", [([0.0, 0.0, None], "log"), ([0.0, -1.0, None], "linear")])
+def test_threshold_choice_figure_keeps_one_scale_without_warnings(tmp_path, f_exact, scale):
+    import warnings
+
+    import matplotlib.image
+
+    f = [0.5, 2.0, 4.0] if scale == "log" else [0.0, 0.0, -2.0]
+    choice = {"thresholds": [0.6, 0.7, 0.8], "f_exact": f_exact, "f": f, "smoothing": 0.5, "chosen": 0.7,
+              "paper_threshold": 0.75, "paper_recommended": [0.65, 0.8]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # matplotlib's "no positive values" on a log axis fails the test
+        path = figures.plot_threshold_choice({"threshold_choice": choice}, str(tmp_path / "choice.png"))
+    assert matplotlib.image.imread(path).shape[2] in (3, 4)

@@ -135,13 +135,14 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     unreadable = [p for p in _unreadable(out) if "/.xla-cache" not in p]  # XLA's private cache aside
     assert not unreadable, unreadable[:10]
 
+    import jax
+
+    before = jax.config.jax_compilation_cache_dir  # the suite's own cache (tests/conftest.py), or None
     again = pipeline.reproduce(cfg, log=lambda m: None)
     assert again["ran"] == []
     # The run's XLA cache was used, and the process's cache settings are back as they were.
-    import jax
-
     assert any((out / ".xla-cache").iterdir())
-    assert jax.config.jax_compilation_cache_dir is None
+    assert jax.config.jax_compilation_cache_dir == before
     assert (out / "REPORT.md").read_text() == report
 
     # An analysis option reruns only the threshold stage and those after it, never the heads;
