@@ -54,3 +54,43 @@ def _free_compiled_programs():
         with open("/proc/self/maps") as maps, open("/proc/self/status") as status, open(maps_log, "a") as log:
             rss = next((line.split()[1] for line in status if line.startswith("VmRSS")), "?")
             log.write(f"{sum(1 for _ in maps)} maps, {rss} kB resident\n")
+
+
+#: Test modules whose tests take longest (their tests' seconds summed, measured with
+#: ``pytest --durations=0`` over the whole suite on a 2-core machine, 2026-12-22): they are
+#: collected first, longest first, so that the parallel processes (pytest-xdist, one module at a
+#: time, ``--no-loadscope-reorder``) start the long poles at once and fill in with the short
+#: modules; every other module keeps its place after them. On that machine the suite's tests summed
+#: 1,672 s and it ran in 14 min 14 s on two processes, against 16 min 42 s the same day without
+#: this order (and before two tests were trimmed, about 45 s of the sum).
+LONG_POLES = {
+    "tests/e2e/test_e2e_pipeline.py": 300,
+    "tests/e2e/test_e2e_paper_smoke.py": 245,
+    "tests/test_world.py": 135,
+    "tests/test_world_terrain.py": 110,
+    "tests/test_drive.py": 105,
+    "tests/test_drive_env.py": 70,
+    "tests/test_drive_policies.py": 70,
+    "tests/e2e/test_e2e_readme.py": 70,
+    "tests/test_sweep.py": 45,
+    "tests/test_fusion_svm.py": 45,
+    "tests/cli/test_cli_fuse.py": 40,
+    "tests/test_world_probe.py": 35,
+    "tests/test_fusion_softmax.py": 30,
+    "tests/test_data_builder.py": 30,
+    "tests/test_fusion_head.py": 30,
+    "tests/test_estimate.py": 25,
+    "tests/test_models.py": 25,
+    "tests/test_drive_limited_view.py": 25,
+    "tests/test_drive_disturbances.py": 25,
+    "tests/test_fusion_dnn.py": 25,
+}
+
+
+def pytest_collection_modifyitems(session, config, items):
+    root = config.rootpath
+    missing = [path for path in LONG_POLES if not (root / path).is_file()]
+    if missing:  # a renamed or removed module: the list would silently stop ordering it
+        raise pytest.UsageError(f"tests/conftest.py: LONG_POLES names no such test module(s): {missing}")
+    weight = lambda item: LONG_POLES.get(item.path.relative_to(root).as_posix(), 0)
+    items.sort(key=lambda item: -weight(item))  # stable: a module's tests keep their order

@@ -29,7 +29,11 @@ ALEXNET_PARAMS = 56_880_515
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper-smoke") / "run"
-    cfg = configs.replace(configs.paper_smoke(), out=str(out), progress=False)
+    # The profile as it is, but for the latency stage's timed decisions and repeats (8 x 5 in the
+    # profile): AlexNet's timings at 224x224 took 32 of the run's 150 s; what is checked here is the
+    # payload and the gate's arithmetic, not the timings' spread.
+    cfg = configs.replace(configs.paper_smoke(), {"out": str(out), "progress": False, "latency.decisions": 4,
+                                                  "latency.repeats": 2})
     # The suite compiles without XLA's optimisations (tests/conftest.py); AlexNet at 224x224 runs
     # several times slower so, and here the run is not compile-bound.
     previous = jax.config.values["jax_disable_most_optimizations"]
