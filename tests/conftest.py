@@ -5,11 +5,12 @@ compile-bound, and no test compares timings (benchmarks live in ``experiments/``
 
 Compiled programs are kept in a persistent XLA cache shared by every test process and module
 (``.pytest_cache/xla`` under the project; ``JAXTRAIL_TEST_XLA_CACHE=DIR`` moves it, ``=''``
-turns it off): most of the suite's time is compiling, and many modules compile the same
-programs (the world's renders, the closed loop's episodes). JAX keys an entry by the program,
-the compile options and the jaxlib version, so an entry is never served to a different
-program; a cap on its size turns on JAX's file lock, so that processes do not read each
-other's half-written entries. A clean clone (CI) starts with an empty cache.
+turns it off), so that a second run of the tests skips most compiling (the fast tier: 64 s
+against 97 s without it, 2026-12-22). Within one run from an empty cache it gained nothing
+measurable (the modules mostly compile programs of their own), and a clean clone (CI) starts
+with an empty cache. JAX keys an entry by the program, the compile options and the jaxlib
+version, so an entry is never served to a different program; a cap on its size turns on JAX's
+file lock, so that processes do not read each other's half-written entries.
 """
 
 import os
@@ -61,8 +62,9 @@ def _free_compiled_programs():
 #: collected first, longest first, so that the parallel processes (pytest-xdist, one module at a
 #: time, ``--no-loadscope-reorder``) start the long poles at once and fill in with the short
 #: modules; every other module keeps its place after them. On that machine the suite's tests summed
-#: 1,672 s and it ran in 14 min 14 s on two processes, against 16 min 42 s the same day without
-#: this order (and before two tests were trimmed, about 45 s of the sum).
+#: 1,672 s and it ran in 14 min 14 s and 15 min 55 s on two processes, against 16 min 42 s the same
+#: day in the order of collection (those two runs also timed fewer paper-smoke latency decisions,
+#: and rendered two world-grid cells alone where the test now renders four: about 45 s of the sum).
 LONG_POLES = {
     "tests/e2e/test_e2e_pipeline.py": 300,
     "tests/e2e/test_e2e_paper_smoke.py": 245,
