@@ -9,6 +9,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +46,17 @@ def test_round_trip_gives_identical_arrays(tmp_path, monkeypatch, compress):
         assert example["label"].dtype == np.int32 and example["location"].dtype == np.int32
         assert example["limited_view"].dtype == np.bool_ and example["alpha_deg"].dtype == np.float32
         np.testing.assert_array_equal(example["aerial"], expected["aerial"][-1])
+
+
+def test_a_build_leaves_nothing_in_the_temporary_folder(tmp_path, monkeypatch):
+    """TFDS's GCS lookup for a new builder made an empty folder there and never removed it."""
+    install_fake_world(monkeypatch)
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    data.build("synthetic", tmp_path / "data", preset="tiny", seed=3)
+    data.load_arrays(tmp_path / "data", "train")
+    assert list(scratch.iterdir()) == []
 
 
 def test_same_seed_gives_byte_identical_dataset(tmp_path, monkeypatch):

@@ -230,6 +230,16 @@ class _CanonicalExampleWriter(tfds_writer.ExampleWriter):
                                     for key, serialized in examples))
 
 
+class _LocalDatasetInfo(tfds.core.DatasetInfo):
+    """TFDS's DatasetInfo without its GCS lookup: a builder whose folder holds no info yet
+    calls ``initialize_from_bucket``, which makes an empty temporary folder and never removes
+    it (one left in the system's temporary folder per new build); jaxtrail's datasets are
+    never on GCS."""
+
+    def initialize_from_bucket(self) -> None:
+        return None
+
+
 class PairedTrails(tfds.core.GeneratorBasedBuilder):
     """Paired ground/aerial trail images (or ground-only IDSIA frames), TensorFlow-free."""
 
@@ -256,7 +266,7 @@ class PairedTrails(tfds.core.GeneratorBasedBuilder):
 
     def _info(self) -> tfds.core.DatasetInfo:
         config: PairedTrailsConfig = self.builder_config
-        return tfds.core.DatasetInfo(
+        return _LocalDatasetInfo(
             builder=self,
             description="Cooperative trail following pairs (DL-Cooper / SF-Cooper), jaxtrail.",
             features=features_dict(config.image_size, config.compress, config.source != "idsia"),
