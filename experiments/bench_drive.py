@@ -6,8 +6,10 @@ episodes stepped one decision at a time by a jitted step (policy + TrailEnv.step
 Python loop, in one run, for two policies: the geometric oracle (no rendering), and the
 papers' gated policy on rendered images (both views, both CNNs, the fusion head; a finished
 run's with ``--run``, else untrained tiny CNNs and no head, ground alone). Also the share of
-the vmapped call's time spent rendering (the same batch of views rendered alone). Compilation
-is excluded everywhere. Prints the ratios.
+the vmapped call's time spent rendering (the same batch of views rendered alone), and the same
+number of episodes driven one per jitted call (the decisions' loop on the device, no Python
+per decision), which splits the ratio into what batching gains and what the Python loop's
+per-decision dispatch costs. Compilation is excluded everywhere. Prints the ratios.
 """
 
 import argparse
@@ -80,7 +82,26 @@ def _compare(env, params, policy, policy_params, key, episodes):
             i += 1
         decisions += i
     loop = time.perf_counter() - start
-    return int(np.sum(result.active)), decisions, batched, loop
+
+    # The same number of episodes, one per jitted call (the while_loop on the device, no
+    # Python per decision): splits the ratio into batching's gain and the loop's dispatch.
+    jax.block_until_ready(drive.run_episodes(key, env, params, policy, 1, policy_params))  # compile
+    singles = 0
+    start = time.perf_counter()
+    for e in range(episodes):
+        one = jax.block_until_ready(drive.run_episodes(jax.random.fold_in(key, e), env, params, policy, 1,
+                                                       policy_params))
+        singles += int(np.sum(one.active))
+    single = time.perf_counter() - start
+    return int(np.sum(result.active)), decisions, batched, loop, singles, single
+
+
+def _print(label, n_batched, n_loop, batched, loop, n_single, single, digits):
+    rate_b, rate_l, rate_s = n_batched / batched, n_loop / loop, n_single / single
+    print(f"{label}: one vmapped call {rate_b:,.{digits}f} decisions/s; jitted step in a loop {rate_l:,.{digits}f} "
+          f"decisions/s; ratio {rate_b / rate_l:.2f}x")
+    print(f"  one episode per jitted call {rate_s:,.{digits}f} decisions/s: batching {rate_b / rate_s:.2f}x "
+          f"x the loop's per-decision dispatch {rate_s / rate_l:.2f}x")
 
 
 def main() -> None:
@@ -96,17 +117,15 @@ def main() -> None:
 
     geometric = drive.TrailEnv(world_cfg, render=False)
     params = geometric.params(course, jax.random.key(0), max_steps_in_episode=args.decisions)
-    n_batched, n_loop, batched, loop = _compare(geometric, params, drive.oracle(), None, key, args.episodes)
     print(f"{args.course}, {args.episodes} episodes x {args.decisions} decisions")
-    print(f"oracle, no rendering: one vmapped call {n_batched / batched:,.0f} decisions/s; jitted step in a loop "
-          f"{n_loop / loop:,.0f} decisions/s; ratio {(loop / n_loop) / (batched / n_batched):.1f}x")
+    _print("oracle, no rendering", *_compare(geometric, params, drive.oracle(), None, key, args.episodes), 0)
 
     env = drive.TrailEnv(world_cfg, render=True, flat=not course.hills.shape[0])
     params = env.params(course, jax.random.key(0), max_steps_in_episode=args.decisions)
     policy, policy_params, label = _image_policy(args.run, world_cfg)
-    n_batched, n_loop, batched, loop = _compare(env, params, policy, policy_params, key, args.episodes)
-    print(f"{label}, rendered: one vmapped call {n_batched / batched:,.1f} decisions/s; jitted step in a loop "
-          f"{n_loop / loop:,.1f} decisions/s; ratio {(loop / n_loop) / (batched / n_batched):.2f}x")
+    n_batched, n_loop, batched, loop, n_single, single = _compare(env, params, policy, policy_params, key,
+                                                                  args.episodes)
+    _print(f"{label}, rendered", n_batched, n_loop, batched, loop, n_single, single, 1)
 
     # Rendering's share: the same number of views rendered alone, in batches of the episodes.
     render = jax.jit(jax.vmap(lambda p, y, k: scenery.render_views(

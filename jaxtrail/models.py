@@ -45,7 +45,7 @@ import jax.numpy as jnp
 from jaxtrail import labels
 from jaxtrail import specs
 from jaxtrail.checks import as_image_size
-from jaxtrail.specs import MODEL_NAMES, ModelConfig  # plain dataclasses, no JAX (jaxtrail.specs)
+from jaxtrail.specs import MODEL_NAMES, ModelConfig  # noqa: F401 (MODEL_NAMES re-exported); plain dataclasses, no JAX
 
 # Caffe's AlexNet LRN (docs/METHOD.md, per-robot classifiers): local_size 5, alpha 1e-4, beta 0.75, k 1.
 LRN_SIZE, LRN_ALPHA, LRN_BETA, LRN_K = 5, 1e-4, 0.75, 1.0

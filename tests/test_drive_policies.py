@@ -113,3 +113,24 @@ def test_latency_profiles():
         policies.latencies("fast")
     with pytest.raises(ValueError, match="no 'kinds'"):
         policies.latencies("measured", {})
+
+
+def test_equal_policies_are_one_object_so_a_second_call_compiles_nothing(setup):
+    """``run_episodes`` takes the policy as a static argument: a policy rebuilt from equal
+    networks and heads (as every ``jaxtrail drive`` call and stage rebuilds it) must be the
+    same object, or the episodes trace and compile again."""
+    (ground, _), (aerial, _) = setup["ground"], setup["aerial"]
+    fresh_ground = models.create("tiny", image_size=16)
+    combos = [c._replace(head=fusion.make(c.name.split("_")[0])) for c in setup["combos"]]
+    assert policies.make_policy(fresh_ground, aerial, combos) is setup["policy"]
+    assert fusion.make("svm") is fusion.make("svm") and fusion.make("dnn") is fusion.make("dnn")
+    assert drive.oracle(15.0, 0.1) is drive.oracle(15, 0.1) and drive.always(1, 0.0) is drive.always(1)
+    assert policies.make_policy(ground, aerial, combos[:1]) is not setup["policy"]
+
+    from jaxtrail.drive import episodes
+    before = episodes._episodes._cache_size()
+    again = jax.device_get(drive.run_episodes(jax.random.key(4), ENV, setup["params"],
+                                              policies.make_policy(fresh_ground, aerial, combos), 2, setup["table"],
+                                              row_axes=policies.ROW_AXES))
+    assert episodes._episodes._cache_size() == before
+    np.testing.assert_array_equal(again.position, setup["out"].position)

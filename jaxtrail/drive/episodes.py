@@ -91,8 +91,15 @@ class EpisodeResult(NamedTuple):
 
 
 def oracle(beta_deg: float = DEFAULT_BETA_DEG, latency_s: float = 0.0) -> Callable:
-    """The policy a perfect classifier would be: the one-hot label of the true trail angle."""
+    """The policy a perfect classifier would be: the one-hot label of the true trail angle.
 
+    One function object per ``(beta_deg, latency_s)``: ``run_episodes`` takes the policy as a
+    static argument, so equal calls share its compiled episodes."""
+    return _oracle(float(beta_deg), float(latency_s))
+
+
+@functools.lru_cache(maxsize=64)
+def _oracle(beta_deg: float, latency_s: float) -> Callable:
     def policy(policy_params, key, obs, state):
         probs = jax.nn.one_hot(label_from_angle(state.view.alpha_deg, beta_deg), 3)
         return Decision(probs, jnp.float32(latency_s), jnp.bool_(False))
@@ -101,9 +108,15 @@ def oracle(beta_deg: float = DEFAULT_BETA_DEG, latency_s: float = 0.0) -> Callab
 
 
 def always(label: int, latency_s: float = 0.0) -> Callable:
-    """A policy that always says ``label`` (ML = 0, GS = 1, MR = 2)."""
+    """A policy that always says ``label`` (ML = 0, GS = 1, MR = 2); one function object per
+    arguments, as :func:`oracle`."""
     if label not in (0, 1, 2):
         raise ValueError(f"label: expected 0 (ML), 1 (GS) or 2 (MR), got {label!r}")
+    return _always(int(label), float(latency_s))
+
+
+@functools.lru_cache(maxsize=64)
+def _always(label: int, latency_s: float) -> Callable:
     return lambda policy_params, key, obs, state: Decision(jax.nn.one_hot(label, 3), jnp.float32(latency_s),
                                                            jnp.bool_(False))
 

@@ -30,6 +30,7 @@ and l_aerial = l_g plus the link's transfer of three values).
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple, Sequence
 
 import jax
@@ -165,7 +166,14 @@ def make_policy(ground_model: models.Model, aerial_model: models.Model, combos: 
     if missing:
         raise ValueError(f"combos: {missing} give scores, not probabilities, and have no calibration slope "
                          "(Combo.calibration: the fuse stage's calibration__<name> in heads.npz)")
-    heads = tuple((c.head, c.kind) for c in combos)
+    return _image_policy(ground_model, aerial_model, tuple((c.head, c.kind) for c in combos))
+
+
+@functools.lru_cache(maxsize=64)
+def _image_policy(ground_model: models.Model, aerial_model: models.Model, heads: tuple):
+    """:func:`make_policy`'s function, one object per static inputs: ``run_episodes`` takes
+    the policy as a static argument, so a new closure for the same networks and heads would
+    trace and compile the episodes again (about 20 s for the quick profile's courses)."""
 
     def classify(model, params, image):
         _, aux = model.apply(params, models.prepare_images(image[None], model.image_size))

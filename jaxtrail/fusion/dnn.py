@@ -347,9 +347,16 @@ def convergence(info: DNNInfo, hparams: DNNHParams | None = None, *, config: DNN
 
 
 def head(config: DNNConfig = DNNConfig()) -> Head:
-    """The DNN as a :class:`jaxtrail.fusion.head.Head` with its static ``config`` bound."""
+    """The DNN as a :class:`jaxtrail.fusion.head.Head` with its static ``config`` bound:
+    one object per config, so that jitted callers taking the head as a static argument
+    trace it once."""
     if not isinstance(config, DNNConfig):
         raise ValueError(f"config must be a DNNConfig, got {type(config).__name__}")
+    return _head(config)
+
+
+@functools.lru_cache(maxsize=32)
+def _head(config: DNNConfig) -> Head:
     return make_head("dnn", init=functools.partial(init, config=config),
                      fit_with_info=functools.partial(fit_with_info, config=config), predict=predict,
                      default_hparams=default_hparams, convergence=functools.partial(convergence, config=config),

@@ -42,6 +42,8 @@ The papers give no value for the penalty; ``l2 = 1e-4`` is our choice.
 
 from __future__ import annotations
 
+import functools
+
 from typing import NamedTuple
 
 import jax
@@ -384,9 +386,14 @@ def convergence(info: SoftmaxInfo, hparams: SoftmaxHParams | None = None) -> Con
 
 def head(solver: str = "auto") -> Head:
     """SOFTMAX as a :class:`jaxtrail.fusion.head.Head`; its one static option is ``solver``
-    (see :func:`fit_with_info`)."""
+    (see :func:`fit_with_info`). One object per solver, so that jitted callers taking the
+    head as a static argument trace it once."""
     _solver(solver, 0)
+    return _head(solver)
 
+
+@functools.lru_cache(maxsize=32)
+def _head(solver: str) -> Head:
     def fit_with_info_(key, inputs, labels, hparams=None):
         return fit_with_info(key, inputs, labels, hparams, solver=solver)
 

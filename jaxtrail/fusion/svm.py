@@ -670,7 +670,9 @@ def convergence(info: SVMInfo, hparams: SVMHParams | None = None) -> Convergence
 
 def head(*, kernel: str = specs.SVM_STATIC_DEFAULTS["kernel"],
          shrinking: bool = specs.SVM_STATIC_DEFAULTS["shrinking"]) -> Head:
-    """The SVM as a :class:`jaxtrail.fusion.head.Head` with its static options bound.
+    """The SVM as a :class:`jaxtrail.fusion.head.Head` with its static options bound (one
+    object per options, so that jitted callers taking the head as a static argument trace
+    it once).
 
     Args:
       kernel: see :func:`fit`.
@@ -678,6 +680,11 @@ def head(*, kernel: str = specs.SVM_STATIC_DEFAULTS["kernel"],
     """
     if kernel not in ("auto", "precomputed", "columns"):
         raise ValueError(f"kernel must be 'auto', 'precomputed' or 'columns', got {kernel!r}")
+    return _head(kernel, bool(shrinking))
+
+
+@functools.lru_cache(maxsize=32)
+def _head(kernel: str, shrinking: bool) -> Head:
     return make_head("svm", init=init,
                      fit_with_info=functools.partial(fit_with_info, kernel=kernel, shrinking=bool(shrinking)),
                      predict=predict, default_hparams=default_hparams, convergence=convergence, uses_key=False,

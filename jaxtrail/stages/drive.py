@@ -34,6 +34,7 @@ courses of one renderer share one compiled program (sceneries padded to common s
 from __future__ import annotations
 
 import csv
+import functools
 import io as _io
 import logging
 import os
@@ -190,6 +191,7 @@ def reference_rows(meta: list[dict]) -> list[int]:
     return [grounds.get(m["latency"], r if first is None else first) for r, m in enumerate(meta)]
 
 
+@functools.lru_cache(maxsize=16)
 def _late_oracle(oracle: Callable) -> Callable:
     """``oracle`` with its latency from ``policy_params`` (one compiled call for many latencies)."""
 
