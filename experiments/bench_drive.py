@@ -6,7 +6,8 @@ episodes stepped one decision at a time by a jitted step (policy + TrailEnv.step
 Python loop, in one run, for two policies: the geometric oracle (no rendering), and the
 papers' gated policy on rendered images (both views, both CNNs, the fusion head; a finished
 run's with ``--run``, else untrained tiny CNNs and no head, ground alone). Also the share of
-the vmapped call's time spent rendering (the same batch of views rendered alone), and the same
+the vmapped call's time spent rendering (the same episodes on the rendered env with the oracle
+deciding: the views, no network), and the same
 number of episodes driven one per jitted call (the decisions' loop on the device, no Python
 per decision), which splits the ratio into what batching gains and what the Python loop's
 per-decision dispatch costs. Compilation is excluded everywhere. Prints the ratios.
@@ -21,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxtrail import drive, models, world
-from jaxtrail.drive import policies, scenery
+from jaxtrail.drive import policies
 
 
 def _image_policy(run, world_cfg):
@@ -127,20 +128,20 @@ def main() -> None:
                                                                   args.episodes)
     _print(f"{label}, rendered", n_batched, n_loop, batched, loop, n_single, single, 1)
 
-    # Rendering's share: the same number of views rendered alone, in batches of the episodes.
-    render = jax.jit(jax.vmap(lambda p, y, k: scenery.render_views(
-        params.scenery, p, y, p - 0.5 * jnp.stack([jnp.cos(y), jnp.sin(y)]), y, params.station.height_m, 20.0, k,
-        world_cfg, flat=env.flat)))
-    xy = jnp.tile(course.vertices[20][None], (args.episodes, 1))
-    yaw = jnp.zeros(args.episodes)
-    jax.block_until_ready(render(xy, yaw, jax.random.split(key, args.episodes)))
+    # Rendering's share: the same episodes with the oracle deciding on the rendered env (the
+    # views rendered every decision, no network): what is left of the image policy's time is
+    # the two CNNs and the head.
+    def oracle(pp, k, obs, state, geometric=drive.oracle()):  # reads both views, or XLA drops their rendering
+        d = geometric(pp, k, obs, state)
+        return d._replace(probs=d.probs + 0.0 * (jnp.mean(obs.ground) + jnp.mean(obs.aerial)))
+
+    jax.block_until_ready(drive.run_episodes(key, env, params, oracle, args.episodes))  # compile
     start = time.perf_counter()
-    for i in range(20):
-        jax.block_until_ready(render(xy, yaw, jax.random.split(jax.random.fold_in(key, i), args.episodes)))
-    per_batch = (time.perf_counter() - start) / 20
-    share = per_batch * (n_batched / args.episodes) / batched
-    print(f"rendering: {per_batch * 1e3:.1f} ms per batch of {args.episodes} pairs; about {100 * share:.0f}% of the "
-          "vmapped call")
+    rendered = jax.block_until_ready(drive.run_episodes(key, env, params, oracle, args.episodes))
+    seconds = time.perf_counter() - start
+    rate_rendered = int(np.sum(rendered.active)) / seconds
+    print(f"rendering (and the env), the oracle deciding: one vmapped call {rate_rendered:,.1f} decisions/s, "
+          f"about {100 * (n_batched / batched) / rate_rendered:.0f}% of the image policy's vmapped call")
 
 
 if __name__ == "__main__":
