@@ -23,6 +23,7 @@ import hashlib
 import importlib
 import json
 import logging
+import os
 import time
 from pathlib import Path
 from types import ModuleType
@@ -34,6 +35,9 @@ from jaxtrail.configs import RunConfig
 
 DONE = "DONE.json"
 CONFIG_FILE = "config.json"
+#: The file that marks a folder as a jaxtrail run folder (written before anything else of the run).
+RUN_MARKER = ".jaxtrail-run"
+RUN_FORMAT = {"format": "jaxtrail-run", "version": 1}
 _log = logging.getLogger("jaxtrail.pipeline")
 
 
@@ -154,14 +158,21 @@ def _compilation_cache(folder: Path):
     """A persistent XLA cache under the run folder while the reproduction runs: a rerun skips
     recompiling.
 
-    The process's own settings come back afterwards, so a reproduction called from a notebook,
-    a script or a test leaves no cache switched on behind it (JAX opens its cache once per
-    process at the first compilation: it is reset on the way in, for this run's folder, and on
-    the way out).
+    A process that has its own persistent cache already (``jax_compilation_cache_dir`` set:
+    a user's, a test suite's) keeps it: the run's programs go there, where other runs and
+    scripts of that process find them too, and the run folder gets no cache.
+
+    Otherwise the process's own settings come back afterwards, so a reproduction called from
+    a notebook, a script or a test leaves no cache switched on behind it (JAX opens its
+    cache once per process at the first compilation: it is reset on the way in, for this
+    run's folder, and on the way out).
     """
     import jax
     from jax.experimental.compilation_cache import compilation_cache
 
+    if jax.config.jax_compilation_cache_dir:
+        yield
+        return
     folder.mkdir(parents=True, exist_ok=True)
     saved = {name: getattr(jax.config, name) for name in _CACHE_OPTIONS}
     compilation_cache.reset_cache()
@@ -178,8 +189,15 @@ def _compilation_cache(folder: Path):
 def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
     """Runs (or reuses) every stage; returns the stage folders and what ran.
 
-    Writes the resolved config as ``OUT/config.json`` first (``jaxtrail reproduce
-    --config OUT/config.json`` runs it again), then the stages, then ``OUT/stages.json``.
+    Checks first, then writes: ``OUT`` must be new, empty or a run folder
+    (:func:`check_run_folder`), and every stage's key is computed (the data stage's checks
+    the dataset it reads) before anything is written. Then the run folder's marker
+    (:data:`RUN_MARKER`), the resolved config as ``OUT/config.json`` (``jaxtrail reproduce
+    --config OUT/config.json`` runs it again), the stages, and ``OUT/stages.json``.
+
+    Raises:
+      ValueError: an ``OUT`` that is no run folder, or a stage's input that fails its
+        check (e.g. a ``data.data_dir`` that holds no dataset), naming it; nothing is written.
 
     Returns:
       ``{"out": ..., "stages": {name: folder}, "ran": [...], "skipped": [...], "config": {...}}``.
@@ -187,20 +205,55 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
     if not isinstance(cfg, RunConfig):
         raise ValueError(f"cfg: expected a jaxtrail.configs.RunConfig, got {type(cfg).__name__}")
     log = log or _log.info
-    out = Path(cfg.out)
+    out = check_run_folder(cfg.out)
+    # Check first, then write: every stage's key is computed (the data stage's reads and
+    # checks the dataset it is given) before a byte of the run is written.
+    table = [stage for stage in STAGES if _enabled(stage, cfg)]
+    confs = {stage.name: stage_config(cfg, stage.name) for stage in table}
     out.mkdir(parents=True, exist_ok=True)
+    if not (out / RUN_MARKER).is_file():
+        io.write_json(out / RUN_MARKER, RUN_FORMAT)
     configs.save(cfg, out / CONFIG_FILE)
     with _compilation_cache(out / ".xla-cache"):
-        return _reproduce(cfg, out, log)
+        return _reproduce(cfg, out, table, confs, log)
 
 
-def _reproduce(cfg: RunConfig, out: Path, log: Callable[[str], None]) -> dict:
+def is_run_folder(folder: str | Path) -> bool:
+    """Whether ``folder`` is a jaxtrail run folder: it holds :data:`RUN_MARKER`, or (a run
+    written before the marker) ``stages.json`` or a finished stage folder (``<stage>-<key>/DONE.json``)."""
+    folder = Path(folder)
+    if (folder / RUN_MARKER).is_file() or (folder / contracts.STAGES_FILE).is_file():
+        return True
+    return any(child.is_dir() and child.name.rpartition("-")[0] in STAGE_NAMES and (child / DONE).is_file()
+               for child in folder.iterdir())
+
+
+def check_run_folder(out: str | Path) -> Path:
+    """``out`` as the folder a reproduction may write: one that does not exist yet, an empty
+    one, or a run folder (:func:`is_run_folder`). Anything else is refused before a byte is
+    written, so a reproduction never overwrites a user's own ``config.json``.
+
+    Raises:
+      ValueError: ``out`` empty, naming a file, or a folder holding files that is no run
+        folder; the message names the folder (``out`` normalised: ``a/b/..`` is ``a``).
+    """
+    if not str(out).strip():
+        raise ValueError("out: empty; name the run folder to write")
+    folder = Path(os.path.normpath(os.fspath(out)))
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"out: {folder} is a file, not a folder; name a new or empty folder, or a run folder")
+    if folder.is_dir() and any(folder.iterdir()) and not is_run_folder(folder):
+        raise ValueError(f"out: {folder} holds files and is not a jaxtrail run folder (no {RUN_MARKER}, "
+                         f"{contracts.STAGES_FILE} or finished stage folder); name a new or empty folder")
+    return folder
+
+
+def _reproduce(cfg: RunConfig, out: Path, table: list, confs: dict, log: Callable[[str], None]) -> dict:
     from tqdm.auto import tqdm
 
     from jaxtrail.stages import Context
 
     stages = Stages(out, log=log)
-    table = [stage for stage in STAGES if _enabled(stage, cfg)]
     bar = tqdm(total=len(table), desc="reproduce", unit="stage", disable=not cfg.progress, position=0)
     keys: dict[str, Path] = {}  # each stage's folder, whose name is its key
     paths: dict[str, Path] = {}  # what the stages after it read (the data stage: the dataset)
@@ -212,7 +265,7 @@ def _reproduce(cfg: RunConfig, out: Path, log: Callable[[str], None]) -> dict:
             missing = [n for n in module.INPUTS if n not in keys]
             if missing:
                 raise ValueError(f"stage {stage.name}: reads {missing}, which this run does not have")
-            conf = stage_config(cfg, stage.name)
+            conf = confs[stage.name]
             existing = module.existing(cfg) if hasattr(module, "existing") else None
             if existing is not None:  # a dataset read where it is: nothing to run
                 keys[stage.name] = Path(f"{stage.name}-{_key(conf)}")

@@ -140,8 +140,11 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     before = jax.config.jax_compilation_cache_dir  # the suite's own cache (tests/conftest.py), or None
     again = pipeline.reproduce(cfg, log=lambda m: None)
     assert again["ran"] == []
-    # The run's XLA cache was used, and the process's cache settings are back as they were.
-    assert any((out / ".xla-cache").iterdir())
+    # The run's XLA cache was used where the process had none (the suite's own cache, where it is
+    # on, is kept: test_pipeline_run_folder), and the process's cache settings are as they were.
+    assert (out / ".xla-cache").is_dir() == (not before)
+    if not before:
+        assert any((out / ".xla-cache").iterdir())
     assert jax.config.jax_compilation_cache_dir == before
     assert (out / "REPORT.md").read_text() == report
 
