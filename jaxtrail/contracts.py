@@ -201,11 +201,16 @@ def read_heads(pred_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], str]
     """``(arrays, path)`` of ``PRED_DIR/heads.npz``; a head is rebuilt from them by :func:`read_head`.
 
     Raises:
-      FileNotFoundError: no such file, naming it.
+      FileNotFoundError: no such file, naming it. ValueError: an array holding NaN or inf
+        (a head fitted from such values, or a corrupted file), naming the file and the array.
     """
     path = _existing(os.path.join(os.fspath(pred_dir), HEADS_FILE),
                      "the fuse stage's fitted heads; run the fuse stage again")
-    return io.read_npz(path), path
+    arrays = io.read_npz(path)
+    for name, value in arrays.items():
+        if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
+            raise ValueError(f"{path}: {name!r} holds NaN or inf (a corrupted file: run the fuse stage again)")
+    return arrays, path
 
 
 _LATENCY_TERMS = ("l_g", "l_extra", "l_f", "mu", "gated_mean")

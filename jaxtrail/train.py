@@ -275,24 +275,45 @@ def write_json(path: str, payload) -> None:
 
 
 def read_run(run_dir: str) -> dict:
-    """The ``run.json`` a :func:`fit` call wrote (model and training config)."""
+    """The ``run.json`` a :func:`fit` call wrote (model and training config).
+
+    Raises:
+      FileNotFoundError: no ``run.json``. ValueError: not JSON, not an object, or no
+        ``model`` object, naming the file and field.
+    """
     path = os.path.join(run_dir, RUN_FILE)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"{path} not found: is {run_dir!r} a `jaxtrail train` output folder?")
-    with open(path) as handle:
-        try:
-            return json.load(handle)
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{path}: not valid JSON ({err})") from err
+    run = io.read_json(path, "classifier run")
+    if not isinstance(run, dict):
+        raise ValueError(f"{path}: expected a JSON object, got {type(run).__name__}")
+    if not isinstance(run.get("model"), dict):
+        raise ValueError(f"{path}: 'model' must be the model's config (an object), got {run.get('model')!r}")
+    return run
 
 
 def load_params(run_dir: str):
-    """``(Model, params)`` of a finished run folder."""
+    """``(Model, params)`` of a finished run folder.
+
+    Raises:
+      FileNotFoundError: no ``run.json`` or parameters. ValueError: a bad ``run.json``
+        (naming the field), parameters that do not fit its model, or a parameter holding
+        NaN or inf (a corrupted or diverged run), naming the file and the parameter.
+    """
     run = read_run(run_dir)
-    model = models.from_config(models.ModelConfig.from_dict(run["model"]))
+    path = os.path.join(run_dir, RUN_FILE)
+    try:
+        model = models.from_config(models.ModelConfig.from_dict(run["model"]))
+    except (TypeError, ValueError, KeyError) as err:
+        raise ValueError(f"{path}: 'model' is no model config this package builds: {err}") from err
     template = jax.eval_shape(model.init, jax.random.key(0))
     template = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), template)
-    params = checkpoint.load_pytree(os.path.join(run_dir, PARAMS_DIR), template)
+    params_path = os.path.join(run_dir, PARAMS_DIR)
+    params = checkpoint.load_pytree(params_path, template)
+    for leaf_path, leaf in jax.tree_util.tree_leaves_with_path(params):
+        if not np.all(np.isfinite(np.asarray(leaf))):
+            raise ValueError(f"{params_path}: parameter {jax.tree_util.keystr(leaf_path)} holds NaN or inf "
+                             "(a corrupted or diverged run: train it again)")
     return model, params
 
 

@@ -174,3 +174,11 @@ def test_each_file_has_one_reader():
                     if needle in line and ("read" in line or "load" in line):
                         inline.append(f"{path.relative_to(root)}:{number}: {line.strip()}")
     assert not inline, "\n".join(inline)
+
+
+def test_non_finite_heads_are_named_at_the_reader(tmp_path):
+    """A heads.npz with a NaN (right shapes) drove to rc 0 with 0.0 interventions per 100 m."""
+    np.savez(tmp_path / contracts.HEADS_FILE, svm_decision__0=np.array([[1.0, np.nan]], np.float32),
+             calibration__svm_decision=np.float32(2.0))
+    with pytest.raises(ValueError, match=r"heads\.npz: 'svm_decision__0' holds NaN or inf"):
+        contracts.read_heads(tmp_path)
