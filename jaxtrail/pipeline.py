@@ -248,6 +248,27 @@ def check_run_folder(out: str | Path) -> Path:
     return folder
 
 
+def check_outside_runs(out: str | Path, what: str) -> Path:
+    """``out`` as the folder of a command's own output (``jaxtrail drive``, ``sweep``,
+    ``analyze``): not a run folder, nor its ``figures/`` or one of its stage folders, whose
+    files the run's REPORT.md and stages.json stand for. A new folder beside or inside a run
+    folder (``RUN/drives/zigzag``) is fine.
+
+    Raises:
+      ValueError: ``out`` would write over a run folder's own files, naming both.
+    """
+    folder = Path(os.path.normpath(os.path.abspath(os.fspath(out))))
+    for candidate in (folder, *folder.parents):
+        if candidate.is_dir() and is_run_folder(candidate):
+            first = None if candidate == folder else folder.relative_to(candidate).parts[0]
+            if first is None or first == "figures" or first.rpartition("-")[0] in STAGE_NAMES:
+                where = "is" if first is None else f"is inside {first}/ of"
+                raise ValueError(f"{what}: {folder} {where} the jaxtrail run folder {candidate}, whose own files "
+                                 "it would overwrite; name a folder of its own (e.g. a new one inside the run)")
+            break
+    return folder
+
+
 def _reproduce(cfg: RunConfig, out: Path, table: list, confs: dict, log: Callable[[str], None]) -> dict:
     from tqdm.auto import tqdm
 

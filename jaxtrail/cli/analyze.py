@@ -75,9 +75,11 @@ def parse(argv: list[str]) -> AnalyzeArgs:
 
 def main(argv: list[str]) -> int:
     """``jaxtrail analyze``: parse, analyse the predictions."""
+    from jaxtrail import pipeline
     from jaxtrail.stages.analyze import analyze_dir
 
     args = parse(argv)
+    pipeline.check_outside_runs(args.out, "analyze --out")
     thresholds = parse_thresholds(args.thresholds) if args.thresholds else args.analysis.thresholds()
     analyze_dir(args.predictions, args.out, threshold_dir=args.threshold, thresholds=thresholds,
                 latency_summary=args.latency, analysis_cfg=args.analysis)

@@ -84,7 +84,10 @@ def main(argv: list[str]) -> int:
     from jaxtrail import contracts
     from jaxtrail.stages.drive import run_drive
 
+    from jaxtrail import pipeline
+
     args, cfg = parse(argv)
+    pipeline.check_outside_runs(args.out, "drive --out")
     stages = {name: contracts.stage_folder(args.run, name)
               for name in ("train_ground", "train_aerial", "extract", "threshold", "fuse", "latency")}
     run_drive(args.out, features_dir=stages["extract"], predictions_dir=stages["fuse"], latency_dir=stages["latency"],

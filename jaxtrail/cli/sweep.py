@@ -62,10 +62,11 @@ def parse(argv: list[str]) -> tuple[SweepArgs, configs.RunConfig]:
 
 def main(argv: list[str]) -> int:
     """``jaxtrail sweep``: parse, fit the grid, write the sweep."""
-    from jaxtrail import contracts, sweep
+    from jaxtrail import contracts, pipeline, sweep
     from jaxtrail.stages.sweep import run_sweep
 
     args, cfg = parse(argv)
+    pipeline.check_outside_runs(args.out, "sweep --out")
     if (args.run is None) == (args.features is None):
         raise ValueError("give --run (a reproduce folder) or --features (a FEATURES_DIR), one of them")
     features = contracts.stage_folder(args.run, "extract") if args.run is not None else args.features

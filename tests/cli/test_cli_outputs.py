@@ -1,0 +1,39 @@
+"""``drive``, ``sweep`` and ``analyze`` never write over a run folder's own files."""
+
+import json
+
+import pytest
+
+from jaxtrail import cli, pipeline
+
+
+def _run_folder(root):
+    (root / "fuse-0123456789ab").mkdir(parents=True)
+    (root / "fuse-0123456789ab" / pipeline.DONE).write_text("{}")
+    (root / "figures").mkdir()
+    (root / pipeline.RUN_MARKER).write_text(json.dumps(pipeline.RUN_FORMAT))
+    (root / "stages.json").write_text(json.dumps({"out": str(root), "stages": {"fuse": str(root / "fuse-0123456789ab")}}))
+    return root
+
+
+@pytest.mark.parametrize("command", [
+    ["drive", "--run", "{run}"],
+    ["sweep", "--run", "{run}", "--head", "svm", "--input", "decision", "--grid", "C=1"],
+    ["analyze", "--predictions", "{run}/fuse-0123456789ab"],
+])
+@pytest.mark.parametrize("out, where", [("", "is the jaxtrail run folder"), ("figures", "is inside figures/ of"),
+                                        ("fuse-0123456789ab", "is inside fuse-0123456789ab/ of")])
+def test_an_out_over_a_run_folders_own_files_is_refused(tmp_path, capsys, command, out, where):
+    run = _run_folder(tmp_path / "run")
+    before = sorted(str(p) for p in run.rglob("*"))
+    argv = [a.format(run=run) for a in command] + ["--out", str(run / out) if out else str(run)]
+    assert cli.main(argv) == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert f"{argv[0]} --out:" in err and where in err and "own files" in err, err
+    assert sorted(str(p) for p in run.rglob("*")) == before
+
+
+def test_a_new_folder_inside_a_run_is_fine(tmp_path):
+    run = _run_folder(tmp_path / "run")
+    assert pipeline.check_outside_runs(run / "drives" / "zigzag", "drive --out") == run / "drives" / "zigzag"
+    assert pipeline.check_outside_runs(tmp_path / "elsewhere", "drive --out") == tmp_path / "elsewhere"
