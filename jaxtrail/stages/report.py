@@ -28,6 +28,8 @@ def write_run_report(stage_dir, out, *, data_dir, features, predictions, analysi
                             seeds_dir=None if seeds is None else str(seeds))
     written = report.write_report(paths, str(out))
     written["sha256"] = {name: _digest(Path(out) / name) for name in _HASHED}
+    written["figures_sha256"] = {Path(f).name: _digest(Path(out) / "figures" / Path(f).name)
+                                 for f in written["figures"]}
     io.write_json(Path(stage_dir) / WRITTEN, written)
     return written
 
@@ -43,8 +45,8 @@ def _digest(path: Path) -> str:
 
 def outputs_missing(stage_dir, out) -> bool:
     """Whether an output the stage wrote (the report, results.json, a figure it links) is gone,
-    or the report and results.json are no longer the ones it wrote (a run of another config
-    into the same folder wrote its own)."""
+    or is no longer the one it wrote (a run of another config into the same folder, or another
+    command, wrote its own; the report's figures are hashed too)."""
     out = Path(out)
     try:
         written = io.read_json(Path(stage_dir) / WRITTEN)
@@ -53,7 +55,10 @@ def outputs_missing(stage_dir, out) -> bool:
                    *(out / "figures" / Path(f).name for f in written["figures"])]
         if not all(os.path.isfile(p) for p in outputs):
             return True
-        return any(_digest(out / name) != written["sha256"][name] for name in _HASHED)
+        if any(_digest(out / name) != written["sha256"][name] for name in _HASHED):
+            return True
+        return any(_digest(out / "figures" / name) != digest
+                   for name, digest in written.get("figures_sha256", {}).items())
     except (OSError, ValueError, KeyError, TypeError):
         return True
 
