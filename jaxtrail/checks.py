@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+import math
+from typing import NamedTuple, Sequence
 
 
 def as_image_size(value, name: str = "image_size") -> tuple[int, int]:
@@ -24,3 +25,46 @@ def as_image_size(value, name: str = "image_size") -> tuple[int, int]:
 
 
 __all__ = ["as_image_size"]
+
+
+#: The largest value an int32 field (a head's iteration caps) holds.
+INT32_MAX = 2**31 - 1
+
+
+class Range(NamedTuple):
+    """The values a number may take: above ``low`` (``low_open``: strictly), up to ``high``
+    (``high_open``: strictly; ``None``: no bound), an integer where ``integer``."""
+
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    integer: bool = False
+
+    def describe(self) -> str:
+        kind = "an integer" if self.integer else "a number"
+        parts = []
+        if self.low is not None:
+            parts.append(f"{'>' if self.low_open else '>='} {_number(self.low)}")
+        if self.high is not None:
+            parts.append(f"{'<' if self.high_open else '<='} {_number(self.high)}")
+        return f"{kind} {' and '.join(parts)}" if parts else kind
+
+
+def _number(x) -> str:
+    return str(int(x)) if float(x).is_integer() else f"{x:g}"
+
+
+def check_range(value, allowed: Range, name: str):
+    """``value`` if it is a finite number (a bool is not) in ``allowed``, else a ValueError
+    naming ``name``, the value and the allowed range."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if ok and allowed.integer:
+        ok = float(value).is_integer()
+    if ok and allowed.low is not None:
+        ok = value > allowed.low if allowed.low_open else value >= allowed.low
+    if ok and allowed.high is not None:
+        ok = value < allowed.high if allowed.high_open else value <= allowed.high
+    if not ok:
+        raise ValueError(f"{name}: must be {allowed.describe()}, got {value!r}")
+    return value

@@ -34,6 +34,10 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from jaxtrail import io, paper, specs, world  # world: its package loads jaxtrail.world.config only here
+from jaxtrail.checks import INT32_MAX, Range, check_range
+
+#: The largest root seed: ``jax.random.key`` takes any uint32.
+MAX_SEED = 2**32 - 1
 
 HeadName = Literal["svm", "softmax", "dnn"]
 InputKind = Literal["decision", "feature"]
@@ -55,6 +59,7 @@ class DataConfig:
     """(H, W) stored for real images; None: the classifier's."""
 
     def __post_init__(self):
+        check_range(self.seed, Range(0, MAX_SEED, integer=True), "data.seed")
         if self.data_dir and self.manual_dir:
             raise ValueError("data: give data_dir or manual_dir, not both")
         if self.preset not in world.PRESETS:
@@ -85,8 +90,9 @@ class ClassifierConfig:
     """Classifiers trained per robot (seeds seed, seed + 1, ...): the first feeds every stage, the others only measure the spread of the robots' accuracies over classifier seeds."""
 
     def __post_init__(self):
-        if not self.learning_rate > 0:
-            raise ValueError(f"classifier.learning_rate: must be > 0, got {self.learning_rate!r}")
+        for name, allowed in (("learning_rate", Range(0.0, low_open=True)), ("lr_decay", Range(0.0, 1.0, low_open=True)),
+                              ("momentum", Range(0.0, 1.0, high_open=True)), ("weight_decay", Range(0.0))):
+            check_range(getattr(self, name), allowed, f"classifier.{name}")
         if isinstance(self.seeds, bool) or int(self.seeds) != self.seeds or int(self.seeds) < 1:
             raise ValueError(f"classifier.seeds: expected an int >= 1, got {self.seeds!r}")
 
@@ -117,6 +123,9 @@ class SVMConfig:
     shrinking: bool = specs.SVM_STATIC_DEFAULTS["shrinking"]
     """Libsvm-style shrinking of bound variables."""
 
+    def __post_init__(self):
+        specs.check_hparams("svm", {n: getattr(self, n) for n in specs.SVM_DEFAULTS}, "fusion.svm")
+
     def head(self):
         """The SVM :class:`jaxtrail.fusion.head.Head`, its static options bound."""
         from jaxtrail.fusion import svm
@@ -143,6 +152,9 @@ class SoftmaxConfig:
     """Stop when the gradient norm is below this."""
     init_scale: float = specs.SOFTMAX_DEFAULTS["init_scale"]
     """Std of the random initial weights."""
+
+    def __post_init__(self):
+        specs.check_hparams("softmax", {n: getattr(self, n) for n in specs.SOFTMAX_DEFAULTS}, "fusion.softmax")
 
     def head(self):
         """The SOFTMAX :class:`jaxtrail.fusion.head.Head`."""
@@ -180,6 +192,11 @@ class DNNSection:
     """SGD mini-batch size (clipped to n)."""
     standardize: bool = specs.DNN_STATIC_DEFAULTS["standardize"]
     """Standardise inputs with the training statistics."""
+
+    def __post_init__(self):
+        specs.check_hparams("dnn", {n: getattr(self, n) for n in specs.DNN_DEFAULTS}, "fusion.dnn")
+        for name in ("transform_units", "fusion_units", "max_epochs", "window", "batch_size"):
+            check_range(getattr(self, name), Range(1, INT32_MAX, integer=True), f"fusion.dnn.{name}")
 
     def config(self):
         """The static :class:`jaxtrail.fusion.dnn.DNNConfig` of these values."""
@@ -467,6 +484,9 @@ class RunConfig:
     """The timed gated run and the link model."""
     drive: DriveConfig = DriveConfig()
     """The closed loop: courses, policies, robots."""
+
+    def __post_init__(self):
+        check_range(self.seed, Range(0, MAX_SEED, integer=True), "seed")
 
     def to_dict(self) -> dict:
         """JSON-ready nested dict (tuples become lists); :func:`from_dict` inverts it."""

@@ -19,7 +19,7 @@ import math
 from typing import Literal
 
 from jaxtrail import labels, paper
-from jaxtrail.checks import as_image_size
+from jaxtrail.checks import INT32_MAX, Range, as_image_size, check_range
 
 #: The classifiers :mod:`jaxtrail.models` builds.
 MODEL_NAMES = ("alexnet", "small", "tiny")
@@ -48,6 +48,25 @@ SOFTMAX_DEFAULTS = {"l2": 1e-4, "max_steps": 500, "tol": 1e-5, "init_scale": 0.0
 #: The DNN's hyperparameters (SF-Cooper's: docs/METHOD.md, the fusion heads).
 DNN_DEFAULTS = {"learning_rate": paper.DNN_HPARAMS["learning_rate"], "l2": paper.DNN_HPARAMS["lambda"],
                 "tol": paper.DNN_HPARAMS["tol"]}
+#: The values each head's hyperparameters may take (a config section, a sweep's grid):
+#: positive box constraint, width, tolerances and step sizes, non-negative penalties,
+#: iteration caps that an int32 holds.
+HPARAM_RANGES = {
+    "svm": {"C": Range(0.0, low_open=True), "gamma": Range(0.0, low_open=True), "tol": Range(0.0, low_open=True),
+            "max_iter": Range(1, INT32_MAX, integer=True), "refreshes": Range(0, 1000, integer=True)},
+    "softmax": {"l2": Range(0.0), "max_steps": Range(1, INT32_MAX, integer=True), "tol": Range(0.0, low_open=True),
+                "init_scale": Range(0.0)},
+    "dnn": {"learning_rate": Range(0.0, low_open=True), "l2": Range(0.0), "tol": Range(0.0)},
+}
+
+
+def check_hparams(head: str, values: dict, where: str) -> None:
+    """Each of ``values`` (``{name: number}``) in :data:`HPARAM_RANGES` of ``head``, else a
+    ValueError naming ``where.<name>``, the value and the range."""
+    for name, value in values.items():
+        check_range(value, HPARAM_RANGES[head][name], f"{where}.{name}")
+
+
 #: The modelled ground-aerial link (:class:`jaxtrail.latency.WifiLink`, the config's latency
 #: section): an assumption, not a paper number (docs/METHOD.md): about 20 Mbit/s of effective
 #: throughput, 5 ms round trip, float32 values.

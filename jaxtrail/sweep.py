@@ -34,7 +34,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxtrail import analysis, surface
+from jaxtrail import analysis, specs, surface
+from jaxtrail.checks import check_range
 from jaxtrail.fusion._common import check_inputs, first_argmax
 from jaxtrail.fusion.head import Convergence, Head
 
@@ -134,7 +135,8 @@ def members(head: Head, key, grid: Mapping[str, Sequence[float]] | None = None, 
 
     Raises:
       ValueError: an unknown hyperparameter (naming it and the head's), an empty list
-        of values, or ``seeds < 1``.
+        of values, a value outside the hyperparameter's range (``jaxtrail.specs.HPARAM_RANGES``,
+        e.g. ``C <= 0``), or ``seeds < 1``.
     """
     if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
         raise ValueError(f"seeds: expected an int >= 1, got {seeds!r}")
@@ -152,6 +154,9 @@ def members(head: Head, key, grid: Mapping[str, Sequence[float]] | None = None, 
             raise ValueError(f"grid: {name!r} needs a non-empty list of numbers, got {grid[name]!r}")
         if not np.all(np.isfinite(column)):
             raise ValueError(f"grid: {name!r} holds NaN or inf")
+        allowed = specs.HPARAM_RANGES.get(head.name, {}).get(name)
+        for v in column if allowed is not None else ():
+            check_range(float(v), allowed, f"grid: {head.name} {name}")
         values.append(column)
     points = list(itertools.product(*values)) or [()]
     k = len(points) * int(seeds)

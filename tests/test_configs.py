@@ -1,6 +1,7 @@
 """Nested run configs: profiles, dotted overrides, config.json round trips (the command line: tests/cli)."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -38,6 +39,41 @@ def test_bad_config_files_are_named_by_field(tmp_path):
         configs.load(path)
     with pytest.raises(FileNotFoundError, match="missing.json"):
         configs.load(tmp_path / "missing.json")
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("fusion.svm.C", float("nan"), "fusion.svm.C: must be a number > 0, got nan"),
+    ("fusion.svm.C", -1.0, "fusion.svm.C: must be a number > 0, got -1.0"),
+    ("fusion.svm.tol", -1.0, "fusion.svm.tol: must be a number > 0"),
+    ("fusion.svm.max_iter", 10**12, "fusion.svm.max_iter: must be an integer >= 1 and <= 2147483647"),
+    ("fusion.softmax.max_steps", 0, "fusion.softmax.max_steps: must be an integer >= 1"),
+    ("fusion.dnn.transform_units", 0, "fusion.dnn.transform_units: must be an integer >= 1"),
+    ("fusion.dnn.batch_size", -5, "fusion.dnn.batch_size: must be an integer >= 1"),
+    ("fusion.dnn.learning_rate", float("inf"), "fusion.dnn.learning_rate: must be a number > 0"),
+    ("classifier.learning_rate", float("nan"), "classifier.learning_rate: must be a number > 0"),
+    ("classifier.learning_rate", -1.0, "classifier.learning_rate: must be a number > 0"),
+    ("classifier.momentum", 5.0, "classifier.momentum: must be a number >= 0 and < 1, got 5.0"),
+    ("classifier.lr_decay", 0.0, "classifier.lr_decay: must be a number > 0 and <= 1"),
+    ("classifier.weight_decay", -1e-4, "classifier.weight_decay: must be a number >= 0"),
+    ("seed", 10**23, "seed: must be an integer >= 0 and <= 4294967295"),
+    ("seed", -1, "seed: must be an integer >= 0"),
+    ("data.seed", -3, "data.seed: must be an integer >= 0"),
+])
+def test_out_of_range_values_are_named_with_their_range(tmp_path, field, value, message):
+    """Each was a traceback, a late failure after training, or silently used; a config file is
+    checked the same way."""
+    with pytest.raises(ValueError, match=re.escape(message)):
+        configs.replace(configs.quick(), {field: value})
+    values = configs.quick().to_dict()
+    section = values
+    *parents, name = field.split(".")
+    for part in parents:
+        section = section[part]
+    section[name] = value
+    path = tmp_path / "config.json"
+    path.write_text(json.dumps(values))
+    with pytest.raises(ValueError, match=re.escape(message)):
+        configs.load(path)
 
 
 def test_replace_by_dotted_path_and_validation():

@@ -105,6 +105,15 @@ def test_bad_arguments_are_named():
         sweep.sweep(head, jax.random.key(0), TRAIN[0], TRAIN[1], TEST[0], TEST[1], ground_probs=TRAIN[0][0])
     with pytest.raises(ValueError, match="n_locations"):
         _sweep(head, n_locations=-1)
+    for name, grid, message in (("svm", {"C": [1.0, -1.0]}, r"grid: svm C: must be a number > 0, got -1.0"),
+                                ("svm", {"C": [0.0]}, "grid: svm C: must be a number > 0"),
+                                ("svm", {"gamma": [-0.5]}, "grid: svm gamma: must be a number > 0"),
+                                ("svm", {"max_iter": [1e12]}, r"grid: svm max_iter: must be an integer >= 1 and <= 2147483647"),
+                                ("svm", {"max_iter": [2.5]}, "grid: svm max_iter: must be an integer"),
+                                ("dnn", {"learning_rate": [0.0]}, "grid: dnn learning_rate: must be a number > 0"),
+                                ("softmax", {"l2": [-1e-3]}, "grid: softmax l2: must be a number >= 0")):
+        with pytest.raises(ValueError, match=message):  # before anything is fitted (rc 0 or a JSON error before)
+            sweep.members(fusion.make(name), jax.random.key(0), grid)
     assert sweep.parse_grid(["C=1,10", "gamma=0.5"]) == {"C": [1.0, 10.0], "gamma": [0.5]}
     for bad in (["C"], ["C=a,b"], ["C=1", "C=2"], ["=1"]):
         with pytest.raises(ValueError, match="--grid"):
