@@ -7,10 +7,13 @@ write that fails midway leaves the old file as it was (the temporary file is rem
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
 import tempfile
-from typing import Any, BinaryIO, Callable
+from pathlib import Path
+from typing import Any, BinaryIO, Callable, Iterator, Sequence
 
 
 def file_mode() -> int:
@@ -18,6 +21,13 @@ def file_mode() -> int:
     umask = os.umask(0)
     os.umask(umask)
     return 0o666 & ~umask
+
+
+def folder_mode() -> int:
+    """The mode ``os.makedirs`` gives a new folder under the current umask (0755 under umask 022)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o777 & ~umask
 
 
 def write_with(path: str | os.PathLike, write: Callable[[BinaryIO], Any]) -> str:
@@ -106,3 +116,50 @@ def read_npz(path: str | os.PathLike) -> dict:
             return {name: np.asarray(archive[name]) for name in archive.files}
     except (ValueError, OSError) as err:
         raise ValueError(f"{path}: cannot be read as an npz archive without pickles ({err})") from None
+
+
+def check_output_folder(folder: str | os.PathLike, outputs: Sequence[str], what: str) -> Path:
+    """``folder`` as the output of a command that writes ``outputs`` (file and folder names):
+    new, empty, or holding a previous output of that command only.
+
+    Raises:
+      ValueError: ``folder`` is a file, or holds anything else (naming the first few), so
+        that replacing it (:func:`output_unit`) would lose a file of the user's.
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"{what}: {folder} is a file, not a folder")
+    if folder.is_dir():
+        foreign = sorted(p.name for p in folder.iterdir() if p.name not in outputs)
+        if foreign:
+            raise ValueError(f"{what}: {folder} holds {foreign[:5]}, which are not this command's output "
+                             f"({list(outputs)}); name a new or empty folder")
+    return folder
+
+
+@contextlib.contextmanager
+def output_unit(folder: str | os.PathLike, outputs: Sequence[str], what: str) -> Iterator[Path]:
+    """A command's several outputs written as a unit: yields a scratch folder beside ``folder``
+    to write them into; when the block ends, the scratch folder is renamed into place (a
+    previous output moved aside first, then removed). An error or a kill inside the block
+    leaves ``folder`` as it was (the scratch folder is removed on an error), and one between
+    the two renames leaves the previous output beside it as ``.<name>-old-*``: never a mix of
+    two runs' files. ``folder`` is checked first (:func:`check_output_folder`).
+    """
+    folder = check_output_folder(folder, outputs, what)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    scratch = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", suffix=".tmp", dir=folder.parent))
+    try:
+        yield scratch
+        os.chmod(scratch, folder_mode())  # mkdtemp's folders are private (0700)
+        if folder.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{folder.name}-old-", dir=folder.parent))
+            os.replace(folder, old / "previous")
+            os.replace(scratch, folder)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(scratch, folder)
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
+

@@ -47,3 +47,39 @@ def test_written_files_get_the_mode_the_umask_allows(tmp_path, umask, expected):
     assert stat.S_IMODE(plain.stat().st_mode) == expected
     for path in written:
         assert stat.S_IMODE(os.stat(path).st_mode) == expected, path
+
+
+def _tree(root):
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_an_output_unit_replaces_the_previous_output_whole_or_not_at_all(tmp_path):
+    out = tmp_path / "sweep"
+    outputs = ("a.csv", "b.json", "figures")
+    with io.output_unit(out, outputs, "sweep --out") as scratch:
+        (scratch / "a.csv").write_text("first")
+        (scratch / "figures").mkdir()
+        (scratch / "figures" / "f.png").write_text("first figure")
+    assert _tree(out) == {"a.csv": b"first", "figures/f.png": b"first figure"}
+    assert stat.S_IMODE(out.stat().st_mode) == io.folder_mode()
+    with pytest.raises(RuntimeError, match="killed"):  # a failure midway: the first output stays, whole
+        with io.output_unit(out, outputs, "sweep --out") as scratch:
+            (scratch / "a.csv").write_text("second")
+            raise RuntimeError("killed while writing b.json")
+    assert _tree(out) == {"a.csv": b"first", "figures/f.png": b"first figure"}
+    with io.output_unit(out, outputs, "sweep --out") as scratch:
+        (scratch / "b.json").write_text("{}")
+    assert _tree(out) == {"b.json": b"{}"}  # the second output alone, nothing of the first
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]  # no scratch or old folder left
+
+
+def test_an_output_unit_refuses_a_folder_holding_other_files(tmp_path):
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep")
+    with pytest.raises(ValueError, match=r"drive --out: .*mine holds \['notes.txt'\], which are not"):
+        with io.output_unit(tmp_path / "mine", ("drive.json",), "drive --out"):
+            raise AssertionError("never reached")
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "keep"
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match="is a file, not a folder"):
+        io.check_output_folder(tmp_path / "file", ("drive.json",), "drive --out")

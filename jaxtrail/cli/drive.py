@@ -81,19 +81,24 @@ def parse(argv: list[str]) -> tuple[DriveArgs, configs.RunConfig]:
 
 
 def main(argv: list[str]) -> int:
-    from jaxtrail import contracts
-    from jaxtrail.stages.drive import run_drive
+    """``jaxtrail drive``: check the folders, drive, write OUT as a unit (a failed or killed
+    drive leaves the previous drive's files there, never a mix: :func:`jaxtrail.io.output_unit`)."""
+    import logging
 
-    from jaxtrail import pipeline
+    from jaxtrail import contracts, io, pipeline
+    from jaxtrail.stages.drive import OUTPUT_FILES, run_drive
 
     args, cfg = parse(argv)
     pipeline.check_outside_runs(args.out, "drive --out")
     stages = {name: contracts.stage_folder(args.run, name)
               for name in ("train_ground", "train_aerial", "extract", "threshold", "fuse", "latency")}
-    run_drive(args.out, features_dir=stages["extract"], predictions_dir=stages["fuse"], latency_dir=stages["latency"],
-              ground_run=stages["train_ground"], aerial_run=stages["train_aerial"], fusion_cfg=cfg.fusion,
-              world_cfg=cfg.world, drive_cfg=args.drive, latency_cfg=cfg.latency,
-              seed=cfg.seed if args.seed is None else args.seed, threshold_dir=stages["threshold"])
+    log = logging.getLogger("jaxtrail.stages.drive")  # run_drive's own
+    with io.output_unit(args.out, OUTPUT_FILES, "drive --out") as scratch:
+        run_drive(str(scratch), features_dir=stages["extract"], predictions_dir=stages["fuse"],
+                  latency_dir=stages["latency"], ground_run=stages["train_ground"], aerial_run=stages["train_aerial"],
+                  fusion_cfg=cfg.fusion, world_cfg=cfg.world, drive_cfg=args.drive, latency_cfg=cfg.latency,
+                  seed=cfg.seed if args.seed is None else args.seed, threshold_dir=stages["threshold"],
+                  log=lambda message: log.info(message.replace(str(scratch), str(args.out))))
     return 0
 
 

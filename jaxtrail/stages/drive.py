@@ -54,6 +54,8 @@ from jaxtrail.world.config import WorldConfig
 _log = logging.getLogger(__name__)
 
 DRIVE_FILE = contracts.DRIVE_FILE
+#: What :func:`run_drive` writes into its folder.
+OUTPUT_FILES = (DRIVE_FILE, "metrics.csv", "trajectories.npz", "figures")
 
 
 def fit_combos(features_dir: str, predictions_dir: str, names, fusion_cfg: FusionConfig, seed: int,

@@ -92,11 +92,14 @@ def render(summary: dict) -> str:
 
 def run_sweep(features_dir: str, out_dir: str, *, head: str, input_kind: str, grid: dict, seeds: int = 5,
               seed: int = 0, fusion_cfg: FusionConfig = FusionConfig(), thresholds=None, log=_log.info) -> dict:
-    """Runs the sweep on ``features_dir`` and writes :data:`OUTPUT_FILES` into ``out_dir``."""
+    """Runs the sweep on ``features_dir`` and writes :data:`OUTPUT_FILES` into ``out_dir``, as a
+    unit (:func:`jaxtrail.io.output_unit`: a failed or killed sweep leaves the previous sweep's
+    files, never a mix); ``out_dir`` must be new, empty or a previous sweep's (checked first)."""
     from jaxtrail import figures
 
     if head not in fusion.HEADS:
         raise ValueError(f"--head: {head!r} is not one of {sorted(fusion.HEADS)}")
+    io.check_output_folder(out_dir, OUTPUT_FILES, "sweep --out")  # check first: nothing fitted for a bad folder
     train_split, train = contracts.read_fit_split(features_dir)
     test = contracts.read_features(features_dir, "test")
     limited, n_locations = surface.limited_location_index(test["location"], test["limited_view"])
@@ -106,16 +109,16 @@ def run_sweep(features_dir: str, out_dir: str, *, head: str, input_kind: str, gr
                          ground_probs=test["ground_probs"], grid=grid, seeds=seeds, thresholds=thresholds,
                          limited_location=limited, n_locations=n_locations)
     summary = summarize(result, input_kind, train_split)
-    os.makedirs(out_dir, exist_ok=True)
     rows = result.rows()
     text = _stdio.StringIO()
     writer = csv.DictWriter(text, fieldnames=list(rows[0]))
     writer.writeheader()
     writer.writerows(rows)
-    io.write_bytes(os.path.join(out_dir, "sweep.csv"), text.getvalue().encode())
-    io.write_json(os.path.join(out_dir, "summary.json"), summary)
-    figures.plot_sweep(summary, os.path.join(out_dir, "sweep.png"))
-    io.write_bytes(os.path.join(out_dir, "SWEEP.md"), render(summary).encode())
+    with io.output_unit(out_dir, OUTPUT_FILES, "sweep --out") as scratch:  # the four files as a unit
+        io.write_bytes(os.path.join(scratch, "sweep.csv"), text.getvalue().encode())
+        io.write_json(os.path.join(scratch, "summary.json"), summary)
+        figures.plot_sweep(summary, os.path.join(scratch, "sweep.png"))
+        io.write_bytes(os.path.join(scratch, "SWEEP.md"), render(summary).encode())
     log(f"sweep: {summary['members']} {head} members on {input_kind} inputs in {result.seconds:.2f} s "
         f"(compile {result.compile_seconds:.1f} s); wrote {out_dir}/{', '.join(OUTPUT_FILES)}")
     return summary

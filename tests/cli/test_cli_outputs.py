@@ -37,3 +37,16 @@ def test_a_new_folder_inside_a_run_is_fine(tmp_path):
     run = _run_folder(tmp_path / "run")
     assert pipeline.check_outside_runs(run / "drives" / "zigzag", "drive --out") == run / "drives" / "zigzag"
     assert pipeline.check_outside_runs(tmp_path / "elsewhere", "drive --out") == tmp_path / "elsewhere"
+
+
+@pytest.mark.parametrize("argv", [
+    ["sweep", "--features", "{tmp}/features", "--head", "svm", "--input", "decision", "--grid", "C=1"],
+])
+def test_a_command_refuses_a_folder_of_other_files_before_it_fits(tmp_path, capsys, argv):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    code = cli.main([a.format(tmp=tmp_path) for a in argv] + ["--out", str(mine)])
+    err = " ".join(capsys.readouterr().err.split())
+    assert code == 2 and "holds ['notes.txt'], which are not this command's output" in err, err
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
