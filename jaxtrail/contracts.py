@@ -274,8 +274,9 @@ def run_stages(run_dir: str | os.PathLike) -> dict:
     read from elsewhere).
 
     Returns:
-      ``{"stages": {name: folder}, "data_dir": folder or None}``; no stages when the file
-      records none (:func:`stage_folder` then names the missing stage).
+      ``{"stages": {name: folder}, "data_dir": folder or None, "config": the run's config
+      dict or None}``; no stages when the file records none (:func:`stage_folder` then
+      names the missing stage).
 
     Raises:
       FileNotFoundError: no ``stages.json`` in ``run_dir``.
@@ -295,8 +296,9 @@ def run_stages(run_dir: str | os.PathLike) -> dict:
         inside = os.path.relpath(folder, out) if out else os.path.basename(folder)
         return os.path.join(os.fspath(run_dir), inside)
 
+    config = recorded.get("config") if isinstance(recorded.get("config"), dict) else None
     return {"stages": {name: local(folder) for name, folder in stages.items()},
-            "data_dir": local(recorded.get("data_dir"))}
+            "data_dir": local(recorded.get("data_dir")), "config": config}
 
 
 def stage_folder(run_dir: str | os.PathLike, name: str) -> str:

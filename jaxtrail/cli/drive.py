@@ -10,9 +10,7 @@ Every field of the drive section is a flag (``--drive.episodes``; the short form
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import os
 import sys
 
 from jaxtrail import configs
@@ -60,18 +58,9 @@ class DriveArgs:
     """The closed loop's settings (defaults: the run's)."""
 
 
-def _run_config(run: str | None) -> configs.RunConfig:
-    """The run's config (its config.json), or the quick profile where it has none."""
-    path = os.path.join(run, "config.json") if run else ""
-    return configs.load(path) if path and os.path.isfile(path) else configs.RunConfig()
-
-
 def parse(argv: list[str]) -> tuple[DriveArgs, configs.RunConfig]:
     """The options of a ``jaxtrail drive`` line and the run's config."""
-    pre = argparse.ArgumentParser(add_help=False)
-    pre.add_argument("--run", default=None)
-    known, _ = pre.parse_known_args(argv)
-    cfg = _run_config(known.run)
+    cfg = flags.run_config(flags.pre_parse(argv, "--run"))
     import tyro
 
     default = DriveArgs(run=tyro.MISSING, out=tyro.MISSING, drive=cfg.drive)

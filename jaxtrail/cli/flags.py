@@ -61,11 +61,31 @@ def parse_action(actions: dict, argv: list[str], *, prog: str, description: str,
 
 
 def run_config(run: str | None):
-    """The config of run folder ``run`` (its ``config.json``), or the quick profile where it has none."""
-    from jaxtrail import configs
+    """The config of run folder ``run`` (its ``config.json``), or the quick profile where it has none.
+
+    Raises:
+      ValueError: ``config.json`` and the run's ``stages.json`` describe different configs: a
+        reproduction of a new config started there and has not finished, so its stage folders
+        are still the earlier run's (reading both would mix two runs).
+    """
+    from jaxtrail import configs, contracts
 
     path = os.path.join(run, "config.json") if run else ""
-    return configs.load(path) if path and os.path.isfile(path) else configs.RunConfig()
+    if not (path and os.path.isfile(path)):
+        return configs.RunConfig()
+    cfg = configs.load(path)
+    stages_path = os.path.join(run, contracts.STAGES_FILE)
+    if os.path.isfile(stages_path):
+        recorded = contracts.run_stages(run).get("config")
+        try:
+            same = recorded is None or configs.from_dict(recorded) == cfg
+        except ValueError as err:
+            raise ValueError(f"{stages_path}: 'config' is no config this version reads: {err}") from None
+        if not same:
+            raise ValueError(f"{run}: config.json and {contracts.STAGES_FILE} describe different runs (a reproduction "
+                             f"of config.json started and has not finished, so the stage folders are still the "
+                             f"earlier run's); finish it with `jaxtrail reproduce --config {path}`, or read another run")
+    return cfg
 
 
 def pre_parse(argv: list[str], name: str, default=None):

@@ -50,3 +50,25 @@ def test_a_command_refuses_a_folder_of_other_files_before_it_fits(tmp_path, caps
     err = " ".join(capsys.readouterr().err.split())
     assert code == 2 and "holds ['notes.txt'], which are not this command's output" in err, err
     assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+
+
+def test_a_half_finished_run_is_not_read_as_one(tmp_path, capsys):
+    """A reproduction of a new config that has not finished: its config.json is new, its
+    stages.json (and stage folders) the earlier run's; sweep and drive used to mix them."""
+    from jaxtrail import configs
+
+    run = tmp_path / "run"
+    run.mkdir()
+    earlier = configs.replace(configs.quick(), {"out": str(run)})
+    (run / "stages.json").write_text(json.dumps({"out": str(run), "stages": {"extract": str(run / "extract-x")},
+                                                 "config": earlier.to_dict()}))
+    configs.save(configs.replace(earlier, {"fusion.svm.C": 123.0}), run / "config.json")
+    for argv in (["sweep", "--run", str(run), "--head", "svm", "--input", "decision", "--grid", "C=1"],
+                 ["drive", "--run", str(run)]):
+        assert cli.main(argv + ["--out", str(tmp_path / "out")]) == 2
+        err = " ".join(capsys.readouterr().err.split())
+        assert "config.json and stages.json describe different runs" in err and "reproduce --config" in err, err
+    assert not (tmp_path / "out").exists()
+    configs.save(earlier, run / "config.json")  # the finished run: read as before
+    assert cli.main(["drive", "--run", str(run), "--out", str(tmp_path / "out")]) == 2
+    assert "names no train_ground stage" in " ".join(capsys.readouterr().err.split())
