@@ -54,7 +54,8 @@ def _image_policy(run, world_cfg):
 
 
 def _compare(env, params, policy, policy_params, key, episodes):
-    """(decisions, seconds of the vmapped call, seconds of the stepped loop)."""
+    """(decisions of the vmapped call, decisions of the stepped loop, seconds of each, decisions
+    and seconds of the same number of episodes driven one per jitted call)."""
     jax.block_until_ready(drive.run_episodes(key, env, params, policy, episodes, policy_params))  # compile
     start = time.perf_counter()
     result = jax.block_until_ready(drive.run_episodes(key, env, params, policy, episodes, policy_params))

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import math
+import numbers
 from typing import NamedTuple, Sequence
+
+import numpy as np
 
 
 def as_image_size(value, name: str = "image_size") -> tuple[int, int]:
@@ -56,11 +59,16 @@ def _number(x) -> str:
 
 
 def check_range(value, allowed: Range, name: str):
-    """``value`` if it is a finite number (a bool is not) in ``allowed``, else a ValueError
-    naming ``name``, the value and the allowed range."""
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    """``value`` if it is a finite real number (Python's or NumPy's; a bool is not) in
+    ``allowed``, an integer type where ``allowed.integer``, else a ValueError naming
+    ``name``, the value and the allowed range."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
     if ok and allowed.integer:
-        ok = float(value).is_integer()
+        ok = isinstance(value, numbers.Integral)
+    try:
+        ok = ok and math.isfinite(value)
+    except OverflowError:  # an int too large for a float: beyond every bound here
+        ok = False
     if ok and allowed.low is not None:
         ok = value > allowed.low if allowed.low_open else value >= allowed.low
     if ok and allowed.high is not None:

@@ -36,7 +36,8 @@ from typing import Literal
 from jaxtrail import io, paper, specs, world  # world: its package loads jaxtrail.world.config only here
 from jaxtrail.checks import INT32_MAX, Range, check_range
 
-#: The largest root seed: ``jax.random.key`` takes any uint32.
+#: The largest root seed (seeds are checked in [0, 2^32 - 1], the uint32 range every
+#: platform's ``jax.random.key`` holds without wrapping or overflow).
 MAX_SEED = 2**32 - 1
 
 HeadName = Literal["svm", "softmax", "dnn"]

@@ -202,14 +202,15 @@ def read_heads(pred_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], str]
 
     Raises:
       FileNotFoundError: no such file, naming it. ValueError: an array holding NaN or inf
-        (a head fitted from such values, or a corrupted file), naming the file and the array.
+        (a diverged fit or a corrupted file), naming the file and the array.
     """
     path = _existing(os.path.join(os.fspath(pred_dir), HEADS_FILE),
                      "the fuse stage's fitted heads; run the fuse stage again")
     arrays = io.read_npz(path)
     for name, value in arrays.items():
         if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
-            raise ValueError(f"{path}: {name!r} holds NaN or inf (a corrupted file: run the fuse stage again)")
+            raise ValueError(f"{path}: {name!r} holds NaN or inf: a fit that diverged (fit it with other "
+                             "hyperparameters) or a corrupted file (delete the fuse stage's folder and run it again)")
     return arrays, path
 
 

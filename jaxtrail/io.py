@@ -146,7 +146,7 @@ def output_unit(folder: str | os.PathLike, outputs: Sequence[str], what: str) ->
     the two renames leaves the previous output beside it as ``.<name>-old-*``: never a mix of
     two runs' files. ``folder`` is checked first (:func:`check_output_folder`).
     """
-    folder = check_output_folder(folder, outputs, what)
+    folder = check_output_folder(Path(os.path.abspath(os.fspath(folder))), outputs, what)  # '.' has no name
     folder.parent.mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", suffix=".tmp", dir=folder.parent))
     try:

@@ -196,8 +196,9 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
     --config OUT/config.json`` runs it again), the stages, and ``OUT/stages.json``.
 
     Raises:
-      ValueError: an ``OUT`` that is no run folder, or a stage's input that fails its
-        check (e.g. a ``data.data_dir`` that holds no dataset), naming it; nothing is written.
+      ValueError, FileNotFoundError: an ``OUT`` that is no run folder, or a stage's input
+        that fails its check (e.g. a ``data.data_dir`` that holds no dataset), naming it;
+        nothing is written.
 
     Returns:
       ``{"out": ..., "stages": {name: folder}, "ran": [...], "skipped": [...], "config": {...}}``.
@@ -222,10 +223,18 @@ def is_run_folder(folder: str | Path) -> bool:
     """Whether ``folder`` is a jaxtrail run folder: it holds :data:`RUN_MARKER`, or (a run
     written before the marker) ``stages.json`` or a finished stage folder (``<stage>-<key>/DONE.json``)."""
     folder = Path(folder)
-    if (folder / RUN_MARKER).is_file() or (folder / contracts.STAGES_FILE).is_file():
-        return True
-    return any(child.is_dir() and child.name.rpartition("-")[0] in STAGE_NAMES and (child / DONE).is_file()
-               for child in folder.iterdir())
+    try:
+        if (folder / RUN_MARKER).is_file() or (folder / contracts.STAGES_FILE).is_file():
+            return True
+        return any(_is_stage_folder(child.name) and (child / DONE).is_file() for child in folder.iterdir())
+    except OSError:  # a folder one may enter but not list (a shared parent): no run folder
+        return False
+
+
+def _is_stage_folder(name: str) -> bool:
+    """``<stage>-<key>``: a stage's name and its 12 hex digits (:meth:`Stages.folder`)."""
+    stage, _, key = name.rpartition("-")
+    return stage in STAGE_NAMES and len(key) == 12 and all(c in "0123456789abcdef" for c in key)
 
 
 def check_run_folder(out: str | Path) -> Path:
@@ -257,11 +266,11 @@ def check_outside_runs(out: str | Path, what: str) -> Path:
     Raises:
       ValueError: ``out`` would write over a run folder's own files, naming both.
     """
-    folder = Path(os.path.normpath(os.path.abspath(os.fspath(out))))
+    folder = Path(os.path.realpath(os.fspath(out)))  # symlinks followed: where the files would land
     for candidate in (folder, *folder.parents):
         if candidate.is_dir() and is_run_folder(candidate):
             first = None if candidate == folder else folder.relative_to(candidate).parts[0]
-            if first is None or first == "figures" or first.rpartition("-")[0] in STAGE_NAMES:
+            if first is None or first == "figures" or _is_stage_folder(first):
                 where = "is" if first is None else f"is inside {first}/ of"
                 raise ValueError(f"{what}: {folder} {where} the jaxtrail run folder {candidate}, whose own files "
                                  "it would overwrite; name a folder of its own (e.g. a new one inside the run)")

@@ -49,7 +49,8 @@ SOFTMAX_DEFAULTS = {"l2": 1e-4, "max_steps": 500, "tol": 1e-5, "init_scale": 0.0
 DNN_DEFAULTS = {"learning_rate": paper.DNN_HPARAMS["learning_rate"], "l2": paper.DNN_HPARAMS["lambda"],
                 "tol": paper.DNN_HPARAMS["tol"]}
 #: The values each head's hyperparameters may take (a config section, a sweep's grid):
-#: positive box constraint, width, tolerances and step sizes, non-negative penalties,
+#: positive box constraint, width, step sizes and solver tolerances, non-negative penalties
+#: and initial scale, the DNN's early-stop tolerance >= 0 (0: every epoch up to its cap),
 #: iteration caps that an int32 holds.
 HPARAM_RANGES = {
     "svm": {"C": Range(0.0, low_open=True), "gamma": Range(0.0, low_open=True), "tol": Range(0.0, low_open=True),

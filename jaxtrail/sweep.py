@@ -155,8 +155,9 @@ def members(head: Head, key, grid: Mapping[str, Sequence[float]] | None = None, 
         if not np.all(np.isfinite(column)):
             raise ValueError(f"grid: {name!r} holds NaN or inf")
         allowed = specs.HPARAM_RANGES.get(head.name, {}).get(name)
-        for v in column if allowed is not None else ():
-            check_range(float(v), allowed, f"grid: {head.name} {name}")
+        for v in column if allowed is not None else ():  # a whole float is the integer it names
+            check_range(int(v) if allowed.integer and float(v).is_integer() else float(v), allowed,
+                        f"grid: {head.name} {name}")
         values.append(column)
     points = list(itertools.product(*values)) or [()]
     k = len(points) * int(seeds)

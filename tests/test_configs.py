@@ -5,6 +5,7 @@ import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from jaxtrail import configs, pipeline, world
@@ -171,3 +172,16 @@ def test_import_configs_loads_no_kernel():
             "print(bad); sys.exit(bool(bad))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_numpy_numbers_pass_and_integer_fields_take_integers_only():
+    from jaxtrail.checks import Range, check_range
+
+    assert configs.replace(configs.quick(), {"seed": np.int64(3)}).seed == 3
+    assert configs.replace(configs.quick(), {"fusion.svm.C": np.float32(5.0)}).fusion.svm.C == 5.0
+    with pytest.raises(ValueError, match="seed: must be an integer"):
+        configs.replace(configs.quick(), {"seed": 3.0})
+    with pytest.raises(ValueError, match="x: must be an integer"):
+        check_range(10**400, Range(0, 10, integer=True), "x")  # no OverflowError
+    with pytest.raises(ValueError, match="x: must be a number"):
+        check_range(np.bool_(True), Range(), "x")

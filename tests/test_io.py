@@ -83,3 +83,12 @@ def test_an_output_unit_refuses_a_folder_holding_other_files(tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(ValueError, match="is a file, not a folder"):
         io.check_output_folder(tmp_path / "file", ("drive.json",), "drive --out")
+
+
+def test_an_output_unit_into_the_current_folder(tmp_path, monkeypatch):
+    out = tmp_path / "here"
+    out.mkdir()
+    monkeypatch.chdir(out)
+    with io.output_unit(".", ("a.csv",), "sweep --out") as scratch:
+        (scratch / "a.csv").write_text("x")
+    assert (out / "a.csv").read_text() == "x" and sorted(p.name for p in tmp_path.iterdir()) == ["here"]

@@ -224,8 +224,9 @@ def run_episodes(key, env: TrailEnv, params: EnvParams, policy: Callable, episod
     The compiled call is kept per (env, policy, records' length, row axes) and the shapes of
     ``params`` and ``policy_params``: other courses padded to the same shapes (see
     :func:`jaxtrail.drive.scenery.sceneries`), new keys, caps or parameter values reuse it.
-    ``policy`` and ``env`` are static arguments: keep one object of each (``oracle()``
-    builds a new one each call).
+    ``policy`` and ``env`` are static arguments: equal ones must be one object, as
+    :func:`oracle`, :func:`always` and :func:`jaxtrail.drive.policies.make_policy` return
+    for equal arguments (a new closure per call would trace and compile the episodes again).
     """
     if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes: expected an int >= 1, got {episodes!r}")

@@ -72,3 +72,21 @@ def test_a_half_finished_run_is_not_read_as_one(tmp_path, capsys):
     configs.save(earlier, run / "config.json")  # the finished run: read as before
     assert cli.main(["drive", "--run", str(run), "--out", str(tmp_path / "out")]) == 2
     assert "names no train_ground stage" in " ".join(capsys.readouterr().err.split())
+
+
+def test_run_folders_are_told_by_their_stage_keys_and_unlistable_parents_are_no_runs(tmp_path, monkeypatch):
+    run = _run_folder(tmp_path / "run")
+    assert pipeline.check_outside_runs(run / "drive-zigzag", "drive --out") == run / "drive-zigzag"  # no stage key
+    assert not pipeline.is_run_folder(tmp_path / "elsewhere-0123456789ab")
+    link = tmp_path / "link"
+    link.symlink_to(run / "figures")
+    with pytest.raises(ValueError, match="is inside figures/ of"):
+        pipeline.check_outside_runs(link, "drive --out")
+
+    def unlistable(self):
+        raise PermissionError(13, "Permission denied", str(self))
+
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    monkeypatch.setattr(type(shared), "iterdir", unlistable)
+    assert not pipeline.is_run_folder(shared)
