@@ -23,6 +23,7 @@ parameters, so it lives with the trainer).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from typing import Any, Mapping
@@ -303,11 +304,13 @@ def run_stages(run_dir: str | os.PathLike) -> dict:
 
 
 def stage_folder(run_dir: str | os.PathLike, name: str) -> str:
-    """The folder of stage ``name`` of a reproduction (:func:`run_stages`); raises
-    ``ValueError`` when the run has no such stage."""
+    """The folder of stage ``name`` of a reproduction (:func:`run_stages`), its files checked
+    against its ``DONE.json`` (:func:`verify_stage`); raises ``ValueError`` when the run has
+    no such stage or a file of it changed."""
     stages = run_stages(run_dir)["stages"]
     if name not in stages:
         raise ValueError(f"{os.path.join(os.fspath(run_dir), STAGES_FILE)} names no {name} stage")
+    verify_stage(stages[name])
     return stages[name]
 
 
@@ -419,10 +422,63 @@ def stored_head(stored: Mapping[str, np.ndarray], where: str, name: str, head, h
     return read_head(stored, name, template, where)
 
 
+
+#: A finished stage's marker (written last by :class:`jaxtrail.pipeline.Stages`), with the
+#: size and SHA-256 of every file the stage wrote into its folder.
+DONE_FILE = "DONE.json"
+
+
+def _sha256(path: str) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def stage_manifest(folder: str | os.PathLike) -> dict[str, dict]:
+    """``{relative path: {"size", "sha256"}}`` of every file under a stage folder but its
+    ``DONE.json``: what :func:`verify_stage` checks later."""
+    folder = os.fspath(folder)
+    files = {}
+    for root, dirs, names in os.walk(folder):
+        dirs.sort()
+        for name in sorted(names):
+            path = os.path.join(root, name)
+            rel = os.path.relpath(path, folder).replace(os.sep, "/")
+            if rel != DONE_FILE:
+                files[rel] = {"size": os.path.getsize(path), "sha256": _sha256(path)}
+    return files
+
+
+def verify_stage(folder: str | os.PathLike) -> None:
+    """Checks that every file a finished stage recorded in its ``DONE.json`` is still there,
+    of the size and SHA-256 it was written with (a folder without ``DONE.json``, or one
+    written before the files were recorded, is not checked).
+
+    Raises:
+      ValueError: a missing or changed file, naming it and the stage folder.
+    """
+    done = os.path.join(os.fspath(folder), DONE_FILE)
+    if not os.path.isfile(done):
+        return
+    recorded = io.read_json(done, "stage marker")
+    files = recorded.get("files") if isinstance(recorded, dict) else None
+    if not isinstance(files, dict):
+        return
+    for rel, entry in files.items():
+        path = os.path.join(os.fspath(folder), rel)
+        if not os.path.isfile(path):
+            raise ValueError(f"{path}: missing; the stage wrote it (its {DONE_FILE} lists it)")
+        if os.path.getsize(path) != entry.get("size") or _sha256(path) != entry.get("sha256"):
+            raise ValueError(f"{path}: changed since the stage wrote it (size or SHA-256 differs from its "
+                             f"{DONE_FILE}): a corrupted or edited file")
+
 __all__ = [
-    "DRIVE_FILE", "FEATURE_KEYS", "FUSION_FILE", "HEADS_FILE", "LATENCY_SUMMARY_FILE",
+    "DONE_FILE", "DRIVE_FILE", "FEATURE_KEYS", "FUSION_FILE", "HEADS_FILE", "LATENCY_SUMMARY_FILE",
     "MANIFEST_FILE", "SEEDS_FILE", "STAGES_FILE", "TEST_FILE", "THRESHOLD_FILE", "check_probabilities",
     "fit_split", "head_arrays", "stored_head", "prediction_combos", "read_drive", "read_features", "read_fit_split",
     "read_fusion_split", "read_head", "read_heads", "read_latency_summary", "read_manifest", "read_predictions",
-    "read_seeds", "read_threshold", "run_stages", "stage_folder", "write_threshold",
+    "read_seeds", "read_threshold", "run_stages", "stage_folder", "stage_manifest", "verify_stage",
+    "write_threshold",
 ]

@@ -33,7 +33,7 @@ from typing import Any, Callable, Mapping, NamedTuple
 from jaxtrail import configs, contracts, io
 from jaxtrail.configs import RunConfig
 
-DONE = "DONE.json"
+DONE = contracts.DONE_FILE
 CONFIG_FILE = "config.json"
 #: The file that marks a folder as a jaxtrail run folder (written before anything else of the run).
 RUN_MARKER = ".jaxtrail-run"
@@ -109,9 +109,14 @@ class Stages:
     def run(self, name: str, config: dict, inputs: list[Path], fn: Callable[[Path], None]) -> Path:
         folder = self.folder(name, config, inputs)
         if (folder / DONE).is_file():
-            self.log(f"[{name}] cached: {folder}")
-            self.skipped.append(name)
-            return folder
+            try:
+                contracts.verify_stage(folder)  # every file as the stage wrote it
+                self.log(f"[{name}] cached: {folder}")
+                self.skipped.append(name)
+                return folder
+            except ValueError as err:
+                self.log(f"[{name}] {err}; running the stage again")
+                (folder / DONE).unlink()
         if folder.is_dir() and any(folder.iterdir()):
             self.log(f"[{name}] running again in {folder} (an earlier run stopped before it finished)")
         else:
@@ -121,7 +126,7 @@ class Stages:
         fn(folder)
         seconds = time.perf_counter() - start
         io.write_json(folder / DONE, {"stage": name, "config": config, "inputs": [str(p) for p in inputs],
-                                      "seconds": seconds})
+                                      "seconds": seconds, "files": contracts.stage_manifest(folder)})
         self.log(f"[{name}] done in {seconds:.1f} s")
         self.ran.append(name)
         return folder

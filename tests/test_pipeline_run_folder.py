@@ -87,3 +87,33 @@ def test_the_run_folder_gets_an_xla_cache_only_where_the_process_has_none(tmp_pa
         assert jax.config.jax_compilation_cache_dir is None
     finally:
         jax.config.update("jax_compilation_cache_dir", saved)
+
+
+def test_a_cached_stage_whose_file_changed_runs_again_and_readers_name_the_file(tmp_path):
+    """64 flipped bytes or random values of the right shapes passed every reader's check: a
+    finished stage records each file's size and SHA-256, and both the cache and the readers
+    of a run verify them."""
+    from jaxtrail import contracts
+
+    stages, ran = pipeline.Stages(tmp_path / "run", log=lambda m: None), []
+
+    def write(folder):
+        ran.append(1)
+        (folder / "heads.npz").write_bytes(b"fitted heads")
+        (folder / "sub").mkdir(exist_ok=True)
+        (folder / "sub" / "params.bin").write_bytes(b"weights")
+
+    folder = stages.run("fuse", {"x": 1}, [], write)
+    done = json.loads((folder / pipeline.DONE).read_text())
+    assert sorted(done["files"]) == ["heads.npz", "sub/params.bin"] and done["files"]["heads.npz"]["size"] == 12
+    assert stages.run("fuse", {"x": 1}, [], write) == folder and len(ran) == 1  # cached, verified
+    (tmp_path / "run" / "stages.json").write_text(json.dumps({"out": str(tmp_path / "run"),
+                                                              "stages": {"fuse": str(folder)}}))
+    assert contracts.stage_folder(tmp_path / "run", "fuse") == str(folder)
+    (folder / "sub" / "params.bin").write_bytes(b"weightz")  # same size, other bytes
+    with pytest.raises(ValueError, match=r"params\.bin: changed since the stage wrote it"):
+        contracts.stage_folder(tmp_path / "run", "fuse")
+    assert stages.run("fuse", {"x": 1}, [], write) == folder and len(ran) == 2  # ran again, not served
+    (folder / "heads.npz").unlink()
+    with pytest.raises(ValueError, match=r"heads\.npz: missing; the stage wrote it"):
+        contracts.stage_folder(tmp_path / "run", "fuse")
