@@ -58,34 +58,34 @@ def _free_compiled_programs():
 
 
 #: Test modules whose tests take longest (their tests' seconds summed, measured with
-#: ``pytest --durations=0`` over the whole suite on a 2-core machine, 2026-12-22): they are
-#: collected first, longest first, so that the parallel processes (pytest-xdist, one module at a
-#: time, ``--no-loadscope-reorder``) start the long poles at once and fill in with the short
-#: modules; every other module keeps its place after them. On that machine the suite's tests summed
-#: 1,672 s and it ran in 14 min 14 s and 15 min 55 s on two processes, against 16 min 42 s the same
-#: day in the order of collection (those two runs also timed fewer paper-smoke latency decisions,
-#: and rendered two world-grid cells alone where the test now renders four: about 45 s of the sum).
+#: ``pytest --durations=0`` over the whole suite on a 2-core machine with a cold XLA cache,
+#: 2026-12-22, at commit a20d291): they are collected first, longest first, so that the parallel
+#: processes (pytest-xdist, one module at a time, ``--no-loadscope-reorder``) start the long poles
+#: at once and fill in with the short modules; every other module keeps its place after them. On
+#: that run the suite's tests summed 1,496 s and it ran in 12 min 41 s on two processes (9 min 5 s
+#: earlier that day with the kept XLA cache warm); the same ordering measured 14 min 14 s against
+#: 16 min 42 s in the order of collection, before the rebuilt policies stopped retracing.
 LONG_POLES = {
-    "tests/e2e/test_e2e_pipeline.py": 300,
-    "tests/e2e/test_e2e_paper_smoke.py": 245,
-    "tests/test_world.py": 135,
-    "tests/test_world_terrain.py": 110,
-    "tests/test_drive.py": 105,
-    "tests/test_drive_env.py": 70,
+    "tests/e2e/test_e2e_pipeline.py": 220,
+    "tests/e2e/test_e2e_paper_smoke.py": 210,
+    "tests/test_world.py": 155,
+    "tests/test_world_terrain.py": 95,
+    "tests/test_drive.py": 90,
     "tests/test_drive_policies.py": 70,
-    "tests/e2e/test_e2e_readme.py": 70,
+    "tests/test_drive_env.py": 70,
+    "tests/e2e/test_e2e_readme.py": 60,
+    "tests/cli/test_cli_fuse.py": 45,
     "tests/test_sweep.py": 45,
-    "tests/test_fusion_svm.py": 45,
-    "tests/cli/test_cli_fuse.py": 40,
+    "tests/test_fusion_svm.py": 35,
     "tests/test_world_probe.py": 35,
-    "tests/test_fusion_softmax.py": 30,
     "tests/test_data_builder.py": 30,
-    "tests/test_fusion_head.py": 30,
-    "tests/test_estimate.py": 25,
+    "tests/test_fusion_softmax.py": 30,
+    "tests/test_fusion_head.py": 25,
     "tests/test_models.py": 25,
+    "tests/test_estimate.py": 25,
     "tests/test_drive_limited_view.py": 25,
-    "tests/test_drive_disturbances.py": 25,
-    "tests/test_fusion_dnn.py": 25,
+    "tests/test_drive_disturbances.py": 20,
+    "tests/test_fusion_dnn.py": 20,
 }
 
 
