@@ -84,7 +84,9 @@ def read_json(path: str | os.PathLike, what: str = "") -> Any:
 
     Raises:
       FileNotFoundError: ``path`` does not exist (the message names it, and ``what`` it is).
-      ValueError: the file is not valid UTF-8 JSON, naming the file and the position.
+      ValueError: the file is not valid UTF-8 JSON, naming the file and the position; an
+        object that gives one key twice (which value is meant is ambiguous: Python's reader
+        silently keeps the last), or nesting deeper than Python's parser reads.
     """
     path = os.fspath(path)
     label = f"{what} {path}" if what else path
@@ -92,11 +94,29 @@ def read_json(path: str | os.PathLike, what: str = "") -> Any:
         raise FileNotFoundError(f"{label}: no such file")
     try:
         with open(path, "rb") as handle:
-            return json.loads(handle.read().decode("utf-8"))
+            text = handle.read().decode("utf-8")
+        return json.loads(text, object_pairs_hook=_unique_keys)
     except UnicodeDecodeError as err:
         raise ValueError(f"{label}: not UTF-8 ({err})") from None
     except json.JSONDecodeError as err:
         raise ValueError(f"{label}: not valid JSON ({err})") from None
+    except _DuplicateKey as err:
+        raise ValueError(f"{label}: the key {err.args[0]!r} is given twice in one object") from None
+    except RecursionError:
+        raise ValueError(f"{label}: nested too deeply to read") from None
+
+
+class _DuplicateKey(Exception):
+    pass
+
+
+def _unique_keys(pairs):
+    seen = {}
+    for key, value in pairs:
+        if key in seen:
+            raise _DuplicateKey(key)
+        seen[key] = value
+    return seen
 
 
 def read_npz(path: str | os.PathLike) -> dict:

@@ -92,3 +92,18 @@ def test_an_output_unit_into_the_current_folder(tmp_path, monkeypatch):
     with io.output_unit(".", ("a.csv",), "sweep --out") as scratch:
         (scratch / "a.csv").write_text("x")
     assert (out / "a.csv").read_text() == "x" and sorted(p.name for p in tmp_path.iterdir()) == ["here"]
+
+
+def test_json_with_a_key_given_twice_or_nested_too_deep_is_named(tmp_path):
+    from jaxtrail import configs
+
+    twice = tmp_path / "config.json"
+    values = configs.quick().to_dict()
+    text = io.dumps(values).replace('"C": ', '"C": 1.0, "C": ', 1)  # which C is meant?
+    twice.write_text(text)
+    with pytest.raises(ValueError, match=r"config\.json: the key 'C' is given twice in one object"):
+        configs.load(twice)
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ValueError, match=r"deep\.json: nested too deeply to read"):
+        io.read_json(deep)
