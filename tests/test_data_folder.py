@@ -114,6 +114,16 @@ def test_missing_test_split(tmp_path, tree):
     _expect_error(tmp_path, tree, r"test: missing split folder")
 
 
+@pytest.mark.parametrize("name, hint", [("Fusion", "rename it to 'fusion'"), ("val", "rename it to 'fusion'"),
+                                        ("extra", "or move it out")])
+def test_an_unknown_split_folder_is_named_not_dropped(tmp_path, tree, name, hint):
+    """A ``Fusion/`` or ``val/`` folder was built and never read: the heads then trained on
+    the classifiers' own training split without a word."""
+    shutil.move(str(tree / "fusion"), str(tree / name))
+    _expect_error(tmp_path, tree, rf"{name}: unknown split folder '{name}': the splits are \['train', 'fusion', "
+                                  rf"'test'\].*{hint}")
+
+
 def test_location_in_train_and_test(tmp_path, tree):
     shutil.copytree(tree / "test" / "lake", tree / "train" / "lake")
     _expect_error(tmp_path, tree, r"test.lake: location 'lake' is in both split 'train' and split 'test'")

@@ -45,8 +45,10 @@ from jaxtrail.data.images import is_image_file
 from jaxtrail.data.tree import SourceTree
 
 REQUIRED_SPLITS = ("train", "test")
+#: The split folders a source may hold: any other is an error (a ``Fusion/`` or ``val/``
+#: folder was built and then never read: the heads trained on the classifiers' own split).
+SPLITS = ("train", "fusion", "test")
 LABELS_FILE = "labels.csv"
-_SPLIT_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 _LABEL_WORDS = {
     **{name.lower(): i for i, name in enumerate(CLASS_NAMES)},
@@ -252,7 +254,7 @@ def scan_folder(root: str | Path, *, follow_external_links: bool = False,
 
     Returns:
       ``(records, location_names)``: ``records`` has the splits in the order train,
-      fusion, test, then any others by name; ``records[split]`` lists the split's pairs in a
+      fusion, test; ``records[split]`` lists the split's pairs in a
       fixed order (location name, then natural order of the image name);
       ``location_names[i]`` is the folder name of location id ``i``.
 
@@ -267,8 +269,13 @@ def scan_folder(root: str | Path, *, follow_external_links: bool = False,
     for path in tree.entries(root):
         if not path.is_dir():
             continue
-        if not _SPLIT_NAME.match(path.name):
-            raise ValueError(f"{path}: split folder names must be identifiers like train, test")
+        if path.name not in SPLITS:
+            near = [s for s in SPLITS if s == path.name.lower()] or (["fusion"] if path.name.lower() in
+                                                                     ("val", "valid", "validation", "dev") else [])
+            hint = f"; rename it to {near[0]!r}" if near else ""
+            raise ValueError(f"{path}: unknown split folder {path.name!r}: the splits are {list(SPLITS)} (train and "
+                             f"test required; fusion, the fusion heads' own split, optional){hint}, or move it "
+                             "out of the folder")
         split_dirs[path.name] = path
     for split in REQUIRED_SPLITS:
         if split not in split_dirs:
