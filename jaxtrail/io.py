@@ -66,12 +66,48 @@ def _json_default(value):
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
+#: The key a JSON object written by :func:`dumps` gains when some of its numbers were NaN
+#: or infinite: their paths (``points.3.best_accuracy_mean``), each written as ``null``.
+NON_FINITE_KEY = "non_finite_fields"
+
+
+def _finite(value, path: str, found: list):
+    """``value`` as plain JSON values with every NaN or infinite float replaced by None
+    (its path appended to ``found``)."""
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
+        value = value.tolist()
+    if isinstance(value, float):
+        if value != value or value in (float("inf"), float("-inf")):
+            found.append(path or "(the value)")
+            return None
+        return value
+    if isinstance(value, dict):
+        return {k: _finite(v, f"{path}.{k}" if path else str(k), found) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v, f"{path}.{i}" if path else str(i), found) for i, v in enumerate(value)]
+    return value
+
+
 def dumps(payload: Any, *, compact: bool = False) -> str:
     """The project's one JSON style: 2-space indents (``compact``: none), keys in the
-    order given, no NaN or inf (strict JSON), paths and NumPy values as plain values."""
-    if compact:
-        return json.dumps(payload, allow_nan=False, separators=(",", ":"), default=_json_default)
-    return json.dumps(payload, allow_nan=False, indent=2, default=_json_default) + "\n"
+    order given, strict JSON, paths and NumPy values as plain values.
+
+    A NaN or infinite number (a diverged fit's loss, an accuracy of an empty set) is written
+    as ``null``, and an object payload gains :data:`NON_FINITE_KEY`: the paths of those
+    values, so a reader tells a missing value from a non-finite one. Strict JSON has no NaN.
+    """
+    options = {"separators": (",", ":")} if compact else {"indent": 2}
+    try:
+        text = json.dumps(payload, allow_nan=False, default=_json_default, **options)
+    except ValueError:  # a NaN or inf somewhere: written as null, and named
+        found: list = []
+        clean = _finite(payload, "", found)
+        if isinstance(clean, dict):
+            clean[NON_FINITE_KEY] = found
+        text = json.dumps(clean, allow_nan=False, default=_json_default, **options)
+    return text if compact else text + "\n"
 
 
 def write_json(path: str | os.PathLike, payload: Any, *, compact: bool = False) -> str:

@@ -107,3 +107,15 @@ def test_json_with_a_key_given_twice_or_nested_too_deep_is_named(tmp_path):
     deep.write_text("[" * 100_000 + "]" * 100_000)
     with pytest.raises(ValueError, match=r"deep\.json: nested too deeply to read"):
         io.read_json(deep)
+
+
+def test_non_finite_numbers_are_written_as_null_and_named(tmp_path):
+    """A diverging DNN member's NaN loss ended a sweep in "Out of range float values are not
+    JSON compliant", after the fit, with a partial folder."""
+    payload = {"points": [{"best": 0.5}, {"best": np.float32("nan")}], "loss": np.array([1.0, np.inf])}
+    io.write_json(tmp_path / "s.json", payload)
+    back = io.read_json(tmp_path / "s.json")
+    assert back["points"] == [{"best": 0.5}, {"best": None}] and back["loss"] == [1.0, None]
+    assert back[io.NON_FINITE_KEY] == ["points.1.best", "loss.1"]
+    io.write_json(tmp_path / "t.json", {"ok": 1.5})
+    assert io.read_json(tmp_path / "t.json") == {"ok": 1.5}  # no flag where every number is finite
