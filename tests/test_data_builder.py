@@ -306,3 +306,14 @@ def test_tampered_dataset_info_labels_and_summary_are_refused(tmp_path, monkeypa
         data.info(tmp_path)
     restore()
     assert len(data.load(tmp_path, "train")) == FAKE_SPLITS["train"]
+
+
+def test_a_truncated_record_file_is_named_with_the_fix(tmp_path, monkeypatch):
+    """A truncated or bit-flipped array_record ended in a bare RuntimeError from Riegeli."""
+    install_fake_world(monkeypatch)
+    path = data.build("synthetic", tmp_path, preset="tiny", seed=3)
+    record = sorted(path.glob("*-train.array_record*"))[0]
+    record.write_bytes(record.read_bytes()[: record.stat().st_size // 2])
+    with pytest.raises(ValueError, match=r"the 'train' records \[.*array_record.*\] cannot be read.*build the dataset again"):
+        data.load_arrays(tmp_path, "train")
+    assert data.load_arrays(tmp_path, "test")["label"].shape[0] == FAKE_SPLITS["test"]  # the other splits read

@@ -18,6 +18,7 @@ from elsewhere).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -271,12 +272,15 @@ class PairedSource(Sequence):
         return example
 
     def __getitem__(self, index) -> dict[str, Any]:
-        return self._convert(self._source[self._position(index)])
+        position = self._position(index)
+        with corrupt_records(self.path, self.split):
+            return self._convert(self._source[position])
 
     def __getitems__(self, indices: Sequence[int]) -> list[dict[str, Any]]:
         """Reads several examples in one call (faster than one at a time)."""
         positions = [self._position(i) for i in indices]
-        return [self._convert(raw) for raw in self._source.__getitems__(positions)]
+        with corrupt_records(self.path, self.split):
+            return [self._convert(raw) for raw in self._source.__getitems__(positions)]
 
     def __repr__(self) -> str:
         return f"PairedSource(split={self.split!r}, len={self._length}, path={str(self.path)!r})"
@@ -301,10 +305,24 @@ def load(data_dir: str | os.PathLike, split: str, *, config: str | None = None) 
     splits = summary["splits"]
     if split not in splits:
         raise ValueError(f"{path}: no split {split!r}; splits are {sorted(splits)}")
-    with quiet_tfds_logs():
+    with quiet_tfds_logs(), corrupt_records(path, split):
         builder = tfds.builder_from_directory(str(path))
         tfds_source = builder.as_data_source(split=split)
     return PairedSource(tfds_source, split, path, summary)
+
+
+@contextlib.contextmanager
+def corrupt_records(path: Path, split: str):
+    """Turns the record reader's own errors (a truncated or bit-flipped ``array_record``
+    file ends in a bare ``RuntimeError`` from Riegeli) into a ValueError naming the split's
+    record files and the fix."""
+    try:
+        yield
+    except (RuntimeError, OSError, ValueError) as err:
+        files = sorted(p.name for p in Path(path).glob(f"*-{split}.array_record*")) or [f"*-{split}.array_record*"]
+        raise ValueError(f"{path}: the {split!r} records {files} cannot be read ({type(err).__name__}: "
+                         f"{err or 'no message'}): the file is truncated or corrupted; build the dataset again "
+                         "(jaxtrail data build, or delete the run's data stage folder)") from err
 
 
 
