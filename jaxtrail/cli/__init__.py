@@ -89,9 +89,18 @@ def main(argv: list[str] | None = None) -> int:
             return int(module.main(argv[index + 1:]) or 0)
         build_parser().parse_args(argv)  # --help, --version, or an error naming the commands
         return 2
-    except (ValueError, FileNotFoundError, FileExistsError) as err:
-        print(f"jaxtrail{' ' + command if command else ''}: error: {err}", file=sys.stderr)
+    except (ValueError, OSError) as err:  # OSError: a missing file, a read-only folder, a full disk, ...
+        print(f"jaxtrail{' ' + command if command else ''}: error: {_one_line(err)}", file=sys.stderr)
         return 2
+
+
+def _one_line(err: Exception) -> str:
+    """The error as one line: an operating system's error as ``path: cause`` (``[Errno 28] No
+    space left on device: 'runs/x'`` becomes ``runs/x: No space left on device``)."""
+    if isinstance(err, OSError) and err.strerror and err.filename is not None:
+        target = f" -> {err.filename2}" if err.filename2 else ""
+        return f"{err.filename}{target}: {err.strerror}"
+    return str(err)
 
 
 __all__ = ["COMMAND_MODULES", "TYRO_COMMANDS", "TqdmHandler", "build_parser", "main", "setup_logging"]
