@@ -362,39 +362,39 @@ class DriveConfig:
     """Latencies of the threshold grid's rows: measured or papers."""
     width_m: float = 2.0
     """Trail width of the courses, metres."""
-    yaw_gain: float = 0.2
+    yaw_gain: float = specs.CONTROLLER_DEFAULTS["yaw_gain"]
     """Controller: rad/s of turn per unit of P(MR) - P(ML)."""
-    speed_gain: float = 1.0
+    speed_gain: float = specs.CONTROLLER_DEFAULTS["speed_gain"]
     """Controller: m/s per unit of P(GS)."""
-    min_speed: float = 0.4
+    min_speed: float = specs.CONTROLLER_DEFAULTS["min_speed"]
     """Controller: speed floor of a command that is not a turn, m/s."""
-    turn_slowdown: float = 0.75
+    turn_slowdown: float = specs.CONTROLLER_DEFAULTS["turn_slowdown"]
     """Controller: the floor falls by this x |P(MR) - P(ML)| (0: a fixed floor; 1: clear turns on the spot)."""
-    max_cycle_s: float = 2.5
+    max_cycle_s: float = specs.CONTROLLER_DEFAULTS["max_cycle_s"]
     """A decision drives a metre or this many seconds under its own command, whichever first."""
-    margin_m: float = 0.5
+    margin_m: float = specs.RULES_DEFAULTS["margin_m"]
     """A departure: beyond half the width plus this margin, metres."""
-    max_heading_error_deg: float = 60.0
+    max_heading_error_deg: float = specs.RULES_DEFAULTS["max_heading_error_deg"]
     """A departure: heading error beyond this, degrees, held for heading_hold_s."""
-    heading_hold_s: float = 5.0
+    heading_hold_s: float = specs.RULES_DEFAULTS["heading_hold_s"]
     """A departure: seconds the heading error stays beyond that angle (0: at once)."""
     disturbance_rate: float = 2.0
     """Disturbances per 100 m of course (0: none), seeded from each episode's key."""
-    disturbance_deg: tuple[float, float] = (60.0, 90.0)
+    disturbance_deg: tuple[float, float] = (specs.DISTURBANCE_DEFAULTS["low_deg"], specs.DISTURBANCE_DEFAULTS["high_deg"])
     """A disturbance turns the ground robot this far from the trail."""
-    disturbance_min_gap_m: float = 20.0
+    disturbance_min_gap_m: float = specs.DISTURBANCE_DEFAULTS["min_gap_m"]
     """No two disturbances closer than this, metres of course."""
-    recovery_heading_deg: float = 15.0
+    recovery_heading_deg: float = specs.RULES_DEFAULTS["recovery_heading_deg"]
     """Recovered: heading error back within this, degrees."""
-    recovery_lateral_m: float = 1.0
+    recovery_lateral_m: float = specs.RULES_DEFAULTS["recovery_lateral_m"]
     """Recovered: lateral offset back within this, metres."""
-    drone_back_m: float = 0.25
+    drone_back_m: float = specs.STATION_DEFAULTS["back_m"]
     """The aerial robot's station behind its partner, metres."""
-    drone_height_m: float = 4.0
+    drone_height_m: float = specs.STATION_DEFAULTS["height_m"]
     """Its height above the ground, metres."""
-    drone_time_constant_s: float = 0.5
+    drone_time_constant_s: float = specs.STATION_DEFAULTS["time_constant_s"]
     """Its station keeping's first-order time constant, seconds."""
-    same_command: bool = False
+    same_command: bool = specs.STATION_DEFAULTS["same_command"]
     """The drone flies the ground robot's commands instead of keeping station."""
     video: bool = True
     """Write a GIF of one gated episode."""

@@ -68,6 +68,18 @@ def check_hparams(head: str, values: dict, where: str) -> None:
         check_range(value, HPARAM_RANGES[head][name], f"{where}.{name}")
 
 
+#: The closed loop's defaults, read by both its kernels' NamedTuples (``jaxtrail.drive``:
+#: ``Controller``, ``Rules``, ``Station``, ``Disturbances``) and the config's drive section, so
+#: the two cannot drift apart (docs/METHOD.md, control and platform).
+CONTROLLER_DEFAULTS = {"yaw_gain": 0.2, "speed_gain": 1.0, "min_speed": 0.4, "turn_slowdown": 0.75,
+                       "max_cycle_s": 2.5}
+RULES_DEFAULTS = {"margin_m": 0.5, "max_heading_error_deg": 60.0, "lookahead_m": 5.0, "heading_hold_s": 5.0,
+                  "recovery_heading_deg": 15.0, "recovery_lateral_m": 1.0}
+STATION_DEFAULTS = {"back_m": 0.25, "height_m": 4.0, "time_constant_s": 0.5, "same_command": False}
+#: A disturbance's turn (degrees) and the least gap between two (metres of course); the
+#: kernel's default rate is 0 (none), the drive section's 2 per 100 m.
+DISTURBANCE_DEFAULTS = {"low_deg": 60.0, "high_deg": 90.0, "min_gap_m": 20.0}
+
 #: The modelled ground-aerial link (:class:`jaxtrail.latency.WifiLink`, the config's latency
 #: section): an assumption, not a paper number (docs/METHOD.md): about 20 Mbit/s of effective
 #: throughput, 5 ms round trip, float32 values.

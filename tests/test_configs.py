@@ -185,3 +185,16 @@ def test_numpy_numbers_pass_and_integer_fields_take_integers_only():
         check_range(10**400, Range(0, 10, integer=True), "x")  # no OverflowError
     with pytest.raises(ValueError, match="x: must be a number"):
         check_range(np.bool_(True), Range(), "x")
+
+
+def test_the_drive_sections_defaults_are_the_kernels_one_truth():
+    """DriveConfig and the closed loop's NamedTuples read one set of defaults (jaxtrail.specs)."""
+    from jaxtrail.drive.disturbances import Disturbances
+    from jaxtrail.drive.env import Rules
+    from jaxtrail.drive.robot import Controller, Station
+
+    d = configs.DriveConfig()
+    assert d.rules() == Rules()
+    assert Controller(d.yaw_gain, d.speed_gain, d.min_speed, d.turn_slowdown, d.max_cycle_s) == Controller()
+    assert Station(d.drone_back_m, d.drone_height_m, d.drone_time_constant_s, d.same_command) == Station()
+    assert d.disturbances()._replace(rate_per_100m=0.0) == Disturbances()  # the kernel's default: none

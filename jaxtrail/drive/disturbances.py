@@ -36,6 +36,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxtrail.specs import DISTURBANCE_DEFAULTS
+
 #: ``fold_in`` tag of the disturbances' stream in the episode's reset key.
 STREAM = 0x0D15
 
@@ -46,9 +48,9 @@ class Disturbances(NamedTuple):
     from the trail, no two closer than ``min_gap_m`` metres."""
 
     rate_per_100m: float = 0.0
-    low_deg: float = 60.0
-    high_deg: float = 90.0
-    min_gap_m: float = 20.0
+    low_deg: float = DISTURBANCE_DEFAULTS["low_deg"]
+    high_deg: float = DISTURBANCE_DEFAULTS["high_deg"]
+    min_gap_m: float = DISTURBANCE_DEFAULTS["min_gap_m"]
 
 
 def check(d: Disturbances, where: str = "disturbances") -> Disturbances:

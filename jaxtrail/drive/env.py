@@ -58,6 +58,7 @@ from jaxtrail.drive.disturbances import Disturbances
 from jaxtrail.drive.robot import (Controller, DroneState, RobotState, Station, advance, command, follow,
                                   own_seconds, relative_to_course, station_of)
 from jaxtrail.drive.scenery import Scenery, course_scenery, render_views
+from jaxtrail.specs import RULES_DEFAULTS
 from jaxtrail.world.config import WorldConfig, validate
 
 
@@ -65,12 +66,12 @@ class Rules(NamedTuple):
     """The departure rule (module docstring), the oracle's look-ahead, and when a disturbed
     robot is back on the trail (metres, degrees, seconds)."""
 
-    margin_m: float = 0.5
-    max_heading_error_deg: float = 60.0
-    lookahead_m: float = 5.0
-    heading_hold_s: float = 5.0
-    recovery_heading_deg: float = 15.0
-    recovery_lateral_m: float = 1.0
+    margin_m: float = RULES_DEFAULTS["margin_m"]
+    max_heading_error_deg: float = RULES_DEFAULTS["max_heading_error_deg"]
+    lookahead_m: float = RULES_DEFAULTS["lookahead_m"]
+    heading_hold_s: float = RULES_DEFAULTS["heading_hold_s"]
+    recovery_heading_deg: float = RULES_DEFAULTS["recovery_heading_deg"]
+    recovery_lateral_m: float = RULES_DEFAULTS["recovery_lateral_m"]
 
 
 class EnvParams(NamedTuple):

@@ -53,6 +53,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxtrail.labels import GS, ML, MR
+from jaxtrail.specs import CONTROLLER_DEFAULTS, STATION_DEFAULTS
 
 class Controller(NamedTuple):
     """The reactive controller (module docstring): its gains (rad/s and m/s per unit
@@ -61,11 +62,11 @@ class Controller(NamedTuple):
     and the longest decision ``max_cycle_s`` under the decision's own command (seconds; the
     decision ends after a metre or these seconds, whichever comes first)."""
 
-    yaw_gain: float = 0.2
-    speed_gain: float = 1.0
-    min_speed: float = 0.4
-    turn_slowdown: float = 0.75
-    max_cycle_s: float = 2.5
+    yaw_gain: float = CONTROLLER_DEFAULTS["yaw_gain"]
+    speed_gain: float = CONTROLLER_DEFAULTS["speed_gain"]
+    min_speed: float = CONTROLLER_DEFAULTS["min_speed"]
+    turn_slowdown: float = CONTROLLER_DEFAULTS["turn_slowdown"]
+    max_cycle_s: float = CONTROLLER_DEFAULTS["max_cycle_s"]
 
 
 class RobotState(NamedTuple):
@@ -83,10 +84,10 @@ class Station(NamedTuple):
     ground, reaching its station with first-order ``time_constant_s``; ``same_command``:
     it flies the ground robot's command instead (see the module docstring)."""
 
-    back_m: float = 0.25
-    height_m: float = 4.0
-    time_constant_s: float = 0.5
-    same_command: bool = False
+    back_m: float = STATION_DEFAULTS["back_m"]
+    height_m: float = STATION_DEFAULTS["height_m"]
+    time_constant_s: float = STATION_DEFAULTS["time_constant_s"]
+    same_command: bool = STATION_DEFAULTS["same_command"]
 
 
 class DroneState(NamedTuple):
