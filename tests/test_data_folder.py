@@ -284,6 +284,20 @@ def test_png_with_a_corrupt_chunk_is_named(tmp_path, tree):
     assert "after the IEND" in images.check_image_bytes(png + b"junk", ".png")
 
 
+def test_loose_files_at_every_level_are_listed_not_dropped_silently(tmp_path, tree, caplog):
+    """A loose image beside the splits, beside the locations or beside ground/ was ignored
+    without a word."""
+    loose = ["stray.jpg", "train/notes.txt", "train/park/extra.jpg", "train/park/old_labels.csv"]
+    for name in loose:
+        (tree / name).write_bytes(b"\x00junk")
+    with caplog.at_level("WARNING"):
+        data.build("folder", tmp_path / "dd", manual_dir=tree, image_size=(4, 4))
+    summary = data.info(tmp_path / "dd")
+    assert summary["skipped_files"] == 4 and sorted(summary["skipped_examples"]) == sorted(loose)
+    assert "skipped 4 stray or loose file(s)" in caplog.text
+    assert "skipped 4 stray or loose file(s)" in data.format_info(summary)
+
+
 def test_stray_files_are_skipped_and_counted(tmp_path, tree):
     strays = ["train/park/ground/Thumbs.db", "train/park/aerial/desktop.ini", "train/park/.DS_Store",
               "test/lake/ground/._c1.jpg", "train/.hidden-notes", ".DS_Store"]

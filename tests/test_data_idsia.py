@@ -145,7 +145,7 @@ def test_stray_files_links_and_other_files_in_idsia(tmp_path):
     summary = data.info(tmp_path / "dd")
     assert summary["skipped_files"] == 4
     assert "002/videos/sc/clip_a/Thumbs.db" in summary["skipped_examples"]
-    assert "skipped 4 stray file(s)" in data.format_info(summary)
+    assert "skipped 4 stray or loose file(s)" in data.format_info(summary)
     # A frame that is a dangling link, or a frame in another format, is not dropped silently.
     frame = clip / "00000002.png"
     frame.unlink()

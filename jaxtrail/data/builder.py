@@ -297,7 +297,8 @@ class PairedTrails(tfds.core.GeneratorBasedBuilder):
         self.layout_metadata.update(tree.skipped_summary())
         if tree.skipped:
             logging.getLogger(__name__).warning(
-                "%s: skipped %d stray file(s) (Thumbs.db, desktop.ini, .DS_Store, hidden files), e.g. %s",
+                "%s: skipped %d stray or loose file(s) (Thumbs.db, desktop.ini, .DS_Store, hidden files, files "
+                "beside the split, location, ground/ and aerial/ folders), e.g. %s",
                 manual_dir, len(tree.skipped), ", ".join(self.layout_metadata["skipped_examples"][:3]))
         return {split: self._generate_examples(split=split, records=recs)
                 for split, recs in records.items()}

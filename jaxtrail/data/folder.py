@@ -220,7 +220,9 @@ def _read_labels(csv_path: Path, tree: SourceTree) -> dict[str, tuple[int, bool,
 
 
 def _scan_location(location_dir: Path, tree: SourceTree) -> list[tuple[str, Path, Path, int, bool]]:
-    tree.entries(location_dir)  # checks links, counts stray files
+    for path in tree.entries(location_dir):  # checks links, counts stray files
+        if path.name not in ("ground", "aerial", LABELS_FILE):
+            tree.skipped.append(path)  # a loose file or folder: listed in the summary and the log
     ground = _images_by_name(location_dir / "ground", tree)
     aerial = _images_by_name(location_dir / "aerial", tree)
     labels = _read_labels(location_dir / LABELS_FILE, tree)
@@ -268,6 +270,7 @@ def scan_folder(root: str | Path, *, follow_external_links: bool = False,
     split_dirs = {}
     for path in tree.entries(root):
         if not path.is_dir():
+            tree.skipped.append(path)  # a loose file beside the splits: listed in the summary and the log
             continue
         if path.name not in SPLITS:
             near = [s for s in SPLITS if s == path.name.lower()] or (["fusion"] if path.name.lower() in
@@ -291,6 +294,7 @@ def scan_folder(root: str | Path, *, follow_external_links: bool = False,
         locations = {}
         for location_dir in tree.entries(split_dir, key=lambda p: natural_key(p.name)):
             if not location_dir.is_dir():
+                tree.skipped.append(location_dir)  # a loose file beside the locations: listed, not read
                 continue
             name = location_dir.name
             if name in seen_in:

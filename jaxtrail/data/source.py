@@ -372,6 +372,6 @@ def format_info(summary: dict[str, Any]) -> str:
     if summary.get("skipped_files"):
         examples = summary.get("skipped_examples", [])
         more = " ..." if summary["skipped_files"] > len(examples) else ""
-        lines.append(f"skipped {summary['skipped_files']} stray file(s) (Thumbs.db, desktop.ini, "
-                     f".DS_Store, hidden): {', '.join(examples)}{more}")
+        lines.append(f"skipped {summary['skipped_files']} stray or loose file(s) (Thumbs.db, desktop.ini, "
+                     f".DS_Store, hidden, beside the folders of the layout): {', '.join(examples)}{more}")
     return "\n".join(lines)

@@ -71,7 +71,7 @@ def test_the_build_reports_skipped_stray_files(tmp_path, capsys):
     assert run_data_command(["data", "build", "--source", "folder", "--manual-dir", str(tree),
                              "--data-dir", str(tmp_path / "dd"), "--image-size", "4", "4"]) == 0
     out = capsys.readouterr().out
-    assert "skipped 3 stray file(s)" in out and "Thumbs.db" in out
+    assert "skipped 3 stray or loose file(s)" in out and "Thumbs.db" in out
 
 
 def test_idsia_build_allows_missing_classes_from_the_command_line(tmp_path):
