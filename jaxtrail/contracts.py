@@ -23,7 +23,6 @@ parameters, so it lives with the trainer).
 
 from __future__ import annotations
 
-import hashlib
 import math
 import os
 from typing import Any, Mapping
@@ -422,18 +421,9 @@ def stored_head(stored: Mapping[str, np.ndarray], where: str, name: str, head, h
     return read_head(stored, name, template, where)
 
 
-
 #: A finished stage's marker (written last by :class:`jaxtrail.pipeline.Stages`), with the
 #: size and SHA-256 of every file the stage wrote into its folder.
 DONE_FILE = "DONE.json"
-
-
-def _sha256(path: str) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def stage_manifest(folder: str | os.PathLike) -> dict[str, dict]:
@@ -447,7 +437,7 @@ def stage_manifest(folder: str | os.PathLike) -> dict[str, dict]:
             path = os.path.join(root, name)
             rel = os.path.relpath(path, folder).replace(os.sep, "/")
             if rel != DONE_FILE:
-                files[rel] = {"size": os.path.getsize(path), "sha256": _sha256(path)}
+                files[rel] = {"size": os.path.getsize(path), "sha256": io.sha256_file(path)}
     return files
 
 
@@ -470,9 +460,10 @@ def verify_stage(folder: str | os.PathLike) -> None:
         path = os.path.join(os.fspath(folder), rel)
         if not os.path.isfile(path):
             raise ValueError(f"{path}: missing; the stage wrote it (its {DONE_FILE} lists it)")
-        if os.path.getsize(path) != entry.get("size") or _sha256(path) != entry.get("sha256"):
+        if os.path.getsize(path) != entry.get("size") or io.sha256_file(path) != entry.get("sha256"):
             raise ValueError(f"{path}: changed since the stage wrote it (size or SHA-256 differs from its "
                              f"{DONE_FILE}): a corrupted or edited file")
+
 
 __all__ = [
     "DONE_FILE", "DRIVE_FILE", "FEATURE_KEYS", "FUSION_FILE", "HEADS_FILE", "LATENCY_SUMMARY_FILE",

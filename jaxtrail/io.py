@@ -8,6 +8,7 @@ write that fails midway leaves the old file as it was (the temporary file is rem
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import shutil
@@ -16,18 +17,29 @@ from pathlib import Path
 from typing import Any, BinaryIO, Callable, Iterator, Sequence
 
 
+def _umask() -> int:
+    umask = os.umask(0)  # reading the umask means setting it: put it back at once
+    os.umask(umask)
+    return umask
+
+
 def file_mode() -> int:
     """The mode ``open`` gives a new file under the current umask (0644 under umask 022)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
+    return 0o666 & ~_umask()
 
 
 def folder_mode() -> int:
     """The mode ``os.makedirs`` gives a new folder under the current umask (0755 under umask 022)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o777 & ~umask
+    return 0o777 & ~_umask()
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes (hex), read a MiB at a time."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def write_with(path: str | os.PathLike, write: Callable[[BinaryIO], Any]) -> str:
@@ -74,10 +86,8 @@ NON_FINITE_KEY = "non_finite_fields"
 def _finite(value, path: str, found: list):
     """``value`` as plain JSON values with every NaN or infinite float replaced by None
     (its path appended to ``found``)."""
-    if isinstance(value, os.PathLike):
-        return os.fspath(value)
-    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
-        value = value.tolist()
+    if not isinstance(value, (dict, list, tuple, str, int, float, bool, type(None))):
+        value = _json_default(value)  # paths and NumPy values, as the strict path writes them
     if isinstance(value, float):
         if value != value or value in (float("inf"), float("-inf")):
             found.append(path or "(the value)")

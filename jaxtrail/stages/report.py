@@ -8,7 +8,6 @@ a deleted output is noticed (:func:`outputs_missing`) and written again.
 
 from __future__ import annotations
 
-import hashlib
 import os
 from pathlib import Path
 
@@ -27,8 +26,8 @@ def write_run_report(stage_dir, out, *, data_dir, features, predictions, analysi
                             data_dir=str(data_dir), drive_dir=None if drive is None else str(drive),
                             seeds_dir=None if seeds is None else str(seeds))
     written = report.write_report(paths, str(out))
-    written["sha256"] = {name: _digest(Path(out) / name) for name in _HASHED}
-    written["figures_sha256"] = {Path(f).name: _digest(Path(out) / "figures" / Path(f).name)
+    written["sha256"] = {name: io.sha256_file(Path(out) / name) for name in _HASHED}
+    written["figures_sha256"] = {Path(f).name: io.sha256_file(Path(out) / "figures" / Path(f).name)
                                  for f in written["figures"]}
     io.write_json(Path(stage_dir) / WRITTEN, written)
     return written
@@ -37,10 +36,6 @@ def write_run_report(stage_dir, out, *, data_dir, features, predictions, analysi
 #: The outputs whose content the stage checks (another config's run into the same folder
 #: overwrites them).
 _HASHED = ("REPORT.md", "results.json")
-
-
-def _digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def outputs_missing(stage_dir, out) -> bool:
@@ -55,9 +50,9 @@ def outputs_missing(stage_dir, out) -> bool:
                    *(out / "figures" / Path(f).name for f in written["figures"])]
         if not all(os.path.isfile(p) for p in outputs):
             return True
-        if any(_digest(out / name) != written["sha256"][name] for name in _HASHED):
+        if any(io.sha256_file(out / name) != written["sha256"][name] for name in _HASHED):
             return True
-        return any(_digest(out / "figures" / name) != digest
+        return any(io.sha256_file(out / "figures" / name) != digest
                    for name, digest in written.get("figures_sha256", {}).items())
     except (OSError, ValueError, KeyError, TypeError):
         return True
