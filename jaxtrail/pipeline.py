@@ -87,8 +87,12 @@ def code_fingerprint() -> str:
     return digest.hexdigest()[:16]
 
 
+#: Hex digits of a stage's key (its folder is ``<stage>-<key>``).
+KEY_DIGITS = 12
+
+
 def _key(payload: dict) -> str:
-    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:12]
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:KEY_DIGITS]
 
 
 class Stages:
@@ -237,9 +241,9 @@ def is_run_folder(folder: str | Path) -> bool:
 
 
 def _is_stage_folder(name: str) -> bool:
-    """``<stage>-<key>``: a stage's name and its 12 hex digits (:meth:`Stages.folder`)."""
+    """``<stage>-<key>``: a stage's name and its :data:`KEY_DIGITS` hex digits (:meth:`Stages.folder`)."""
     stage, _, key = name.rpartition("-")
-    return stage in STAGE_NAMES and len(key) == 12 and all(c in "0123456789abcdef" for c in key)
+    return stage in STAGE_NAMES and len(key) == KEY_DIGITS and all(c in "0123456789abcdef" for c in key)
 
 
 def check_run_folder(out: str | Path) -> Path:
