@@ -38,13 +38,13 @@ def _image_policy(run, world_cfg):
             return drive.Decision(probs, jnp.float32(lat.ground), jnp.bool_(False))
 
         return fake_head_policy, params, "untrained tiny CNNs, ground alone"
-    from jaxtrail import configs, contracts, train
+    from jaxtrail import configs, contracts
     from jaxtrail.stages.drive import fit_combos
 
     stages = {n: contracts.stage_folder(run, n) for n in ("train_ground", "train_aerial", "extract", "fuse", "latency")}
     cfg = configs.load(os.path.join(run, "config.json"))
     combos, _ = fit_combos(stages["extract"], stages["fuse"], ["svm_decision"], cfg.fusion, cfg.seed, log=lambda m: None)
-    (gm, gp), (am, ap) = train.load_params(stages["train_ground"]), train.load_params(stages["train_aerial"])
+    (gm, gp), (am, ap) = contracts.load_classifier(stages["train_ground"]), contracts.load_classifier(stages["train_aerial"])
     threshold = float(contracts.read_threshold(contracts.stage_folder(run, "threshold"))["threshold"])
     lat = policies.latencies("measured", contracts.read_latency_summary(stages["latency"]))
     row = policies.row(policies.GATED, 0, threshold, lat, "decision")

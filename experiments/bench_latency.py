@@ -23,7 +23,7 @@ import os
 import jax
 import numpy as np
 
-from jaxtrail import gate, latency, models, train, world
+from jaxtrail import contracts, gate, latency, models, world
 from jaxtrail.fusion import HEADS, INPUT_KEYS, make
 from jaxtrail.stages import latency as latency_stage
 
@@ -32,7 +32,7 @@ def build_models(args):
     if args.ground_run or args.aerial_run:
         if not (args.ground_run and args.aerial_run):
             raise SystemExit("--ground-run and --aerial-run go together")
-        return train.load_params(args.ground_run), train.load_params(args.aerial_run)
+        return contracts.load_classifier(args.ground_run), contracts.load_classifier(args.aerial_run)
     size = args.image_size or (227 if args.model == "alexnet" else 48)
     model = models.create(args.model, image_size=(size, size))
     ground_key, aerial_key = jax.random.split(jax.random.key(args.seed))

@@ -3,7 +3,7 @@
 Measures how the two robots' errors relate on the ``quick`` profile for one world: renders
 the quick preset's splits with the given world overrides (``jaxtrail.world.iter_split``),
 trains the ground and aerial classifiers with the quick training profile as the pipeline
-does (``jaxtrail.train.fit``), predicts every split, and prints
+does (``jaxtrail.stages.classifier.fit``), predicts every split, and prints
 
 * single-view accuracies (basic and limited-view test pairs),
 * the both-wrong rate on the basic test set, the product of the two error rates (what it
@@ -30,6 +30,8 @@ import jax
 import numpy as np
 
 from jaxtrail import configs, fusion, train, world
+from jaxtrail import contracts
+from jaxtrail.stages import classifier as classifier_stage
 from jaxtrail.stages import extract
 from jaxtrail.world import probe
 
@@ -45,7 +47,7 @@ def render(preset, split: str, seed: int, path: str) -> dict:
 
 
 def predict(run_dir: str, images: np.ndarray, batch: int = 256) -> tuple[np.ndarray, np.ndarray]:
-    model, params = train.load_params(run_dir)
+    model, params = contracts.load_classifier(run_dir)
     fn = extract.make_predict(model)
     probs, feats = [], []
     for start in range(0, len(images), batch):
@@ -88,7 +90,7 @@ def main(argv=None):
     for view in train.VIEWS:
         run_dir = os.path.join(out, f"train_{view}")
         t0 = time.time()
-        train.fit(train_cfg, train.view_data(data["train"], view), run_dir, seed=args.train_seed,
+        classifier_stage.fit(train_cfg, train.view_data(data["train"], view), run_dir, seed=args.train_seed,
                   hparams=hparams, view=view, progress=False)
         print(f"trained {view} in {time.time() - t0:.0f} s")
         for s in world.SPLITS:

@@ -290,8 +290,8 @@ for kind, folder in zip(sys.argv[1::2], map(Path, sys.argv[2::2])):
                 out[f"{split}/{key}"] = digest(value)
     else:
         import jax
-        from jaxtrail import train
-        _, params = train.load_params(str(folder.parent))
+        from jaxtrail import contracts
+        _, params = contracts.load_classifier(str(folder.parent))
         for path, leaf in jax.tree_util.tree_leaves_with_path(params):
             out[jax.tree_util.keystr(path)] = digest(leaf)
 print(json.dumps(found))

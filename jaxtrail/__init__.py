@@ -12,13 +12,18 @@ Submodules (imported on first use, so ``import jaxtrail`` stays light):
 * ``data``       datasets on disk (TFDS ``paired_trails``), real-data layouts, batches.
 * ``augment``    keyed, jittable augmentation (mirror with label swap, affine, noise).
 * ``models``     the classifiers (Caffe-faithful AlexNet, small CNNs) as init/apply.
-* ``train``      ``make_train`` and the checkpointed, resumable ``fit``.
-* ``extract``    per-sample probabilities and features of both robots.
+* ``train``      ``make_train`` and ``make_trainer``: the pure classifier training (the checkpointed,
+  resumable loop is the classifier stage's, ``stages.classifier.fit``).
 * ``fusion``     the fusion heads: ``fusion.svm``, ``fusion.softmax``, ``fusion.dnn``.
 * ``gate``       the confidence gate, vectorised over threshold grids.
 * ``surface``    the accuracy/threshold surface and Theorem 1 quantities in one pass.
 * ``theory``     Theorems 1 and 2 and DL-Cooper's eq. 7 threshold choice.
 * ``latency``    measured per-decision latency (Theorem 2, Fig. 12).
+* ``sweep``      heads x seeds x hparams fitted and surfaced in one call.
+* ``drive``      the closed loop: courses, controller, gymnax environment, episodes.
+* ``contracts``  the one reader (and writer) of each file passed between stages.
+* ``stages``     one module per stage of ``jaxtrail reproduce`` (``stages.extract``: per-sample
+  probabilities and features of both robots).
 * ``pipeline``   ``jaxtrail reproduce``: every stage, cached; ``report``/``figures``.
 * ``runtime``    the XLA:CPU flags ``import jaxtrail`` sets before JAX starts (opt out:
   ``JAXTRAIL_XLA_FLAGS=0``).
@@ -42,8 +47,8 @@ try:  # one version source: the package metadata (pyproject.toml)
 except PackageNotFoundError:  # running from a source tree that was never installed
     __version__ = "0.0.0+unknown"
 
-_SUBMODULES = ("world", "data", "augment", "models", "train", "checkpoint", "extract", "fusion", "gate",
-               "surface", "theory", "latency", "pipeline", "report", "figures", "paper")
+_SUBMODULES = ("world", "data", "augment", "models", "train", "checkpoint", "fusion", "gate", "surface", "theory",
+               "latency", "sweep", "drive", "contracts", "stages", "pipeline", "report", "figures", "paper")
 
 
 def __getattr__(name: str):

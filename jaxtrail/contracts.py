@@ -17,8 +17,8 @@ docs/CONTRACTS.md:
   :func:`read_drive`, :func:`read_seeds`;
 * the run's stage folders (``stages.json``): :func:`run_stages`, :func:`stage_folder`.
 
-The classifier run folder's reader is :func:`jaxtrail.train.load_params` (it restores flax
-parameters, so it lives with the trainer).
+* the classifier run folder (``run.json``, ``params/``): :func:`read_classifier_run`,
+  :func:`load_classifier` (flax and orbax are imported only there).
 """
 
 from __future__ import annotations
@@ -421,6 +421,62 @@ def stored_head(stored: Mapping[str, np.ndarray], where: str, name: str, head, h
     return read_head(stored, name, template, where)
 
 
+#: The classifier run folder (docs/CONTRACTS.md): its config, per-epoch metrics, final
+#: parameters and checkpoints, written by :func:`jaxtrail.stages.classifier.fit`.
+CLASSIFIER_RUN_FILE = "run.json"
+CLASSIFIER_METRICS_FILE = "metrics.json"
+CLASSIFIER_PARAMS_DIR = "params"
+CLASSIFIER_CHECKPOINT_DIR = "checkpoints"
+
+
+def read_classifier_run(run_dir: str | os.PathLike) -> dict:
+    """The ``run.json`` of a classifier run folder (model and training config), as
+    :func:`jaxtrail.stages.classifier.fit` wrote it.
+
+    Raises:
+      FileNotFoundError: no ``run.json``. ValueError: not JSON, not an object, or no
+        ``model`` object, naming the file and field.
+    """
+    path = os.path.join(run_dir, CLASSIFIER_RUN_FILE)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path} not found: is {run_dir!r} a `jaxtrail train` output folder?")
+    run = io.read_json(path, "classifier run")
+    if not isinstance(run, dict):
+        raise ValueError(f"{path}: expected a JSON object, got {type(run).__name__}")
+    if not isinstance(run.get("model"), dict):
+        raise ValueError(f"{path}: 'model' must be the model's config (an object), got {run.get('model')!r}")
+    return run
+
+
+def load_classifier(run_dir: str | os.PathLike):
+    """``(Model, params)`` of a finished classifier run folder (flax parameters restored with orbax).
+
+    Raises:
+      FileNotFoundError: no ``run.json`` or parameters. ValueError: a bad ``run.json``
+        (naming the field), parameters that do not fit its model, or a parameter holding
+        NaN or inf (a corrupted or diverged run), naming the file and the parameter.
+    """
+    import jax
+
+    from jaxtrail import checkpoint, models  # flax and orbax: only where a classifier is loaded
+
+    run = read_classifier_run(run_dir)
+    path = os.path.join(run_dir, CLASSIFIER_RUN_FILE)
+    try:
+        model = models.from_config(models.ModelConfig.from_dict(run["model"]))
+    except (TypeError, ValueError, KeyError) as err:
+        raise ValueError(f"{path}: 'model' is no model config this package builds: {err}") from err
+    template = jax.eval_shape(model.init, jax.random.key(0))
+    template = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), template)
+    params_path = os.path.join(run_dir, CLASSIFIER_PARAMS_DIR)
+    params = checkpoint.load_pytree(params_path, template)
+    for leaf_path, leaf in jax.tree_util.tree_leaves_with_path(params):
+        if not np.all(np.isfinite(np.asarray(leaf))):
+            raise ValueError(f"{params_path}: parameter {jax.tree_util.keystr(leaf_path)} holds NaN or inf "
+                             "(a corrupted or diverged run: train it again)")
+    return model, params
+
+
 #: A finished stage's marker (written last by :class:`jaxtrail.pipeline.Stages`), with the
 #: size and SHA-256 of every file the stage wrote into its folder.
 DONE_FILE = "DONE.json"
@@ -466,10 +522,11 @@ def verify_stage(folder: str | os.PathLike) -> None:
 
 
 __all__ = [
+    "CLASSIFIER_CHECKPOINT_DIR", "CLASSIFIER_METRICS_FILE", "CLASSIFIER_PARAMS_DIR", "CLASSIFIER_RUN_FILE",
     "DONE_FILE", "DRIVE_FILE", "FEATURE_KEYS", "FUSION_FILE", "HEADS_FILE", "LATENCY_SUMMARY_FILE",
     "MANIFEST_FILE", "SEEDS_FILE", "STAGES_FILE", "TEST_FILE", "THRESHOLD_FILE", "check_probabilities",
-    "fit_split", "head_arrays", "stored_head", "prediction_combos", "read_drive", "read_features", "read_fit_split",
-    "read_fusion_split", "read_head", "read_heads", "read_latency_summary", "read_manifest", "read_predictions",
+    "fit_split", "head_arrays", "load_classifier", "stored_head", "prediction_combos", "read_drive", "read_features", "read_fit_split",
+    "read_classifier_run", "read_fusion_split", "read_head", "read_heads", "read_latency_summary", "read_manifest", "read_predictions",
     "read_seeds", "read_threshold", "run_stages", "stage_folder", "stage_manifest", "verify_stage",
     "write_threshold",
 ]

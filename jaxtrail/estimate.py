@@ -5,7 +5,7 @@ full run from the counts the config implies, without training it:
 
 * **train_ground**, **train_aerial**: SGD steps of the classifier at the profile's batch
   size and image sizes (stored images resized inside the step, augmentation included, as
-  :func:`jaxtrail.train.fit` runs them); projected as epochs x steps per epoch x the
+  :func:`jaxtrail.stages.classifier.fit` runs them); projected as epochs x steps per epoch x the
   median step. The two views share one classifier config (its network, shapes and
   solver), so one measurement serves both.
 * **extract**: batches of the eval-mode forward pass (probabilities and features) at the
@@ -23,7 +23,7 @@ in for the data: the time of a step does not depend on its pixels.
 :func:`estimate` returns an :class:`Estimate` (one :class:`DeviceEstimate` per platform:
 the CPU, and the GPU where ``jax.devices()`` has one); :func:`format_estimate` renders
 it beside the papers' quoted training time (:data:`jaxtrail.paper.TRAINING_TIME`).
-:func:`time_epoch` times one whole epoch of one classifier through :func:`train.fit`.
+:func:`time_epoch` times one whole epoch of one classifier through :func:`jaxtrail.stages.classifier.fit`.
 """
 
 from __future__ import annotations
@@ -315,7 +315,7 @@ def format_epoch(epoch: dict) -> str:
 
 def time_epoch(cfg: RunConfig, *, view: str = "ground", out_dir: str | None = None,
                progress: bool = True) -> dict:
-    """Trains one whole epoch of one classifier through :func:`jaxtrail.train.fit` on random
+    """Trains one whole epoch of one classifier through :func:`jaxtrail.stages.classifier.fit` on random
     images of the train split's size, on the default device.
 
     The fit's own compiled functions are compiled (and run once) first, so the epoch's
@@ -336,6 +336,7 @@ def time_epoch(cfg: RunConfig, *, view: str = "ground", out_dir: str | None = No
     import jax.numpy as jnp
 
     from jaxtrail import train
+    from jaxtrail.stages import classifier as classifier_stage
 
     if view not in train.VIEWS:
         raise ValueError(f"view: expected one of {train.VIEWS}, got {view!r}")
@@ -344,14 +345,14 @@ def time_epoch(cfg: RunConfig, *, view: str = "ground", out_dir: str | None = No
     data = {"image": rng.integers(0, 256, (n, *stored_image_size(cfg), 3), dtype=np.uint8),
             "label": rng.integers(0, 3, n).astype(np.int32)}
     hparams = cfg.classifier.hparams()
-    # train.fit calls these cached jitted functions with the same shapes: compiled here, not in the epoch.
-    init, run_chunk = train._jitted(cfg.classifier.train, n)
+    # The classifier stage's fit calls these cached jitted functions with the same shapes: compiled here, not in the epoch.
+    init, run_chunk = train.jitted_trainer(cfg.classifier.train, n)
     device_data = {"image": jnp.asarray(data["image"]), "label": jnp.asarray(data["label"], jnp.int32)}
     jax.block_until_ready(run_chunk(init(jax.random.key(cfg.seed), hparams), device_data, hparams))
     del device_data
     with tempfile.TemporaryDirectory(dir=out_dir) as folder:
-        _, metrics = train.fit(cfg.classifier.train, data, folder, seed=cfg.seed, hparams=hparams,
-                               view=view, max_epochs_this_call=1, progress=progress)
+        _, metrics = classifier_stage.fit(cfg.classifier.train, data, folder, seed=cfg.seed, hparams=hparams,
+                                          view=view, max_epochs_this_call=1, progress=progress)
     epoch = metrics[-1]
     epochs = cfg.classifier.train.epochs
     return {"view": view, "examples": n, "seconds": epoch["seconds"],

@@ -11,8 +11,9 @@ inside the jitted step.
   batches, with the training set held on device. It vmaps over seeds (and over
   any :class:`HParams` field) so K classifiers train in one call.
 * :func:`make_trainer` exposes the same computation in resumable pieces
-  (``init``, ``run_chunk``); :func:`fit` drives them with a tqdm bar, orbax
-  checkpoints after every epoch, resume from the latest one and ``metrics.json``.
+  (``init``, ``run_chunk``); the classifier stage's :func:`jaxtrail.stages.classifier.fit`
+  drives them with a tqdm bar, orbax checkpoints after every epoch, resume from the
+  latest one and ``metrics.json`` (the run folder: docs/CONTRACTS.md).
 
 ``data`` is a dict of arrays: ``image`` ``UInt8[Array, "N H W 3"]`` (one robot's
 view) and ``label`` ``Int[Array, "N"]``. Each epoch visits a fresh permutation
@@ -24,10 +25,6 @@ seed fixes every number and a resumed run matches an uninterrupted one.
 from __future__ import annotations
 
 import functools
-import json
-import logging
-import os
-import time
 from typing import Any, Callable, NamedTuple
 
 import jax
@@ -35,14 +32,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxtrail import augment, checkpoint, io, labels, models, paper
+from jaxtrail import augment, labels, models, paper
 from jaxtrail.specs import TrainConfig  # a plain dataclass, no JAX (jaxtrail.specs)
 
-_log = logging.getLogger(__name__)
-RUN_FILE = "run.json"
-METRICS_FILE = "metrics.json"
-PARAMS_DIR = "params"
-CHECKPOINT_DIR = "checkpoints"
 VIEWS = ("ground", "aerial")
 
 
@@ -127,7 +119,8 @@ def make_optimizer(hparams: HParams, steps_per_epoch: int) -> optax.GradientTran
     )
 
 
-def _check_data(data: dict) -> int:
+def check_data(data: dict) -> int:
+    """The number of examples of a ``{"image", "label"}`` dict; raises ``ValueError`` naming a bad key."""
     if "image" not in data or "label" not in data:
         raise ValueError(f"train data needs 'image' and 'label', got keys {sorted(data)}")
     image, label = data["image"], data["label"]
@@ -169,7 +162,7 @@ def make_trainer(cfg: TrainConfig, num_examples: int) -> Trainer:
         return jnp.mean(losses), correct
 
     def run_chunk(state, data, hparams):
-        _check_data(data)
+        check_data(data)
         tx = make_optimizer(hparams, steps_per_epoch)
         data_key = jax.random.wrap_key_data(state.rng)
         epoch = state.step // steps_per_epoch
@@ -209,7 +202,7 @@ def make_trainer(cfg: TrainConfig, num_examples: int) -> Trainer:
         return state, jax.tree_util.tree_map(lambda m: m.reshape((steps_per_epoch,)), metrics)
 
     def train(key, data, hparams):
-        _check_data(data)
+        check_data(data)
         state = init(key, hparams)
 
         def body(state, epoch):
@@ -223,8 +216,9 @@ def make_trainer(cfg: TrainConfig, num_examples: int) -> Trainer:
 
 
 @functools.lru_cache(maxsize=16)
-def _jitted(cfg: TrainConfig, num_examples: int):
-    """Jitted ``init`` and ``run_chunk``, kept so later runs skip compilation."""
+def jitted_trainer(cfg: TrainConfig, num_examples: int):
+    """Jitted ``init`` and ``run_chunk`` of :func:`make_trainer`, kept (per config and size) so later
+    runs skip compilation; the classifier stage's resumable loop calls them."""
     trainer = make_trainer(cfg, num_examples)
     return jax.jit(trainer.init), jax.jit(trainer.run_chunk, donate_argnums=0)
 
@@ -251,7 +245,7 @@ def make_train(cfg: TrainConfig) -> Callable:
     """
 
     def train(key, data, hparams):
-        return make_trainer(cfg, _check_data(data)).train(key, data, hparams)
+        return make_trainer(cfg, check_data(data)).train(key, data, hparams)
 
     return train
 
@@ -267,165 +261,3 @@ def view_data(arrays: dict, view: str) -> dict:
         raise ValueError(f"{view} images must be uint8 [N, H, W, 3], got {image.dtype} {image.shape}")
     label = labels.check_labels(arrays["label"], where=f"{view} labels")
     return {"image": image, "label": label}
-
-
-def write_json(path: str, payload) -> None:
-    """Writes JSON atomically (temporary file in the same folder, then ``os.replace``)."""
-    io.write_json(path, payload)
-
-
-def read_run(run_dir: str) -> dict:
-    """The ``run.json`` a :func:`fit` call wrote (model and training config).
-
-    Raises:
-      FileNotFoundError: no ``run.json``. ValueError: not JSON, not an object, or no
-        ``model`` object, naming the file and field.
-    """
-    path = os.path.join(run_dir, RUN_FILE)
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"{path} not found: is {run_dir!r} a `jaxtrail train` output folder?")
-    run = io.read_json(path, "classifier run")
-    if not isinstance(run, dict):
-        raise ValueError(f"{path}: expected a JSON object, got {type(run).__name__}")
-    if not isinstance(run.get("model"), dict):
-        raise ValueError(f"{path}: 'model' must be the model's config (an object), got {run.get('model')!r}")
-    return run
-
-
-def load_params(run_dir: str):
-    """``(Model, params)`` of a finished run folder.
-
-    Raises:
-      FileNotFoundError: no ``run.json`` or parameters. ValueError: a bad ``run.json``
-        (naming the field), parameters that do not fit its model, or a parameter holding
-        NaN or inf (a corrupted or diverged run), naming the file and the parameter.
-    """
-    run = read_run(run_dir)
-    path = os.path.join(run_dir, RUN_FILE)
-    try:
-        model = models.from_config(models.ModelConfig.from_dict(run["model"]))
-    except (TypeError, ValueError, KeyError) as err:
-        raise ValueError(f"{path}: 'model' is no model config this package builds: {err}") from err
-    template = jax.eval_shape(model.init, jax.random.key(0))
-    template = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), template)
-    params_path = os.path.join(run_dir, PARAMS_DIR)
-    params = checkpoint.load_pytree(params_path, template)
-    for leaf_path, leaf in jax.tree_util.tree_leaves_with_path(params):
-        if not np.all(np.isfinite(np.asarray(leaf))):
-            raise ValueError(f"{params_path}: parameter {jax.tree_util.keystr(leaf_path)} holds NaN or inf "
-                             "(a corrupted or diverged run: train it again)")
-    return model, params
-
-
-def fit(cfg: TrainConfig, data: dict, out_dir: str, *, seed: int = 0, hparams: HParams | None = None,
-        view: str = "", max_epochs_this_call: int | None = None, progress: bool = True, log=None):
-    """Trains with per-epoch orbax checkpoints, resuming from the latest one.
-
-    Writes into ``out_dir``: ``run.json`` (model and training config, seed, view),
-    ``checkpoints/<epoch>``, ``metrics.json`` (one entry per epoch), and when all
-    epochs are done ``params/`` (the final parameters).
-
-    Args:
-      cfg: static configuration.
-      data: ``{"image": uint8 [N,H,W,3], "label": int [N]}`` (see :func:`view_data`).
-      out_dir: the run folder (created; an existing run must have the same config).
-      seed: root seed of the run.
-      hparams: defaults to :func:`default_hparams`.
-      view: recorded in ``run.json`` ("ground" or "aerial").
-      max_epochs_this_call: stop after this many new epochs (a planned interruption).
-      progress: show a tqdm bar per epoch.
-      log: ``str -> None`` for "resumed from epoch k" (default: this module's logger).
-
-    Returns:
-      ``(params, metrics)`` where ``metrics`` is the list of per-epoch dicts.
-    """
-    hparams = default_hparams() if hparams is None else hparams
-    num_examples = _check_data(data)
-    trainer = make_trainer(cfg, num_examples)
-    run = {
-        "view": view,
-        "seed": int(seed),
-        "model": cfg.model.to_dict(),
-        "train": cfg.to_dict(),
-        "hparams": {k: float(v) for k, v in hparams._asdict().items()},
-        "num_examples": num_examples,
-        "steps_per_epoch": trainer.steps_per_epoch,
-    }
-    os.makedirs(out_dir, exist_ok=True)
-    run_path = os.path.join(out_dir, RUN_FILE)
-    if os.path.exists(run_path):
-        previous = read_run(out_dir)
-        if previous != run:
-            changed = sorted(k for k in run if previous.get(k) != run[k])
-            raise ValueError(f"{out_dir} holds a run with a different setup ({', '.join(changed)}); use a new --out")
-    else:
-        write_json(run_path, run)
-
-    device_data = {"image": jnp.asarray(data["image"]), "label": jnp.asarray(data["label"], jnp.int32)}
-    init, run_chunk = _jitted(cfg, num_examples)
-    state = init(jax.random.key(seed), hparams)
-    metrics: list[dict] = []
-    done = 0
-    with checkpoint.CheckpointDir(os.path.join(out_dir, CHECKPOINT_DIR)) as ckpt:
-        latest = ckpt.latest_step()
-        if latest is not None:
-            state = ckpt.restore(latest, jax.device_get(state))
-            done = latest
-            (log or _log.info)(f"[train_{view or 'run'}] resumed from epoch {done} of {cfg.epochs} ({out_dir})")
-            metrics_path = os.path.join(out_dir, METRICS_FILE)
-            if os.path.exists(metrics_path):
-                with open(metrics_path) as handle:
-                    metrics = json.load(handle)["epochs"][:done]
-        chunks = trainer.steps_per_epoch // trainer.chunk_steps
-        images_per_chunk = trainer.chunk_steps * cfg.batch_size
-        stop = cfg.epochs if max_epochs_this_call is None else min(cfg.epochs, done + max_epochs_this_call)
-        for epoch in range(done, stop):
-            bar = _progress(chunks, f"{view or 'train'} epoch {epoch + 1}/{cfg.epochs}", progress)
-            losses, corrects, seconds = [], [], 0.0
-            for _ in range(chunks):
-                start = time.perf_counter()
-                state, chunk_metrics = run_chunk(state, device_data, hparams)
-                chunk_metrics = jax.device_get(chunk_metrics)
-                seconds += time.perf_counter() - start
-                losses.append(chunk_metrics["loss"])
-                corrects.append(chunk_metrics["correct"])
-                done_images = len(losses) * images_per_chunk
-                bar.set_postfix(loss=f"{np.mean(np.concatenate(losses)):.3f}",
-                                acc=f"{np.sum(np.concatenate(corrects)) / done_images:.3f}",
-                                img_s=f"{done_images / seconds:.0f}")
-                bar.update(1)
-            bar.close()
-            entry = {
-                "epoch": epoch + 1,
-                "loss": float(np.mean(np.concatenate(losses))),
-                "accuracy": float(np.sum(np.concatenate(corrects)) / (chunks * images_per_chunk)),
-                "learning_rate": float(learning_rate(epoch, hparams)),
-                "seconds": seconds,
-                "images_per_second": chunks * images_per_chunk / seconds,
-            }
-            metrics.append(entry)
-            ckpt.save(epoch + 1, jax.device_get(state))
-            write_json(os.path.join(out_dir, METRICS_FILE), {"epochs": metrics})
-        finished = stop == cfg.epochs
-    if finished:
-        checkpoint.save_pytree(os.path.join(out_dir, PARAMS_DIR), jax.device_get(state.params))
-    return state.params, metrics
-
-
-class _NoBar:
-    def set_postfix(self, **_):
-        pass
-
-    def update(self, _):
-        pass
-
-    def close(self):
-        pass
-
-
-def _progress(total: int, desc: str, enabled: bool):
-    if not enabled:
-        return _NoBar()
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc=desc, unit="chunk", leave=True)

@@ -292,11 +292,12 @@ def tiny_train_config():
 def train_tiny_runs(root: Path) -> tuple[str, str]:
     """A ground and an aerial run folder under ``root``, each trained on the same 32 pairs."""
     from jaxtrail import train
+    from jaxtrail.stages import classifier as classifier_stage
 
     data = image_pairs(32, 0)
     for view in ("ground", "aerial"):
-        train.fit(tiny_train_config(), train.view_data(data, view), str(root / view), seed=1, view=view,
-                  progress=False)
+        classifier_stage.fit(tiny_train_config(), train.view_data(data, view), str(root / view), seed=1, view=view,
+                             progress=False)
     return str(root / "ground"), str(root / "aerial")
 
 

@@ -57,7 +57,7 @@ def test_the_paper_profile_projects_90_epochs_of_its_steps(monkeypatch):
     _check_consistent(est, cfg)
     assert est.config["splits"]["train"] == 15_120 and est.config["image_size"] == [224, 224]
     device = est.devices[0]
-    # 15,120 // 64 = 236 steps, in whole chunks of 16: 224 a epoch (as train.fit runs them).
+    # 15,120 // 64 = 236 steps, in whole chunks of 16: 224 a epoch (as the classifier stage's fit runs them).
     assert device.stage("train_ground").calls == 90 * 224
     assert device.stage("train_ground").seconds == 90 * 224 * 2.0
     assert device.stage("extract").calls == 2 * (237 + 113 + 76)

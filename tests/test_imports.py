@@ -269,3 +269,11 @@ def test_no_import_cycles():
     assert sum(len(v) for v in edges.values()) > 50  # the walk sees the package's imports
     cycles = find_cycles(edges)
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
+
+
+def test_every_lazy_submodule_of_the_package_exists():
+    import jaxtrail
+
+    missing = [name for name in jaxtrail._SUBMODULES if not (PACKAGE_ROOT / name).with_suffix(".py").is_file()
+               and not (PACKAGE_ROOT / name / "__init__.py").is_file()]
+    assert not missing, f"jaxtrail._SUBMODULES names no module: {missing}"

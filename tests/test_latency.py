@@ -383,7 +383,7 @@ def test_theorem2_section_follows_the_measured_means(setup):
     # A heavy ground classifier: the papers' formula counts it again per fused decision.
     report = timed_run(setup, median_threshold(setup), FakeClock(1), np.full(N_DECISIONS, 40),
                        np.arange(N_DECISIONS) % 3 + 5, 3)
-    # What the analysis does with the stage's summary.json (jaxtrail.analysis.analyze_predictions).
+    # What the analysis does with the stage's summary.json (jaxtrail.stages.analyze.analyze_predictions).
     row = analysis.theorem2_table(report.l_g, report.l_f, report.mu, l_extra=report.l_extra,
                                   measured_s=report.gated_mean)
     results, text = theorem2_section_for([{"input": "decision", **row}], latency.fig12_summary([report]))

@@ -94,7 +94,7 @@ def make_run(root: Path, seed: int = 0, *, latency: bool = True, drive: bool = T
     np.savez(pred_dir / "fusion.npz", **fusion_split)
     manifest = {"combos": combos, "features_dir": str(features_dir), "train_split": "fusion"}
     (pred_dir / "manifest.json").write_text(json.dumps(manifest))
-    result = analysis.analyze_predictions(arrays, manifest, thresholds=np.round(np.linspace(0.3, 1.0, 15), 6),
+    result = analyze.analyze_predictions(arrays, manifest, thresholds=np.round(np.linspace(0.3, 1.0, 15), 6),
                                           fusion_arrays=fusion_split, latency=LATENCY_SUMMARY if latency else None)
     analysis_dir = root / "analysis"
     for file_name, key in zip(analyze.OUTPUT_FILES, ("surface", "theorems", "threshold")):

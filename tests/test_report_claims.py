@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from jaxtrail import analysis, bootstrap, report
+from jaxtrail import bootstrap, report
+from jaxtrail.stages import analyze as analyze_stage
 from jaxtrail.labels import GS, ML, MR
 from jaxtrail.report.context import prepare
 from jaxtrail.report.inputs import ReportInputs
@@ -65,7 +66,7 @@ def _run(n_basic_locations=20, n_limited_locations=4, rng_seed=0):
     arrays = {k: (v[..., keep] if k.startswith("pred__") else v[keep]) for k, v in arrays.items()}
     manifest = {"combos": [{"name": n, "head": n.split("_")[0], "input": n.split("_")[1], "seeds": 2,
                             "fit_mode": "vmapped"} for n in HEADS]}
-    result = analysis.analyze_predictions(arrays, manifest, thresholds=np.round(np.linspace(0.3, 1.0, 15), 6))
+    result = analyze_stage.analyze_predictions(arrays, manifest, thresholds=np.round(np.linspace(0.3, 1.0, 15), 6))
     inputs = ReportInputs(predictions=arrays, manifest=manifest, surface=result["surface"],
                           theorems=result["theorems"], threshold=result["threshold"])
     run = prepare(inputs)

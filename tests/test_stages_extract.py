@@ -9,7 +9,7 @@ import pytest
 
 from helpers import TINY_SIZE, as_source, train_tiny_runs
 from helpers import image_pairs as pairs
-from jaxtrail import models, train
+from jaxtrail import contracts, models
 from jaxtrail.stages import extract
 
 SIZE = TINY_SIZE
@@ -26,7 +26,7 @@ def test_extract_writes_the_contract(runs, tmp_path):
     splits = {"fusion": pairs(37, 1), "test": pairs(21, 2)}  # not multiples of the batch
     sources = {name: as_source(arrays) for name, arrays in splits.items()}
     meta = extract.extract(ground_run, aerial_run, sources, str(tmp_path), batch_size=8)
-    model, params = train.load_params(ground_run)
+    model, params = contracts.load_classifier(ground_run)
     for name, arrays in splits.items():
         n = len(arrays["label"])
         with np.load(tmp_path / f"{name}.npz", allow_pickle=False) as npz:

@@ -13,8 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from helpers import agreement, read_outputs, write_shifted_features
+from helpers import agreement, features_split, read_outputs, write_shifted_features
 from jaxtrail import configs, contracts
+from jaxtrail.fusion import dnn
 from jaxtrail.stages import fuse
 
 
@@ -224,3 +225,24 @@ def test_threshold_stage_chooses_eq7_on_the_fit_split(features, tmp_path):
     assert choice["threshold"] == expected["threshold"]
     (root / "fusion.npz").unlink()  # without a fusion split: eq. 7 on train, as the heads train
     assert threshold_stage.choose(str(root), tmp_path / "t2", cfg, log=lambda m: None)["split"] == "train"
+
+
+def test_fit_predict_all_unknown_head():
+    with pytest.raises(ValueError, match="unknown head"):
+        fuse.fit_predict_all(jax.random.key(0), features_split(1, 10), features_split(2, 10), heads=("knn",))
+
+
+@pytest.mark.slow
+def test_fit_predict_all_reports_each_seeds_convergence(caplog):
+    import logging
+
+    train, test = features_split(21, 60), features_split(22, 30)
+    with caplog.at_level(logging.WARNING, logger="jaxtrail.stages.fuse"):
+        results = fuse.fit_predict_all(jax.random.key(0), train, test, heads=("softmax", "dnn"),
+                                       input_kinds=("decision",), num_seeds=2,
+                                       dnn_config=dnn.DNNConfig(max_epochs=3, batch_size=32))
+    by_name = {r.name: r.convergence for r in results}
+    assert by_name["softmax_decision"]["converged"] == [True, True]
+    assert by_name["dnn_decision"] == {"steps": [3, 3], "residual": by_name["dnn_decision"]["residual"],
+                                       "converged": [False, False]}
+    assert "dnn_decision: seed(s) [0, 1] did not converge" in caplog.text

@@ -1,4 +1,4 @@
-"""Training: schedule, loss goes down, determinism, resume, vmapped seeds, no recompiles."""
+"""Training: schedule, loss goes down, determinism, resume (the classifier stage's loop), vmapped seeds, no recompiles."""
 
 import dataclasses
 import json
@@ -10,7 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxtrail import augment, models, train
+from jaxtrail import augment, contracts, models, train
+from jaxtrail.stages import classifier as classifier_stage
 
 
 SIZE = 16
@@ -126,23 +127,24 @@ def test_chunks_do_not_recompile_and_are_deterministic(data):
 @pytest.mark.slow
 def test_resume_after_crash_gives_the_same_parameters(tmp_path):
     cfg, data = config(epochs=3, chunk_steps=3), toy_data()
-    full_params, full_metrics = train.fit(cfg, data, str(tmp_path / "full"), seed=5, hparams=HP, progress=False)
+    full_params, full_metrics = classifier_stage.fit(cfg, data, str(tmp_path / "full"), seed=5, hparams=HP,
+                                                     progress=False)
     crashed = str(tmp_path / "crashed")
-    _, part = train.fit(cfg, data, crashed, seed=5, hparams=HP, progress=False, max_epochs_this_call=1)
-    assert len(part) == 1 and not os.path.exists(os.path.join(crashed, train.PARAMS_DIR))
+    _, part = classifier_stage.fit(cfg, data, crashed, seed=5, hparams=HP, progress=False, max_epochs_this_call=1)
+    assert len(part) == 1 and not os.path.exists(os.path.join(crashed, contracts.CLASSIFIER_PARAMS_DIR))
     messages = []
-    resumed_params, resumed_metrics = train.fit(cfg, data, crashed, seed=5, hparams=HP, progress=False,
-                                                log=messages.append)
+    resumed_params, resumed_metrics = classifier_stage.fit(cfg, data, crashed, seed=5, hparams=HP, progress=False,
+                                                           log=messages.append)
     assert any("resumed from epoch 1 of 3" in m for m in messages), messages  # the log says so
     chex.assert_trees_all_equal(full_params, resumed_params)
     assert [m["loss"] for m in resumed_metrics] == [m["loss"] for m in full_metrics]
-    with open(os.path.join(crashed, train.METRICS_FILE)) as handle:
+    with open(os.path.join(crashed, contracts.CLASSIFIER_METRICS_FILE)) as handle:
         assert [e["epoch"] for e in json.load(handle)["epochs"]] == [1, 2, 3]
-    model, loaded = train.load_params(crashed)
+    model, loaded = contracts.load_classifier(crashed)
     assert model.config == cfg.model
     chex.assert_trees_all_equal(jax.device_get(full_params), loaded)
     with pytest.raises(ValueError, match="different setup"):
-        train.fit(dataclasses.replace(cfg, batch_size=8), data, crashed, seed=5, hparams=HP, progress=False)
+        classifier_stage.fit(dataclasses.replace(cfg, batch_size=8), data, crashed, seed=5, hparams=HP, progress=False)
 
 
 def test_bad_data_raises():

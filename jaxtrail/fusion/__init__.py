@@ -1,4 +1,4 @@
-"""Fusion heads (docs/METHOD.md, the fusion heads) and the orchestration ``jaxtrail fuse`` runs.
+"""Fusion heads (docs/METHOD.md, the fusion heads): one interface, fitted over seeds in one call.
 
 Heads share one interface, :class:`jaxtrail.fusion.head.Head` (pure ``init``,
 ``fit``, ``fit_with_info``, ``predict``, ``predict_proba``, ``predict_labels``,
@@ -18,10 +18,8 @@ two robots' probabilities (6 values joined), "feature" = their feature vectors.
 
 from __future__ import annotations
 
-import dataclasses
-import logging
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import NamedTuple
 
 import jax
@@ -32,7 +30,6 @@ from jaxtrail.fusion import dnn, softmax, svm
 from jaxtrail.fusion._common import check_inputs, first_argmax, join_views
 from jaxtrail.fusion.head import Convergence, Head
 
-_log = logging.getLogger(__name__)
 
 #: Head name -> factory ``head(**static) -> Head``.
 HEADS = {"svm": svm.head, "softmax": softmax.head, "dnn": dnn.head}
@@ -61,43 +58,6 @@ INPUT_KEYS = {
     "decision": ("ground_probs", "aerial_probs"),
     "feature": ("ground_features", "aerial_features"),
 }
-
-
-@dataclasses.dataclass(frozen=True)
-class ComboResult:
-    """Test-split output of one (head, input) pair over all seeds.
-
-    Attributes:
-      name: ``"<head>_<input>"``, e.g. ``"svm_decision"``.
-      head: head name.
-      input: input kind.
-      scores: ``float32 [S, N, 3]`` scores of each seed.
-      pred: ``int32 [S, N]`` first argmax of ``scores``.
-      fit_seconds: wall seconds of the one compiled fit call that fitted all seeds
-        (compilation excluded).
-      compile_seconds: seconds spent compiling that call.
-      shared_fit: True when the head ignores the key and one fit serves every seed.
-      convergence: ``{"steps", "residual", "converged"}`` lists, one entry per seed
-        (:class:`~jaxtrail.fusion.head.Convergence`).
-      train_accuracy: each seed's accuracy on the split it was fitted on (in sample: did
-        the head learn at all; the out-of-fold predictions estimate its accuracy).
-      input_values: values per sample the head was fitted on (the views' widths summed:
-        6 for decisions, 8,192 for two AlexNet FC7 features).
-      params: the first seed's fitted parameters (what the closed loop drives with).
-    """
-
-    name: str
-    head: str
-    input: str
-    scores: np.ndarray
-    pred: np.ndarray
-    fit_seconds: float
-    compile_seconds: float
-    shared_fit: bool
-    convergence: dict = dataclasses.field(default_factory=dict)
-    train_accuracy: tuple = ()
-    input_values: int = 0
-    params: object = None
 
 
 class FitPrediction(NamedTuple):
@@ -214,72 +174,6 @@ def fit_predict(
     return FitPrediction(scores, fit_seconds, compile_seconds, shared, convergence, train_accuracy, first)
 
 
-def fit_predict_all(
-    key,
-    train: Mapping[str, np.ndarray],
-    test: Mapping[str, np.ndarray],
-    *,
-    heads: Sequence[str | Head] = ("svm", "softmax", "dnn"),
-    input_kinds: Sequence[str] = ("decision", "feature"),
-    num_seeds: int = 5,
-    hparams: Mapping[str, object] | None = None,
-    dnn_config: dnn.DNNConfig = dnn.DNNConfig(),
-    clock=time.perf_counter,
-    log=None,
-) -> list[ComboResult]:
-    """Every (head, input kind) pair: fit on ``train`` for all seeds, score ``test``.
-
-    Args:
-      key: root PRNG key (each pair uses the same seed keys).
-      train: features split the heads train on (``label`` and the input arrays).
-      test: features split to predict.
-      heads: heads, or head names (a name's head gets ``dnn_config`` for the DNN).
-      input_kinds: ``"decision"`` and/or ``"feature"``.
-      num_seeds: seeds per pair.
-      hparams: optional ``{head name: hparams}`` overrides.
-      dnn_config: static DNN choices.
-      clock: timer.
-      log: optional ``str -> None`` progress callback.
-
-    Returns:
-      One :class:`ComboResult` per pair, heads outer, input kinds inner.
-
-    Raises:
-      ValueError: unknown head or kind, missing arrays, bad values.
-    """
-    hparams = dict(hparams or {})
-    names = [h.name if isinstance(h, Head) else h for h in heads]
-    unknown = [h for h in names if h not in HEADS] + [h for h in hparams if h not in HEADS]
-    if unknown:
-        raise ValueError(f"unknown head(s) {unknown}; choose from {sorted(HEADS)}")
-    if "label" not in train:
-        raise ValueError("train split: missing array 'label'")
-    results = []
-    for head_name, head in zip(names, heads):
-        head = _head(head, {"dnn": {"config": dnn_config}})
-        for kind in input_kinds:
-            name = f"{head_name}_{kind}"
-            train_inputs = select_inputs(train, kind, "train split")
-            test_inputs = select_inputs(test, kind, "test split")
-            fitted = fit_predict(key, head, train_inputs, train["label"], test_inputs,
-                                 num_seeds=num_seeds, hparams=hparams.get(head_name), clock=clock)
-            scores, fit_s, compile_s, shared, convergence = fitted[:5]
-            pred = np.asarray(first_argmax(jnp.asarray(scores)), np.int32)
-            if log is not None:
-                log(f"{name}: fit {fit_s:.2f} s for {num_seeds} seed(s) (compile {compile_s:.1f} s), "
-                    f"training accuracy {np.mean(fitted.train_accuracy):.4f}")
-            stuck = np.flatnonzero(~convergence.converged)
-            if stuck.size:
-                _log.warning(f"{name}: seed(s) {stuck.tolist()} did not converge (their solver stopped at its cap: "
-                             f"steps {convergence.steps[stuck].tolist()}, residual "
-                             f"{[float(f'{r:.3g}') for r in convergence.residual[stuck]]})")
-            results.append(ComboResult(name, head_name, kind, scores, pred, fit_s, compile_s, shared,
-                                       {k: v.tolist() for k, v in convergence._asdict().items()},
-                                       tuple(float(a) for a in fitted.train_accuracy),
-                                       int(sum(np.shape(v)[1] for v in train_inputs)), fitted.params))
-    return results
-
-
 def fold_of_groups(groups, n_folds: int = 2) -> np.ndarray:
     """Fold id of each sample, whole groups (locations) per fold, alternating by id.
 
@@ -375,10 +269,8 @@ __all__ = [
     "HEADS",
     "Head",
     "INPUT_KEYS",
-    "ComboResult",
     "dnn",
     "fit_predict",
-    "fit_predict_all",
     "fold_of_groups",
     "join_views",
     "make",

@@ -7,7 +7,7 @@ each ``Float[Array, "n d_v"]`` with the same ``n``, and ``labels``
 Shape checks always run (shapes are static, so they also run under ``jit`` and
 ``vmap``). Value checks (finite inputs, labels in 0..2) need concrete arrays;
 under a transformation they are skipped, so call :func:`check_inputs` on the
-concrete arrays before vmapping a grid (``fit_predict_all`` does).
+concrete arrays before vmapping a grid (``jaxtrail.stages.fuse.fit_predict_all`` does).
 """
 
 from __future__ import annotations

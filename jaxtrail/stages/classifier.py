@@ -1,20 +1,141 @@
 """The classifier stage: one robot's CNN trained on a dataset's ``train`` split.
 
 Run by ``jaxtrail train`` (:mod:`jaxtrail.cli.train`) and ``jaxtrail reproduce``. Reads the
-dataset (docs/DATA.md), writes the run folder of :func:`jaxtrail.train.fit` (``run.json``,
-``checkpoints/``, ``metrics.json``, ``params/``: docs/CONTRACTS.md), resuming from its last
-checkpoint.
+dataset (docs/DATA.md), writes the classifier run folder (``run.json``, ``checkpoints/``,
+``metrics.json``, ``params/``: docs/CONTRACTS.md; read back by
+:func:`jaxtrail.contracts.load_classifier`), resuming from its last checkpoint. :func:`fit` is
+the resumable loop around the pure trainer of :mod:`jaxtrail.train`.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import time
 
-from jaxtrail import train
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxtrail import checkpoint, contracts, io, train
 from jaxtrail.configs import ClassifierConfig
+from jaxtrail.specs import TrainConfig
 
 _log = logging.getLogger(__name__)
+
+
+def fit(cfg: TrainConfig, data: dict, out_dir: str | os.PathLike, *, seed: int = 0,
+        hparams: train.HParams | None = None,
+        view: str = "", max_epochs_this_call: int | None = None, progress: bool = True, log=None):
+    """Trains with per-epoch orbax checkpoints, resuming from the latest one.
+
+    Writes into ``out_dir``: ``run.json`` (model and training config, seed, view),
+    ``checkpoints/<epoch>``, ``metrics.json`` (one entry per epoch), and when all
+    epochs are done ``params/`` (the final parameters).
+
+    Args:
+      cfg: static configuration.
+      data: ``{"image": uint8 [N,H,W,3], "label": int [N]}`` (:func:`jaxtrail.train.view_data`).
+      out_dir: the run folder (created; an existing run must have the same config).
+      seed: root seed of the run.
+      hparams: defaults to :func:`jaxtrail.train.default_hparams`.
+      view: recorded in ``run.json`` ("ground" or "aerial").
+      max_epochs_this_call: stop after this many new epochs (a planned interruption).
+      progress: show a tqdm bar per epoch.
+      log: ``str -> None`` for "resumed from epoch k" (default: this module's logger).
+
+    Returns:
+      ``(params, metrics)`` where ``metrics`` is the list of per-epoch dicts.
+    """
+    hparams = train.default_hparams() if hparams is None else hparams
+    num_examples = train.check_data(data)
+    trainer = train.make_trainer(cfg, num_examples)
+    run = {
+        "view": view,
+        "seed": int(seed),
+        "model": cfg.model.to_dict(),
+        "train": cfg.to_dict(),
+        "hparams": {k: float(v) for k, v in hparams._asdict().items()},
+        "num_examples": num_examples,
+        "steps_per_epoch": trainer.steps_per_epoch,
+    }
+    os.makedirs(out_dir, exist_ok=True)
+    run_path = os.path.join(out_dir, contracts.CLASSIFIER_RUN_FILE)
+    if os.path.exists(run_path):
+        previous = contracts.read_classifier_run(out_dir)
+        if previous != run:
+            changed = sorted(k for k in run if previous.get(k) != run[k])
+            raise ValueError(f"{out_dir} holds a run with a different setup ({', '.join(changed)}); use a new --out")
+    else:
+        io.write_json(run_path, run)
+
+    device_data = {"image": jnp.asarray(data["image"]), "label": jnp.asarray(data["label"], jnp.int32)}
+    init, run_chunk = train.jitted_trainer(cfg, num_examples)
+    state = init(jax.random.key(seed), hparams)
+    metrics: list[dict] = []
+    done = 0
+    with checkpoint.CheckpointDir(os.path.join(out_dir, contracts.CLASSIFIER_CHECKPOINT_DIR)) as ckpt:
+        latest = ckpt.latest_step()
+        if latest is not None:
+            state = ckpt.restore(latest, jax.device_get(state))
+            done = latest
+            (log or _log.info)(f"[train_{view or 'run'}] resumed from epoch {done} of {cfg.epochs} ({out_dir})")
+            metrics_path = os.path.join(out_dir, contracts.CLASSIFIER_METRICS_FILE)
+            if os.path.exists(metrics_path):
+                metrics = io.read_json(metrics_path, "classifier metrics")["epochs"][:done]
+        chunks = trainer.steps_per_epoch // trainer.chunk_steps
+        images_per_chunk = trainer.chunk_steps * cfg.batch_size
+        stop = cfg.epochs if max_epochs_this_call is None else min(cfg.epochs, done + max_epochs_this_call)
+        for epoch in range(done, stop):
+            bar = _progress(chunks, f"{view or 'train'} epoch {epoch + 1}/{cfg.epochs}", progress)
+            losses, corrects, seconds = [], [], 0.0
+            for _ in range(chunks):
+                start = time.perf_counter()
+                state, chunk_metrics = run_chunk(state, device_data, hparams)
+                chunk_metrics = jax.device_get(chunk_metrics)
+                seconds += time.perf_counter() - start
+                losses.append(chunk_metrics["loss"])
+                corrects.append(chunk_metrics["correct"])
+                done_images = len(losses) * images_per_chunk
+                bar.set_postfix(loss=f"{np.mean(np.concatenate(losses)):.3f}",
+                                acc=f"{np.sum(np.concatenate(corrects)) / done_images:.3f}",
+                                img_s=f"{done_images / seconds:.0f}")
+                bar.update(1)
+            bar.close()
+            entry = {
+                "epoch": epoch + 1,
+                "loss": float(np.mean(np.concatenate(losses))),
+                "accuracy": float(np.sum(np.concatenate(corrects)) / (chunks * images_per_chunk)),
+                "learning_rate": float(train.learning_rate(epoch, hparams)),
+                "seconds": seconds,
+                "images_per_second": chunks * images_per_chunk / seconds,
+            }
+            metrics.append(entry)
+            ckpt.save(epoch + 1, jax.device_get(state))
+            io.write_json(os.path.join(out_dir, contracts.CLASSIFIER_METRICS_FILE), {"epochs": metrics})
+        finished = stop == cfg.epochs
+    if finished:
+        checkpoint.save_pytree(os.path.join(out_dir, contracts.CLASSIFIER_PARAMS_DIR), jax.device_get(state.params))
+    return state.params, metrics
+
+
+class _NoBar:
+    def set_postfix(self, **_):
+        pass
+
+    def update(self, _):
+        pass
+
+    def close(self):
+        pass
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    if not enabled:
+        return _NoBar()
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="chunk", leave=True)
 
 
 def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, view: str,
@@ -34,7 +155,7 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, vi
       log: messages ("resumed from epoch k").
 
     Returns:
-      ``(params, metrics)`` of :func:`jaxtrail.train.fit`.
+      ``(params, metrics)`` of :func:`fit`.
     """
     if view not in train.VIEWS:
         raise ValueError(f"view: expected one of {train.VIEWS}, got {view!r}")
@@ -42,8 +163,8 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, vi
         from jaxtrail import data
 
         arrays = data.load_arrays(str(data_dir), "train")
-    return train.fit(classifier_cfg.train, train.view_data(arrays, view), str(out_dir), seed=seed,
-                     hparams=classifier_cfg.hparams(), view=view, progress=progress, log=log)
+    return fit(classifier_cfg.train, train.view_data(arrays, view), str(out_dir), seed=seed,
+               hparams=classifier_cfg.hparams(), view=view, progress=progress, log=log)
 
 
 # The train_ground and train_aerial stages of jaxtrail reproduce (jaxtrail.pipeline.STAGES).
@@ -77,4 +198,5 @@ def run(cfg, inputs: dict, out, ctx, view: str) -> None:
     train_classifier(inputs["data"], out, view, cfg.classifier, seed=cfg.seed, progress=cfg.progress,
                      arrays=train_split(ctx, inputs["data"]), log=ctx.log)
 
-__all__ = ["train_classifier"]
+
+__all__ = ["fit", "train_classifier"]

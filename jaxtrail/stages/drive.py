@@ -45,7 +45,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import bootstrap, contracts, drive, io, train
+from jaxtrail import bootstrap, contracts, drive, io
 from jaxtrail.configs import DriveConfig, FusionConfig, LatencyConfig
 from jaxtrail.drive import compare, metrics, policies
 from jaxtrail.drive.episodes import episode_keys, first_records, run_episodes
@@ -285,8 +285,8 @@ def run_drive(out_dir: str, *, features_dir: str, predictions_dir: str, latency_
 
     start = time.perf_counter()
     os.makedirs(out_dir, exist_ok=True)
-    ground_model, ground_params = train.load_params(ground_run)
-    aerial_model, aerial_params = train.load_params(aerial_run)
+    ground_model, ground_params = contracts.load_classifier(ground_run)
+    aerial_model, aerial_params = contracts.load_classifier(aerial_run)
     threshold = float(contracts.read_threshold(threshold_dir or predictions_dir)["threshold"])
     fitted = [f"{h}_{k}" for h in fusion_cfg.heads for k in fusion_cfg.inputs]
     names = list(dict.fromkeys([*(drive_cfg.combos or fitted), *drive_cfg.grid_combos]))

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import labels, models, train
+from jaxtrail import contracts, io, labels, models
 from jaxtrail.world.config import SPLITS  # the dataset's splits, each extracted where present
 META_FILE = "meta.json"
 
@@ -186,10 +186,10 @@ def extract(ground_run: str, aerial_run: str, sources: dict, out_dir: str, *, ba
     runs = {"ground": ground_run, "aerial": aerial_run}
     loaded = {}
     for view, run_dir in runs.items():
-        recorded = train.read_run(run_dir).get("view")
+        recorded = contracts.read_classifier_run(run_dir).get("view")
         if recorded and recorded != view:
             raise ValueError(f"--{view} {run_dir!r} holds a classifier trained on the {recorded!r} view")
-        loaded[view] = train.load_params(run_dir)
+        loaded[view] = contracts.load_classifier(run_dir)
     if not sources:
         raise ValueError("no splits to extract")
     os.makedirs(out_dir, exist_ok=True)
@@ -212,7 +212,7 @@ def extract(ground_run: str, aerial_run: str, sources: dict, out_dir: str, *, ba
         "splits": list(sources),
         "accuracies": accuracies,
     }
-    train.write_json(os.path.join(out_dir, META_FILE), meta)
+    io.write_json(os.path.join(out_dir, META_FILE), meta)
     return meta
 
 

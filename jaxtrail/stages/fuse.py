@@ -6,7 +6,8 @@ split (falls back to ``train`` when absent, and says so: :func:`jaxtrail.contrac
 predicts ``test`` and writes, atomically, ``PRED_DIR/test.npz``, ``PRED_DIR/manifest.json``,
 ``PRED_DIR/heads.npz`` (each head's first seed, for the latency stage and the closed loop),
 and from the split the heads train on ``PRED_DIR/fusion.npz`` (each head's out-of-fold
-predictions, for Theorem 1's prediction). The work is :func:`jaxtrail.fusion.fit_predict_all`.
+predictions, for Theorem 1's prediction). The work is :func:`fit_predict_all`, every (head, input)
+pair through :func:`jaxtrail.fusion.fit_predict` (all seeds in one compiled call).
 The gate threshold is not chosen here but by the threshold stage
 (:mod:`jaxtrail.stages.threshold`), so the heads never refit for an analysis option.
 """
@@ -17,18 +18,123 @@ import dataclasses
 import logging
 import os
 import time
+from collections.abc import Mapping, Sequence
 
 import jax
 import numpy as np
 
 from jaxtrail import contracts, fusion, io, labels
-from jaxtrail.fusion import calibrate
+from jaxtrail.fusion import calibrate, dnn
+from jaxtrail.fusion._common import first_argmax
 from jaxtrail.configs import FusionConfig
 
 _log = logging.getLogger(__name__)
 
 # Copied from the features' test split into PRED_DIR/test.npz.
 COPIED_KEYS = ("label", "location", "limited_view", "ground_probs", "aerial_probs", "ground_confidence", "index")
+
+
+@dataclasses.dataclass(frozen=True)
+class ComboResult:
+    """Test-split output of one (head, input) pair over all seeds.
+
+    Attributes:
+      name: ``"<head>_<input>"``, e.g. ``"svm_decision"``.
+      head: head name.
+      input: input kind.
+      scores: ``float32 [S, N, 3]`` scores of each seed.
+      pred: ``int32 [S, N]`` first argmax of ``scores``.
+      fit_seconds: wall seconds of the one compiled fit call that fitted all seeds
+        (compilation excluded).
+      compile_seconds: seconds spent compiling that call.
+      shared_fit: True when the head ignores the key and one fit serves every seed.
+      convergence: ``{"steps", "residual", "converged"}`` lists, one entry per seed
+        (:class:`~jaxtrail.fusion.head.Convergence`).
+      train_accuracy: each seed's accuracy on the split it was fitted on (in sample: did
+        the head learn at all; the out-of-fold predictions estimate its accuracy).
+      input_values: values per sample the head was fitted on (the views' widths summed:
+        6 for decisions, 8,192 for two AlexNet FC7 features).
+      params: the first seed's fitted parameters (what the closed loop drives with).
+    """
+
+    name: str
+    head: str
+    input: str
+    scores: np.ndarray
+    pred: np.ndarray
+    fit_seconds: float
+    compile_seconds: float
+    shared_fit: bool
+    convergence: dict = dataclasses.field(default_factory=dict)
+    train_accuracy: tuple = ()
+    input_values: int = 0
+    params: object = None
+
+
+def fit_predict_all(
+    key,
+    train: Mapping[str, np.ndarray],
+    test: Mapping[str, np.ndarray],
+    *,
+    heads: Sequence[str | fusion.Head] = ("svm", "softmax", "dnn"),
+    input_kinds: Sequence[str] = ("decision", "feature"),
+    num_seeds: int = 5,
+    hparams: Mapping[str, object] | None = None,
+    dnn_config: dnn.DNNConfig = dnn.DNNConfig(),
+    clock=time.perf_counter,
+    log=None,
+) -> list[ComboResult]:
+    """Every (head, input kind) pair: fit on ``train`` for all seeds, score ``test``.
+
+    Args:
+      key: root PRNG key (each pair uses the same seed keys).
+      train: features split the heads train on (``label`` and the input arrays).
+      test: features split to predict.
+      heads: heads, or head names (a name's head gets ``dnn_config`` for the DNN).
+      input_kinds: ``"decision"`` and/or ``"feature"``.
+      num_seeds: seeds per pair.
+      hparams: optional ``{head name: hparams}`` overrides.
+      dnn_config: static DNN choices.
+      clock: timer.
+      log: optional ``str -> None`` progress callback.
+
+    Returns:
+      One :class:`ComboResult` per pair, heads outer, input kinds inner.
+
+    Raises:
+      ValueError: unknown head or kind, missing arrays, bad values.
+    """
+    hparams = dict(hparams or {})
+    names = [h.name if isinstance(h, fusion.Head) else h for h in heads]
+    unknown = [h for h in names if h not in fusion.HEADS] + [h for h in hparams if h not in fusion.HEADS]
+    if unknown:
+        raise ValueError(f"unknown head(s) {unknown}; choose from {sorted(fusion.HEADS)}")
+    if "label" not in train:
+        raise ValueError("train split: missing array 'label'")
+    results = []
+    for head_name, head in zip(names, heads):
+        head = fusion._head(head, {"dnn": {"config": dnn_config}})
+        for kind in input_kinds:
+            name = f"{head_name}_{kind}"
+            train_inputs = fusion.select_inputs(train, kind, "train split")
+            test_inputs = fusion.select_inputs(test, kind, "test split")
+            fitted = fusion.fit_predict(key, head, train_inputs, train["label"], test_inputs,
+                                 num_seeds=num_seeds, hparams=hparams.get(head_name), clock=clock)
+            scores, fit_s, compile_s, shared, convergence = fitted[:5]
+            pred = np.asarray(first_argmax(scores), np.int32)
+            if log is not None:
+                log(f"{name}: fit {fit_s:.2f} s for {num_seeds} seed(s) (compile {compile_s:.1f} s), "
+                    f"training accuracy {np.mean(fitted.train_accuracy):.4f}")
+            stuck = np.flatnonzero(~convergence.converged)
+            if stuck.size:
+                _log.warning(f"{name}: seed(s) {stuck.tolist()} did not converge (their solver stopped at its cap: "
+                             f"steps {convergence.steps[stuck].tolist()}, residual "
+                             f"{[float(f'{r:.3g}') for r in convergence.residual[stuck]]})")
+            results.append(ComboResult(name, head_name, kind, scores, pred, fit_s, compile_s, shared,
+                                       {k: v.tolist() for k, v in convergence._asdict().items()},
+                                       tuple(float(a) for a in fitted.train_accuracy),
+                                       int(sum(np.shape(v)[1] for v in train_inputs)), fitted.params))
+    return results
 
 
 def check_trainable(split: dict, where: str) -> None:
@@ -167,7 +273,7 @@ def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = Fu
     test = contracts.read_features(features_dir, "test")
     heads = [fusion_cfg.section(name).head() for name in fusion_cfg.heads]
     hparams = {name: fusion_cfg.section(name).hparams() for name in fusion_cfg.heads}
-    results = fusion.fit_predict_all(
+    results = fit_predict_all(
         jax.random.key(seed), train, test, heads=heads, input_kinds=fusion_cfg.inputs,
         num_seeds=fusion_cfg.seeds, hparams=hparams, log=lambda m: log(f"fuse: {m}"),
     )
@@ -200,7 +306,9 @@ def run(cfg, inputs: dict, out, ctx) -> None:
 
 __all__ = [
     "COPIED_KEYS",
+    "ComboResult",
     "check_trainable",
+    "fit_predict_all",
     "fuse_features",
     "out_of_fold_folds",
     "write_fusion_split",

@@ -101,11 +101,11 @@ def run_latency(out_dir, *, features_dir, predictions_dir, threshold_dir, data_d
     """
     import jax
 
-    from jaxtrail import contracts, data, latency, train
+    from jaxtrail import contracts, data, latency
 
     out_dir = Path(out_dir)
-    ground_model, ground_params = train.load_params(str(ground_run))
-    aerial_model, aerial_params = train.load_params(str(aerial_run))
+    ground_model, ground_params = contracts.load_classifier(str(ground_run))
+    aerial_model, aerial_params = contracts.load_classifier(str(aerial_run))
     split, fit_split = contracts.read_fit_split(features_dir)
     fitted = [c["name"] for c in contracts.read_manifest(predictions_dir)["combos"]]
     missing = [f"{head}_{kind}" for kind, head in LATENCY_HEADS.items() if f"{head}_{kind}" not in fitted]

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import configs, contracts, fusion, gate, io, models, train, world
+from jaxtrail import configs, contracts, fusion, gate, io, models, world
 
 _log = logging.getLogger(__name__)
 
@@ -35,7 +35,7 @@ def run_robustness(run: str, out_dir: str, *, knobs: dict, pairs: int = 400, see
     labels = np.asarray(rendered["label"]).reshape(-1)
     probs = {}
     for view in ("ground", "aerial"):
-        model, params = train.load_params(contracts.stage_folder(run, f"train_{view}"))
+        model, params = contracts.load_classifier(contracts.stage_folder(run, f"train_{view}"))
         images = jnp.asarray(rendered[view]).reshape((-1,) + rendered[view].shape[2:])
         classify = jax.jit(lambda p, x, m=model: m.apply(p, models.prepare_images(x, m.image_size))[1]["probs"])
         probs[view] = np.asarray(classify(params, images))

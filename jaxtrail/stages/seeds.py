@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import io, labels, train
+from jaxtrail import contracts, io, labels, train
 from jaxtrail.configs import ClassifierConfig
 from jaxtrail.stages.classifier import train_classifier
 from jaxtrail.stages.extract import _accuracies, _read_batch, make_predict
@@ -134,7 +134,7 @@ def run_seeds(out_dir, *, data_dir, ground_run, aerial_run, classifier_cfg: Clas
     test = data.load(str(data_dir), "test")
     per_seed = []
     for k, folders in runs.items():
-        stats = test_accuracies(test, train.load_params(folders["ground"]), train.load_params(folders["aerial"]),
+        stats = test_accuracies(test, contracts.load_classifier(folders["ground"]), contracts.load_classifier(folders["aerial"]),
                                 where=f"{data_dir} test")
         per_seed.append({"seed": seed + k, **stats})
         log(f"seeds: seed {seed + k}: ground {stats['ground_accuracy']:.4f}, aerial {stats['aerial_accuracy']:.4f} "

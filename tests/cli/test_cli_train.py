@@ -5,7 +5,7 @@ import json
 import pytest
 
 from helpers import image_pairs, install_fake_data, tiny_train_config
-from jaxtrail import cli, configs, train
+from jaxtrail import cli, configs, contracts
 
 
 @pytest.mark.slow
@@ -17,9 +17,9 @@ def test_cli_train(monkeypatch, tmp_path):
     argv = ["train", "--view", "ground", "--data-dir", "DD", "--out", str(out), "--seed", "1",
             "--compile-cache", "", "--no-progress"]
     assert cli.main(argv) == 0
-    with open(out / train.METRICS_FILE) as handle:
+    with open(out / contracts.CLASSIFIER_METRICS_FILE) as handle:
         assert len(json.load(handle)["epochs"]) == 1
-    assert train.read_run(str(out))["view"] == "ground"
+    assert contracts.read_classifier_run(str(out))["view"] == "ground"
     with pytest.raises(SystemExit) as stop:  # tyro names the field and exits 2
         cli.main(["train", "--view", "aerial", "--data-dir", "DD", "--out", str(tmp_path / "x"),
                   "--learning-rate", "-1", "--compile-cache", ""])

@@ -96,13 +96,13 @@ def test_data_is_224_pixels_and_every_split_has_every_class(run):
 @pytest.mark.parametrize("view", train.VIEWS)
 def test_each_classifier_is_the_papers_alexnet(run, view):
     folder = run["stages"][f"train_{view}"]
-    recorded = train.read_run(str(folder))
+    recorded = contracts.read_classifier_run(str(folder))
     assert recorded["view"] == view and recorded["model"]["name"] == "alexnet"
     assert recorded["model"]["image_size"] == [SIDE, SIDE]
     assert recorded["train"]["batch_size"] == run["cfg"].classifier.train.batch_size
-    epochs = io.read_json(folder / train.METRICS_FILE)["epochs"]
+    epochs = io.read_json(folder / contracts.CLASSIFIER_METRICS_FILE)["epochs"]
     assert len(epochs) == 1 and np.isfinite(epochs[0]["loss"])
-    model, params = train.load_params(str(folder))
+    model, params = contracts.load_classifier(str(folder))
     assert model.image_size == (SIDE, SIDE) and model.feature_dim == FEATURES
     assert models.count_params(params) == ALEXNET_PARAMS
 

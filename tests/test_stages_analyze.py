@@ -1,10 +1,12 @@
-"""The analysis of a fusion stage's predictions (jaxtrail.analysis; the jaxtrail analyze command: tests/cli)."""
+"""The analyze stage: a fusion stage's predictions to the surface and theorem files (jaxtrail.stages.analyze,
+on the kernels of jaxtrail.analysis; the jaxtrail analyze command: tests/cli)."""
 
 
 import numpy as np
 import pytest
 
 from jaxtrail import analysis
+from jaxtrail.stages import analyze as analyze_stage
 from helpers import write_predictions
 
 
@@ -21,7 +23,7 @@ def test_analysis_names_the_bad_key(tmp_path, key, value, message):
     bad[key] = np.array(arrays[key], copy=True)
     bad[key].reshape(-1)[0] = value
     with pytest.raises(ValueError, match=message):
-        analysis.analyze_predictions(bad, None)
+        analyze_stage.analyze_predictions(bad, None)
 
 
 def _gate_case():
@@ -53,7 +55,7 @@ MANIFEST = {"combos": [{"name": "svm_decision", "head": "svm", "input": "decisio
 def test_theorem1_condition_rows_where_the_gate_keeps_wrong_decisions():
     arrays = _gate_case()
     grid = np.round(np.linspace(0.0, 1.0, 21), 6)
-    result = analysis.analyze_predictions(arrays, MANIFEST, thresholds=grid,
+    result = analyze_stage.analyze_predictions(arrays, MANIFEST, thresholds=grid,
                                           threshold_choice={"threshold": 0.95, "split": "fusion"})
     condition = result["theorems"]["theorem1_condition"]
     assert condition["thresholds"] == {"chosen": 0.95, "extra": [0.75, 0.85], "requested": [0.75, 0.85], "one": 1.0}
@@ -88,7 +90,7 @@ def test_theorem1_condition_rows_where_the_gate_keeps_wrong_decisions():
 def test_theorem1_condition_takes_the_nearest_grid_value_once():
     arrays = _gate_case()
     grid = np.round(np.linspace(0.0, 1.0, 21), 6)
-    rows = analysis.analyze_predictions(arrays, MANIFEST, thresholds=grid,
+    rows = analyze_stage.analyze_predictions(arrays, MANIFEST, thresholds=grid,
                                         threshold_choice={"threshold": 0.75, "split": "fusion"})["theorems"]["theorem1"]
     # 0.76 is nearest 0.75, the chosen threshold (not repeated); 0.99 is nearest 1 (not repeated).
     condition = analysis.theorem1_condition(rows, 0.75, (0.76, 0.86, 0.99))
@@ -103,20 +105,19 @@ def test_prediction_rows_give_the_heads_accuracy_three_ways():
     fusion_arrays = dict(arrays)
     fusion_arrays["oof__svm_decision"] = np.where(np.arange(100) < 90, arrays["label"], (arrays["label"] + 1) % 3)
     fusion_arrays["oof__dnn_feature"] = arrays["pred__dnn_feature"][0]
-    result = analysis.analyze_predictions(arrays, MANIFEST, fusion_arrays=fusion_arrays,
+    result = analyze_stage.analyze_predictions(arrays, MANIFEST, fusion_arrays=fusion_arrays,
                                           threshold_choice={"threshold": 0.95, "split": "fusion"})
     rows = {r["combo"]: r for r in result["theorems"]["theorem1_prediction"] if r["subset"] == "basic"}
     assert rows["svm_decision"]["F"] == pytest.approx(0.9) and rows["svm_decision"]["F_test"] == pytest.approx(1.0)
     assert rows["svm_decision"]["train_accuracy"] == pytest.approx(0.97)
     assert rows["dnn_feature"]["train_accuracy"] == pytest.approx(0.85)  # mean over seeds
     assert rows["dnn_feature"]["F_test"] == pytest.approx(0.2) and rows["dnn_feature"]["n_folds"] == 5
-    assert analysis.analyze_predictions(arrays, None, fusion_arrays=fusion_arrays)["theorems"][
+    assert analyze_stage.analyze_predictions(arrays, None, fusion_arrays=fusion_arrays)["theorems"][
         "theorem1_prediction"][0]["train_accuracy"] is None
 
 
 def test_analyze_dir_uses_the_analysis_section_given_or_the_defaults(tmp_path):
     from jaxtrail import configs
-    from jaxtrail.stages import analyze as analyze_stage
 
     write_predictions(tmp_path / "pred")
     cfg = configs.AnalysisConfig(theorem1_thresholds=(0.7,), eq7_min_count=3)
