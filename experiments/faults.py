@@ -405,9 +405,10 @@ class Attempt:
 
 
 def run_attempt(command, log_path: Path, *, target: str | None = None, delay: float = 0.0,
-                timeout: float = 3600.0, echo: bool = False) -> Attempt:
+                kill_at: float | None = None, timeout: float = 3600.0, echo: bool = False) -> Attempt:
     """Runs ``command`` in a new process group; with ``target``, SIGKILLs the group
-    ``delay`` seconds after the ``[target] running`` line (never, when the run ends first)."""
+    ``delay`` seconds after the ``[target] running`` line, with ``kill_at``, that many
+    seconds after its start (never, when the run ends first)."""
     attempt = Attempt(target=target)
     started = threading.Event()
     with open(log_path, "ab") as log:
@@ -448,6 +449,12 @@ def run_attempt(command, log_path: Path, *, target: str | None = None, delay: fl
                     if proc.poll() is None:
                         _kill(proc)
                         attempt.killed_at = time.monotonic() - begin
+            elif kill_at is not None:
+                while proc.poll() is None and time.monotonic() < begin + kill_at:
+                    time.sleep(min(0.01, max(0.0, begin + kill_at - time.monotonic())))
+                if proc.poll() is None:
+                    _kill(proc)
+                    attempt.killed_at = time.monotonic() - begin
             proc.wait(timeout=max(1.0, timeout - (time.monotonic() - begin)))
         except subprocess.TimeoutExpired:
             _kill(proc)
@@ -460,7 +467,7 @@ def run_attempt(command, log_path: Path, *, target: str | None = None, delay: fl
         reader.join(timeout=10)
         attempt.rc = proc.returncode
         log.write(f"\n# exit {proc.returncode}{' (killed by faults.py)' if attempt.killed_at else ''}\n".encode())
-    if attempt.killed_at is not None:
+    if attempt.killed_at is not None and target is not None:
         attempt.landed, attempt.into = landed(attempt.events, attempt.killed_at)
     return attempt
 
@@ -583,6 +590,176 @@ def table(trials: list[Trial]) -> str:
 
 
 # --------------------------------------------------------------------------------------
+# sweep and drive: each writes its --out as a unit (jaxtrail.io.output_unit)
+
+#: The folder each command writes (its ``OUTPUT_FILES``: jaxtrail/stages/sweep.py and
+#: jaxtrail/stages/drive.py), and the default arguments the benchmark gives it.
+UNIT_COMMANDS = {
+    "sweep": ["--head", "svm", "--input", "decision", "--grid", "C=1,10,100", "gamma=0.05,0.5", "--seeds", "2"],
+    "drive": ["--drive.episodes", "1"],
+}
+#: Key paths left out of the unit outputs' JSON (measured seconds only) and the timed
+#: phrases of SWEEP.md (``... in one compiled call of 1.23 s (compile 4.5 s)``).
+TIMING_KEYS.update({"summary.json": ["seconds", "compile_seconds"], "drive.json": ["*seconds"]})
+_TIMED_TEXT = re.compile(rb"\d+(?:\.\d+)? s\b")
+
+
+def unit_command(command: str, run: Path, out: Path, extra: list[str]) -> list[str]:
+    return [sys.executable, "-m", "jaxtrail", command, "--run", str(run), "--out", str(out), *extra]
+
+
+def compare_unit(reference: Path, trial: Path) -> str | None:
+    """First difference of two output folders of one command (``None``: identical): the same
+    files, JSON without its timings, ``.npz`` arrays bitwise, SWEEP.md without its timed
+    phrases, anything else bytewise."""
+    if not trial.is_dir():
+        return "absent"
+    ref_files, trial_files = _files(reference), _files(trial)
+    if ref_files != trial_files:
+        extra = sorted(set(ref_files) ^ set(trial_files))
+        return f"files differ ({', '.join(extra[:3])})"
+    for relative in ref_files:
+        if relative.endswith(".md"):
+            a, b = (_TIMED_TEXT.sub(b"<t> s", (root / relative).read_bytes()) for root in (reference, trial))
+            found = None if a == b else "text differs (timings aside)"
+        else:
+            found = compare_file(reference / relative, trial / relative, relative)
+        if found:
+            return f"{relative}: {found}"
+    return None
+
+
+def leftovers(folder: Path) -> list[str]:
+    """Hidden scratch or moved-aside folders of ``folder``'s output unit beside it."""
+    return sorted(p.name for p in folder.parent.glob(f".{folder.name}-*"))
+
+
+@dataclasses.dataclass
+class UnitTrial:
+    number: int
+    seeded: bool  # the folder held a previous (different) output when the command started
+    kill: Attempt
+    state: str  # after the kill: "new" (identical to the reference), "previous", "absent" or "mixed"
+    difference: str | None  # the first difference from the reference, for "mixed"
+    left: list  # hidden scratch beside the folder after the kill
+    rerun: Attempt
+    rerun_difference: str | None  # None: the rerun's output is identical to the reference
+    rerun_left: list
+
+    @property
+    def ok(self) -> bool:
+        return self.state != "mixed" and self.rerun.rc == 0 and self.rerun_difference is None and not self.rerun_left
+
+
+def unit_state(folder: Path, reference: Path, previous: Path | None) -> tuple[str, str | None]:
+    """What a killed command left in ``folder``: its complete new output, the previous one
+    intact, nothing (a fresh folder) or a mix (with the first difference from the reference)."""
+    if not folder.exists():
+        aside = [p / "previous" for p in folder.parent.glob(f".{folder.name}-old-*") if (p / "previous").is_dir()]
+        if previous is not None and any(compare_unit(previous, p) is None for p in aside):
+            return "previous (moved aside)", None  # killed between the two renames: the next run moves it back
+        return "absent", None
+    difference = compare_unit(reference, folder)
+    if difference is None:
+        return "new", None
+    if previous is not None and compare_unit(previous, folder) is None:
+        return "previous", None
+    return "mixed", difference
+
+
+def unit_table(trials: list[UnitTrial], span: float) -> str:
+    rows = [("trial", "folder before", "kill at", "exit", "after the kill", "scratch left", "rerun", "first difference")]
+    for t in trials:
+        at = f"{t.kill.killed_at:.1f}s ({t.kill.killed_at / span:.0%})" if t.kill.killed_at is not None else "ended first"
+        rerun = "identical" if t.rerun.rc == 0 and t.rerun_difference is None else \
+            f"exit {t.rerun.rc}" if t.rerun.rc else "differs"
+        if t.rerun_left:
+            rerun += f" (left {len(t.rerun_left)})"
+        rows.append((str(t.number), "previous output" if t.seeded else "none", at,
+                     "killed" if t.kill.killed_at is not None else str(t.kill.rc), t.state, str(len(t.left)), rerun,
+                     t.difference or t.rerun_difference or "-"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = [" | ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    lines.insert(1, "-+-".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _unit_benchmark(args, extra, work: Path, created: list) -> int:
+    """``--command sweep|drive``: kill the command at uniform random instants of its
+    uninterrupted span, into fresh folders and into folders holding a previous output; the
+    folder must then hold the complete new output, the previous one, or nothing; a rerun
+    must give the uninterrupted output and leave no scratch behind."""
+    command, extra = args.command, extra or UNIT_COMMANDS[args.command]
+    if args.run:
+        run = Path(args.run).resolve()
+    else:
+        run = work / "run"
+        if not (run / "results.json").is_file():
+            created.append(run)
+            print(f"faults: no --run; a quick reproduction -> {run}", flush=True)
+            attempt = run_attempt(reproduce_command(run, []), run.with_suffix(".log"), timeout=24 * 3600,
+                                  echo=args.verbose)
+            if attempt.rc != 0:
+                raise SystemExit(f"faults: the reproduction failed (exit {attempt.rc}); see {run}.log")
+    if not (run / "results.json").is_file():
+        raise SystemExit(f"faults: {run} has no results.json (not a finished reproduce folder)")
+    print(f"faults: {command} on {run}; arguments: {' '.join(extra)}")
+    outputs = {}
+    for name, more in (("reference", []), ("previous", ["--seed", str(args.previous_seed)])):
+        folder = work / f"{command}-{name}"
+        if folder.exists():
+            raise SystemExit(f"faults: {folder} exists; use a fresh --work")
+        created.append(folder)
+        begin = time.monotonic()
+        attempt = run_attempt(unit_command(command, run, folder, [*extra, *more]), folder.with_suffix(".log"),
+                              timeout=args.timeout or 24 * 3600, echo=args.verbose)
+        if attempt.rc != 0:
+            raise SystemExit(f"faults: the {name} {command} failed (exit {attempt.rc}); see {folder}.log")
+        outputs[name] = (folder, time.monotonic() - begin)
+    reference, span = outputs["reference"]
+    previous = outputs["previous"][0]
+    if compare_unit(reference, previous) is None:
+        raise SystemExit(f"faults: --seed {args.previous_seed} gave the same output as the reference: "
+                         "no previous output to tell apart")
+    print(f"faults: uninterrupted {command}: {span:.1f} s (kills land uniformly in it)", flush=True)
+    timeout = args.timeout or 3 * span + 300
+    rng = random.Random(args.seed)
+    trials = []
+    for number in range(1, args.trials + 1):
+        folder = work / f"{command}-trial-{number:02d}"
+        if folder.exists():
+            raise SystemExit(f"faults: {folder} exists; use a fresh --work")
+        created.append(folder)
+        seeded = number % 2 == 0  # every other trial starts over a previous output
+        if seeded:
+            shutil.copytree(previous, folder)
+        line, log = unit_command(command, run, folder, extra), folder.with_suffix(".log")
+        kill = run_attempt(line, log, kill_at=rng.uniform(0.0, span), timeout=timeout, echo=args.verbose)
+        state, difference = unit_state(folder, reference, previous if seeded else None)
+        left = leftovers(folder)
+        rerun = run_attempt(line, log, timeout=timeout, echo=args.verbose)
+        trial = UnitTrial(number, seeded, kill, state, difference, left, rerun,
+                          compare_unit(reference, folder) if rerun.rc == 0 else f"rerun exit {rerun.rc}",
+                          leftovers(folder))
+        trials.append(trial)
+        print(f"trial {number}: {'over a previous output' if seeded else 'fresh'}; "
+              f"killed at {kill.killed_at if kill.killed_at is None else round(kill.killed_at, 1)} s; "
+              f"after the kill: {state}{f' ({difference})' if difference else ''}, {len(left)} scratch; "
+              f"rerun {'identical' if trial.rerun_difference is None else trial.rerun_difference}", flush=True)
+        if not args.keep and trial.ok:
+            shutil.rmtree(folder, ignore_errors=True)
+    print()
+    print(unit_table(trials, span))
+    counts = {s: sum(t.state.split(" ")[0] == s for t in trials) for s in ("new", "previous", "absent", "mixed")}
+    reruns = sum(t.rerun.rc == 0 and t.rerun_difference is None and not t.rerun_left for t in trials)
+    print(f"{len(trials)} killed {command} runs: {counts['new']} left the complete new output (identical to the "
+          f"uninterrupted run, timings aside), {counts['previous']} the previous output intact, {counts['absent']} "
+          f"nothing; mixed: {counts['mixed']}. Reruns identical to the uninterrupted run with no scratch left: "
+          f"{reruns}/{len(trials)}")
+    return 0 if counts["mixed"] == 0 and reruns == len(trials) else 1
+
+
+# --------------------------------------------------------------------------------------
 
 
 def main(argv=None) -> int:
@@ -602,9 +779,18 @@ def main(argv=None) -> int:
     parser.add_argument("--timeout", type=float, default=None,
                         help="seconds a run may take (default 3 x the reference's stages + 300)")
     parser.add_argument("--verbose", action="store_true", help="echo the reproductions' output")
+    parser.add_argument("--command", choices=("reproduce", *UNIT_COMMANDS), default="reproduce",
+                        help="the command to kill (default reproduce); sweep and drive read --run and write "
+                             "their --out as a unit: see the module docstring")
+    parser.add_argument("--run", default=None,
+                        help="sweep/drive: a finished reproduce folder to read (default: a quick one in WORK/run)")
+    parser.add_argument("--previous-seed", type=int, default=1,
+                        help="sweep/drive: the --seed of the previous output that half the trials start over")
     args = parser.parse_args(argv)
-    if any(a == "--out" or a.startswith("--out=") for a in extra):
-        parser.error("--out is set by faults.py; leave it out of the reproduce arguments")
+    if any(a in ("--out", "--run") or a.startswith(("--out=", "--run=")) for a in extra):
+        parser.error("--out (and --run) are set by faults.py; leave them out of the command's arguments")
+    if args.command != "reproduce" and any(a == "--seed" or a.startswith("--seed=") for a in extra):
+        parser.error("--seed is set by faults.py for the previous output (--previous-seed); leave it out")
     if args.trials < 1 or args.kills_per_trial < 1:
         parser.error("--trials and --kills-per-trial must be at least 1")
 
@@ -613,6 +799,8 @@ def main(argv=None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     created: list[Path] = []
     try:
+        if args.command != "reproduce":
+            return _unit_benchmark(args, extra, work, created)
         return _benchmark(args, extra, work, created)
     finally:
         if not args.keep:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -25,9 +26,6 @@ def as_image_size(value, name: str = "image_size") -> tuple[int, int]:
     if len(pair) != 2 or any(isinstance(v, bool) or int(v) != v or int(v) < 1 for v in pair):
         raise ValueError(f"{name} must be an int or (H, W) of positive ints, got {value!r}")
     return int(pair[0]), int(pair[1])
-
-
-__all__ = ["as_image_size"]
 
 
 #: The largest value an int32 field (a head's iteration caps) holds.
@@ -76,3 +74,62 @@ def check_range(value, allowed: Range, name: str):
     if not ok:
         raise ValueError(f"{name}: must be {allowed.describe()}, got {value!r}")
     return value
+
+
+def available_memory(device=None) -> int | None:
+    """Bytes a compiled call may still use on ``device`` (a ``jax.Device``; ``None``: the
+    host): a GPU's memory limit less what is in use (``Device.memory_stats``), the host's
+    ``MemAvailable`` (``/proc/meminfo``), else its free physical pages; ``None`` when the
+    platform says neither."""
+    if device is not None and getattr(device, "platform", "cpu") != "cpu":
+        stats = device.memory_stats() or {}
+        if "bytes_limit" in stats:
+            return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+        return None
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def compiled_bytes(compiled) -> int | None:
+    """The bytes a compiled JAX call holds while it runs: its arguments, outputs and
+    temporaries (XLA's ``memory_analysis``; aliased buffers once); ``None`` where the backend
+    gives no analysis."""
+    try:
+        stats = compiled.memory_analysis()
+    except (AttributeError, NotImplementedError, RuntimeError):
+        return None
+    if stats is None:
+        return None
+    return int(stats.argument_size_in_bytes + stats.output_size_in_bytes + stats.temp_size_in_bytes
+               - stats.alias_size_in_bytes)
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
+
+
+def check_fits(needed: int | None, count: int, name: str, unit: str, available: int | None = None) -> None:
+    """Refuses a request of ``count`` ``unit``s (the field ``name``) whose compiled call needs
+    ``needed`` bytes when fewer are available (:func:`available_memory` unless given), before
+    it runs; the message gives the estimate, the memory available and how many would fit.
+    Nothing is checked when either number is unknown."""
+    available = available_memory() if available is None else available
+    if needed is None or available is None or needed <= available:
+        return
+    per = needed / max(int(count), 1)
+    fit = int(available // per) if per > 0 else 0
+    raise ValueError(f"{name}: {count} {unit}(s) in one compiled call need about {_gib(needed)} "
+                     f"({_gib(per)} per {unit}, XLA's memory analysis), more than the {_gib(available)} "
+                     f"available here; at most about {fit} fit: ask for fewer")
+
+
+__all__ = ["INT32_MAX", "Range", "as_image_size", "available_memory", "check_fits", "check_range", "compiled_bytes"]

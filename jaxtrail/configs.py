@@ -556,7 +556,13 @@ def _build(cls, values, where: str):
     known = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - known)
     if unknown:
-        raise ValueError(f"{where}: unknown field(s) {unknown}; known: {sorted(known)}")
+        raise ValueError(f"{where or 'config'}: unknown field(s) {unknown}; known: {sorted(known)}")
+    missing = [name for name in (f.name for f in dataclasses.fields(cls)) if name not in values]
+    if missing:  # a config file is a whole resolved config (as reproduce writes it), never a partial one
+        paths = [f"{where}.{name}" if where else name for name in missing]
+        raise ValueError(f"{where or 'config'}: missing field(s) {paths}: a config file holds every field, as "
+                         "`jaxtrail reproduce` writes config.json; to change a few fields of a profile, give them "
+                         "as flags (`--config quick --fusion.svm.C 100`)")
     kwargs = {}
     for name, value in values.items():
         kwargs[name] = _value(hints[name], value, f"{where}.{name}" if where else name)
@@ -587,7 +593,8 @@ def _value(hint, value, where: str):
 
 
 def from_dict(values: dict) -> RunConfig:
-    """The :class:`RunConfig` of a nested dict (as :meth:`RunConfig.to_dict` writes)."""
+    """The :class:`RunConfig` of a nested dict (as :meth:`RunConfig.to_dict` writes): every
+    section and field present, none unknown, each of its type (ValueError naming the key path)."""
     return _build(RunConfig, values, "")
 
 

@@ -11,6 +11,7 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -203,6 +204,49 @@ def check_output_folder(folder: str | os.PathLike, outputs: Sequence[str], what:
     return folder
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def recover_output_unit(folder: str | os.PathLike) -> list[str]:
+    """Tidies what killed :func:`output_unit` calls left beside ``folder``; returns what it did.
+
+    A kill between the unit's two renames leaves no ``folder`` and the previous output at
+    ``.<name>-old-*/previous``: it is moved back (the previous complete output, as if the
+    killed command never ran). A kill while the previous output was being removed leaves
+    ``.<name>-old-*`` beside the new ``folder``: removed. A scratch folder
+    ``.<name>-<pid>-*.tmp`` whose process is no longer alive is removed (a live one is
+    another command's, writing now, and is left alone).
+    """
+    folder = Path(os.path.abspath(os.fspath(folder)))
+    done = []
+    if not folder.parent.is_dir():
+        return done
+    # mkdtemp's names: the prefix, 8 characters of [a-z0-9_], the suffix (exactly, so that a
+    # sibling output such as ``<name>-old``'s own files never match).
+    name = re.escape(folder.name)
+    old_name = re.compile(rf"\.{name}-old-[a-z0-9_]{{8}}")
+    scratch_name = re.compile(rf"\.{name}-(\d+)-[a-z0-9_]{{8}}\.tmp")
+    for path in sorted(folder.parent.iterdir()):
+        if old_name.fullmatch(path.name):
+            previous = path / "previous"
+            if not folder.exists() and previous.is_dir():
+                os.replace(previous, folder)
+                done.append(f"restored the previous output from {path.name}")
+            shutil.rmtree(path, ignore_errors=True)
+            done.append(f"removed {path.name}")
+        elif (match := scratch_name.fullmatch(path.name)) and not _pid_alive(int(match.group(1))):
+            shutil.rmtree(path, ignore_errors=True)
+            done.append(f"removed {path.name} (its process {match.group(1)} is gone)")
+    return done
+
+
 @contextlib.contextmanager
 def output_unit(folder: str | os.PathLike, outputs: Sequence[str], what: str) -> Iterator[Path]:
     """A command's several outputs written as a unit: yields a scratch folder beside ``folder``
@@ -210,11 +254,15 @@ def output_unit(folder: str | os.PathLike, outputs: Sequence[str], what: str) ->
     previous output moved aside first, then removed). An error or a kill inside the block
     leaves ``folder`` as it was (the scratch folder is removed on an error), and one between
     the two renames leaves the previous output beside it as ``.<name>-old-*``: never a mix of
-    two runs' files. ``folder`` is checked first (:func:`check_output_folder`).
+    two runs' files. What a killed call left beside ``folder`` is tidied first
+    (:func:`recover_output_unit`: the previous output moved back, dead scratch removed), then
+    ``folder`` is checked (:func:`check_output_folder`).
     """
-    folder = check_output_folder(Path(os.path.abspath(os.fspath(folder))), outputs, what)  # '.' has no name
+    folder = Path(os.path.abspath(os.fspath(folder)))  # '.' has no name
+    recover_output_unit(folder)
+    folder = check_output_folder(folder, outputs, what)
     folder.parent.mkdir(parents=True, exist_ok=True)
-    scratch = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", suffix=".tmp", dir=folder.parent))
+    scratch = Path(tempfile.mkdtemp(prefix=f".{folder.name}-{os.getpid()}-", suffix=".tmp", dir=folder.parent))
     try:
         yield scratch
         os.chmod(scratch, folder_mode())  # mkdtemp's folders are private (0700)

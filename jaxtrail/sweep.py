@@ -35,7 +35,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxtrail import analysis, specs, surface
-from jaxtrail.checks import check_range
+from jaxtrail.checks import available_memory, check_fits, check_range, compiled_bytes
 from jaxtrail.fusion._common import check_inputs, first_argmax
 from jaxtrail.fusion.head import Convergence, Head
 
@@ -257,6 +257,10 @@ def sweep(head: Head, key, train_views, train_labels, test_views, test_labels, *
     start = clock()
     compiled = _sweep_call.lower(head, *args, n_locations=int(n_locations)).compile()
     compile_seconds = clock() - start
+    # Refused before it runs where the members' buffers cannot fit (one device's share of them).
+    per_device = -(-group.size // jax.device_count()) if shard else group.size
+    check_fits(compiled_bytes(compiled), per_device, "members (grid points x seeds)", "member",
+               available_memory(jax.devices()[0]))
     start = clock()
     scores, pred, result, convergence = jax.block_until_ready(compiled(*args))
     seconds = clock() - start

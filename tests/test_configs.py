@@ -35,6 +35,17 @@ def test_bad_config_files_are_named_by_field(tmp_path):
     path.write_text(json.dumps(values))
     with pytest.raises(ValueError, match="fusion.seeds: expected int"):
         configs.load(path)
+    values = configs.quick().to_dict()
+    del values["drive"]  # a missing section
+    del values["fusion"]["svm"]["tol"]  # a missing field (the first missing one in order is named)
+    path.write_text(json.dumps(values))
+    with pytest.raises(ValueError, match=r"config.json: config: missing field\(s\) \['drive'\]: a config file holds"):
+        configs.load(path)
+    values = configs.quick().to_dict()
+    del values["fusion"]["svm"]["tol"]
+    path.write_text(json.dumps(values))
+    with pytest.raises(ValueError, match=r"fusion.svm: missing field\(s\) \['fusion.svm.tol'\].*--config quick"):
+        configs.load(path)
     path.write_text("{not json")
     with pytest.raises(ValueError, match="not valid JSON"):
         configs.load(path)

@@ -73,6 +73,33 @@ def test_an_output_unit_replaces_the_previous_output_whole_or_not_at_all(tmp_pat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]  # no scratch or old folder left
 
 
+def test_what_a_killed_output_unit_left_is_tidied_by_the_next_one(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "drive"
+    # Killed between the two renames: no output folder, the previous one moved aside.
+    (tmp_path / ".drive-old-abcd1234" / "previous").mkdir(parents=True)
+    (tmp_path / ".drive-old-abcd1234" / "previous" / "a.csv").write_text("previous")
+    # A dead process's scratch (a pid that has exited), a live one's (this process), and a
+    # sibling output's own hidden folder, which must not be touched.
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (tmp_path / f".drive-{int(dead.stdout)}-abcd1234.tmp").mkdir()
+    (tmp_path / f".drive-{os.getpid()}-live0000.tmp").mkdir()
+    (tmp_path / ".drive-x-old-abcd1234").mkdir()
+    done = io.recover_output_unit(out)
+    assert _tree(out) == {"a.csv": b"previous"}  # the previous complete output is back
+    assert any("restored" in line for line in done)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        f".drive-{os.getpid()}-live0000.tmp", ".drive-x-old-abcd1234", "drive"]
+    # Killed while the previous output was being removed: the new output stays, the rest goes.
+    (tmp_path / ".drive-old-efgh5678" / "previous").mkdir(parents=True)
+    with io.output_unit(out, ("a.csv",), "drive --out") as scratch:
+        (scratch / "a.csv").write_text("new")
+    assert _tree(out) == {"a.csv": b"new"}
+    assert not (tmp_path / ".drive-old-efgh5678").exists()
+
+
 def test_an_output_unit_refuses_a_folder_holding_other_files(tmp_path):
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep")

@@ -93,6 +93,17 @@ def test_non_convergence_is_named(caplog):
     assert "2 of 2 svm member(s) did not converge" in caplog.text and "#1 (C=5000" in caplog.text
 
 
+def test_members_that_cannot_fit_are_refused_with_the_estimate(monkeypatch):
+    """10,000 members ended in "INTERNAL: YNNPACK operation failed"; a request larger than the
+    memory available is refused before it runs, with XLA's estimate and how many would fit."""
+    head = fusion.make("softmax")
+    monkeypatch.setattr(sweep, "available_memory", lambda device=None: 4096)  # 4 KiB free
+    with pytest.raises(ValueError, match=r"members \(grid points x seeds\): 4 member\(s\) in one compiled call "
+                                         r"need about .* per member, XLA's memory analysis\), more than the "
+                                         r"0.0 MiB available here; at most about 0 fit"):
+        _sweep(head, grid={"l2": [1e-4, 1e-3]}, seeds=2)
+
+
 def test_bad_arguments_are_named():
     head = fusion.make("softmax")
     with pytest.raises(ValueError, match=r"grid: softmax has no hyperparameter \['C'\]"):

@@ -30,6 +30,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxtrail.checks import available_memory, check_fits, compiled_bytes
 from jaxtrail.drive.env import EnvParams, TrailEnv
 from jaxtrail.labels import DEFAULT_BETA_DEG, label_from_angle
 
@@ -235,8 +236,14 @@ def run_episodes(key, env: TrailEnv, params: EnvParams, policy: Callable, episod
     if steps < cap:
         raise ValueError(f"steps: the records' length {steps} is shorter than the step cap {cap}")
     params = params._replace(max_steps_in_episode=jnp.int32(cap))
-    return _episodes(episode_keys(key, episodes), params, policy_params, env=env, policy=policy,
-                     steps=steps, row_axes=row_axes)
+    keys = episode_keys(key, episodes)
+    # Compiled first (JAX keeps it: the call below reuses it) so that a request whose buffers
+    # cannot fit is refused with XLA's estimate instead of failing inside the call.
+    compiled = _episodes.lower(keys, params, policy_params, env=env, policy=policy, steps=steps,
+                               row_axes=row_axes).compile()
+    check_fits(compiled_bytes(compiled), int(episodes), "episodes (each with all its policy rows)", "episode",
+               available_memory(jax.devices()[0]))
+    return _episodes(keys, params, policy_params, env=env, policy=policy, steps=steps, row_axes=row_axes)
 
 
 __all__ = ["Decision", "EpisodeResult", "always", "episode_keys", "first_records", "observation_key", "oracle",
