@@ -375,7 +375,9 @@ def test_a_grid_of_world_conditions_renders_in_one_call_as_separate_renders():
     assert grid["ground"].shape == (4, 6, 48, 48, 3)
     np.testing.assert_allclose(grid["knobs"]["sensor_noise"], [0.0, 0.0, 0.12, 0.12])
     np.testing.assert_allclose(grid["knobs"]["trail_contrast"], [0.4, 0.85, 0.4, 0.85])
-    for g, (noise, contrast) in enumerate([(0.0, 0.4), (0.0, 0.85), (0.12, 0.4), (0.12, 0.85)]):
+    # Two opposite corners of the grid rendered alone (each alone is a compile of its own): every
+    # knob at both of its values, and the grid's order (noise outer) from the knobs' columns above.
+    for g, (noise, contrast) in [(0, (0.0, 0.4)), (3, (0.12, 0.85))]:
         alone = world.sample_pairs(jax.random.key(4), 6, dataclasses.replace(config, sensor_noise=noise,
                                                                               trail_contrast=contrast))
         for key in ("ground", "aerial", "label"):

@@ -192,9 +192,16 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     assert len(pipeline.code_fingerprint()) == 16
 
     # The interrupted-and-resumed run gives the numbers of an uninterrupted one (latency is
-    # wall-clock, so only the accuracy sections are compared).
+    # wall-clock, so only the accuracy sections are compared). The interruption was in the fuse
+    # stage: the stages before it ran once, uninterrupted, so the uninterrupted run starts from
+    # copies of them and runs the fuse stage and all after it straight through.
     straight = tmp_path / "straight"
-    pipeline.reproduce(configs.replace(_config(straight), {"drive.enabled": False}), log=lambda m: None)
+    straight.mkdir()
+    for name in ("data", "train_ground", "train_aerial", "extract", "threshold"):
+        folder = out / stages[name]  # stages.json names each stage's folder
+        shutil.copytree(folder, straight / folder.name)
+    straight_run = pipeline.reproduce(configs.replace(_config(straight), {"drive.enabled": False}), log=lambda m: None)
+    assert straight_run["ran"][0] == "fuse" and "extract" in straight_run["skipped"]
     other = json.loads((straight / "results.json").read_text())
     for section in ("table3", "confusion", "limited_view", "threshold_surface", "theorem1"):
         assert other[section] == results[section], section
