@@ -1,4 +1,5 @@
 """python experiments/faults.py --trials 10 [--kills-per-trial 1] [--seed 0] [--reference DIR] [--work DIR] [--keep] [-- REPRODUCE ARGS]
+   python experiments/faults.py --command sweep|drive --run RUN [--trials 10] [--previous "ARGS"] [-- COMMAND ARGS]
 
 A fault benchmark of ``jaxtrail reproduce`` (jaxtrail/pipeline.py: cached, resumable
 stages that write ``<out>/<stage>-<key>/`` and ``DONE.json`` last). With no arguments after
@@ -27,6 +28,19 @@ development.
    other files bytewise, and the report's figures but the latency one bytewise. Not
    compared: the per-epoch training checkpoints (the final parameters are), hidden files
    (locks, build scratch) and REPORT.md (it prints timings).
+
+``--command sweep`` or ``--command drive`` benchmarks those commands instead, which read a
+finished reproduce folder (``--run``; default: a quick reproduction into ``WORK/run``) and
+write their ``--out`` as a unit (``jaxtrail.io.output_unit``). A reference output (the
+command's arguments after ``--``, default :data:`UNIT_COMMANDS`) and a different previous one
+(``--previous``, default :data:`UNIT_PREVIOUS`) are made uninterrupted; then each trial runs
+the reference command into a fresh folder (odd trials) or into a copy of the previous output
+(even trials), SIGKILLs it at a uniform random instant of the reference's wall time, and
+reads what the folder holds: the complete new output (identical to the reference, timings
+aside: :func:`compare_unit`), the previous output intact (or moved aside, killed between the
+two renames), nothing, or a mix; and the hidden scratch left beside it. A rerun must then
+give the reference's output and leave no scratch. Prints the table and "N killed runs: ...
+mixed: M"; exit status 0 when nothing was mixed and every rerun was identical.
 
 Prints a table (trial; the stage each kill landed in, with seconds into it, and the
 stage it aimed at where they differ; the kill time since that run started; the last
@@ -598,6 +612,12 @@ UNIT_COMMANDS = {
     "sweep": ["--head", "svm", "--input", "decision", "--grid", "C=1,10,100", "gamma=0.05,0.5", "--seeds", "2"],
     "drive": ["--drive.episodes", "1"],
 }
+#: The arguments of the previous output that every other trial starts over: another output
+#: of the same command, which must differ from the reference's.
+UNIT_PREVIOUS = {
+    "sweep": ["--head", "svm", "--input", "decision", "--grid", "C=1,10", "gamma=0.05", "--seeds", "1"],
+    "drive": ["--drive.episodes", "1", "--seed", "1"],
+}
 #: Key paths left out of the unit outputs' JSON (measured seconds only) and the timed
 #: phrases of SWEEP.md (``... in one compiled call of 1.23 s (compile 4.5 s)``).
 TIMING_KEYS.update({"summary.json": ["seconds", "compile_seconds"], "drive.json": ["*seconds"]})
@@ -705,13 +725,14 @@ def _unit_benchmark(args, extra, work: Path, created: list) -> int:
         raise SystemExit(f"faults: {run} has no results.json (not a finished reproduce folder)")
     print(f"faults: {command} on {run}; arguments: {' '.join(extra)}")
     outputs = {}
-    for name, more in (("reference", []), ("previous", ["--seed", str(args.previous_seed)])):
+    previous_args = args.previous.split() if args.previous else UNIT_PREVIOUS[command]
+    for name, more in (("reference", extra), ("previous", previous_args)):
         folder = work / f"{command}-{name}"
         if folder.exists():
             raise SystemExit(f"faults: {folder} exists; use a fresh --work")
         created.append(folder)
         begin = time.monotonic()
-        attempt = run_attempt(unit_command(command, run, folder, [*extra, *more]), folder.with_suffix(".log"),
+        attempt = run_attempt(unit_command(command, run, folder, more), folder.with_suffix(".log"),
                               timeout=args.timeout or 24 * 3600, echo=args.verbose)
         if attempt.rc != 0:
             raise SystemExit(f"faults: the {name} {command} failed (exit {attempt.rc}); see {folder}.log")
@@ -719,8 +740,8 @@ def _unit_benchmark(args, extra, work: Path, created: list) -> int:
     reference, span = outputs["reference"]
     previous = outputs["previous"][0]
     if compare_unit(reference, previous) is None:
-        raise SystemExit(f"faults: --seed {args.previous_seed} gave the same output as the reference: "
-                         "no previous output to tell apart")
+        raise SystemExit(f"faults: the previous output ({' '.join(previous_args)}) equals the reference: "
+                         "nothing to tell them apart by; give other --previous arguments")
     print(f"faults: uninterrupted {command}: {span:.1f} s (kills land uniformly in it)", flush=True)
     timeout = args.timeout or 3 * span + 300
     rng = random.Random(args.seed)
@@ -784,13 +805,12 @@ def main(argv=None) -> int:
                              "their --out as a unit: see the module docstring")
     parser.add_argument("--run", default=None,
                         help="sweep/drive: a finished reproduce folder to read (default: a quick one in WORK/run)")
-    parser.add_argument("--previous-seed", type=int, default=1,
-                        help="sweep/drive: the --seed of the previous output that half the trials start over")
+    parser.add_argument("--previous", default=None,
+                        help="sweep/drive: the arguments (one string) of the previous output that every other "
+                             "trial starts over (default: UNIT_PREVIOUS)")
     args = parser.parse_args(argv)
     if any(a in ("--out", "--run") or a.startswith(("--out=", "--run=")) for a in extra):
         parser.error("--out (and --run) are set by faults.py; leave them out of the command's arguments")
-    if args.command != "reproduce" and any(a == "--seed" or a.startswith("--seed=") for a in extra):
-        parser.error("--seed is set by faults.py for the previous output (--previous-seed); leave it out")
     if args.trials < 1 or args.kills_per_trial < 1:
         parser.error("--trials and --kills-per-trial must be at least 1")
 
