@@ -117,7 +117,8 @@ def _gib(n: float) -> str:
     return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
 
 
-def check_fits(needed: int | None, count: int, name: str, unit: str, available: int | None = None) -> None:
+def check_fits(needed: int | None, count: int, name: str, unit: str, available: int | None = None, *,
+               advice: str = "ask for fewer") -> None:
     """Refuses a request of ``count`` ``unit``s (the field ``name``) whose compiled call needs
     ``needed`` bytes when fewer are available (:func:`available_memory` unless given), before
     it runs; the message gives the estimate, the memory available and how many would fit.
@@ -129,7 +130,7 @@ def check_fits(needed: int | None, count: int, name: str, unit: str, available: 
     fit = int(available // per) if per > 0 else 0
     raise ValueError(f"{name}: {count} {unit}(s) in one compiled call need about {_gib(needed)} "
                      f"({_gib(per)} per {unit}, XLA's memory analysis), more than the {_gib(available)} "
-                     f"available here; at most about {fit} fit: ask for fewer")
+                     f"available here; at most about {fit} fit: {advice}")
 
 
 __all__ = ["INT32_MAX", "Range", "as_image_size", "available_memory", "check_fits", "check_range", "compiled_bytes"]

@@ -391,3 +391,13 @@ def test_a_grid_of_world_conditions_renders_in_one_call_as_separate_renders():
         world.sample_pairs_over(jax.random.key(0), 2, {"image_size": [32]})
     with pytest.raises(ValueError, match="WorldConfig.sensor_noise"):
         world.sample_pairs_over(jax.random.key(0), 2, {"sensor_noise": [0.1, -1.0]})
+
+
+def test_renders_that_cannot_fit_are_refused_with_the_estimate(monkeypatch):
+    """An image size or a pair count whose renders cannot fit is refused before the render
+    runs, with XLA's estimate and how many pairs would fit (here: with 1 KiB free)."""
+    corner = dataclasses.replace(world.default_config(), sensor_noise=0.0, trail_contrast=0.4)  # compiled above
+    monkeypatch.setattr(pairs, "available_memory", lambda device=None: 1024)
+    with pytest.raises(ValueError, match=r"sample_pairs: n at 48x48: 6 pair\(s\) in one compiled call need about "
+                                         r".* at most about 0 fit: render fewer pairs a call \(n\) or smaller"):
+        world.sample_pairs(jax.random.key(4), 6, corner)

@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxtrail.checks import available_memory, check_fits, compiled_bytes
 from jaxtrail.labels import ML, MR, NUM_CLASSES, label_from_angle
 from jaxtrail.world.config import Preset, WorldConfig, get_preset, validate
 from jaxtrail.world.geometry import interpolate_polyline
@@ -293,7 +294,12 @@ def sample_pairs(key, n: int, config: WorldConfig | None = None, *, pairs_per_lo
         raise ValueError(f"sample_pairs: pairs_per_location must be >= 1, got {pairs_per_location}")
     if not 0.0 <= limited_view_fraction <= 1.0:
         raise ValueError(f"sample_pairs: limited_view_fraction must be in [0, 1], got {limited_view_fraction}")
-    return _sample_pairs(key, n, config, pairs_per_location, jnp.float32(limited_view_fraction))
+    fraction = jnp.float32(limited_view_fraction)
+    compiled = _sample_pairs.lower(key, n, config, pairs_per_location, fraction).compile()  # reused by the call
+    h, w = config.image_size
+    check_fits(compiled_bytes(compiled), n, f"sample_pairs: n at {h}x{w}", "pair", available_memory(jax.devices()[0]),
+               advice="render fewer pairs a call (n) or smaller images (image_size)")
+    return _sample_pairs(key, n, config, pairs_per_location, fraction)
 
 
 def labels_from_alpha(alpha_deg, config: WorldConfig | None = None):
@@ -334,6 +340,17 @@ class _Renderer:
     def __init__(self, config: WorldConfig, batch_size: int):
         self.config = config
         self.batch_size = batch_size
+        self._checked = False
+
+    def _check_memory(self, scenes: Scene, poses: Pose, noise_keys) -> None:
+        """Refuses an image size whose chunk of renders cannot fit, with XLA's estimate,
+        before the first chunk runs (the compile is JAX's own, reused by the calls)."""
+        compiled = render_pairs.lower(scenes, poses, noise_keys, self.config).compile()
+        h, w = self.config.image_size
+        check_fits(compiled_bytes(compiled), self.batch_size, f"world.image_size {h}x{w}", "pair",
+                   available_memory(jax.devices()[0]),
+                   advice="render smaller images (world.image_size) or fewer pairs a call (batch_size)")
+        self._checked = True
 
     def __call__(self, scenes: Scene, poses: Pose, noise_keys: np.ndarray) -> dict:
         n = noise_keys.shape[0]
@@ -344,6 +361,8 @@ class _Renderer:
         chunks = []
         for start in range(0, n + pad, self.batch_size):
             window = slice(start, start + self.batch_size)
+            if not self._checked:
+                self._check_memory(_take(scenes, window), _take(poses, window), noise_keys[window])
             out = render_pairs(_take(scenes, window), _take(poses, window), noise_keys[window], self.config)
             chunks.append(jax.device_get(out))
         return {k: np.concatenate([c[k] for c in chunks])[:n] for k in chunks[0]}
