@@ -270,9 +270,11 @@ def read_seeds(seeds_dir: str | os.PathLike) -> dict:
 def run_stages(run_dir: str | os.PathLike) -> dict:
     """The stage folders of a reproduction, from its ``stages.json``.
 
-    Folders are recorded relative to where the run started; one that does not exist as
-    recorded is looked for under ``run_dir`` (the run folder may have been moved or be
-    read from elsewhere).
+    Folders are recorded as the run named them (under its ``out``). One inside the run
+    folder is read under ``run_dir`` wherever it is there: a copied run reads its own
+    copies, never the original's (which may have changed since), and a moved run or one read
+    from another working folder finds its stages. A folder outside the run (a dataset given
+    with ``--data-dir``) is read where it was recorded.
 
     Returns:
       ``{"stages": {name: folder}, "data_dir": folder or None, "config": the run's config
@@ -292,10 +294,13 @@ def run_stages(run_dir: str | os.PathLike) -> dict:
     out = str(recorded.get("out", ""))
 
     def local(folder):
-        if folder is None or os.path.isabs(folder) or os.path.exists(folder):
-            return folder
+        if folder is None:
+            return None
         inside = os.path.relpath(folder, out) if out else os.path.basename(folder)
-        return os.path.join(os.fspath(run_dir), inside)
+        if inside.split(os.sep)[0] == os.pardir:  # outside the run: where it was recorded
+            return folder
+        candidate = os.path.join(os.fspath(run_dir), inside)
+        return candidate if os.path.exists(candidate) or not os.path.exists(folder) else folder
 
     config = recorded.get("config") if isinstance(recorded.get("config"), dict) else None
     return {"stages": {name: local(folder) for name, folder in stages.items()},

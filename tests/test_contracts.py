@@ -182,3 +182,32 @@ def test_non_finite_heads_are_named_at_the_reader(tmp_path):
              calibration__svm_decision=np.float32(2.0))
     with pytest.raises(ValueError, match=r"heads\.npz: 'svm_decision__0' holds NaN or inf"):
         contracts.read_heads(tmp_path)
+
+
+def test_a_copied_or_moved_run_reads_its_own_stage_folders(tmp_path):
+    """A copied run read the original's stage folders (stages.json holds the paths the run
+    named): ``drive --run COPY`` then read the original's heads. Folders inside the run are
+    read under the folder given; one outside it (a dataset given with --data-dir) where it was."""
+    import json
+    import shutil
+
+    original, data = tmp_path / "original", tmp_path / "my-data"
+    (original / "fuse-0123456789ab").mkdir(parents=True)
+    (original / "data-0123456789ab" / "data").mkdir(parents=True)
+    data.mkdir()
+    record = {"out": str(original), "stages": {"fuse": str(original / "fuse-0123456789ab"),
+                                               "data": str(original / "data-0123456789ab")},
+              "data_dir": str(data)}
+    (original / contracts.STAGES_FILE).write_text(json.dumps(record))
+    copy = tmp_path / "copy"
+    shutil.copytree(original, copy)
+    found = contracts.run_stages(copy)
+    assert found["stages"] == {"fuse": str(copy / "fuse-0123456789ab"), "data": str(copy / "data-0123456789ab")}
+    assert found["data_dir"] == str(data)  # outside the run: where it was recorded
+    moved = tmp_path / "moved"
+    original.rename(moved)
+    assert contracts.run_stages(moved)["stages"]["fuse"] == str(moved / "fuse-0123456789ab")
+    # A run recorded with a relative out (``--out runs/x``), read from another working folder.
+    relative = {"out": "runs/x", "stages": {"fuse": "runs/x/fuse-0123456789ab"}, "data_dir": "runs/x/data-0/data"}
+    (moved / contracts.STAGES_FILE).write_text(json.dumps(relative))
+    assert contracts.run_stages(moved)["stages"]["fuse"] == str(moved / "fuse-0123456789ab")
