@@ -193,10 +193,32 @@ def train_split(ctx, data_dir) -> dict:
     return ctx.cache["train"]
 
 
+def check_splits(summary: dict, where: str) -> None:
+    """Refuses, before any classifier trains, a dataset whose splits the later stages cannot
+    use: no ``train`` or ``test`` split, or a split the fusion heads train on (``fusion``
+    where the dataset has one, else ``train``: docs/METHOD.md) of fewer than two locations
+    (its out-of-fold predictions hold out whole locations). ``summary``: ``data.info``'s."""
+    splits = summary.get("splits", {})
+    missing = [s for s in ("train", "test") if s not in splits]
+    if missing:
+        raise ValueError(f"{where}: the dataset has no {' or '.join(missing)} split (it has {sorted(splits)}); "
+                         "a run needs train and test (and optionally fusion)")
+    fit = "fusion" if "fusion" in splits else "train"
+    n = int(splits[fit].get("num_locations", 2))
+    if n < 2:
+        raise ValueError(f"{where}: the {fit} split, which the fusion heads train on, has {n} location; its "
+                         "out-of-fold predictions hold out whole locations and need at least two (add locations "
+                         "to it, or give the dataset a fusion split of two or more)")
+
+
 def run(cfg, inputs: dict, out, ctx, view: str) -> None:
-    """Trains ``view``'s classifier on ``inputs["data"]`` into ``out`` (resuming there)."""
+    """Trains ``view``'s classifier on ``inputs["data"]`` into ``out`` (resuming there), once
+    the dataset's splits are known to suit every later stage (:func:`check_splits`)."""
+    from jaxtrail import data
+
+    check_splits(data.info(str(inputs["data"])), str(inputs["data"]))
     train_classifier(inputs["data"], out, view, cfg.classifier, seed=cfg.seed, progress=cfg.progress,
                      arrays=train_split(ctx, inputs["data"]), log=ctx.log)
 
 
-__all__ = ["fit", "train_classifier"]
+__all__ = ["check_splits", "fit", "train_classifier"]
