@@ -64,7 +64,10 @@ def _free_compiled_programs():
 #: at once and fill in with the short modules; every other module keeps its place after them. On
 #: that run the suite's tests summed 1,496 s and it ran in 12 min 41 s on two processes (9 min 5 s
 #: earlier that day with the kept XLA cache warm); the same ordering measured 14 min 14 s against
-#: 16 min 42 s in the order of collection, before the rebuilt policies stopped retracing.
+#: 16 min 42 s in the order of collection, before the rebuilt policies stopped retracing. Later
+#: that day (464c8a2, cold) the tests summed 1,253 s, of which XLA's backend compiles took 627 s
+#: and tracing and lowering 294 s (jax.monitoring's compile events), over 558 programs of 0.2 s
+#: or more; programs compiled again by a later module (served by the persistent cache) saved 22 s.
 LONG_POLES = {
     "tests/e2e/test_e2e_pipeline.py": 220,
     "tests/e2e/test_e2e_paper_smoke.py": 210,
