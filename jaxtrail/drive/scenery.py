@@ -71,13 +71,18 @@ def _pad_vertices(vertices: np.ndarray, count: int) -> np.ndarray:
     return np.concatenate([vertices, vertices[-1][None] + steps], axis=0)
 
 
+#: The world's scene sampler compiled once per config: called op by op it compiled every
+#: operation on its own (5.2 s on its first call against 1.0 s jitted, on 2 cores; the same bits).
+_sample_scene = jax.jit(sample_scene, static_argnums=1)
+
+
 def course_scenery(key, course: Course, config: WorldConfig) -> Scenery:
     """The scenery of ``course`` (see the module docstring), built on the host once; its
     trail continues straight past the end for the renderer's window (:func:`pad` makes
     several courses' sceneries the same shapes)."""
     config = validate(config)
     k_look, k_trees = jax.random.split(key)
-    look = sample_scene(k_look, config)
+    look = _sample_scene(k_look, config)
     line = np.asarray(course.vertices, np.float64)
     padded = _pad_vertices(line, line.shape[0] + _WINDOW_SEGMENTS)
     margin = config.forest_margin_m
