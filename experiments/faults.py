@@ -587,6 +587,22 @@ def _abbrev(stage: str) -> str:
     return {"train_ground": "tg", "train_aerial": "ta"}.get(stage, stage[:3])
 
 
+def _render_rows(rows: list[tuple]) -> str:
+    """``rows`` (a header first) as a plain-text table: columns padded, a rule under the header."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = [" | ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    lines.insert(1, "-+-".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _claim(folder: Path, created: list) -> Path:
+    """``folder``, new, recorded in ``created`` (removed at the end unless --keep)."""
+    if folder.exists():
+        raise SystemExit(f"faults: {folder} exists; use a fresh --work")
+    created.append(folder)
+    return folder
+
+
 def table(trials: list[Trial]) -> str:
     rows = [("trial", "stage killed", "kill time", "rerun", "identical", "first difference")]
     for t in trials:
@@ -597,10 +613,7 @@ def table(trials: list[Trial]) -> str:
         rows.append((str(t.number), "; ".join(_kill_cell(a) for a in kills) or "-",
                      "; ".join(f"{a.killed_at:.1f}s" for a in kills if a.killed_at is not None) or "-",
                      _rerun_cell(t), "yes" if t.identical else "no", diff or "-"))
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = [" | ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
-    lines.insert(1, "-+-".join("-" * w for w in widths))
-    return "\n".join(lines)
+    return _render_rows(rows)
 
 
 # --------------------------------------------------------------------------------------
@@ -698,10 +711,7 @@ def unit_table(trials: list[UnitTrial], span: float) -> str:
         rows.append((str(t.number), "previous output" if t.seeded else "none", at,
                      "killed" if t.kill.killed_at is not None else str(t.kill.rc), t.state, str(len(t.left)), rerun,
                      t.difference or t.rerun_difference or "-"))
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = [" | ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
-    lines.insert(1, "-+-".join("-" * w for w in widths))
-    return "\n".join(lines)
+    return _render_rows(rows)
 
 
 def _unit_benchmark(args, extra, work: Path, created: list) -> int:
@@ -727,10 +737,7 @@ def _unit_benchmark(args, extra, work: Path, created: list) -> int:
     outputs = {}
     previous_args = args.previous.split() if args.previous else UNIT_PREVIOUS[command]
     for name, more in (("reference", extra), ("previous", previous_args)):
-        folder = work / f"{command}-{name}"
-        if folder.exists():
-            raise SystemExit(f"faults: {folder} exists; use a fresh --work")
-        created.append(folder)
+        folder = _claim(work / f"{command}-{name}", created)
         begin = time.monotonic()
         attempt = run_attempt(unit_command(command, run, folder, more), folder.with_suffix(".log"),
                               timeout=args.timeout or 24 * 3600, echo=args.verbose)
@@ -747,10 +754,7 @@ def _unit_benchmark(args, extra, work: Path, created: list) -> int:
     rng = random.Random(args.seed)
     trials = []
     for number in range(1, args.trials + 1):
-        folder = work / f"{command}-trial-{number:02d}"
-        if folder.exists():
-            raise SystemExit(f"faults: {folder} exists; use a fresh --work")
-        created.append(folder)
+        folder = _claim(work / f"{command}-trial-{number:02d}", created)
         seeded = number % 2 == 0  # every other trial starts over a previous output
         if seeded:
             shutil.copytree(previous, folder)
@@ -773,7 +777,8 @@ def _unit_benchmark(args, extra, work: Path, created: list) -> int:
     print(unit_table(trials, span))
     counts = {s: sum(t.state.split(" ")[0] == s for t in trials) for s in ("new", "previous", "absent", "mixed")}
     reruns = sum(t.rerun.rc == 0 and t.rerun_difference is None and not t.rerun_left for t in trials)
-    print(f"{len(trials)} killed {command} runs: {counts['new']} left the complete new output (identical to the "
+    killed = sum(t.kill.killed_at is not None for t in trials)
+    print(f"{len(trials)} {command} runs ({killed} killed, the rest ended before their kill): {counts['new']} left the complete new output (identical to the "
           f"uninterrupted run, timings aside), {counts['previous']} the previous output intact, {counts['absent']} "
           f"nothing; mixed: {counts['mixed']}. Reruns identical to the uninterrupted run with no scratch left: "
           f"{reruns}/{len(trials)}")
@@ -865,10 +870,7 @@ def _benchmark(args, extra, work: Path, created: list) -> int:
     counter = [rng.randrange(len(spans))]
     trials = []
     for number in range(1, args.trials + 1):
-        folder = work / f"trial-{number:02d}"
-        if folder.exists():
-            raise SystemExit(f"faults: {folder} exists; use a fresh --work")
-        created.append(folder)
+        folder = _claim(work / f"trial-{number:02d}", created)
         trial = run_trial(number, folder, extra, spans, args.kills_per_trial, rng, counter, timeout, args.verbose)
         if trial.final.rc == 0:
             trial.results = compare_results(reference, folder)
