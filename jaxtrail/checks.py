@@ -133,4 +133,13 @@ def check_fits(needed: int | None, count: int, name: str, unit: str, available: 
                      f"available here; at most about {fit} fit: {advice}")
 
 
-__all__ = ["INT32_MAX", "Range", "as_image_size", "available_memory", "check_fits", "check_range", "compiled_bytes"]
+def check_compiled_fits(compiled, count: int, name: str, unit: str, *, advice: str = "ask for fewer") -> None:
+    """:func:`check_fits` for a compiled JAX call about to run on the default device: the
+    bytes it needs (:func:`compiled_bytes`) against what that device has available."""
+    import jax
+
+    check_fits(compiled_bytes(compiled), count, name, unit, available_memory(jax.devices()[0]), advice=advice)
+
+
+__all__ = ["INT32_MAX", "Range", "as_image_size", "available_memory", "check_compiled_fits", "check_fits",
+           "check_range", "compiled_bytes"]

@@ -35,7 +35,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxtrail import analysis, specs, surface
-from jaxtrail.checks import available_memory, check_fits, check_range, compiled_bytes
+from jaxtrail.checks import check_compiled_fits, check_range
 from jaxtrail.fusion._common import check_inputs, first_argmax
 from jaxtrail.fusion.head import Convergence, Head
 
@@ -259,8 +259,7 @@ def sweep(head: Head, key, train_views, train_labels, test_views, test_labels, *
     compile_seconds = clock() - start
     # Refused before it runs where the members' buffers cannot fit (one device's share of them).
     per_device = -(-group.size // jax.device_count()) if shard else group.size
-    check_fits(compiled_bytes(compiled), per_device, "members (grid points x seeds)", "member",
-               available_memory(jax.devices()[0]))
+    check_compiled_fits(compiled, per_device, "members (grid points x seeds)", "member")
     start = clock()
     scores, pred, result, convergence = jax.block_until_ready(compiled(*args))
     seconds = clock() - start

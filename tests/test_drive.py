@@ -69,11 +69,11 @@ def test_same_key_same_trajectory_and_vmapped_episodes_equal_separate_ones():
 def test_episodes_that_cannot_fit_are_refused_with_the_estimate(monkeypatch):
     """`drive --episodes 100000` asked for a terabyte; a request larger than the memory available
     is refused before it runs, with XLA's estimate and how many episodes would fit."""
-    from jaxtrail.drive import episodes
+    from jaxtrail import checks
 
     course = drive.random_course(jax.random.key(7), 120)
     params = _params(course, max_steps_in_episode=130)  # the shapes of the test above: compiled once
-    monkeypatch.setattr(episodes, "available_memory", lambda device=None: 1024)
+    monkeypatch.setattr(checks, "available_memory", lambda device=None: 1024)
     with pytest.raises(ValueError, match=r"episodes \(each with all its policy rows\): 3 episode\(s\) in one "
                                          r"compiled call need about .*MiB available here; at most about 0 fit"):
         drive.run_episodes(jax.random.key(1), GEOMETRY, params, _noisy_oracle, 3)

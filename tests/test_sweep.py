@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from helpers import decision_data
-from jaxtrail import fusion, surface, sweep
+from jaxtrail import checks, fusion, surface, sweep
 from jaxtrail.fusion import dnn
 
 #: Compile- or render-bound: in the whole suite, not in the fast tier (pytest -m "not slow").
@@ -97,7 +97,7 @@ def test_members_that_cannot_fit_are_refused_with_the_estimate(monkeypatch):
     """10,000 members ended in "INTERNAL: YNNPACK operation failed"; a request larger than the
     memory available is refused before it runs, with XLA's estimate and how many would fit."""
     head = fusion.make("softmax")
-    monkeypatch.setattr(sweep, "available_memory", lambda device=None: 4096)  # 4 KiB free
+    monkeypatch.setattr(checks, "available_memory", lambda device=None: 4096)  # 4 KiB free
     with pytest.raises(ValueError, match=r"members \(grid points x seeds\): 4 member\(s\) in one compiled call "
                                          r"need about .* per member, XLA's memory analysis\), more than the "
                                          r"0.0 MiB available here; at most about 0 fit"):

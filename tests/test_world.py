@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxtrail import world
+from jaxtrail import checks, world
 from jaxtrail.labels import GS, ML, MR
 from jaxtrail.world import pairs, reference
 from jaxtrail.world.render import pair_cameras
@@ -397,7 +397,7 @@ def test_renders_that_cannot_fit_are_refused_with_the_estimate(monkeypatch):
     """An image size or a pair count whose renders cannot fit is refused before the render
     runs, with XLA's estimate and how many pairs would fit (here: with 1 KiB free)."""
     corner = dataclasses.replace(world.default_config(), sensor_noise=0.0, trail_contrast=0.4)  # compiled above
-    monkeypatch.setattr(pairs, "available_memory", lambda device=None: 1024)
+    monkeypatch.setattr(checks, "available_memory", lambda device=None: 1024)
     with pytest.raises(ValueError, match=r"sample_pairs: n at 48x48: 6 pair\(s\) in one compiled call need about "
                                          r".* at most about 0 fit: render fewer pairs a call \(n\) or smaller"):
         world.sample_pairs(jax.random.key(4), 6, corner)

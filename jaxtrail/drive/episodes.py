@@ -30,7 +30,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxtrail.checks import available_memory, check_fits, compiled_bytes
+from jaxtrail.checks import check_compiled_fits
 from jaxtrail.drive.env import EnvParams, TrailEnv
 from jaxtrail.labels import DEFAULT_BETA_DEG, label_from_angle
 
@@ -241,8 +241,7 @@ def run_episodes(key, env: TrailEnv, params: EnvParams, policy: Callable, episod
     # cannot fit is refused with XLA's estimate instead of failing inside the call.
     compiled = _episodes.lower(keys, params, policy_params, env=env, policy=policy, steps=steps,
                                row_axes=row_axes).compile()
-    check_fits(compiled_bytes(compiled), int(episodes), "episodes (each with all its policy rows)", "episode",
-               available_memory(jax.devices()[0]))
+    check_compiled_fits(compiled, int(episodes), "episodes (each with all its policy rows)", "episode")
     return _episodes(keys, params, policy_params, env=env, policy=policy, steps=steps, row_axes=row_axes)
 
 

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail.checks import available_memory, check_fits, compiled_bytes
+from jaxtrail.checks import check_compiled_fits
 from jaxtrail.labels import ML, MR, NUM_CLASSES, label_from_angle
 from jaxtrail.world.config import Preset, WorldConfig, get_preset, validate
 from jaxtrail.world.geometry import interpolate_polyline
@@ -297,8 +297,8 @@ def sample_pairs(key, n: int, config: WorldConfig | None = None, *, pairs_per_lo
     fraction = jnp.float32(limited_view_fraction)
     compiled = _sample_pairs.lower(key, n, config, pairs_per_location, fraction).compile()  # reused by the call
     h, w = config.image_size
-    check_fits(compiled_bytes(compiled), n, f"sample_pairs: n at {h}x{w}", "pair", available_memory(jax.devices()[0]),
-               advice="render fewer pairs a call (n) or smaller images (image_size)")
+    check_compiled_fits(compiled, n, f"sample_pairs: n at {h}x{w}", "pair",
+                        advice="render fewer pairs a call (n) or smaller images (image_size)")
     return _sample_pairs(key, n, config, pairs_per_location, fraction)
 
 
@@ -347,9 +347,8 @@ class _Renderer:
         before the first chunk runs (the compile is JAX's own, reused by the calls)."""
         compiled = render_pairs.lower(scenes, poses, noise_keys, self.config).compile()
         h, w = self.config.image_size
-        check_fits(compiled_bytes(compiled), self.batch_size, f"world.image_size {h}x{w}", "pair",
-                   available_memory(jax.devices()[0]),
-                   advice="render smaller images (world.image_size) or fewer pairs a call (batch_size)")
+        check_compiled_fits(compiled, self.batch_size, f"world.image_size {h}x{w}", "pair",
+                            advice="render smaller images (world.image_size) or fewer pairs a call (batch_size)")
         self._checked = True
 
     def __call__(self, scenes: Scene, poses: Pose, noise_keys: np.ndarray) -> dict:
