@@ -184,10 +184,23 @@ def run_episode(key, env: TrailEnv, params: EnvParams, policy: Callable, policy_
 @functools.partial(jax.jit, static_argnames=("env", "policy", "steps", "row_axes"))
 def _episodes(keys, params, policy_params, *, env, policy, steps, row_axes):
     one = lambda k, pp: run_episode(k, env, params, policy, pp, steps)
-    over_keys = jax.vmap(one, in_axes=(0, None))
     if row_axes is None:
-        return over_keys(keys, policy_params)
-    return jax.vmap(over_keys, in_axes=(None, row_axes))(keys, policy_params)
+        return jax.vmap(one, in_axes=(0, None))(keys, policy_params)
+    # Rows x episodes as one batch axis: one vmap of the episode (a nested vmap batched the
+    # episode's loop twice, the second time over the first's batched body: it traced and
+    # compiled about twice as long).
+    axes = jax.tree.broadcast(row_axes, policy_params, is_leaf=lambda x: x is None)
+    rows = {jnp.shape(leaf)[axis] for axis, leaf in zip(jax.tree.leaves(axes, is_leaf=lambda x: x is None),
+                                                       jax.tree.leaves(policy_params)) if axis is not None}
+    (n_rows,) = rows
+    n_keys = keys.shape[0]
+    flat_keys = jnp.tile(keys, n_rows)
+    flat_params = jax.tree.map(
+        lambda axis, leaf: leaf if axis is None else jnp.repeat(jnp.moveaxis(leaf, axis, 0), n_keys, axis=0),
+        axes, policy_params, is_leaf=lambda x: x is None)
+    flat_axes = jax.tree.map(lambda axis: None if axis is None else 0, axes, is_leaf=lambda x: x is None)
+    out = jax.vmap(one, in_axes=(0, flat_axes))(flat_keys, flat_params)
+    return jax.tree.map(lambda x: x.reshape((n_rows, n_keys) + x.shape[1:]), out)
 
 
 _TOTALS = ("interventions", "disturbances", "recoveries", "metres", "progress_m", "time_s", "finished")
