@@ -172,8 +172,15 @@ def run_episode(key, env: TrailEnv, params: EnvParams, policy: Callable, policy_
         records = {k: records[k].at[i].set(row[k]) for k in records}
         return i + 1, obs, state, records, metres + info["metres"]
 
-    _, _, state, records, metres = jax.lax.while_loop(
-        cond, body, (jnp.int32(0), obs, state, records, jnp.float32(0.0)))
+    # The constant carries start from a zero that depends on the key: under vmap they are then
+    # batched from the start, and the loop's batching rule batches the body once, where constant
+    # carries (found batched after a first pass, then all batched by the batched stop test) took
+    # it three passes over the body (renders, classifiers, heads): about half of the episodes'
+    # tracing. Adding zero changes no value.
+    anchor = jax.random.key_data(k_loop).reshape(-1)[0] * 0
+    carry = (jnp.int32(0), obs, state, records, jnp.float32(0.0))
+    carry = jax.tree.map(lambda v: v + anchor.astype(v.dtype) if v.dtype != bool else v | (anchor > 0), carry)
+    _, _, state, records, metres = jax.lax.while_loop(cond, body, carry)
     return EpisodeResult(
         **records, interventions=state.interventions, disturbances=state.disturbances,
         recoveries=state.recoveries, metres=metres,
