@@ -156,25 +156,31 @@ def test_five_location_folds_of_the_quick_fusion_split():
                                "fusion.npz")
 
 
-def _lookup_head():
+def _lookup_head(weighted: bool = False, traces: list | None = None):
     """A head that remembers its training inputs: it predicts a training sample's label, and
-    class ML (0) for an input it never saw."""
+    class ML (0) for an input it never saw. ``weighted``: it takes per-sample weights and
+    remembers only the samples of positive weight; ``traces`` counts its fits' traces."""
     from jaxtrail.fusion.head import Convergence, make_head
 
-    def fit_with_info(key, inputs, labels, hparams=None):
-        return (inputs[0], labels), None
+    def fit_with_info(key, inputs, labels, hparams=None, weights=None):
+        if traces is not None:
+            traces.append(np.shape(inputs[0]))
+        counts = jnp.ones(labels.shape, bool) if weights is None else weights > 0
+        return (inputs[0], labels, counts), None
 
     def predict(params, inputs):
-        seen, labels = params
-        same = jnp.all(inputs[0][:, None, :] == seen[None, :, :], axis=-1)  # [m, n]
+        seen, labels, counts = params
+        same = jnp.all(inputs[0][:, None, :] == seen[None, :, :], axis=-1) & counts[None, :]  # [m, n]
         found = jnp.any(same, axis=1)
         label = labels[jnp.argmax(same, axis=1)]
         return jax.nn.one_hot(jnp.where(found, label, 0), 3)
 
-    return make_head("lookup", init=lambda key, dims, hparams=None: None, fit_with_info=fit_with_info,
+    plain = (lambda key, inputs, labels, hparams=None: fit_with_info(key, inputs, labels, hparams))
+    return make_head("lookup", init=lambda key, dims, hparams=None: None,
+                     fit_with_info=fit_with_info if weighted else plain,
                      predict=predict, default_hparams=lambda: None,
                      convergence=lambda info, hparams: Convergence(jnp.int32(0), jnp.float32(0), jnp.bool_(True)),
-                     uses_key=False, scores_are_probabilities=True)
+                     uses_key=False, scores_are_probabilities=True, supports_weights=weighted)
 
 
 def test_out_of_fold_predictions_never_see_the_sample():
@@ -185,15 +191,55 @@ def test_out_of_fold_predictions_never_see_the_sample():
     inputs = (rng.random((n, 2), dtype=np.float32), rng.random((n, 3), dtype=np.float32))
     labels = (1 + np.arange(n) % 2).astype(np.int32)  # never ML, the lookup head's "not seen"
     groups = np.arange(n) // 6  # 11 locations: fold 0 holds 3 (18 pairs), folds 1-4 two (12, one vmapped fit)
-    head = _lookup_head()
-    for batch in (True, False):
-        pred = fusion.out_of_fold_predictions(jax.random.key(0), head, inputs, labels, groups, n_folds=5,
-                                              batch_folds=batch)
-        # Every sample was predicted by a fit without its location: none was found.
-        assert pred.shape == (n,) and np.all(pred == 0)
-    # In sample the same head finds every sample (the check is not vacuous).
-    scores, *_ = fusion.fit_predict(jax.random.key(0), head, inputs, labels, inputs, num_seeds=1)
-    assert np.all(scores[0].argmax(1) == labels)
+    for weighted in (False, True):  # fitted per training-set size, or on every sample with its fold weighted 0
+        traces = []
+        head = _lookup_head(weighted, traces)
+        for batch in (True, False):
+            pred = fusion.out_of_fold_predictions(jax.random.key(0), head, inputs, labels, groups, n_folds=5,
+                                                  batch_folds=batch)
+            # Every sample was predicted by a fit without its location: none was found.
+            assert pred.shape == (n,) and np.all(pred == 0)
+        # With weights every fold's fit has the shapes of the whole split: one trace per call
+        # (the vmapped call and the loop); without, one per training-set size (54, then 48).
+        assert traces == ([(n, 2)] * 2 if weighted else [(54, 2), (48, 2)] * 2), traces
+        # In sample the same head finds every sample (the check is not vacuous).
+        scores, *_ = fusion.fit_predict(jax.random.key(0), head, inputs, labels, inputs, num_seeds=1)
+        assert np.all(scores[0].argmax(1) == labels)
+
+
+@pytest.mark.parametrize("name", ["svm", "softmax", "dnn"])
+def test_out_of_fold_fits_with_zero_weights_are_the_fits_without_the_fold(name):
+    """The weighted out-of-fold path (every fold one compiled fit) against the fits on each
+    fold's training samples (one compiled fit per size): the same predictions, the scores
+    within the solvers' tolerances (the DNN in a short, small-step training, where float
+    rounding is not amplified)."""
+    from jaxtrail import fusion
+    from jaxtrail.fusion import dnn
+    from jaxtrail.fusion.head import make_head
+
+    rng = np.random.default_rng(1)
+    n = 70
+    labels = rng.integers(0, 3, n).astype(np.int32)
+    inputs = ((np.eye(3)[labels] * 0.6 + rng.random((n, 3)) * 0.4).astype(np.float32),
+              (np.eye(3)[labels] * 0.5 + rng.random((n, 3)) * 0.5).astype(np.float32))
+    groups = np.arange(n) // 5  # 14 locations: folds of 15, 15, 15, 15 and 10 pairs
+    static = {"dnn": {"config": dnn.DNNConfig(max_epochs=15, batch_size=32)}}.get(name, {})
+    hparams = dnn.default_hparams()._replace(learning_rate=jnp.float32(0.05)) if name == "dnn" else None
+    head = fusion.make(name, **static)
+    by_size = make_head(name, init=head.init, fit_with_info=lambda k, x, y, hp=None: head.fit_with_info(k, x, y, hp),
+                        predict=head.predict, default_hparams=head.default_hparams, convergence=head.convergence,
+                        uses_key=head.uses_key, scores_are_probabilities=head.scores_are_probabilities)
+    assert head.supports_weights and not by_size.supports_weights
+    weighted, w_scores = fusion.out_of_fold_predictions(jax.random.key(0), head, inputs, labels, groups, n_folds=5,
+                                                        hparams=hparams, return_scores=True)
+    sized, s_scores = fusion.out_of_fold_predictions(jax.random.key(0), by_size, inputs, labels, groups, n_folds=5,
+                                                     hparams=hparams, return_scores=True)
+    atol = {"svm": 5e-3, "softmax": 1e-4, "dnn": 1e-4}[name]
+    np.testing.assert_allclose(w_scores, s_scores, atol=atol)
+    margin = np.sort(s_scores, axis=1)[:, -1] - np.sort(s_scores, axis=1)[:, -2]
+    clear = margin > 2 * atol  # a sample whose two best scores nearly tie may flip within the tolerance
+    assert clear.mean() > 0.9
+    np.testing.assert_array_equal(weighted[clear], sized[clear])
 
 
 @pytest.mark.slow

@@ -18,6 +18,7 @@ two robots' probabilities (6 values joined), "feature" = their feature vectors.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Mapping
 from typing import NamedTuple
@@ -141,21 +142,11 @@ def fit_predict(
     test_widths = [np.shape(v)[1] for v in test_inputs]
     if train_widths != test_widths:
         raise ValueError(f"test inputs: view widths {test_widths} differ from the training ones {train_widths}")
-    def fit(key, inputs, labels):
-        params, info = head.fit_with_info(key, inputs, labels, hparams)
-        return params, head.convergence(info, hparams)
-
     keys = jax.random.split(key, int(num_seeds))
     labels = jnp.asarray(train_labels, jnp.int32)
     shared = not head.uses_key
-    if shared:
-        fit_call = jax.jit(fit)
-        args = (keys[0], train_inputs, labels)
-        predict_call = jax.jit(head.predict)
-    else:
-        fit_call = jax.jit(jax.vmap(fit, in_axes=(0, None, None)))
-        args = (keys, train_inputs, labels)
-        predict_call = jax.jit(jax.vmap(head.predict, in_axes=(0, None)))
+    fit_call, predict_call = _programs(head)["shared" if shared else "seeds"]
+    args = (keys[0] if shared else keys, train_inputs, labels, hparams)
     start = clock()
     compiled = fit_call.lower(*args).compile()
     compile_seconds = clock() - start
@@ -172,6 +163,29 @@ def fit_predict(
         convergence = Convergence(*(np.repeat(v, int(num_seeds)) for v in convergence))
         train_accuracy = np.repeat(train_accuracy, int(num_seeds))
     return FitPrediction(scores, fit_seconds, compile_seconds, shared, convergence, train_accuracy, first)
+
+
+@functools.lru_cache(maxsize=64)
+def _programs(head: Head) -> dict:
+    """A head's jitted fits and predictions, one set per head object (the built-in heads are
+    one object per static options), so that every fit of one head and shapes in a process
+    reuses one traced and compiled program: ``{"shared": (fit, predict), "seeds": (fit vmapped
+    over keys, predict vmapped over params), "weighted": (fit with weights, predict),
+    "weighted_folds": (fit vmapped over weights, predict vmapped)}``."""
+
+    def fit(key, inputs, labels, hparams):
+        params, info = head.fit_with_info(key, inputs, labels, hparams)
+        return params, head.convergence(info, hparams)
+
+    def fit_weighted(key, inputs, labels, hparams, weights):
+        return head.fit(key, inputs, labels, hparams, weights=weights)
+
+    return {"shared": (jax.jit(fit), jax.jit(head.predict)),
+            "seeds": (jax.jit(jax.vmap(fit, in_axes=(0, None, None, None))),
+                      jax.jit(jax.vmap(head.predict, in_axes=(0, None)))),
+            "weighted": (jax.jit(fit_weighted), jax.jit(head.predict)),
+            "weighted_folds": (jax.jit(jax.vmap(fit_weighted, in_axes=(None, None, None, None, 0))),
+                               jax.jit(jax.vmap(head.predict)))}
 
 
 def fold_of_groups(groups, n_folds: int = 2) -> np.ndarray:
@@ -202,13 +216,16 @@ def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups
     fold ``k``'s samples are predicted by one fit (one seed: the key
     :func:`fit_predict` gives its first seed) on the other folds (:func:`fold_of_groups`).
 
-    The folds are fitted one after another by one jitted fit, so folds of the same size
-    share one compilation. With ``batch_folds``, folds of the same size are fitted in one
-    ``jit(vmap(fit))`` call over their training sets instead (a vmapped member that has
-    stopped is frozen while the others run); folds of different sizes cannot share a call,
-    as the heads' fits take no sample weights to pad with. On 2 CPU cores the batched
-    call took as long as the loop (the quick run's fusion split, every head), so the loop
-    is the default.
+    A head that takes per-sample weights (every built-in head, ``supports_weights``) is
+    fitted on all ``n`` samples with fold ``k``'s weighted 0, which is its fit on the
+    other folds (to float rounding, the heads' docs), and predicts fold ``k``'s samples
+    padded to the largest fold: every fold has the same shapes, so one compiled fit and
+    one compiled prediction serve them all (folds of whole locations differ in size, and a
+    fit compiled per size cost the fuse stage most of its time). Another head is fitted on
+    each fold's training samples, one compiled fit per size. With ``batch_folds`` the fits
+    are one ``jit(vmap(fit))`` call over the folds instead (over folds of one size for a
+    head without weights); on 2 CPU cores the batched call took as long as the loop (the
+    quick run's fusion split, every head), so the loop is the default.
 
     Args:
       key: PRNG key of the fits.
@@ -219,7 +236,7 @@ def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups
       n_folds: number of folds (docs/METHOD.md, Theorem 1: 5 by default).
       hparams: the head's hparams (``None``: defaults).
       dnn_config: static DNN choices.
-      batch_folds: vmap the fits of folds of one size (default False: one fit per fold).
+      batch_folds: vmap the folds' fits (default False: one fit per fold).
       return_scores: also return each sample's class scores (``head.predict``'s, from the
         fit that did not see it), e.g. to calibrate the SVM's decision values
         (:mod:`jaxtrail.fusion.calibrate`).
@@ -233,6 +250,39 @@ def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups
     inputs = tuple(np.asarray(v, np.float32) for v in inputs)
     fold = fold_of_groups(groups, n_folds)
     fit_key = jax.random.split(key, 1)[0]
+    pred = np.full(labels.shape, -1, np.int32)
+    all_scores = np.zeros((labels.shape[0], 3), np.float32)
+    if head.supports_weights:
+        _weighted_folds(head, fit_key, inputs, labels, fold, int(n_folds), hparams, batch_folds, pred, all_scores)
+    else:
+        _folds_by_size(head, fit_key, inputs, labels, fold, int(n_folds), hparams, batch_folds, pred, all_scores)
+    return (pred, all_scores) if return_scores else pred
+
+
+def _weighted_folds(head, fit_key, inputs, labels, fold, n_folds, hparams, batch_folds, pred, all_scores):
+    """Every fold's fit on all samples, its own weighted 0; its samples predicted padded to the largest fold."""
+    weights = np.stack([(fold != k).astype(np.float32) for k in range(n_folds)])  # [K, n]
+    x, y = tuple(jnp.asarray(v) for v in inputs), jnp.asarray(labels, jnp.int32)
+    held = [np.flatnonzero(fold == k) for k in range(n_folds)]
+    rows = max(h.size for h in held)
+    padded = np.stack([np.pad(h, (0, rows - h.size), mode="edge") for h in held])  # [K, rows]: the last repeats
+    if batch_folds:
+        fit_many, predict_many = _programs(head)["weighted_folds"]
+        params = fit_many(fit_key, x, y, hparams, jnp.asarray(weights))
+        scores = np.asarray(predict_many(params, tuple(jnp.asarray(v[padded]) for v in inputs)))
+    else:
+        fit_one, predict = _programs(head)["weighted"]
+        scores = np.stack([np.asarray(predict(fit_one(fit_key, x, y, hparams, jnp.asarray(weights[k])),
+                                              tuple(jnp.asarray(v[padded[k]]) for v in inputs)))
+                           for k in range(n_folds)])
+    for k, h in enumerate(held):
+        s = scores[k, :h.size]
+        pred[h] = np.asarray(first_argmax(s), np.int32)
+        all_scores[h] = s
+
+
+def _folds_by_size(head, fit_key, inputs, labels, fold, n_folds, hparams, batch_folds, pred, all_scores):
+    """Each fold's fit on its training samples: one compiled fit per training-set size."""
 
     def fit(k, x, y):
         return head.fit(k, x, y, hparams)
@@ -240,9 +290,7 @@ def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups
     fit_one, predict_one = jax.jit(fit), jax.jit(head.predict)
     fit_many = jax.jit(jax.vmap(fit, in_axes=(None, 0, 0)))
     predict_many = jax.jit(jax.vmap(head.predict))
-    sizes = np.bincount(fold, minlength=int(n_folds))
-    pred = np.full(labels.shape, -1, np.int32)
-    all_scores = np.zeros((labels.shape[0], 3), np.float32)
+    sizes = np.bincount(fold, minlength=n_folds)
     for size in np.unique(sizes):
         members = np.flatnonzero(sizes == size)
         chunks = [members] if batch_folds else [members[i:i + 1] for i in range(members.size)]
@@ -260,7 +308,6 @@ def out_of_fold_predictions(key, head: str | Head, inputs: tuple, labels, groups
             for h, s in zip(held, scores):
                 pred[h] = np.asarray(first_argmax(s), np.int32)
                 all_scores[h] = np.asarray(s, np.float32)
-    return (pred, all_scores) if return_scores else pred
 
 
 __all__ = [

@@ -105,6 +105,46 @@ def check_inputs(inputs, labels=None, where: str = "inputs") -> tuple:
     return views, labels
 
 
+def check_weights(weights, n: int, where: str = "weights"):
+    """Checks per-sample weights of a fit and returns them as float32 (``None`` stays ``None``).
+
+    Args:
+      weights: ``None`` (every sample counts alike) or ``Float[Array, "n"]``, each >= 0, at
+        least one > 0. A sample of weight 0 takes no part in the fit (the heads' docs say
+        how a weight enters each): padding a fit's inputs with zero-weight rows keeps its
+        shapes, so fits of different sizes share one compiled program.
+      n: the number of samples.
+      where: name used in error messages.
+
+    Raises:
+      ValueError: a wrong shape, or (for concrete arrays) a negative, non-finite or
+        all-zero weight vector.
+    """
+    if weights is None:
+        return None
+    shape = np.shape(weights)
+    if shape != (n,):
+        raise ValueError(f"{where}: expected shape ({n},), one weight per sample, got {shape}")
+    if _is_concrete(weights):
+        w = np.asarray(weights, np.float64)
+        bad = ~np.isfinite(w) | (w < 0)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{where}: each weight must be finite and >= 0; sample {i} has {float(w[i])}")
+        if not (w > 0).any():
+            raise ValueError(f"{where}: every weight is 0; at least one sample must count")
+    return jnp.asarray(weights, jnp.float32)
+
+
+def weighted_mean(values: jax.Array, weights) -> jax.Array:
+    """The mean of ``values`` over their first axis; weighted (``sum w v / sum w``) unless
+    ``weights`` is ``None``, where it is ``jnp.mean`` itself (the same bits as before weights)."""
+    if weights is None:
+        return jnp.mean(values, axis=0)
+    w = weights.reshape((-1,) + (1,) * (values.ndim - 1))
+    return jnp.sum(w * values, axis=0) / jnp.sum(weights)
+
+
 def join_views(views: tuple) -> jax.Array:
     """Concatenates per-view features in view order (docs/METHOD.md, the fusion heads: "spliced in order").
 

@@ -28,8 +28,19 @@ Choices the papers leave open (documented here, used everywhere):
   deviation (stored in the params), so the sigmoid units start unsaturated on
   raw FC7 activations; ``DNNConfig(standardize=False)`` turns it off.
 * Glorot-uniform initial weights from the key, zero biases; mini-batches of 128,
-  a new permutation per epoch; the ``n mod 128`` samples left over change from
-  epoch to epoch (fixed shapes, no padding).
+  a new permutation per epoch (the samples sorted by fresh random 32-bit keys drawn
+  from the epoch's key, ties by index); the ``n mod 128`` samples left over change
+  from epoch to epoch (fixed shapes, no padding).
+* Per-sample weights (``weights``): the cross-entropy of the objective and of each
+  mini-batch is the weighted mean ``sum w_i CE_i / sum w_i``, the standardisation uses
+  weighted moments, and samples of weight 0 are sorted after every other sample, so that
+  the mini-batches are drawn from the samples that count (``n_w // 128`` of them per
+  epoch, ``n_w`` samples of positive weight; one batch of all of them when fewer). The
+  ``r``-th sample that counts, in index order, gets the epoch's ``r``-th random key, and
+  the first ``r`` keys do not depend on how many are drawn (JAX's default
+  ``jax_threefry_partitionable``): a fit with zero-weight rows anywhere draws the same
+  batches as the fit of the other rows alone with unit weights, so it is that fit to
+  float rounding (which the papers' 0.7 step over 300 epochs can amplify, like a seed).
 
 The epoch loop is a ``lax.while_loop`` so that ``fit`` vmaps over keys and over
 the hyperparameters (``learning_rate``, ``l2``, ``tol``); a vmapped member that
@@ -47,7 +58,7 @@ import jax.numpy as jnp
 import optax
 
 from jaxtrail import specs
-from jaxtrail.fusion._common import check_inputs, check_views, first_argmax, one_hot
+from jaxtrail.fusion._common import check_inputs, check_views, check_weights, first_argmax, one_hot, weighted_mean
 from jaxtrail.fusion.head import Convergence, Head, make_head
 from jaxtrail.labels import NUM_CLASSES
 
@@ -192,9 +203,10 @@ def penalty(params: DNNParams, l2) -> jax.Array:
     return 0.5 * l2 * sum(jnp.sum(jnp.square(w)) for w in matrices)
 
 
-def _objective(params: DNNParams, views, targets, l2) -> jax.Array:
+def _objective(params: DNNParams, views, targets, l2, share=None) -> jax.Array:
     cross_entropy = optax.softmax_cross_entropy(_logits(params, views), targets)
-    return jnp.mean(cross_entropy) + penalty(params, l2)
+    data = jnp.mean(cross_entropy) if share is None else jnp.sum(share * cross_entropy)
+    return data + penalty(params, l2)
 
 
 def stopped_decreasing(recent_errors, tol) -> jax.Array:
@@ -235,50 +247,79 @@ class _TrainState(NamedTuple):
     stopped: jax.Array
 
 
-def fit_with_info(key, inputs, labels, hparams: DNNHParams | None = None, *, config: DNNConfig = DNNConfig()):
+def fit_with_info(key, inputs, labels, hparams: DNNHParams | None = None, *, weights=None,
+                  config: DNNConfig = DNNConfig()):
     """Trains the network; see :func:`fit`. Also returns :class:`DNNInfo`."""
     views, labels = check_inputs(inputs, labels)
     views = tuple(jnp.asarray(v, jnp.float32) for v in views)
+    weights = check_weights(weights, views[0].shape[0])
     hp = _as_arrays(default_hparams() if hparams is None else hparams)
     targets = one_hot(jnp.asarray(labels))
     init_key, shuffle_key = jax.random.split(key)
     params = init(init_key, tuple(v.shape[1] for v in views), config=config)
     if config.standardize:
-        params = params._replace(
-            input_mean=tuple(jnp.mean(v, axis=0) for v in views),
-            # The floor keeps constant features (std 0) finite: they become 0.
-            input_scale=tuple(jnp.maximum(jnp.std(v, axis=0), 1e-6) for v in views),
-        )
+        means = tuple(weighted_mean(v, weights) for v in views)
+        if weights is None:
+            spreads = tuple(jnp.std(v, axis=0) for v in views)
+        else:
+            spreads = tuple(jnp.sqrt(weighted_mean(jnp.square(v - m[None, :]), weights)) for v, m in zip(views, means))
+        # The floor keeps constant features (std 0) finite: they become 0.
+        params = params._replace(input_mean=means, input_scale=tuple(jnp.maximum(s, 1e-6) for s in spreads))
     # Under vmap (seeds, grids) the members train one after another in one compiled call:
     # the fit is matmul-bound, so batching members gains no arithmetic, and a batched
     # epoch loop ran every member until the slowest stopped (docs/PERF.md, the DNN).
     train = jax.custom_batching.sequential_vmap(functools.partial(_train, config=config))
-    final_params, epochs, history, stopped = train(jax.random.key_data(shuffle_key), params, views, targets, hp)
+    final_params, epochs, history, stopped = train(jax.random.key_data(shuffle_key), params, views, targets, weights,
+                                                   hp)
     info = DNNInfo(epochs=epochs, loss_history=history, stopped_early=stopped)
     return final_params, info
 
 
-def _train(shuffle_key_data, params: DNNParams, views, targets, hp: DNNHParams, *, config: DNNConfig):
+def _train(shuffle_key_data, params: DNNParams, views, targets, weights, hp: DNNHParams, *, config: DNNConfig):
     """The SGD epochs with the early stop; ``(params, epochs, loss history, stopped early)``."""
     shuffle_key = jax.random.wrap_key_data(shuffle_key_data)
     n = views[0].shape[0]
     batch = min(config.batch_size, n)
-    steps_per_epoch = n // batch
+    steps_per_epoch = n // batch  # static: the most batches an epoch can hold
     grad_fn = jax.grad(_objective)
+    if weights is None:
+        counts, share = None, None
+    else:
+        counts = weights > 0
+        share = weights / jnp.sum(weights)
+        # The batches of the samples that count; at least one (of every one of them).
+        steps = jnp.maximum(jnp.sum(counts, dtype=jnp.int32) // batch, 1)
 
-    def sgd_step(p, batch_index):
+    def sgd_update(p, batch_index):
         batch_views = tuple(v[batch_index] for v in views)
-        g = grad_fn(p, batch_views, targets[batch_index], hp.l2)
+        batch_share = None if weights is None else weights[batch_index] / jnp.sum(weights[batch_index])
+        g = grad_fn(p, batch_views, targets[batch_index], hp.l2, batch_share)
         updated = jax.tree.map(lambda w, dw: w - hp.learning_rate * dw, p, g)
         # The standardisation statistics are data, not trained weights.
-        return updated._replace(input_mean=p.input_mean, input_scale=p.input_scale), None
+        return updated._replace(input_mean=p.input_mean, input_scale=p.input_scale)
+
+    def sgd_step(p, step_and_batch):
+        k, batch_index = step_and_batch
+        if weights is None:
+            return sgd_update(p, batch_index), None
+        return jax.lax.cond(k < steps, sgd_update, lambda p, _: p, p, batch_index), None
+
+    def shuffled(epoch):
+        """This epoch's order: by fresh random keys, ties by index, samples of weight 0 last."""
+        bits = jax.random.bits(jax.random.fold_in(shuffle_key, epoch), (n,), jnp.uint32)
+        if counts is None:
+            last = jnp.zeros((n,), jnp.uint32)
+        else:  # the r-th sample that counts (in index order) gets the r-th key, wherever it sits
+            bits = bits[jnp.maximum(jnp.cumsum(counts, dtype=jnp.int32) - 1, 0)]
+            last = (~counts).astype(jnp.uint32)
+        return jax.lax.sort((last, bits, jnp.arange(n, dtype=jnp.int32)), num_keys=2)[2]
 
     def train_epoch(state: _TrainState) -> _TrainState:
-        order = jax.random.permutation(jax.random.fold_in(shuffle_key, state.epoch), n)
+        order = shuffled(state.epoch)
         batches = order[: steps_per_epoch * batch].reshape(steps_per_epoch, batch)
-        p, _ = jax.lax.scan(sgd_step, state.params, batches)
+        p, _ = jax.lax.scan(sgd_step, state.params, (jnp.arange(steps_per_epoch), batches))
         epoch = state.epoch + 1
-        error = _objective(p, views, targets, hp.l2)
+        error = _objective(p, views, targets, hp.l2, share)
         history = state.history.at[epoch].set(error)
         # SF-Cooper 5.2: stop when the training error stayed within tol over the last `window` epochs.
         recent = jax.lax.dynamic_slice(history, (jnp.maximum(epoch - config.window, 0),), (span,))
@@ -290,13 +331,14 @@ def _train(shuffle_key_data, params: DNNParams, views, targets, hp: DNNHParams, 
 
     span = min(config.window, config.max_epochs) + 1  # static: E_{e - window} .. E_e
     history = jnp.full((config.max_epochs + 1,), jnp.nan, jnp.float32)
-    history = history.at[0].set(_objective(params, views, targets, hp.l2))
+    history = history.at[0].set(_objective(params, views, targets, hp.l2, share))
     start = _TrainState(params, jnp.zeros((), jnp.int32), history, jnp.zeros((), bool))
     final = jax.lax.while_loop(keep_going, train_epoch, start)
     return final.params, final.epoch, final.history, final.stopped
 
 
-def fit(key, inputs, labels, hparams: DNNHParams | None = None, *, config: DNNConfig = DNNConfig()) -> DNNParams:
+def fit(key, inputs, labels, hparams: DNNHParams | None = None, *, weights=None,
+        config: DNNConfig = DNNConfig()) -> DNNParams:
     """Trains the four-layer DNN by SGD with the early-stop rule in ``lax.while_loop``.
 
     Pure and jittable (``config`` static); vmaps over ``key`` and ``hparams`` leaves.
@@ -306,6 +348,8 @@ def fit(key, inputs, labels, hparams: DNNHParams | None = None, *, config: DNNCo
       inputs: tuple of per-view ``Float[Array, "n d_v"]`` (any number of views).
       labels: ``Int[Array, "n"]`` class ids 0..2.
       hparams: :class:`DNNHParams`; :func:`default_hparams` when ``None``.
+      weights: ``Float[Array, "n"]`` per-sample weights >= 0 (``None``: all alike; see the
+        module docstring: weighted means, zero-weight samples never drawn).
       config: :class:`DNNConfig` (sizes, epochs, batch size).
 
     Returns:
@@ -314,7 +358,7 @@ def fit(key, inputs, labels, hparams: DNNHParams | None = None, *, config: DNNCo
     Raises:
       ValueError: bad views or labels.
     """
-    return fit_with_info(key, inputs, labels, hparams, config=config)[0]
+    return fit_with_info(key, inputs, labels, hparams, weights=weights, config=config)[0]
 
 
 def predict(params: DNNParams, inputs) -> jax.Array:
@@ -360,7 +404,7 @@ def _head(config: DNNConfig) -> Head:
     return make_head("dnn", init=functools.partial(init, config=config),
                      fit_with_info=functools.partial(fit_with_info, config=config), predict=predict,
                      default_hparams=default_hparams, convergence=functools.partial(convergence, config=config),
-                     uses_key=True, scores_are_probabilities=True)
+                     uses_key=True, scores_are_probabilities=True, supports_weights=True)
 
 
 __all__ = [

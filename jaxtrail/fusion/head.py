@@ -44,9 +44,13 @@ class Head(NamedTuple):
       name: ``"svm"``, ``"softmax"`` or ``"dnn"``.
       init: ``(key, input_dims, hparams=None) -> params``: an untrained head for views
         of widths ``input_dims`` (for the SVM: no support vectors, every score 0).
-      fit: ``(key, inputs, labels, hparams=None) -> params``.
-      fit_with_info: ``(key, inputs, labels, hparams=None) -> (params, info)`` with the
-        solver's diagnostics (steps, final gap or loss).
+      fit: ``(key, inputs, labels, hparams=None, weights=None) -> params``.
+      fit_with_info: ``(key, inputs, labels, hparams=None, weights=None) -> (params, info)``
+        with the solver's diagnostics (steps, final gap or loss). ``weights``:
+        ``Float[Array, "n"]`` per-sample weights >= 0 (``None``: all alike), for a head
+        whose ``supports_weights``; a sample of weight 0 takes no part in the fit, so a
+        fit padded with zero-weight rows is the fit of the rows that count (to float
+        rounding), in a compiled program of the padded shape.
       predict: ``(params, inputs) -> Float[Array, "m 3"]`` class scores whose first
         argmax is the decision: probabilities for SOFTMAX and the DNN, one-vs-rest
         decision values for the SVM (see ``scores_are_probabilities``).
@@ -57,6 +61,8 @@ class Head(NamedTuple):
       convergence: ``(info, hparams) -> Convergence`` from ``fit_with_info``'s info.
       uses_key: False when ``fit`` ignores the key (the SVM): one fit serves every seed.
       scores_are_probabilities: whether ``predict`` returns probabilities.
+      supports_weights: whether ``fit`` takes per-sample ``weights`` (every built-in head;
+        a head made by :func:`make_head` without it refuses them).
     """
 
     name: str
@@ -70,14 +76,27 @@ class Head(NamedTuple):
     convergence: Callable
     uses_key: bool
     scores_are_probabilities: bool
+    supports_weights: bool = False
 
 
 def make_head(name: str, *, init, fit_with_info, predict, default_hparams, convergence, uses_key: bool,
-              scores_are_probabilities: bool) -> Head:
-    """Builds a :class:`Head` from a module's functions (static options already bound)."""
+              scores_are_probabilities: bool, supports_weights: bool = False) -> Head:
+    """Builds a :class:`Head` from a module's functions (static options already bound).
 
-    def fit(key, inputs, labels, hparams=None):
-        return fit_with_info(key, inputs, labels, hparams)[0]
+    ``supports_weights``: ``fit_with_info`` takes a ``weights`` keyword (per-sample
+    weights, ``None`` for none); without it the head's ``fit_with_info`` is called without
+    one and a fit given weights is refused.
+    """
+    if supports_weights:
+        fit_with_info_ = fit_with_info
+    else:
+        def fit_with_info_(key, inputs, labels, hparams=None, weights=None):
+            if weights is not None:
+                raise ValueError(f"head {name!r} takes no per-sample weights (supports_weights=False)")
+            return fit_with_info(key, inputs, labels, hparams)
+
+    def fit(key, inputs, labels, hparams=None, weights=None):
+        return fit_with_info_(key, inputs, labels, hparams, weights=weights)[0]
 
     def predict_proba(params, inputs):
         scores = predict(params, inputs)
@@ -86,9 +105,10 @@ def make_head(name: str, *, init, fit_with_info, predict, default_hparams, conve
     def predict_labels(params, inputs):
         return first_argmax(predict(params, inputs))
 
-    return Head(name=name, init=init, fit=fit, fit_with_info=fit_with_info, predict=predict,
+    return Head(name=name, init=init, fit=fit, fit_with_info=fit_with_info_, predict=predict,
                 predict_proba=predict_proba, predict_labels=predict_labels, default_hparams=default_hparams,
-                convergence=convergence, uses_key=uses_key, scores_are_probabilities=scores_are_probabilities)
+                convergence=convergence, uses_key=uses_key, scores_are_probabilities=scores_are_probabilities,
+                supports_weights=bool(supports_weights))
 
 
 __all__ = ["Convergence", "Head", "make_head"]

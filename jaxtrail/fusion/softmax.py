@@ -52,7 +52,7 @@ import numpy as np
 import optax
 
 from jaxtrail import specs
-from jaxtrail.fusion._common import check_inputs, check_views, first_argmax, join_views, one_hot
+from jaxtrail.fusion._common import check_inputs, check_views, check_weights, first_argmax, join_views, one_hot
 from jaxtrail.fusion.head import Convergence, Head, make_head
 from jaxtrail.labels import NUM_CLASSES
 
@@ -156,12 +156,14 @@ def loss(params: SoftmaxParams, inputs, labels, l2) -> jax.Array:
     return _objective(params, join_views(views), one_hot(jnp.asarray(labels)), l2)
 
 
-def _objective(params: SoftmaxParams, x, targets, l2):
+def _objective(params: SoftmaxParams, x, targets, l2, share=None):
     cross_entropy = optax.softmax_cross_entropy(_logits(params, x), targets)
-    return jnp.mean(cross_entropy) + 0.5 * l2 * jnp.sum(jnp.square(params.weights))
+    data = jnp.mean(cross_entropy) if share is None else jnp.sum(share * cross_entropy)
+    return data + 0.5 * l2 * jnp.sum(jnp.square(params.weights))
 
 
-def fit_with_info(key, inputs, labels, hparams: SoftmaxHParams | None = None, *, solver: str = "auto"):
+def fit_with_info(key, inputs, labels, hparams: SoftmaxHParams | None = None, *, weights=None,
+                  solver: str = "auto"):
     """Fits the classifier; see :func:`fit`. Also returns ``SoftmaxInfo``.
 
     ``solver`` (static): ``"auto"`` (Newton for a joined width of at most
@@ -170,19 +172,22 @@ def fit_with_info(key, inputs, labels, hparams: SoftmaxHParams | None = None, *,
     views, labels = check_inputs(inputs, labels)
     hp = _as_arrays(default_hparams() if hparams is None else hparams)
     x = join_views(views)
+    weights = check_weights(weights, x.shape[0])
+    # Each sample's share of the data term (w_i / sum w); None: the plain mean (its own bits).
+    share = None if weights is None else weights / jnp.sum(weights)
     targets = one_hot(jnp.asarray(labels))
     params = init(key, tuple(v.shape[1] for v in views), hp)
     if _solver(solver, x.shape[1]) == "newton":
         # Plain code under vmap: every member runs the same small dense ops, and the
         # while_loop's batching rule freezes a member once it has stopped.
-        params, steps, final_loss, grad_norm = _newton(params, x, targets, hp)
+        params, steps, final_loss, grad_norm = _newton(params, x, targets, hp, share)
         return params, SoftmaxInfo(steps=steps, loss=final_loss, grad_norm=grad_norm,
                                    converged=grad_norm < hp.tol)
     # Under vmap (seeds, grids) the members are solved one after another in one compiled
     # call: a batched L-BFGS runs its line search's branches for every member at every
     # step and was several times slower than a loop (docs/PERF.md, SOFTMAX).
-    params, steps = jax.custom_batching.sequential_vmap(_minimize)(params, x, targets, hp)
-    final_loss, final_grad = jax.value_and_grad(_objective)(params, x, targets, hp.l2)
+    params, steps = jax.custom_batching.sequential_vmap(_minimize)(params, x, targets, hp, share)
+    final_loss, final_grad = jax.value_and_grad(_objective)(params, x, targets, hp.l2, share)
     grad_norm = optax.tree.norm(final_grad)
     # The loop stops once the gradient norm at an iterate is below tol; the norm reported
     # is the one after that iterate's last update, which may be slightly above.
@@ -198,7 +203,7 @@ def _solver(solver: str, width: int) -> str:
     return solver
 
 
-def _newton(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
+def _newton(params: SoftmaxParams, x, targets, hp: SoftmaxHParams, share=None):
     """Levenberg-damped Newton with the exact Hessian from ``params``, until the gradient
     norm is below ``tol``, ``max_steps`` iterations, or the damping runs away (stalled).
 
@@ -229,6 +234,9 @@ def _newton(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
     dense work, with no inner loop and no branch, and ``vmap`` batches it; the
     ``while_loop``'s batching rule keeps a member that has stopped exactly as it was.
 
+    With ``share`` (``Float[Array, "n"]``, each sample's ``w_i / sum w``) every mean over
+    samples above is the weighted one, ``sum_i share_i (...)``.
+
     Returns ``(params, steps, loss, grad_norm)`` at the returned params; ``steps`` counts
     the iterations, rejected ones included.
     """
@@ -254,20 +262,28 @@ def _newton(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
     hi = jax.lax.Precision.HIGHEST
     l2 = hp.l2
 
+    def sample_mean(values):  # [n] -> [] (weighted with share)
+        return jnp.mean(values) if share is None else jnp.sum(share * values)
+
+    def over_samples(rows, columns):  # rows [k, n] @ columns [n, m] / n (weighted with share)
+        if share is None:
+            return jnp.matmul(rows, columns, precision=hi) / n
+        return jnp.matmul(rows * share[None, :], columns, precision=hi)
+
     def evaluate(theta):
         logits = jnp.matmul(theta, xt_t, precision=hi)  # [3, n]
         top = jnp.max(logits, axis=0)
         exp = jnp.exp(logits - top[None])
         total = jnp.sum(exp, axis=0)
-        value = (jnp.mean(top + jnp.log(total) - jnp.sum(targets_t * logits, axis=0))
+        value = (sample_mean(top + jnp.log(total) - jnp.sum(targets_t * logits, axis=0))
                  + 0.5 * l2 * jnp.sum(penalised * jnp.square(theta)))
         probs = exp / total[None]
-        grad = jnp.matmul(probs - targets_t, xt, precision=hi) / n + l2 * penalised * theta
+        grad = over_samples(probs - targets_t, xt) + l2 * penalised * theta
         return value, grad, probs
 
     def hessian(probs):
         weights = jnp.stack([(probs[c] if c == e else 0.0) - probs[c] * probs[e] for c, e in pairs])
-        distinct = jnp.matmul(weights, outer, precision=hi) / n  # [6, (D+1)(D+2)/2]
+        distinct = over_samples(weights, outer)  # [6, (D+1)(D+2)/2]
         return distinct.reshape(-1)[where] + jnp.diag(l2 * diag_penalty)
 
     def body(carry):
@@ -301,12 +317,12 @@ def _newton(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
 _LAM_MIN, _LAM_MAX = 1e-6, 1e10
 
 
-def _minimize(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
+def _minimize(params: SoftmaxParams, x, targets, hp: SoftmaxHParams, share=None):
     """L-BFGS (optax, zoom line search) from ``params`` until the gradient norm is below
     ``tol`` or ``max_steps``; returns ``(params, steps)``."""
 
     def objective(p):
-        return _objective(p, x, targets, hp.l2)
+        return _objective(p, x, targets, hp.l2, share)
 
     solver = optax.lbfgs()
     value_and_grad = optax.value_and_grad_from_state(objective)
@@ -328,7 +344,8 @@ def _minimize(params: SoftmaxParams, x, targets, hp: SoftmaxHParams):
     return params, steps
 
 
-def fit(key, inputs, labels, hparams: SoftmaxHParams | None = None, *, solver: str = "auto") -> SoftmaxParams:
+def fit(key, inputs, labels, hparams: SoftmaxHParams | None = None, *, weights=None,
+        solver: str = "auto") -> SoftmaxParams:
     """Fits multinomial logistic regression by Newton or L-BFGS (the module docstring) from a random start.
 
     Pure and jittable; vmaps over ``key`` (seeds) and over ``hparams`` leaves.
@@ -338,6 +355,9 @@ def fit(key, inputs, labels, hparams: SoftmaxHParams | None = None, *, solver: s
       inputs: tuple of per-view ``Float[Array, "n d_v"]`` (any number of views).
       labels: ``Int[Array, "n"]`` class ids 0..2.
       hparams: :class:`SoftmaxHParams`; :func:`default_hparams` when ``None``.
+      weights: ``Float[Array, "n"]`` per-sample weights >= 0 (``None``: all alike): the
+        data term is the weighted mean ``sum_i w_i CE_i / sum_i w_i``, so a sample of
+        weight 0 takes no part and zero-weight padding leaves the objective unchanged.
       solver: static; ``"auto"`` (Newton for joined widths up to
         :data:`NEWTON_MAX_WIDTH`, else L-BFGS), ``"newton"`` or ``"lbfgs"``.
 
@@ -347,7 +367,7 @@ def fit(key, inputs, labels, hparams: SoftmaxHParams | None = None, *, solver: s
     Raises:
       ValueError: bad views, labels or solver.
     """
-    return fit_with_info(key, inputs, labels, hparams, solver=solver)[0]
+    return fit_with_info(key, inputs, labels, hparams, weights=weights, solver=solver)[0]
 
 
 def predict(params: SoftmaxParams, inputs) -> jax.Array:
@@ -394,12 +414,12 @@ def head(solver: str = "auto") -> Head:
 
 @functools.lru_cache(maxsize=32)
 def _head(solver: str) -> Head:
-    def fit_with_info_(key, inputs, labels, hparams=None):
-        return fit_with_info(key, inputs, labels, hparams, solver=solver)
+    def fit_with_info_(key, inputs, labels, hparams=None, weights=None):
+        return fit_with_info(key, inputs, labels, hparams, weights=weights, solver=solver)
 
     return make_head("softmax", init=init, fit_with_info=fit_with_info_, predict=predict,
                      default_hparams=default_hparams, convergence=convergence, uses_key=True,
-                     scores_are_probabilities=True)
+                     scores_are_probabilities=True, supports_weights=True)
 
 
 __all__ = [

@@ -55,6 +55,7 @@ from jaxtrail import specs
 from jaxtrail.fusion._common import (
     check_inputs,
     check_views,
+    check_weights,
     first_argmax,
     join_views,
 )
@@ -284,15 +285,15 @@ def _min_index(values: jax.Array) -> jax.Array:
     return jnp.min(jnp.min(_tiled(values, big), axis=-1), axis=-1)
 
 
-def _smo_step(state: _SMOState, y, live, column, hp: SVMHParams) -> _SMOState:
+def _smo_step(state: _SMOState, y, C, live, column, hp: SVMHParams) -> _SMOState:
     """One SMO step: select the pair by WSS 2, move along it, update the gradient.
 
     ``state.grad`` here carries ``f = -y G`` (``Float[Array, "m"]``), the quantity
     WSS 2 ranks, so no per-step multiply by ``y`` is needed before the reductions.
-    Only ``live`` variables (``Bool[Array, "m"]``: not shrunk) can be selected.
+    Only ``live`` variables (``Bool[Array, "m"]``: not shrunk) can be selected. ``C``:
+    ``Float[Array, "m"]`` each variable's upper bound (``C`` times its weight).
     """
     alpha, minus_yg = state.alpha, state.grad
-    C = hp.C
     up, low = _up_low(alpha, y, C)
     up, low = up & live, low & live
     # WSS 2 (Fan et al. 2005, section 3): m(a) = max over I_up and M(a) = min over
@@ -320,14 +321,15 @@ def _smo_step(state: _SMOState, y, live, column, hp: SVMHParams) -> _SMOState:
     # Move a_i += y_i t, a_j -= y_j t (keeps y^T a): the 1-D optimum t = b_ij / a_ij,
     # clipped so both stay in [0, C] (the same point as libsvm's clipped update).
     y_i, y_j, a_i, a_j = y[i], y[j], alpha[i], alpha[j]
-    room_i = jnp.where(y_i > 0, C - a_i, a_i)
-    room_j = jnp.where(y_j > 0, a_j, C - a_j)
+    c_i, c_j = C[i], C[j]
+    room_i = jnp.where(y_i > 0, c_i - a_i, a_i)
+    room_j = jnp.where(y_j > 0, a_j, c_j - a_j)
     active = gap >= hp.tol
     step = jnp.minimum(jnp.minimum(b[j] / curvature[j], room_i), room_j)
     step = jnp.where(active, step, 0.0)
     # Land exactly on a bound when the clip binds, so the bound sets stay exact.
-    new_ai = jnp.where(active & (step >= room_i), jnp.where(y_i > 0, C, 0.0), a_i + y_i * step)
-    new_aj = jnp.where(active & (step >= room_j), jnp.where(y_j > 0, 0.0, C), a_j - y_j * step)
+    new_ai = jnp.where(active & (step >= room_i), jnp.where(y_i > 0, c_i, 0.0), a_i + y_i * step)
+    new_aj = jnp.where(active & (step >= room_j), jnp.where(y_j > 0, 0.0, c_j), a_j - y_j * step)
     d_i, d_j = new_ai - a_i, new_aj - a_j
     # G += Q_:i d_i + Q_:j d_j with Q_ti = y_t y_i K'_ti, so -y G moves by
     # -(K'_:i y_i d_i + K'_:j y_j d_j); summed with Kahan compensation so tens of
@@ -342,7 +344,7 @@ def _smo_step(state: _SMOState, y, live, column, hp: SVMHParams) -> _SMOState:
     return _SMOState(alpha, new_f, grad_carry, iteration, gap)
 
 
-def _run_steps(alpha, f, y, live, column, hp: SVMHParams, budget):
+def _run_steps(alpha, f, y, C, live, column, hp: SVMHParams, budget):
     """At most ``budget`` SMO steps on the live variables, or until their gap < tol.
 
     Returns ``(alpha, f, steps, gap)``; ``gap`` is the one seen at the last selection.
@@ -352,7 +354,7 @@ def _run_steps(alpha, f, y, live, column, hp: SVMHParams, budget):
         return (state.gap >= hp.tol) & (state.iteration < budget)
 
     start = _SMOState(alpha, f, jnp.zeros_like(f), jnp.zeros((), jnp.int32), jnp.asarray(jnp.inf, jnp.float32))
-    state = jax.lax.while_loop(keep_going, lambda st: _smo_step(st, y, live, column, hp), start)
+    state = jax.lax.while_loop(keep_going, lambda st: _smo_step(st, y, C, live, column, hp), start)
     return state.alpha, state.grad, state.iteration, state.gap
 
 
@@ -381,7 +383,7 @@ def _shrunk_selection(active: jax.Array, size: int) -> jax.Array:
     return jnp.zeros((size,), jnp.int32).at[position].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
 
 
-def _solve_binary(y, columns, exact_grad, hp: SVMHParams, shrinking: bool = True):
+def _solve_binary(y, C, columns, exact_grad, hp: SVMHParams, shrinking: bool = True):
     """SMO with shrinking for one binary problem, with exact-gradient refresh rounds.
 
     Shrinking (libsvm, Chang and Lin 2011, section 5.1): every ``_SHRINK_EVERY``
@@ -397,6 +399,8 @@ def _solve_binary(y, columns, exact_grad, hp: SVMHParams, shrinking: bool = True
 
     Args:
       y: ``Float[Array, "n"]`` +1 (the class) / -1 (the rest).
+      C: ``Float[Array, "n"]`` each variable's upper bound; a variable with bound 0 (a
+        sample of weight 0) is never active and stays at 0.
       columns: ``selection -> (i -> K'[selection[i], selection])``, the shifted-kernel
         column source restricted to a selection (``None``: all ``n`` variables).
       exact_grad: ``alpha -> Float[Array, "n"]`` the gradient ``Q a - e`` recomputed.
@@ -410,13 +414,14 @@ def _solve_binary(y, columns, exact_grad, hp: SVMHParams, shrinking: bool = True
     sizes = _buckets(n) if shrinking else (n,)
 
     def full_branch(alpha, f, active, budget, hp):
-        return _run_steps(alpha, f, y, active, columns(None), hp, budget)
+        return _run_steps(alpha, f, y, C, active, columns(None), hp, budget)
 
     def shrunk_branch(size):
         def run(alpha, f, active, budget, hp):
             selection = _shrunk_selection(active, size)
             a_s, f_s, steps, gap = _run_steps(
-                alpha[selection], f[selection], y[selection], active[selection], columns(selection), hp, budget
+                alpha[selection], f[selection], y[selection], C[selection], active[selection], columns(selection),
+                hp, budget
             )
             return alpha.at[selection].set(a_s), f.at[selection].set(f_s), steps, gap
 
@@ -432,7 +437,7 @@ def _solve_binary(y, columns, exact_grad, hp: SVMHParams, shrinking: bool = True
     def shrink_round(carry):
         alpha, f, active, steps, _, hp = carry
         if shrinking:
-            up, low = _up_low(alpha, y, hp.C)
+            up, low = _up_low(alpha, y, C)
             gmax, gmin = _extremes(f, up & active, low & active)
             # libsvm's be_shrunk: bounded (in one set only) and beyond the other set's extreme.
             active = active & ~((up & ~low & (f < gmin)) | (low & ~up & (f > gmax)))
@@ -446,10 +451,10 @@ def _solve_binary(y, columns, exact_grad, hp: SVMHParams, shrinking: bool = True
         # libsvm unshrinks once the gap reaches 10 tol: the first round stops there.
         first_tol = _UNSHRINK_FACTOR * hp.tol if shrinking else hp.tol
         round_hp = hp._replace(tol=jnp.where(rounds == 0, first_tol, hp.tol))
-        start = (alpha, -y * grad, jnp.ones((n,), bool), jnp.zeros((), jnp.int32), jnp.asarray(jnp.inf, jnp.float32), round_hp)
+        start = (alpha, -y * grad, C > 0, jnp.zeros((), jnp.int32), jnp.asarray(jnp.inf, jnp.float32), round_hp)
         alpha, _, _, steps, _, _ = jax.lax.while_loop(shrink_continue, shrink_round, start)
         grad = exact_grad(alpha)
-        gap = _kkt_gap(alpha, grad, y, hp.C)
+        gap = _kkt_gap(alpha, grad, y, C)
         return alpha, grad, total_iter + steps, rounds + 1, gap
 
     def round_continue(carry):
@@ -468,14 +473,16 @@ def _solve_binary(y, columns, exact_grad, hp: SVMHParams, shrinking: bool = True
 
 
 def _rho(alpha, grad, y, C):
-    """libsvm's bias: mean of y_i G_i over free a_i, else the middle of the bounds."""
+    """libsvm's bias: mean of y_i G_i over free a_i, else the middle of the bounds
+    (``C`` per variable; a variable of bound 0 takes no part)."""
     yg = y * grad
+    counts = C > 0
     at_upper = alpha >= C
     at_lower = alpha <= 0
-    free = ~(at_upper | at_lower)
+    free = ~(at_upper | at_lower) & counts
     # Bound a_i give one-sided limits on rho (libsvm Solver::calculate_rho).
-    gives_ub = (at_upper & (y < 0)) | (at_lower & (y > 0))
-    gives_lb = (at_upper & (y > 0)) | (at_lower & (y < 0))
+    gives_ub = ((at_upper & (y < 0)) | (at_lower & (y > 0))) & counts
+    gives_lb = ((at_upper & (y > 0)) | (at_lower & (y < 0))) & counts
     ub = jnp.min(jnp.where(gives_ub, yg, jnp.inf))
     lb = jnp.max(jnp.where(gives_lb, yg, -jnp.inf))
     num_free = jnp.sum(free)
@@ -489,6 +496,7 @@ def fit_with_info(
     labels,
     hparams: SVMHParams | None = None,
     *,
+    weights=None,
     kernel: str = "auto",
     shrinking: bool = True,
 ):
@@ -502,17 +510,20 @@ def fit_with_info(
     hp = _as_arrays(default_hparams() if hparams is None else hparams)
     x = join_views(views)
     n, dim = x.shape
+    weights = check_weights(weights, n)
+    scale = jnp.ones((n,), jnp.float32) if weights is None else weights
     labels = jnp.asarray(labels, jnp.int32)
     solve = jax.custom_batching.sequential_vmap(
         functools.partial(_solve_ovr, precomputed=_use_precomputed(n, dim, kernel), shrinking=bool(shrinking))
     )
-    dual_coef, intercept, info = solve(x, labels, hp)
+    dual_coef, intercept, info = solve(x, labels, scale, hp)
     params = SVMParams(support_inputs=x, dual_coef=dual_coef, intercept=intercept, gamma=hp.gamma)
     return params, info
 
 
-def _solve_ovr(x, labels, hp: SVMHParams, *, precomputed: bool, shrinking: bool):
-    """The three one-vs-rest duals of ``x`` [n, D]; ``(dual_coef, intercept, SVMInfo)``.
+def _solve_ovr(x, labels, scale, hp: SVMHParams, *, precomputed: bool, shrinking: bool):
+    """The three one-vs-rest duals of ``x`` [n, D] with upper bounds ``C * scale`` [n];
+    ``(dual_coef, intercept, SVMInfo)``.
 
     Wrapped in ``jax.custom_batching.sequential_vmap`` by :func:`fit_with_info`: under
     ``vmap`` over data or hyperparameters each member is solved on its own in a
@@ -523,6 +534,9 @@ def _solve_ovr(x, labels, hp: SVMHParams, *, precomputed: bool, shrinking: bool)
     n, dim = x.shape
     # One-vs-rest targets (docs/METHOD.md, the fusion heads): +1 for class c, -1 for the rest. [3, n]
     targets = jnp.where(labels[None, :] == jnp.arange(NUM_CLASSES)[:, None], 1.0, -1.0)
+    # Each variable's upper bound: C times its sample's weight (libsvm's instance weights);
+    # times 1 (the same bits) without weights.
+    bounds = hp.C * scale
     # The matrix itself when precomputed (a cheap mat-vec per refresh: recomputing
     # it cost seconds per refresh for 8,192-value inputs), else None.
     columns, matrix = _make_column_source(x, hp.gamma, precomputed)
@@ -547,8 +561,8 @@ def _solve_ovr(x, labels, hp: SVMHParams, *, precomputed: bool, shrinking: bool)
         return exact_grad
 
     def solve_one(y):
-        alpha, grad, iterations, rounds, gap = _solve_binary(y, columns, exact_grad_fn(y), hp, shrinking)
-        rho = _rho(alpha, grad, y, hp.C)
+        alpha, grad, iterations, rounds, gap = _solve_binary(y, bounds, columns, exact_grad_fn(y), hp, shrinking)
+        rho = _rho(alpha, grad, y, bounds)
         # 1/2 a^T Q a - e^T a = 1/2 a^T (G + e) - e^T a = 1/2 a^T (G - e).
         objective = 0.5 * jnp.dot(alpha, grad - 1.0)
         num_sv = jnp.sum(alpha > 0).astype(jnp.int32)
@@ -567,6 +581,7 @@ def fit(
     labels,
     hparams: SVMHParams | None = None,
     *,
+    weights=None,
     kernel: str = "auto",
     shrinking: bool = True,
 ) -> SVMParams:
@@ -581,6 +596,10 @@ def fit(
       inputs: tuple of per-view ``Float[Array, "n d_v"]`` (any number of views).
       labels: ``Int[Array, "n"]`` class ids 0..2.
       hparams: :class:`SVMHParams`; :func:`default_hparams` when ``None``.
+      weights: ``Float[Array, "n"]`` per-sample weights >= 0 (``None``: all 1): sample
+        ``i``'s dual variable is bounded by ``C * weights[i]``, as libsvm's instance weights
+        (scikit-learn's ``sample_weight``); a sample of weight 0 is never a support vector
+        and takes no part in the bias, so zero-weight padding leaves the fit unchanged.
       kernel: ``"auto"`` (precompute the kernel while it fits 1 GiB), ``"precomputed"``
         or ``"columns"`` (compute the two kernel columns of each step elementwise).
       shrinking: libsvm's shrinking heuristic (on by default, as in scikit-learn's
@@ -592,7 +611,7 @@ def fit(
     Raises:
       ValueError: bad views or labels (see ``jaxtrail.fusion._common``).
     """
-    return fit_with_info(key, inputs, labels, hparams, kernel=kernel, shrinking=shrinking)[0]
+    return fit_with_info(key, inputs, labels, hparams, weights=weights, kernel=kernel, shrinking=shrinking)[0]
 
 
 def _pad_rows(x: jax.Array, block: int):
@@ -688,7 +707,7 @@ def _head(kernel: str, shrinking: bool) -> Head:
     return make_head("svm", init=init,
                      fit_with_info=functools.partial(fit_with_info, kernel=kernel, shrinking=bool(shrinking)),
                      predict=predict, default_hparams=default_hparams, convergence=convergence, uses_key=False,
-                     scores_are_probabilities=False)
+                     scores_are_probabilities=False, supports_weights=True)
 
 
 __all__ = [
