@@ -81,42 +81,6 @@ def test_make_names_the_bad_argument():
         fusion.make("dnn", config={"max_epochs": 3})
 
 
-#: A short, small-step DNN training: float rounding is not amplified, so fits that differ
-#: only in rounding stay close (the papers' 0.7 step over 300 epochs amplifies it).
-CALM = {"svm": ({}, None), "softmax": ({}, None),
-        "dnn": ({"config": dnn.DNNConfig(max_epochs=15, batch_size=32)},
-                dnn.default_hparams()._replace(learning_rate=jnp.float32(0.05)))}
-
-
-@pytest.mark.parametrize("name", sorted(fusion.HEADS))
-def test_zero_weight_padding_is_the_fit_of_the_rows_that_count(name):
-    """A fit padded with rows of weight 0 (any values) is the fit of the other rows with
-    unit weights, to the solver's tolerance: what lets folds of different sizes share one
-    compiled fit (fusion.out_of_fold_predictions)."""
-    static, hparams = CALM[name]
-    head = fusion.make(name, **static)
-    assert head.supports_weights
-    inputs, labels = _case(2, n=75)
-    n = 60
-    rng = np.random.default_rng(3)
-    padded = tuple(np.concatenate([v[:n], rng.random((15, 3)).astype(np.float32)]) for v in inputs)
-    padded_labels = np.concatenate([labels[:n], rng.integers(0, 3, 15)]).astype(np.int32)
-    weights = np.r_[np.ones(n), np.zeros(15)].astype(np.float32)
-    fit = jax.jit(head.fit)
-    alone = fit(jax.random.key(0), tuple(v[:n] for v in inputs), labels[:n], hparams, jnp.ones(n))
-    with_padding = fit(jax.random.key(0), padded, padded_labels, hparams, jnp.asarray(weights))
-    test = tuple(v[n:] for v in inputs)
-    atol = {"svm": 5e-3, "softmax": 1e-4, "dnn": 1e-4}[name]  # the SVM: its KKT tolerance (1e-3)
-    np.testing.assert_allclose(np.asarray(head.predict(with_padding, test)), np.asarray(head.predict(alone, test)),
-                               atol=atol)
-    # Unit weights are no weights, up to rounding; for the SVM the same bits (bounds C x 1).
-    unweighted = fit(jax.random.key(0), tuple(v[:n] for v in inputs), labels[:n], hparams)
-    if name == "svm":
-        chex.assert_trees_all_equal(unweighted, alone)
-    else:
-        chex.assert_trees_all_close(unweighted, alone, atol=1e-4)
-
-
 def test_a_weight_of_two_is_the_sample_twice():
     head = fusion.make("softmax")
     inputs, labels = _case(4, n=40)

@@ -8,6 +8,7 @@ predictions, so the manifest's ``train_split`` can be checked against what happe
 
 import json
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -209,10 +210,11 @@ def test_out_of_fold_predictions_never_see_the_sample():
 
 @pytest.mark.parametrize("name", ["svm", "softmax", "dnn"])
 def test_out_of_fold_fits_with_zero_weights_are_the_fits_without_the_fold(name):
-    """The weighted out-of-fold path (every fold one compiled fit) against the fits on each
-    fold's training samples (one compiled fit per size): the same predictions, the scores
-    within the solvers' tolerances (the DNN in a short, small-step training, where float
-    rounding is not amplified)."""
+    """The weighted out-of-fold path (every fold one fit of the whole split, the fold weighted
+    0, so zero-weight rows sit among the others) against the fits on each fold's training
+    samples (one compiled fit per size): the same predictions, the scores within the solvers'
+    tolerances (the DNN in a short, small-step training, where float rounding is not
+    amplified; the papers' 0.7 step over 300 epochs amplifies it like a seed)."""
     from jaxtrail import fusion
     from jaxtrail.fusion import dnn
     from jaxtrail.fusion.head import make_head
@@ -240,6 +242,14 @@ def test_out_of_fold_fits_with_zero_weights_are_the_fits_without_the_fold(name):
     clear = margin > 2 * atol  # a sample whose two best scores nearly tie may flip within the tolerance
     assert clear.mean() > 0.9
     np.testing.assert_array_equal(weighted[clear], sized[clear])
+    # Unit weights are no weights: for the SVM the same bits (bounds C x 1), else to rounding.
+    fit = jax.jit(head.fit)
+    alone = fit(jax.random.key(0), inputs, labels, hparams)
+    ones = fit(jax.random.key(0), inputs, labels, hparams, jnp.ones(n))
+    if name == "svm":
+        chex.assert_trees_all_equal(alone, ones)
+    else:
+        chex.assert_trees_all_close(alone, ones, atol=1e-4)
 
 
 @pytest.mark.slow
