@@ -329,6 +329,43 @@ def _validate(confidence, ground_pred, fused_pred, label, limited_location, thre
     return confidence, ground_pred, fused_pred, label, limited_location, thresholds
 
 
+def _is_traced(*values) -> bool:
+    return any(isinstance(v, jax.core.Tracer) for v in jax.tree.leaves(values))
+
+
+def _traced_args(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations):
+    """Under the caller's ``jit``/``vmap``: the checks that need no values (shapes, dtypes,
+    ``n_locations``), then the pass's arguments as traced arrays, ``fused_pred`` flattened."""
+    if isinstance(n_locations, bool) or not isinstance(n_locations, (int, np.integer)) or n_locations < 0:
+        raise ValueError(f"n_locations must be a Python int >= 0 (static under jit), got {n_locations!r}")
+    confidence = jnp.asarray(confidence)
+    if confidence.ndim != 1 or confidence.shape[0] == 0:
+        raise ValueError(f"confidence must have shape [N] with N > 0, got {confidence.shape}")
+    if not jnp.issubdtype(confidence.dtype, jnp.floating):
+        raise ValueError(f"confidence must be floats, got dtype {confidence.dtype}")
+    n = confidence.shape[0]
+    vectors = []
+    for name, value in (("label", label), ("ground_pred", ground_pred), ("limited_location", limited_location)):
+        value = jnp.asarray(value)
+        if not jnp.issubdtype(value.dtype, jnp.integer):
+            raise ValueError(f"{name} must hold integer ids, got dtype {value.dtype}")
+        if value.shape != (n,):
+            raise ValueError(f"{name} must have shape [{n}], got {value.shape}")
+        vectors.append(value.astype(jnp.int32))
+    label, ground_pred, limited_location = vectors
+    fused_pred = jnp.asarray(fused_pred)
+    if not jnp.issubdtype(fused_pred.dtype, jnp.integer):
+        raise ValueError(f"fused_pred must hold integer class ids, got dtype {fused_pred.dtype}")
+    if fused_pred.ndim < 1 or fused_pred.shape[-1] != n:
+        raise ValueError(f"fused_pred must have shape [..., {n}], got {fused_pred.shape}")
+    thresholds = jnp.atleast_1d(jnp.asarray(thresholds, jnp.float32))
+    if thresholds.ndim != 1 or thresholds.shape[0] == 0:
+        raise ValueError(f"thresholds must be a non-empty vector [T], got shape {thresholds.shape}")
+    lead = tuple(int(d) for d in fused_pred.shape[:-1])
+    fused = fused_pred.astype(jnp.int32).reshape(math.prod(lead), n)
+    return (confidence.astype(jnp.float32), ground_pred, fused, label, limited_location, thresholds), lead
+
+
 def _mesh() -> Mesh:
     return Mesh(np.asarray(jax.devices()), (_BATCH_AXIS,))
 
@@ -402,12 +439,21 @@ def gated_surface(
       shard: split the leading axes over a 1-D mesh of all devices (``jax.sharding``).
         None: when more than one device exists. Results equal the unsharded ones.
 
+    Inside the caller's ``jit`` or ``vmap`` (any argument traced) it is the pure pass,
+    traced into the caller's program: shapes and dtypes are checked, values (NaN, a
+    ``limited_location`` of ``L`` or more) cannot be and are not, and ``shard`` is the
+    caller's business (its own shardings apply). ``n_locations`` stays a Python int.
+
     Returns:
       A ``Surface``; see its fields for shapes and definitions.
 
     Raises:
       ValueError: on a shape, dtype or value that does not fit, naming the argument.
     """
+    if _is_traced(confidence, ground_pred, fused_pred, label, limited_location, thresholds):
+        args, lead = _traced_args(confidence, ground_pred, fused_pred, label, limited_location, thresholds,
+                                  n_locations)
+        return _unflatten(_surface_fields(*args, n_locations=int(n_locations)), lead)
     args, lead, batch, sharded = _prepare(
         confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations, shard
     )
@@ -422,7 +468,8 @@ def accuracy_surface(
 ) -> jax.Array:
     """Accuracy of the gated system over thresholds and limited-view subsets.
 
-    Computes only what the accuracy needs (``gated_surface`` gives every field).
+    Computes only what the accuracy needs (``gated_surface`` gives every field). Inside the
+    caller's ``jit`` or ``vmap`` it traces into the caller's program, as ``gated_surface``.
 
     Args: as ``gated_surface``.
 
@@ -430,6 +477,11 @@ def accuracy_surface(
       ``Float[Array, "... T L+1"]``: entry ``[..., i, k]`` is the accuracy at
       ``thresholds[i]`` on the basic set plus limited-view locations ``0..k-1``.
     """
+    if _is_traced(confidence, ground_pred, fused_pred, label, limited_location, thresholds):
+        args, lead = _traced_args(confidence, ground_pred, fused_pred, label, limited_location, thresholds,
+                                  n_locations)
+        accuracy = _surface_fields(*args, n_locations=int(n_locations)).accuracy
+        return accuracy.reshape(lead + accuracy.shape[1:])
     args, lead, batch, sharded = _prepare(
         confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations, shard
     )

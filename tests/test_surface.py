@@ -272,3 +272,33 @@ def test_sharded_equals_unsharded():
                           timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     assert "SHARDED_OK" in done.stdout
+
+
+def test_runs_inside_the_callers_jit_and_vmap():
+    """The public entry points trace into a user's own program: a jitted function of the
+    confidences, and a vmap over several heads' decisions given one at a time, equal the
+    checked eager calls."""
+    import jax
+    import jax.numpy as jnp
+
+    n_locations = 4
+    confidence, ground_pred, fused_pred, label, limited = _random_case(3, n_locations=n_locations, lead=(4,))
+    thresholds = np.linspace(0.0, 1.0, 11, dtype=np.float32)
+
+    @jax.jit
+    def user(c, fused):  # e.g. a recalibrated confidence, inside the user's own jit
+        c = jnp.clip(c * 0.9 + 0.05, 0.0, 1.0)
+        return surface.accuracy_surface(c, ground_pred, fused, label, limited, thresholds, n_locations)
+
+    eager = surface.accuracy_surface(np.clip(confidence * 0.9 + 0.05, 0, 1).astype(np.float32), ground_pred,
+                                     fused_pred, label, limited, thresholds, n_locations)
+    np.testing.assert_allclose(np.asarray(user(jnp.asarray(confidence), jnp.asarray(fused_pred))), np.asarray(eager),
+                               atol=1e-6)
+    full = surface.gated_surface(confidence, ground_pred, fused_pred, label, limited, thresholds, n_locations)
+    per_head = jax.vmap(lambda fused: surface.gated_surface(confidence, ground_pred, fused, label, limited,
+                                                            thresholds, n_locations))(jnp.asarray(fused_pred))
+    chex.assert_trees_all_close(per_head.accuracy, full.accuracy, atol=1e-6)
+    chex.assert_trees_all_close(per_head.theorem1_two_rate, full.theorem1_two_rate, atol=1e-6)
+    with pytest.raises(ValueError, match="n_locations must be a Python int"):
+        jax.jit(lambda c: surface.accuracy_surface(c, ground_pred, fused_pred, label, limited, thresholds,
+                                                   jnp.int32(n_locations)))(confidence)
