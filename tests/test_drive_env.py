@@ -112,3 +112,9 @@ def test_each_decisions_images_render_again_from_the_records(params):
         views = render(*pose, drive.episodes.observation_key(key, t))
         probs = _mean_policy(None, None, drive.Observation(views[0], views[1]), None).probs
         np.testing.assert_allclose(np.asarray(probs), result.probs[t], atol=2e-3)
+    # The keys of every decision in one call are those keys, one by one (the GIF's frames use them).
+    together = drive.episodes.observation_keys(key, 7)
+    assert together.shape == (7,)
+    for t in range(7):
+        np.testing.assert_array_equal(jax.random.key_data(together[t]),
+                                      jax.random.key_data(drive.episodes.observation_key(key, t)))

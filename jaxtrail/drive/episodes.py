@@ -131,6 +131,22 @@ def observation_key(key, i: int):
     return jax.random.split(jax.random.fold_in(k_loop, i - 1))[1]
 
 
+def observation_keys(key, n: int):
+    """``[observation_key(key, i) for i in range(n)]`` as one array of keys, from one compiled
+    call (compiled per power-of-two bucket of ``n``, then cut), where the loop dispatched three
+    operations per decision."""
+    if isinstance(n, bool) or int(n) != n or n < 1:
+        raise ValueError(f"n: expected an int >= 1, got {n!r}")
+    return _observation_keys(key, 1 << (int(n) - 1).bit_length())[:int(n)]
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def _observation_keys(key, n: int):
+    k_reset, k_loop = jax.random.split(key)
+    later = jax.vmap(lambda i: jax.random.split(jax.random.fold_in(k_loop, i))[1])(jnp.arange(n - 1))
+    return jnp.concatenate([k_reset[None], later])
+
+
 def run_episode(key, env: TrailEnv, params: EnvParams, policy: Callable, policy_params=None,
                 steps: int | None = None) -> EpisodeResult:
     """One episode from the course's start (pure: jit it, vmap it over keys or parameters).
@@ -265,5 +281,5 @@ def run_episodes(key, env: TrailEnv, params: EnvParams, policy: Callable, episod
     return _episodes(keys, params, policy_params, env=env, policy=policy, steps=steps, row_axes=row_axes)
 
 
-__all__ = ["Decision", "EpisodeResult", "always", "episode_keys", "first_records", "observation_key", "oracle",
-           "run_episode", "run_episodes"]
+__all__ = ["Decision", "EpisodeResult", "always", "episode_keys", "first_records", "observation_key", "observation_keys",
+           "oracle", "run_episode", "run_episodes"]

@@ -1,7 +1,7 @@
 """A GIF of one episode: the map, both camera views, the three probabilities, the gate.
 
 Each decision's images are rendered again from the episode's recorded pose and key
-(:func:`jaxtrail.drive.episodes.observation_key`), so each frame shows what the
+(:func:`jaxtrail.drive.episodes.observation_keys`), so each frame shows what the
 classifiers saw. Frames are drawn with OpenCV and written by Pillow, atomically.
 """
 
@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxtrail import io
-from jaxtrail.drive.episodes import observation_key
+from jaxtrail.drive.episodes import observation_keys
 from jaxtrail.drive.scenery import render_views
 from jaxtrail.labels import CLASS_NAMES
 
@@ -89,12 +89,12 @@ def write_episode_gif(path: str, *, result, key, course, env, params, meta: dict
     :func:`jaxtrail.drive.episodes.observation_key`), ``env`` and ``params`` the
     environment it drove."""
     n = int(np.sum(result.active))
-    start = env.initial_state(params)
+    start = jax.jit(env.initial_state)(params)  # one compiled call (op by op it compiled every operation)
     poses = [(start.robot.position, start.robot.yaw, start.drone.position, start.drone.yaw, start.view.s)]
     poses += [(result.position[t], result.yaw[t], result.drone[t], result.drone_yaw[t], result.s[t])
               for t in range(n - 1)]
     stacked = [jnp.asarray(np.stack([np.asarray(p[j], np.float32) for p in poses])) for j in range(5)]
-    keys = jnp.stack([observation_key(key, t) for t in range(n)])
+    keys = observation_keys(key, n)
     render = jax.jit(jax.vmap(lambda p, y, dp, dy, s, k: render_views(
         params.scenery, p, y, dp, dy, params.station.height_m, s, k, env.world, flat=env.flat)))
     images = np.asarray(render(*stacked, keys))
