@@ -54,7 +54,8 @@ def test_runs_under_gymnax_wrappers(params):
 
 def test_the_course_ends_the_episode(params):
     params = params._replace(max_steps_in_episode=200)
-    result = drive.run_episode(jax.random.key(0), drive.TrailEnv(WORLD, render=False), params, drive.oracle())
+    result = jax.jit(lambda k: drive.run_episode(k, drive.TrailEnv(WORLD, render=False), params, drive.oracle()))(
+        jax.random.key(0))
     assert bool(result.finished) and int(np.sum(result.active)) <= 100
     assert float(result.progress_m) == pytest.approx(99.0, abs=1.0)
 
@@ -99,12 +100,13 @@ def _mean_policy(policy_params, key, obs, state):
 
 def test_each_decisions_images_render_again_from_the_records(params):
     key = jax.random.key(5)
-    result = jax.device_get(drive.run_episode(key, ENV, params, _mean_policy))
+    # Jitted (op by op, the reset's render compiled every operation of its own).
+    result = jax.device_get(jax.jit(lambda k: drive.run_episode(k, ENV, params, _mean_policy))(key))
     render = jax.jit(lambda *pose: scenery.render_views(params.scenery, *pose[:4], params.station.height_m, pose[4],
                                                         pose[5], WORLD, flat=True))
     for t in (0, 1, 5):
         if t == 0:
-            state = ENV.initial_state(params)
+            state = jax.jit(ENV.initial_state)(params)
             pose = (state.robot.position, state.robot.yaw, state.drone.position, state.drone.yaw, state.view.s)
         else:
             pose = (result.position[t - 1], result.yaw[t - 1], result.drone[t - 1], result.drone_yaw[t - 1],

@@ -26,10 +26,11 @@ def setup():
     labels = rng.integers(0, 3, 60)
     probs = np.eye(3, dtype=np.float32)[labels] * 0.6 + 0.4 * rng.dirichlet(np.ones(3), 60).astype(np.float32)
     head = fusion.make("softmax")
-    fitted = head.fit(jax.random.key(0), (probs, probs[::-1]), jnp.asarray(labels))
+    # Jitted: op by op, every operation of a fit is a compile of its own.
+    fitted = jax.jit(head.fit)(jax.random.key(0), (probs, probs[::-1]), jnp.asarray(labels))
     svm = fusion.make("svm")
-    svm_fitted = svm.fit(jax.random.key(0), (probs, probs[::-1]), jnp.asarray(labels))
-    slope = float(calibrate.fit_slope(svm.predict(svm_fitted, (probs, probs[::-1])), labels))
+    svm_fitted = jax.jit(svm.fit)(jax.random.key(0), (probs, probs[::-1]), jnp.asarray(labels))
+    slope = float(calibrate.fit_slope(jax.jit(svm.predict)(svm_fitted, (probs, probs[::-1])), labels))
     combos = [policies.Combo("softmax_decision", head, "decision", fitted),
               policies.Combo("svm_decision", svm, "decision", svm_fitted, slope)]
     policy = policies.make_policy(ground, aerial, combos)
@@ -62,31 +63,42 @@ def test_each_decision_is_the_networks_and_heads_on_what_was_seen(setup):
     class probabilities when fused (SOFTMAX's own, the SVM's calibrated with its slope), the
     aerial probabilities for the aerial row; a fused row steers by command(those probabilities)."""
     key = jax.random.split(jax.random.key(4), 2)[0]
-    obs, start = ENV.reset_env(jax.random.split(key)[0], setup["params"])
     (g_model, g_params), (a_model, a_params) = setup["ground"], setup["aerial"]
-    p_g = g_model.apply(g_params, models.prepare_images(obs.ground[None], 16))[1]["probs"][0]
-    p_a = a_model.apply(a_params, models.prepare_images(obs.aerial[None], 16))[1]["probs"][0]
     head, fitted = setup["head"]
-    fused = head.predict_proba(fitted, (p_g[None], p_a[None]))[0]
     svm, svm_fitted, slope = setup["svm"]
-    svm_scores = svm.predict(svm_fitted, (p_g[None], p_a[None]))
-    svm_probs = calibrate.calibrated_proba(svm_scores, slope)[0]
+
+    @jax.jit  # the reference, computed apart from the episodes' program (one compile, not one per operation)
+    def reference(key, params):
+        obs, start = ENV.reset_env(jax.random.split(key)[0], params)
+        p_g = g_model.apply(g_params, models.prepare_images(obs.ground[None], 16))[1]["probs"][0]
+        p_a = a_model.apply(a_params, models.prepare_images(obs.aerial[None], 16))[1]["probs"][0]
+        fused = head.predict_proba(fitted, (p_g[None], p_a[None]))[0]
+        svm_scores = svm.predict(svm_fitted, (p_g[None], p_a[None]))
+        return start, p_g, p_a, fused, svm_scores, calibrate.calibrated_proba(svm_scores, slope)[0]
+
+    start, p_g, p_a, fused, svm_scores, svm_probs = reference(key, setup["params"])
     assert int(jnp.argmax(svm_probs)) == int(svm.predict_labels(svm_fitted, (p_g[None], p_a[None]))[0])
     assert 0.0 < float(jnp.max(svm_probs)) < 1.0  # a confidence, not a one-hot class
     out = setup["out"]
     probs = out.probs[:, 0, 0]
-    np.testing.assert_allclose(probs[0], p_g, atol=1e-5)
-    np.testing.assert_allclose(probs[1], fused, atol=1e-5)
-    np.testing.assert_allclose(probs[3], p_a, atol=1e-5)
+    # Two compiled programs (the episodes' and the reference) round the render and the CNNs
+    # apart: a few 1e-6 in the probabilities (a wrong image or network is off by far more).
+    np.testing.assert_allclose(probs[0], p_g, atol=3e-5)
+    np.testing.assert_allclose(probs[1], fused, atol=3e-5)
+    np.testing.assert_allclose(probs[3], p_a, atol=3e-5)
     expect = fused if float(jnp.max(p_g)) < 0.6 else p_g
-    np.testing.assert_allclose(probs[2], expect, atol=1e-5)
-    np.testing.assert_allclose(probs[4], svm_probs, atol=1e-5)
+    np.testing.assert_allclose(probs[2], expect, atol=3e-5)
+    np.testing.assert_allclose(probs[4], svm_probs, atol=3e-5)
     # Steering: the fused rows' first metre is the controller's command of the head's probabilities.
-    for r, p in ((1, fused), (4, svm_probs)):
-        controller = setup["params"].controller
+    controller = setup["params"].controller
+
+    @jax.jit
+    def first_metre(p, latency_s):
         speed, yaw_rate = robot.command(p, controller)
-        moved, *_ = robot.advance(start.robot, speed, yaw_rate, out.latency_s[r, 0, 0],
-                                  robot.own_seconds(speed, controller.max_cycle_s))
+        return robot.advance(start.robot, speed, yaw_rate, latency_s, robot.own_seconds(speed, controller.max_cycle_s))[0]
+
+    for r, p in ((1, fused), (4, svm_probs)):
+        moved = first_metre(p, out.latency_s[r, 0, 0])
         np.testing.assert_allclose(out.position[r, 0, 0], np.asarray(moved.position), atol=1e-4)
         assert float(out.yaw[r, 0, 0]) == pytest.approx(float(moved.yaw), abs=1e-5)
 
