@@ -295,8 +295,8 @@ def test_runs_inside_the_callers_jit_and_vmap():
     np.testing.assert_allclose(np.asarray(user(jnp.asarray(confidence), jnp.asarray(fused_pred))), np.asarray(eager),
                                atol=1e-6)
     full = surface.gated_surface(confidence, ground_pred, fused_pred, label, limited, thresholds, n_locations)
-    per_head = jax.vmap(lambda fused: surface.gated_surface(confidence, ground_pred, fused, label, limited,
-                                                            thresholds, n_locations))(jnp.asarray(fused_pred))
+    per_head = jax.jit(jax.vmap(lambda fused: surface.gated_surface(confidence, ground_pred, fused, label, limited,
+                                                                    thresholds, n_locations)))(jnp.asarray(fused_pred))
     chex.assert_trees_all_close(per_head.accuracy, full.accuracy, atol=1e-6)
     chex.assert_trees_all_close(per_head.theorem1_two_rate, full.theorem1_two_rate, atol=1e-6)
     with pytest.raises(ValueError, match="n_locations must be a Python int"):
