@@ -68,6 +68,8 @@ def _free_compiled_programs():
 #: that day (464c8a2, cold) the tests summed 1,253 s, of which XLA's backend compiles took 627 s
 #: and tracing and lowering 294 s (jax.monitoring's compile events), over 558 programs of 0.2 s
 #: or more; programs compiled again by a later module (served by the persistent cache) saved 22 s.
+#: At fa65a6b (cold, 607 tests) they summed 1,217 s: backend compiles 627 s, tracing 167 s,
+#: lowering 91 s, 4,675 programs; the whole suite 10 min 22 s.
 LONG_POLES = {
     "tests/e2e/test_e2e_pipeline.py": 220,
     "tests/e2e/test_e2e_paper_smoke.py": 210,
