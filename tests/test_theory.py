@@ -314,3 +314,27 @@ def test_select_threshold_mask_vmap_and_no_recompile():
     before = theory._select_threshold._cache_size()
     theory.select_threshold(confidence[1], correct[1], thresholds, mask=mask)
     assert theory._select_threshold._cache_size() == before
+
+
+def test_the_kernels_run_inside_the_callers_jit_vmap_and_grad():
+    """Eq. 7's choice and Theorems 1 and 2 trace into a user's program: jitted and vmapped they
+    give the eager results, and Theorem 1's prediction has the gradient its formula gives."""
+    rng = np.random.default_rng(0)
+    confidence = rng.uniform(0.34, 1.0, 300).astype(np.float32)
+    correct = rng.random(300) < confidence
+    grid = np.linspace(0.0, 1.0, 21, dtype=np.float32)
+    eager, curve = theory.select_threshold(confidence, correct, grid)
+    jitted, jitted_curve = jax.jit(lambda c, k: theory.select_threshold(c, k, grid))(confidence, correct)
+    assert float(jitted) == float(eager)
+    np.testing.assert_allclose(np.asarray(jitted_curve), np.asarray(curve), rtol=1e-6)
+    both = jax.jit(jax.vmap(lambda c, k: theory.select_threshold(c, k, grid)[0]))(
+        np.stack([confidence, confidence[::-1]]), np.stack([correct, correct[::-1]]))
+    assert float(both[0]) == float(eager)
+    # Theorem 1's H as a function of G: jax.grad against a central difference.
+    h = lambda G: theory.theorem1_accuracy(G, 0.1, 0.9)  # noqa: E731
+    step = 1e-3
+    numeric = (float(h(0.8 + step)) - float(h(0.8 - step))) / (2 * step)
+    assert float(jax.grad(h)(0.8)) == pytest.approx(numeric, abs=1e-3)
+    latency = jax.jit(jax.vmap(lambda mu: theory.theorem2_latency(0.1, mu, 0.5)))(jnp.linspace(0.0, 1.0, 5))
+    np.testing.assert_allclose(np.asarray(latency), [float(theory.theorem2_latency(0.1, m, 0.5))
+                                                     for m in np.linspace(0.0, 1.0, 5)], rtol=1e-6)
