@@ -172,9 +172,29 @@ def members(head: Head, key, grid: Mapping[str, Sequence[float]] | None = None, 
     return Members(names=names, values=table, seed=seed, hparams=hparams, keys=keys)
 
 
-@partial(jax.jit, static_argnames=("head", "n_locations"))
-def _sweep_call(head, keys, hparams, train_views, train_labels, test_views, confidence, ground_pred, label,
-                limited_location, thresholds, n_locations):
+def fit_and_score(head: Head, keys, hparams, train_views, train_labels, test_views, confidence, ground_pred, label,
+                  limited_location, thresholds, n_locations: int):
+    """The sweep's kernel, pure: every member fitted, its test predictions, and their surface.
+
+    It runs inside the caller's ``jit``, ``vmap`` and shardings (:func:`sweep` is the checked
+    entry point that builds the members, validates the data on the host, refuses a call whose
+    buffers cannot fit, and reports convergence). ``head`` and ``n_locations`` are static.
+
+    Args:
+      head: a :class:`~jaxtrail.fusion.head.Head`.
+      keys: ``[K]`` the members' keys; ``hparams``: the head's hparams with a leading ``K``
+        on every leaf (:func:`members` builds both).
+      train_views, train_labels: the training inputs (a tuple of ``[n, d_v]``) and ``[n]`` ids.
+      test_views: a tuple of ``[m, d_v]``.
+      confidence, ground_pred, label, limited_location: ``[m]`` the ground confidence and
+        decision, the true class, and -1 or the limited-view location of each test sample.
+      thresholds: ``[T]`` gate thresholds.
+      n_locations: L (a Python int).
+
+    Returns:
+      ``(scores [K, m, 3], pred [K, m], Surface with leading K, Convergence with leading K)``.
+    """
+
     def one(key, hp):
         params, info = head.fit_with_info(key, train_views, train_labels, hp)
         return head.predict(params, test_views), head.convergence(info, hp)
@@ -183,6 +203,9 @@ def _sweep_call(head, keys, hparams, train_views, train_labels, test_views, conf
     pred = first_argmax(scores)
     result = surface._surface_fields(confidence, ground_pred, pred, label, limited_location, thresholds, n_locations)
     return scores, pred, result, convergence
+
+
+_sweep_call = partial(jax.jit, static_argnames=("head", "n_locations"))(fit_and_score)
 
 
 def _shard_members(keys, hparams):
@@ -304,6 +327,6 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[float]]:
     return grid
 
 
-__all__ = ["Members", "SweepResult", "members", "parse_grid", "sweep"]
+__all__ = ["Members", "SweepResult", "fit_and_score", "members", "parse_grid", "sweep"]
 
 

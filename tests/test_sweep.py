@@ -62,6 +62,27 @@ def test_every_member_equals_its_separate_fit(name, grid, seeds):
         assert steps[0] == 24 and steps[-1] < 24 and bool(result.convergence.converged[-1]), steps
 
 
+def test_the_kernel_runs_inside_the_callers_jit():
+    """sweep.fit_and_score traced into a user's own jitted function (here: the best
+    threshold's accuracy of every member) gives the checked sweep's numbers."""
+    head = fusion.make("softmax")
+    thresholds = np.asarray([0.5, 0.8, 1.0], np.float32)
+    checked = _sweep(head, grid={"l2": [1e-4, 1e-2]}, seeds=1, thresholds=thresholds)
+    group = sweep.members(head, jax.random.key(3), {"l2": [1e-4, 1e-2]}, 1)
+    probs = TEST[0][0]
+
+    @jax.jit
+    def best_accuracy(keys, hparams):
+        _, _, result, _ = sweep.fit_and_score(
+            head, keys, hparams, TRAIN[0], jnp.asarray(TRAIN[1]), TEST[0], jnp.max(probs, 1),
+            jnp.argmax(probs, 1).astype(jnp.int32), jnp.asarray(TEST[1]), jnp.full(90, -1, jnp.int32),
+            jnp.asarray(thresholds), 0)
+        return jnp.max(result.accuracy[..., 0], axis=-1)  # [members]
+
+    np.testing.assert_allclose(np.asarray(best_accuracy(group.keys, group.hparams)),
+                               np.asarray(checked.surface.accuracy[..., 0]).max(-1), atol=1e-6)
+
+
 def test_members_are_grid_points_times_seeds_and_values_are_traced():
     head = fusion.make("softmax")
     traced = head._replace(fit_with_info=chex.assert_max_traces(head.fit_with_info, n=1))
