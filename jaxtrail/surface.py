@@ -288,43 +288,49 @@ def _accuracy_pass(confidence, ground_pred, fused_pred, label, limited_location,
     return accuracy.reshape(lead + accuracy.shape[1:]) if lead is not None else accuracy
 
 
-def _check_int_vector(name: str, value, n: int | None) -> np.ndarray:
-    arr = np.asarray(value)
-    if not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"{name} must hold integer ids, got dtype {arr.dtype}")
-    if arr.ndim != 1 or (n is not None and arr.shape[0] != n):
-        raise ValueError(f"{name} must have shape [{n if n is not None else 'N'}], got {arr.shape}")
-    return arr
+def _check_shapes(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations) -> int:
+    """The checks that need no values (``n_locations``, shapes, dtypes), for host arrays and
+    traced ones alike; ``thresholds`` already at least 1-D. Returns N."""
+    if isinstance(n_locations, bool) or not isinstance(n_locations, (int, np.integer)) or n_locations < 0:
+        raise ValueError(f"n_locations must be a Python int >= 0 (static under jit), got {n_locations!r}")
+    if confidence.ndim != 1 or confidence.shape[0] == 0:
+        raise ValueError(f"confidence must have shape [N] with N > 0, got {confidence.shape}")
+    if not jnp.issubdtype(confidence.dtype, jnp.floating):
+        raise ValueError(f"confidence must be floats, got dtype {confidence.dtype}")
+    n = confidence.shape[0]
+    for name, value in (("label", label), ("ground_pred", ground_pred), ("limited_location", limited_location)):
+        if not jnp.issubdtype(value.dtype, jnp.integer):
+            raise ValueError(f"{name} must hold integer ids, got dtype {value.dtype}")
+        if value.shape != (n,):
+            raise ValueError(f"{name} must have shape [{n}], got {value.shape}")
+    if not jnp.issubdtype(fused_pred.dtype, jnp.integer):
+        raise ValueError(f"fused_pred must hold integer class ids, got dtype {fused_pred.dtype}")
+    if fused_pred.ndim < 1 or fused_pred.shape[-1] != n:
+        raise ValueError(f"fused_pred must have shape [..., {n}], got {fused_pred.shape}")
+    if thresholds.ndim != 1 or thresholds.shape[0] == 0:
+        raise ValueError(f"thresholds must be a non-empty vector [T], got shape {thresholds.shape}")
+    if not jnp.issubdtype(thresholds.dtype, jnp.number):
+        raise ValueError(f"thresholds must be numbers, got dtype {thresholds.dtype}")
+    return n
 
 
 def _validate(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations):
-    """Checks concrete inputs; returns the NumPy arrays the pass needs."""
-    if isinstance(n_locations, bool) or not isinstance(n_locations, (int, np.integer)) or n_locations < 0:
-        raise ValueError(f"n_locations must be an int >= 0, got {n_locations!r}")
-    confidence = np.asarray(confidence)
-    if confidence.ndim != 1 or confidence.shape[0] == 0:
-        raise ValueError(f"confidence must have shape [N] with N > 0, got {confidence.shape}")
-    if not np.issubdtype(confidence.dtype, np.floating) or not np.all(np.isfinite(confidence)):
-        raise ValueError(f"confidence must be finite floats, got dtype {confidence.dtype} (or a NaN/inf value)")
-    n = confidence.shape[0]
-    label = _check_int_vector("label", label, n)
-    ground_pred = _check_int_vector("ground_pred", ground_pred, n)
-    limited_location = _check_int_vector("limited_location", limited_location, n)
+    """Checks concrete inputs (:func:`_check_shapes`, then their values); returns the NumPy
+    arrays the pass needs (``fused_pred`` a JAX array stays one)."""
+    confidence, ground_pred, label, limited_location = (
+        np.asarray(v) for v in (confidence, ground_pred, label, limited_location))
+    fused_pred = np.asarray(fused_pred) if not isinstance(fused_pred, jax.Array) else fused_pred
+    thresholds = np.atleast_1d(np.asarray(thresholds))  # a scalar is one threshold
+    _check_shapes(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations)
+    if not np.all(np.isfinite(confidence)):
+        raise ValueError("confidence must be finite floats, got a NaN/inf value")
     if np.any(limited_location < -1):
         raise ValueError(f"limited_location must be -1 (basic) or a location 0..L-1, got "
                          f"{limited_location[limited_location < -1][0]!r}")
     if limited_location.size and limited_location.max() >= n_locations:
         raise ValueError(f"n_locations ({n_locations}) must exceed the largest limited_location "
                          f"({limited_location.max()}); limited_location_index returns both")
-    fused_pred = np.asarray(fused_pred) if not isinstance(fused_pred, jax.Array) else fused_pred
-    if not jnp.issubdtype(fused_pred.dtype, jnp.integer):
-        raise ValueError(f"fused_pred must hold integer class ids, got dtype {fused_pred.dtype}")
-    if fused_pred.ndim < 1 or fused_pred.shape[-1] != n:
-        raise ValueError(f"fused_pred must have shape [..., {n}], got {fused_pred.shape}")
-    thresholds = np.atleast_1d(np.asarray(thresholds))  # a scalar is one threshold
-    if thresholds.ndim != 1 or thresholds.shape[0] == 0:
-        raise ValueError(f"thresholds must be a non-empty vector [T], got shape {thresholds.shape}")
-    if not np.issubdtype(thresholds.dtype, np.number) or np.any(np.isnan(thresholds)):
+    if np.any(np.isnan(thresholds)):
         raise ValueError("thresholds must be numbers without NaN")
     return confidence, ground_pred, fused_pred, label, limited_location, thresholds
 
@@ -334,36 +340,17 @@ def _is_traced(*values) -> bool:
 
 
 def _traced_args(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations):
-    """Under the caller's ``jit``/``vmap``: the checks that need no values (shapes, dtypes,
-    ``n_locations``), then the pass's arguments as traced arrays, ``fused_pred`` flattened."""
-    if isinstance(n_locations, bool) or not isinstance(n_locations, (int, np.integer)) or n_locations < 0:
-        raise ValueError(f"n_locations must be a Python int >= 0 (static under jit), got {n_locations!r}")
-    confidence = jnp.asarray(confidence)
-    if confidence.ndim != 1 or confidence.shape[0] == 0:
-        raise ValueError(f"confidence must have shape [N] with N > 0, got {confidence.shape}")
-    if not jnp.issubdtype(confidence.dtype, jnp.floating):
-        raise ValueError(f"confidence must be floats, got dtype {confidence.dtype}")
-    n = confidence.shape[0]
-    vectors = []
-    for name, value in (("label", label), ("ground_pred", ground_pred), ("limited_location", limited_location)):
-        value = jnp.asarray(value)
-        if not jnp.issubdtype(value.dtype, jnp.integer):
-            raise ValueError(f"{name} must hold integer ids, got dtype {value.dtype}")
-        if value.shape != (n,):
-            raise ValueError(f"{name} must have shape [{n}], got {value.shape}")
-        vectors.append(value.astype(jnp.int32))
-    label, ground_pred, limited_location = vectors
-    fused_pred = jnp.asarray(fused_pred)
-    if not jnp.issubdtype(fused_pred.dtype, jnp.integer):
-        raise ValueError(f"fused_pred must hold integer class ids, got dtype {fused_pred.dtype}")
-    if fused_pred.ndim < 1 or fused_pred.shape[-1] != n:
-        raise ValueError(f"fused_pred must have shape [..., {n}], got {fused_pred.shape}")
-    thresholds = jnp.atleast_1d(jnp.asarray(thresholds, jnp.float32))
-    if thresholds.ndim != 1 or thresholds.shape[0] == 0:
-        raise ValueError(f"thresholds must be a non-empty vector [T], got shape {thresholds.shape}")
+    """Under the caller's ``jit``/``vmap``: :func:`_check_shapes` (values cannot be checked),
+    then the pass's arguments as traced arrays and the leading axes of ``fused_pred``."""
+    confidence, ground_pred, fused_pred, label, limited_location = (
+        jnp.asarray(v) for v in (confidence, ground_pred, fused_pred, label, limited_location))
+    thresholds = jnp.atleast_1d(jnp.asarray(thresholds))
+    n = _check_shapes(confidence, ground_pred, fused_pred, label, limited_location, thresholds, n_locations)
     lead = tuple(int(d) for d in fused_pred.shape[:-1])
     fused = fused_pred.astype(jnp.int32).reshape(math.prod(lead), n)
-    return (confidence.astype(jnp.float32), ground_pred, fused, label, limited_location, thresholds), lead
+    int32 = lambda v: v.astype(jnp.int32)  # noqa: E731
+    return (confidence.astype(jnp.float32), int32(ground_pred), fused, int32(label), int32(limited_location),
+            thresholds.astype(jnp.float32)), lead
 
 
 def _mesh() -> Mesh:

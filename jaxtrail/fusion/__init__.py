@@ -180,10 +180,11 @@ def _programs(head: Head) -> dict:
     def fit_weighted(key, inputs, labels, hparams, weights):
         return head.fit(key, inputs, labels, hparams, weights=weights)
 
-    return {"shared": (jax.jit(fit), jax.jit(head.predict)),
+    predict = jax.jit(head.predict)
+    return {"shared": (jax.jit(fit), predict),
             "seeds": (jax.jit(jax.vmap(fit, in_axes=(0, None, None, None))),
                       jax.jit(jax.vmap(head.predict, in_axes=(0, None)))),
-            "weighted": (jax.jit(fit_weighted), jax.jit(head.predict)),
+            "weighted": (jax.jit(fit_weighted), predict),
             "weighted_folds": (jax.jit(jax.vmap(fit_weighted, in_axes=(None, None, None, None, 0))),
                                jax.jit(jax.vmap(head.predict)))}
 
