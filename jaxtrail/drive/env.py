@@ -16,7 +16,11 @@ wrappers (``gymnax.wrappers.LogWrapper``, ...) wrap it.
 * **Action**: ``Float[Array, "4"]``: the class probabilities ``P(ML), P(GS), P(MR)`` the
   controller turns into a command, and the decision's latency in seconds (how long the
   robot drives on under its previous command). A 3-value action takes
-  ``params.latency_s``.
+  ``params.latency_s``. **Invalid actions** (checked in the step, where nothing can be
+  raised): probabilities are clipped to [0, 1] and a negative latency to 0; an action with a
+  non-finite probability (NaN, inf) is replaced by a clear go-straight ``(0, 1, 0)`` and a
+  non-finite latency by ``params.latency_s``; ``info["invalid_action"]`` says the action was
+  out of range or not finite (the step's numbers stay finite either way).
 * **Step**: one decision's cycle (:func:`jaxtrail.drive.robot.advance`): the whole latency
   under the previous command (``speed x latency`` metres, blind), then one metre or
   ``controller.max_cycle_s`` seconds under the new one, whichever comes first
@@ -46,7 +50,7 @@ state as it is (reward 0), so a loop of ``step_env`` holds a finished episode st
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -57,7 +61,7 @@ from jaxtrail.drive.courses import Course, course as named_course
 from jaxtrail.drive.disturbances import Disturbances
 from jaxtrail.drive.robot import (Controller, DroneState, RobotState, Station, advance, command, follow,
                                   own_seconds, relative_to_course, station_of)
-from jaxtrail.drive.scenery import Scenery, course_scenery, render_views
+from jaxtrail.drive.scenery import Scenery, course_scenery, render_views, sceneries
 from jaxtrail.specs import RULES_DEFAULTS
 from jaxtrail.world.config import WorldConfig, validate
 
@@ -135,6 +139,22 @@ class Observation(NamedTuple):
     aerial: jax.Array
 
 
+def _checked_action(action, default_latency):
+    """``(action [4], invalid)``: the probabilities clipped to [0, 1] (a clear go-straight
+    where one is not finite), the latency clipped to >= 0 (``default_latency`` where it is
+    not finite or not given); ``invalid``: anything was out of range or not finite."""
+    probs = action[:3]
+    latency = action[3] if action.shape[0] == 4 else jnp.float32(default_latency)
+    finite = jnp.all(jnp.isfinite(probs))
+    clipped = jnp.clip(probs, 0.0, 1.0)
+    probs = jnp.where(finite, clipped, jnp.asarray([0.0, 1.0, 0.0], jnp.float32))
+    invalid = ~finite | jnp.any(clipped != action[:3])
+    if action.shape[0] == 4:
+        invalid = invalid | ~jnp.isfinite(latency) | (latency < 0)
+    latency = jnp.where(jnp.isfinite(latency), jnp.maximum(latency, 0.0), jnp.float32(default_latency))
+    return jnp.concatenate([probs, latency[None].astype(jnp.float32)]), invalid
+
+
 def _view(params: EnvParams, robot: RobotState) -> View:
     return View(*relative_to_course(params.scenery.scene.centreline, robot.position, robot.yaw,
                                     params.rules.lookahead_m))
@@ -177,9 +197,9 @@ class TrailEnv:
     def num_actions(self) -> int:
         return 4
 
-    @property
+    @functools.cached_property
     def default_params(self) -> EnvParams:
-        """``straight100`` with the scenery of key 0."""
+        """``straight100`` with the scenery of key 0 (built once per environment)."""
         return self.params(named_course("straight100"), jax.random.key(0))
 
     def params(self, course: Course, key=None, *, scenery: Scenery | None = None, **fields) -> EnvParams:
@@ -194,6 +214,19 @@ class TrailEnv:
         if "disturbances" in fields:
             _disturbances.check(fields["disturbances"])
         return EnvParams(scenery, jnp.float32(course.width_m), **fields)
+
+    def stacked_params(self, courses: Sequence[Course], key, **fields) -> EnvParams:
+        """Parameters of several courses stacked along a leading axis, to ``vmap`` over
+        (``in_axes=0`` for the params): each course's scenery from its own key
+        (:func:`jaxtrail.drive.courses.course_key` of ``key``), padded to common shapes
+        (:func:`jaxtrail.drive.scenery.sceneries`: the trail continued straight, absent trees,
+        zero-height hills, which no camera and no geometry sees), each with its own width and
+        step cap (1.5 x its length unless ``max_steps_in_episode`` is given); other fields of
+        :class:`EnvParams` by name, shared."""
+        courses = list(courses)
+        built = sceneries(key, courses, self.world)
+        one = [self.params(c, scenery=sc, **fields) for c, sc in zip(courses, built)]
+        return jax.tree.map(lambda *leaves: jnp.stack([jnp.asarray(x) for x in leaves]), *one)
 
     def observation_space(self, params: EnvParams | None = None):
         """Shapes and dtype of an observation (a ``Observation`` of ``jax.ShapeDtypeStruct``)."""
@@ -261,12 +294,14 @@ class TrailEnv:
           fired at the cycle's end), ``disturbance_deg`` (the heading error it set, 0 if
           none), ``recovered`` (a pending disturbance was recovered at the cycle's end),
           ``recovery_m`` (the metres that took, 0 if none), ``failed`` (a pending
-          disturbance ended in this cycle's intervention); each 0 (False) when inactive.
+          disturbance ended in this cycle's intervention), ``invalid_action`` (the action was
+          out of range or not finite: module docstring); each 0 (False) when inactive.
         """
         action = jnp.asarray(action, jnp.float32)
         if action.shape not in ((3,), (4,)):
             raise ValueError(f"action: expected 3 probabilities and an optional latency, got shape {action.shape}")
-        latency = action[3] if action.shape == (4,) else jnp.float32(params.latency_s)
+        action, invalid = _checked_action(action, params.latency_s)
+        latency = action[3]
         rules = params.rules
         speed, yaw_rate = command(action[:3], params.controller)
         robot = state.robot
@@ -330,6 +365,7 @@ class TrailEnv:
             "recovered": recovered & active,
             "recovery_m": jnp.where(recovered & active, pending_m, 0.0),
             "failed": failed & active,
+            "invalid_action": invalid & active,
         }
         return self.observe(key, new, action, params), new, reward, terminated & active, info
 

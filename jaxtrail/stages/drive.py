@@ -215,6 +215,16 @@ class CoursePlan(NamedTuple):
     cap: int
 
 
+def env_fields(drive_cfg: DriveConfig) -> dict:
+    """The :class:`jaxtrail.drive.env.EnvParams` fields ``drive_cfg`` sets (controller,
+    departure rules, disturbances, station), for ``TrailEnv.params(course, ..., **fields)``."""
+    return dict(
+        controller=drive.Controller(drive_cfg.yaw_gain, drive_cfg.speed_gain, drive_cfg.min_speed,
+                                    drive_cfg.turn_slowdown, drive_cfg.max_cycle_s),
+        rules=drive_cfg.rules(), disturbances=drive_cfg.disturbances(),
+        station=drive.Station(drive_cfg.drone_back_m, drive_cfg.drone_height_m, drive_cfg.drone_time_constant_s))
+
+
 def plan_courses(seed: int, courses, world_cfg: WorldConfig, drive_cfg: DriveConfig,
                  render: bool = True) -> tuple[list[CoursePlan], int]:
     """Each course's plan and the records' common length (the longest cap).
@@ -231,11 +241,7 @@ def plan_courses(seed: int, courses, world_cfg: WorldConfig, drive_cfg: DriveCon
     courses = list(courses)
     root = jax.random.key(seed)
     sceneries = drive.sceneries(root, courses, world_cfg)
-    fields = dict(
-        controller=drive.Controller(drive_cfg.yaw_gain, drive_cfg.speed_gain, drive_cfg.min_speed,
-                                    drive_cfg.turn_slowdown, drive_cfg.max_cycle_s),
-        rules=drive_cfg.rules(), disturbances=drive_cfg.disturbances(),
-        station=drive.Station(drive_cfg.drone_back_m, drive_cfg.drone_height_m, drive_cfg.drone_time_constant_s))
+    fields = env_fields(drive_cfg)
     envs = {flat: drive.TrailEnv(world_cfg, render=render, flat=flat, same_command=drive_cfg.same_command)
             for flat in (True, False)}
     plans = []
@@ -440,5 +446,5 @@ def run(cfg, inputs: dict, out, ctx) -> None:
               log=ctx.log)
 
 
-__all__ = ["DRIVE_FILE", "CoursePlan", "drive_course", "fit_combos", "plan_courses", "policy_rows", "reference_rows",
+__all__ = ["DRIVE_FILE", "CoursePlan", "drive_course", "env_fields", "fit_combos", "plan_courses", "policy_rows", "reference_rows",
            "run_drive"]
