@@ -15,7 +15,8 @@ docs/CONTRACTS.md:
 * latency summary (``summary.json``): :func:`read_latency_summary`;
 * drive metrics (``DRIVE_DIR/drive.json``) and classifier seeds (``seeds.json``):
   :func:`read_drive`, :func:`read_seeds`;
-* the run's stage folders (``stages.json``): :func:`run_stages`, :func:`stage_folder`.
+* the run's stage folders (``stages.json``): :func:`write_stages`, :func:`run_stages`,
+  :func:`stage_folder`; how a run's files record paths: :func:`run_relative`, :func:`in_run`.
 
 * the classifier run folder (``run.json``, ``params/``): :func:`read_classifier_run`,
   :func:`load_classifier` (flax and orbax are imported only there).
@@ -23,6 +24,7 @@ docs/CONTRACTS.md:
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from typing import Any, Mapping
@@ -44,6 +46,11 @@ DRIVE_FILE, SEEDS_FILE = "drive.json", "seeds.json"
 
 #: What ``jaxtrail reproduce`` writes last into its run folder: each stage's folder.
 STAGES_FILE = "stages.json"
+#: ``stages.json``'s ``format``: paths relative to the run folder (a file without one, written
+#: before, records the paths as the run named them).
+STAGES_FORMAT = "jaxtrail.stages/2"
+
+_log = logging.getLogger("jaxtrail.contracts")
 
 #: Arrays every features split carries (docs/CONTRACTS.md, extraction -> fusion).
 FEATURE_KEYS = (
@@ -267,14 +274,62 @@ def read_seeds(seeds_dir: str | os.PathLike) -> dict:
                            ("seeds", "per_seed", "spread"))
 
 
+def run_relative(path: str | os.PathLike, run_dir: str | os.PathLike) -> str:
+    """``path`` as a file of run folder ``run_dir`` records it: relative to ``run_dir`` (``/``
+    separators; ``"."`` for the folder itself) where it lies inside it, so that a copied or moved
+    run reads its own files; else absolute (a dataset given with ``--data.data-dir``), so that it
+    is found from wherever the run is read. A relative ``path`` is taken from the working folder."""
+    path, root = os.path.abspath(os.fspath(path)), os.path.abspath(os.fspath(run_dir))
+    inside = os.path.relpath(path, root)
+    if inside.split(os.sep)[0] == os.pardir:
+        return path
+    return inside.replace(os.sep, "/")
+
+
+def in_run(recorded: str | None, run_dir: str | os.PathLike) -> str | None:
+    """A path that a file of run folder ``run_dir`` records (:func:`run_relative`), as one to
+    open: a relative one under ``run_dir``, an absolute one as it is; None stays None."""
+    if recorded is None:
+        return None
+    recorded = os.fspath(recorded)
+    if os.path.isabs(recorded):
+        return recorded
+    parts = [p for p in recorded.split("/") if p not in ("", os.curdir)]
+    return os.path.join(os.fspath(run_dir), *parts) if parts else os.fspath(run_dir)
+
+
+def write_stages(run_dir: str | os.PathLike, stages: Mapping[str, str | os.PathLike], data_dir: str | os.PathLike,
+                 **fields) -> dict:
+    """Writes ``run_dir/stages.json`` (atomically): each stage's folder and the dataset, as
+    :func:`run_relative` records them (a stage folder ``<stage>-<key>``, a dataset built in
+    the run ``data-<key>/data``, one outside it absolute), ``format`` :data:`STAGES_FORMAT`,
+    and ``fields`` (the stages that ran and were cached, the run's config). Returns what it wrote.
+    """
+    record = {"format": STAGES_FORMAT,
+              "stages": {name: run_relative(folder, run_dir) for name, folder in stages.items()},
+              "data_dir": run_relative(data_dir, run_dir), **fields}
+    io.write_json(os.path.join(os.fspath(run_dir), STAGES_FILE), record)
+    return record
+
+
+#: The legacy stages.json files already warned about (one warning per file and process).
+_WARNED: set[str] = set()
+
+
 def run_stages(run_dir: str | os.PathLike) -> dict:
     """The stage folders of a reproduction, from its ``stages.json``.
 
-    Folders are recorded as the run named them (under its ``out``). One inside the run
-    folder is read under ``run_dir`` wherever it is there: a copied run reads its own
-    copies, never the original's (which may have changed since), and a moved run or one read
-    from another working folder finds its stages. A folder outside the run (a dataset given
-    with ``--data-dir``) is read where it was recorded.
+    The file records them relative to the run folder (:func:`write_stages`), so they are read
+    under ``run_dir``: a copied run reads its own copies, never the original's (which may have
+    changed since, or be gone), and a moved run, or one read from another working folder, finds
+    its stages. A folder outside the run (a dataset given with ``--data.data-dir``) is recorded,
+    and read, as an absolute path.
+
+    A file written before (no ``format``) records the folders as the run named them, under its
+    ``out`` (absolute paths, or relative to the folder the run was started from): it is still
+    read, a folder inside the recorded ``out`` under ``run_dir`` wherever it is there (else
+    where it was recorded), and a warning (logger ``jaxtrail.contracts``, once per file) names
+    the file.
 
     Returns:
       ``{"stages": {name: folder}, "data_dir": folder or None, "config": the run's config
@@ -291,6 +346,11 @@ def run_stages(run_dir: str | os.PathLike) -> dict:
     recorded = io.read_json(path, "stages")
     recorded = recorded if isinstance(recorded, dict) else {}
     stages = recorded.get("stages") if isinstance(recorded.get("stages"), dict) else {}
+    config = recorded.get("config") if isinstance(recorded.get("config"), dict) else None
+    if recorded.get("format") == STAGES_FORMAT:
+        return {"stages": {name: in_run(folder, run_dir) for name, folder in stages.items()},
+                "data_dir": in_run(recorded.get("data_dir"), run_dir), "config": config}
+
     out = str(recorded.get("out", ""))
 
     def local(folder):
@@ -302,7 +362,15 @@ def run_stages(run_dir: str | os.PathLike) -> dict:
         candidate = os.path.join(os.fspath(run_dir), inside)
         return candidate if os.path.exists(candidate) or not os.path.exists(folder) else folder
 
-    config = recorded.get("config") if isinstance(recorded.get("config"), dict) else None
+    if stages and os.path.abspath(path) not in _WARNED:
+        _WARNED.add(os.path.abspath(path))
+        absolute = any(os.path.isabs(str(folder)) for folder in stages.values())
+        how = ("absolute paths" if absolute else
+               f"paths relative to the folder it was started from (out {out!r})")
+        _log.warning(f"{path}: the run records its stage folders as {how}, not relative to the run folder "
+                     f"(a run written by an older jaxtrail); those inside the run are read under {run_dir}. "
+                     f"A reproduction into the run (`jaxtrail reproduce --config "
+                     f"{os.path.join(os.fspath(run_dir), 'config.json')}`) writes the file anew.")
     return {"stages": {name: local(folder) for name, folder in stages.items()},
             "data_dir": local(recorded.get("data_dir")), "config": config}
 
@@ -529,9 +597,9 @@ def verify_stage(folder: str | os.PathLike) -> None:
 __all__ = [
     "CLASSIFIER_CHECKPOINT_DIR", "CLASSIFIER_METRICS_FILE", "CLASSIFIER_PARAMS_DIR", "CLASSIFIER_RUN_FILE",
     "DONE_FILE", "DRIVE_FILE", "FEATURE_KEYS", "FUSION_FILE", "HEADS_FILE", "LATENCY_SUMMARY_FILE",
-    "MANIFEST_FILE", "SEEDS_FILE", "STAGES_FILE", "TEST_FILE", "THRESHOLD_FILE", "check_probabilities",
-    "fit_split", "head_arrays", "load_classifier", "stored_head", "prediction_combos", "read_drive", "read_features", "read_fit_split",
+    "MANIFEST_FILE", "SEEDS_FILE", "STAGES_FILE", "STAGES_FORMAT", "TEST_FILE", "THRESHOLD_FILE",
+    "check_probabilities", "fit_split", "head_arrays", "in_run", "load_classifier", "stored_head", "prediction_combos", "read_drive", "read_features", "read_fit_split",
     "read_classifier_run", "read_fusion_split", "read_head", "read_heads", "read_latency_summary", "read_manifest", "read_predictions",
-    "read_seeds", "read_threshold", "run_stages", "stage_folder", "stage_manifest", "verify_stage",
-    "write_threshold",
+    "read_seeds", "read_threshold", "run_relative", "run_stages", "stage_folder", "stage_manifest", "verify_stage",
+    "write_stages", "write_threshold",
 ]

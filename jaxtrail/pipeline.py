@@ -13,6 +13,10 @@ marks completion with ``DONE.json`` (written
 last, atomically). A completed stage is skipped; a stage interrupted midway is rerun in
 its folder (training resumes from its last orbax checkpoint), so an interrupted
 reproduction, rerun, continues where it stopped and gives the same numbers.
+
+A run folder may be copied or moved: ``stages.json`` and every file a stage writes name the
+other stages (and a dataset built in the run) relative to the run folder, and ``jaxtrail
+reproduce --config RUN/config.json`` writes into ``RUN`` unless ``--out`` names another folder.
 """
 
 from __future__ import annotations
@@ -129,7 +133,9 @@ class Stages:
         start = time.perf_counter()
         fn(folder)
         seconds = time.perf_counter() - start
-        io.write_json(folder / DONE, {"stage": name, "config": config, "inputs": [str(p) for p in inputs],
+        # The inputs by their folders' names (``<stage>-<key>``, siblings in the run folder): the
+        # record holds for a copied or moved run.
+        io.write_json(folder / DONE, {"stage": name, "config": config, "inputs": [p.name for p in inputs],
                                       "seconds": seconds, "files": contracts.stage_manifest(folder)})
         self.log(f"[{name}] done in {seconds:.1f} s")
         self.ran.append(name)
@@ -202,7 +208,10 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
     (:func:`check_run_folder`), and every stage's key is computed (the data stage's checks
     the dataset it reads) before anything is written. Then the run folder's marker
     (:data:`RUN_MARKER`), the resolved config as ``OUT/config.json`` (``jaxtrail reproduce
-    --config OUT/config.json`` runs it again), the stages, and ``OUT/stages.json``.
+    --config OUT/config.json`` runs it again, into the folder that holds it), the stages, and
+    ``OUT/stages.json`` (:func:`jaxtrail.contracts.write_stages`: every stage folder, and a
+    dataset built in the run, relative to the run folder, so that a copied or moved run reads
+    its own files).
 
     Raises:
       ValueError, FileNotFoundError: an ``OUT`` that is no run folder, or a stage's input
@@ -210,7 +219,9 @@ def reproduce(cfg: RunConfig, log: Callable[[str], None] | None = None) -> dict:
         nothing is written.
 
     Returns:
-      ``{"out": ..., "stages": {name: folder}, "ran": [...], "skipped": [...], "config": {...}}``.
+      ``{"out": ..., "stages": {name: folder}, "data_dir": ..., "ran": [...], "skipped": [...],
+      "config": {...}}``, the folders as paths to open from here (``OUT/<stage>-<key>``; the
+      file records them relative to ``OUT``).
     """
     if not isinstance(cfg, RunConfig):
         raise ValueError(f"cfg: expected a jaxtrail.configs.RunConfig, got {type(cfg).__name__}")
@@ -327,6 +338,9 @@ def _reproduce(cfg: RunConfig, out: Path, table: list, confs: dict, log: Callabl
     data_dir = paths["data"]
     summary = {"out": str(out), "stages": {k: str(v) for k, v in keys.items()}, "data_dir": str(data_dir),
                "ran": stages.ran, "skipped": stages.skipped, "config": cfg.to_dict()}
-    io.write_json(out / contracts.STAGES_FILE, summary)
+    # The file records the folders relative to the run folder (the dataset, where it lies outside
+    # the run, absolute): a copied or moved run reads its own stages (contracts.run_stages).
+    contracts.write_stages(out, {k: out / v.name for k, v in keys.items()}, data_dir, ran=stages.ran,
+                           skipped=stages.skipped, config=cfg.to_dict())
     log(f"reproduce: {len(stages.ran)} stage(s) ran, {len(stages.skipped)} cached; report: {out / 'REPORT.md'}")
     return summary

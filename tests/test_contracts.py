@@ -2,6 +2,7 @@
 one reader, and a malformed file is rejected with an error naming the file and the field."""
 
 import json
+import os
 import types
 
 import jax
@@ -184,11 +185,40 @@ def test_non_finite_heads_are_named_at_the_reader(tmp_path):
         contracts.read_heads(tmp_path)
 
 
-def test_a_copied_or_moved_run_reads_its_own_stage_folders(tmp_path):
-    """A copied run read the original's stage folders (stages.json holds the paths the run
-    named): ``drive --run COPY`` then read the original's heads. Folders inside the run are
-    read under the folder given; one outside it (a dataset given with --data-dir) where it was."""
-    import json
+def test_stages_json_records_the_runs_folders_relative_to_it(tmp_path):
+    """A copied run read the original's stage folders (stages.json held the paths the run
+    named): ``drive --run COPY`` then read the original's heads. The file records each stage
+    folder, and a dataset built in the run, relative to the run folder; a dataset outside it
+    (``--data.data-dir``) absolute, read where it is."""
+    import shutil
+
+    run, data = tmp_path / "run", tmp_path / "my-data"
+    (run / "fuse-0123456789ab").mkdir(parents=True)
+    (run / "data-0123456789ab" / "data").mkdir(parents=True)
+    data.mkdir()
+    stages = {"fuse": run / "fuse-0123456789ab", "data": run / "data-0123456789ab"}
+    record = contracts.write_stages(run, stages, run / "data-0123456789ab" / "data", ran=["fuse"], skipped=[])
+    assert json.loads((run / contracts.STAGES_FILE).read_text()) == record
+    assert record["stages"] == {"fuse": "fuse-0123456789ab", "data": "data-0123456789ab"}
+    assert record["data_dir"] == "data-0123456789ab/data" and record["format"] == contracts.STAGES_FORMAT
+    copy = tmp_path / "copy"
+    shutil.copytree(run, copy)
+    shutil.rmtree(run)
+    found = contracts.run_stages(copy)
+    assert found["stages"] == {"fuse": str(copy / "fuse-0123456789ab"), "data": str(copy / "data-0123456789ab")}
+    assert found["data_dir"] == str(copy / "data-0123456789ab" / "data")
+    # A dataset outside the run, named relative to the working folder: recorded absolute.
+    contracts.write_stages(copy, {"fuse": copy / "fuse-0123456789ab"}, os.path.relpath(data))
+    assert json.loads((copy / contracts.STAGES_FILE).read_text())["data_dir"] == str(data)
+    assert contracts.run_stages(copy)["data_dir"] == str(data)
+    assert contracts.run_relative(copy, copy) == "." and contracts.in_run(".", copy) == str(copy)
+
+
+def test_an_old_stages_json_with_absolute_paths_is_read_and_warned_about(tmp_path, caplog):
+    """A run written before stages.json recorded relative paths: folders inside the recorded
+    out are read under the folder given, one outside it (a dataset) where it was; a warning
+    names the file, once."""
+    import logging
     import shutil
 
     original, data = tmp_path / "original", tmp_path / "my-data"
@@ -201,9 +231,14 @@ def test_a_copied_or_moved_run_reads_its_own_stage_folders(tmp_path):
     (original / contracts.STAGES_FILE).write_text(json.dumps(record))
     copy = tmp_path / "copy"
     shutil.copytree(original, copy)
-    found = contracts.run_stages(copy)
+    with caplog.at_level(logging.WARNING, logger="jaxtrail.contracts"):
+        found = contracts.run_stages(copy)
+        contracts.run_stages(copy)
     assert found["stages"] == {"fuse": str(copy / "fuse-0123456789ab"), "data": str(copy / "data-0123456789ab")}
     assert found["data_dir"] == str(data)  # outside the run: where it was recorded
+    warned = [r.getMessage() for r in caplog.records if r.name == "jaxtrail.contracts"]
+    assert len(warned) == 1 and str(copy / contracts.STAGES_FILE) in warned[0], warned
+    assert "absolute paths" in warned[0] and "reproduce --config" in warned[0]
     moved = tmp_path / "moved"
     original.rename(moved)
     assert contracts.run_stages(moved)["stages"]["fuse"] == str(moved / "fuse-0123456789ab")

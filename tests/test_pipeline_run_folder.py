@@ -117,3 +117,72 @@ def test_a_cached_stage_whose_file_changed_runs_again_and_readers_name_the_file(
     (folder / "heads.npz").unlink()
     with pytest.raises(ValueError, match=r"heads\.npz: missing; the stage wrote it"):
         contracts.stage_folder(tmp_path / "run", "fuse")
+
+
+def _fake_stage_table(monkeypatch):
+    """A two-stage table (a dataset built in the run, and a stage reading it) of modules made
+    here: the pipeline's own loop, cache and writers, in a fraction of a second."""
+    import sys
+    import types
+
+    data = types.ModuleType("jaxtrail.stages.fake_data")
+    data.INPUTS, data.SECTIONS = (), ()
+    data.config_key = lambda cfg: {"fake": 1}
+    data.output = lambda folder: folder / "data"
+
+    def build(cfg, inputs, out, ctx):
+        (out / "data").mkdir(exist_ok=True)
+        (out / "data" / "rows.txt").write_text("1 2 3")
+
+    data.run = build
+    fuse = types.ModuleType("jaxtrail.stages.fake_fuse")
+    fuse.INPUTS, fuse.SECTIONS = ("data",), ("seed",)
+
+    def fit(cfg, inputs, out, ctx):
+        (out / "heads.txt").write_text((inputs["data"] / "rows.txt").read_text())
+
+    fuse.run = fit
+    for module in (data, fuse):
+        monkeypatch.setitem(sys.modules, module.__name__, module)
+    monkeypatch.setattr(pipeline, "STAGES", (pipeline.Stage("data", "fake_data"), pipeline.Stage("fuse", "fake_fuse")))
+
+
+def test_a_moved_run_reads_its_own_stages_and_its_config_runs_into_it(tmp_path, monkeypatch):
+    """stages.json and DONE.json held the folders as the run named them (absolute here): a copied
+    run read the original's files, and ``--config COPY/config.json`` wrote into the original."""
+    import shutil
+
+    from jaxtrail import contracts
+    from jaxtrail.cli import reproduce as reproduce_command
+
+    _fake_stage_table(monkeypatch)
+    original = tmp_path / "original"
+    first = pipeline.reproduce(_cfg(original), log=lambda m: None)
+    assert first["ran"] == ["data", "fuse"]
+    recorded = json.loads((original / contracts.STAGES_FILE).read_text())
+    assert recorded["format"] == contracts.STAGES_FORMAT
+    fuse_name = recorded["stages"]["fuse"]
+    assert fuse_name.startswith("fuse-") and recorded["data_dir"] == recorded["stages"]["data"] + "/data"
+    done = json.loads((original / fuse_name / pipeline.DONE).read_text())
+    assert done["inputs"] == [recorded["stages"]["data"]]  # the sibling folder's name
+    # No absolute path of the run's own folders (the config's out, the folder the run was
+    # written to, is the run's config as given).
+    assert str(tmp_path) not in json.dumps({k: v for k, v in recorded.items() if k != "config"})
+    assert str(tmp_path) not in json.dumps(done)
+
+    copy = tmp_path / "copy"
+    shutil.copytree(original, copy)
+    original.rename(tmp_path / "gone")  # nothing of the run is left at its recorded place
+    found = contracts.run_stages(copy)
+    assert found["stages"]["fuse"] == str(copy / fuse_name) and found["data_dir"] == str(copy / recorded["data_dir"])
+    assert contracts.stage_folder(copy, "fuse") == str(copy / fuse_name)
+
+    # --config COPY/config.json runs into COPY (its recorded out names the old place), every stage cached.
+    assert configs.load(copy / pipeline.CONFIG_FILE).out == str(original)
+    cfg = reproduce_command.parse(["--config", str(copy / pipeline.CONFIG_FILE)])
+    assert cfg.out == str(copy)
+    again = pipeline.reproduce(cfg, log=lambda m: None)
+    assert again["ran"] == [] and again["skipped"] == ["data", "fuse"]
+    assert not original.exists() and configs.load(copy / pipeline.CONFIG_FILE).out == str(copy)
+    elsewhere = reproduce_command.parse(["--config", str(copy / pipeline.CONFIG_FILE), "--out", str(tmp_path / "x")])
+    assert elsewhere.out == str(tmp_path / "x")  # --out says otherwise

@@ -63,6 +63,10 @@ def parse_action(actions: dict, argv: list[str], *, prog: str, description: str,
 def run_config(run: str | None):
     """The config of run folder ``run`` (its ``config.json``), or the quick profile where it has none.
 
+    The two may differ in ``out`` (where the run was written: a copied or moved run, or one
+    continued into its new place with ``reproduce --config RUN/config.json``), which no stage
+    reads.
+
     Raises:
       ValueError: ``config.json`` and the run's ``stages.json`` describe different configs: a
         reproduction of a new config started there and has not finished, so its stage folders
@@ -78,7 +82,7 @@ def run_config(run: str | None):
     if os.path.isfile(stages_path):
         recorded = contracts.run_stages(run).get("config")
         try:
-            same = recorded is None or configs.from_dict(recorded) == cfg
+            same = recorded is None or configs.replace(configs.from_dict(recorded), out=cfg.out) == cfg
         except ValueError as err:
             raise ValueError(f"{stages_path}: 'config' is no config this version reads: {err}") from None
         if not same:

@@ -5,7 +5,8 @@
 
 Every field of :class:`jaxtrail.configs.RunConfig` is a flag (by its dotted path;
 ``jaxtrail reproduce --help`` lists them all, with the chosen profile's defaults);
-``--config`` picks the defaults: a profile name or a run's ``config.json``.
+``--config`` picks the defaults: a profile name or a run's ``config.json`` (which runs into the
+run folder that holds it, wherever it was first written, unless ``--out`` names another).
 ``--estimate`` (and ``--estimate-epoch``) measure instead of running: :mod:`jaxtrail.estimate`.
 """
 
@@ -41,7 +42,8 @@ DESCRIPTION = flags.describe(
     "and writes OUT/config.json, OUT/REPORT.md, OUT/results.json and OUT/figures/.",
     "--config NAME|FILE picks the defaults: a profile (quick: CPU minutes; paper: the papers' sizes, a GPU; "
     "paper-smoke: the paper profile on a few locations, one epoch, CPU minutes) or a run's config.json, to run "
-    "it again. Every field below overrides them.",
+    "it again (into the run folder that holds it, unless --out names another). Every field below overrides "
+    "them.",
     " ".join(f"{flag}: {what}." for flag, what in ESTIMATE_FLAGS.items()),
     short_flags=SHORT_FLAGS)
 
@@ -57,11 +59,27 @@ def parse(argv: list[str]):
         base = configs.profile(known.config)
     elif known.config.endswith(".json") or os.path.exists(known.config):
         base = configs.load(known.config)
+        base = configs.replace(base, out=run_folder_of(known.config) or base.out)
     else:
         raise ValueError(f"--config: {known.config!r} is neither a profile ({', '.join(configs.PROFILES)}) "
                          "nor a config.json")
     return flags.parse(configs.RunConfig, rest, prog="jaxtrail reproduce", default=base, short_flags=SHORT_FLAGS,
                        description=DESCRIPTION + f"\n\nDefaults shown: --config {known.config}.")
+
+
+def run_folder_of(config: str) -> str | None:
+    """The run folder that holds the config file ``config`` (``RUN/config.json``), or None where
+    its folder is no run folder (a config file of one's own: its ``out`` stands).
+
+    A run's ``config.json`` records the ``out`` the run was written to; a copied or moved run's
+    names the old place, so the run continues where its config file is, not there.
+    """
+    from jaxtrail import pipeline
+
+    folder = os.path.dirname(config) or os.curdir
+    if os.path.basename(config) != pipeline.CONFIG_FILE or not pipeline.is_run_folder(folder):
+        return None
+    return folder
 
 
 def main(argv: list[str]) -> int:
@@ -88,7 +106,7 @@ def register(subparsers) -> None:
     flags.passthrough(subparsers, "reproduce", "run every stage and write the report", main)
 
 
-__all__ = ["ESTIMATE_FLAGS", "SHORT_FLAGS", "main", "parse", "register"]
+__all__ = ["ESTIMATE_FLAGS", "SHORT_FLAGS", "main", "parse", "register", "run_folder_of"]
 
 
 if __name__ == "__main__":

@@ -145,7 +145,8 @@ class ReportInputs(NamedTuple):
         ``ground_confidence`` [N], ``index`` [N].
       manifest: ``PRED_DIR/manifest.json`` or None (combos are then found from keys).
       surface: ``surface.json``. theorems: ``theorems.json``. threshold: ``threshold.json``.
-      meta: the features' ``meta.json`` or None.
+      meta: the features' ``meta.json`` or None (the paths it records as paths to open: a
+        relative one is under the run folder, FEATURES_DIR's parent).
       latency: the latency JSON or None.
       paths: where each came from (strings or None), recorded in the results.
       fusion_split: arrays of ``PRED_DIR/fusion.npz`` (the heads' training split:
@@ -228,6 +229,24 @@ def _load_latency(path: str) -> dict:
     return latency_module.fig12_summary(list(reports.values()))
 
 
+def _resolve_meta(meta: Any, features_dir: str) -> Any:
+    """``meta.json`` with the paths it records as paths to open: the extract stage of a run
+    records the classifiers' folders and a dataset built in the run relative to the run folder
+    (FEATURES_DIR's parent; :func:`jaxtrail.contracts.run_relative`), ``jaxtrail extract`` and
+    older runs absolute ones."""
+    if not isinstance(meta, dict):
+        return meta
+    run_dir = os.path.dirname(os.path.abspath(features_dir))
+    meta = dict(meta)
+    if isinstance(meta.get("data_dir"), str) and meta["data_dir"]:
+        meta["data_dir"] = contracts.in_run(meta["data_dir"], run_dir)
+    if isinstance(meta.get("models"), dict):
+        meta["models"] = {view: ({**info, "run_dir": contracts.in_run(info["run_dir"], run_dir)}
+                                 if isinstance(info, dict) and isinstance(info.get("run_dir"), str) else info)
+                          for view, info in meta["models"].items()}
+    return meta
+
+
 def load_inputs(paths: RunPaths) -> ReportInputs:
     """Reads every stage output :func:`build_results` needs (no pickles).
 
@@ -241,7 +260,7 @@ def load_inputs(paths: RunPaths) -> ReportInputs:
     meta = None
     if paths.features_dir is not None:
         meta_path = os.path.join(paths.features_dir, "meta.json")
-        meta = _read_json(meta_path) if os.path.isfile(meta_path) else None
+        meta = _resolve_meta(_read_json(meta_path), paths.features_dir) if os.path.isfile(meta_path) else None
     latency = _load_latency(paths.latency_file) if paths.latency_file else None
     recorded = {k: (os.path.abspath(v) if v else None) for k, v in dataclasses.asdict(paths).items()}
     fusion_split = contracts.read_fusion_split(paths.predictions_dir)

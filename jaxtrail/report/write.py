@@ -11,7 +11,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from jaxtrail import io
+from jaxtrail import contracts, io
 from jaxtrail.report.build import build_results, render_report
 from jaxtrail.report.inputs import RunPaths, load_inputs
 from jaxtrail.report.sections import closed_loop
@@ -58,7 +58,8 @@ def load_sample_images(source, rows: Sequence[Mapping[str, Any]]) -> dict[str, n
     return {"ground": np.stack(ground), "aerial": np.stack(aerial), "alpha_deg": np.asarray(alpha, np.float32)}
 
 
-def write_report(paths: RunPaths, out_dir: str, *, source=None, figures_subdir: str = "figures") -> dict:
+def write_report(paths: RunPaths, out_dir: str, *, source=None, figures_subdir: str = "figures",
+                 run_dir: str | None = None) -> dict:
     """Loads the stage outputs, writes ``REPORT.md``, ``results.json`` and the figures.
 
     Args:
@@ -69,6 +70,9 @@ def write_report(paths: RunPaths, out_dir: str, *, source=None, figures_subdir: 
         features' recorded data dir. Without images the mosaic is skipped and the
         report says why.
       figures_subdir: folder of the PNGs, relative to ``out_dir``.
+      run_dir: the run folder when the report is a run's (the report stage's): ``results.json``
+        records the stage outputs it read relative to it where they lie inside it
+        (:func:`jaxtrail.contracts.run_relative`); None: absolute.
 
     Returns:
       ``{"report": path, "results": path, "figures": [paths]}``.
@@ -77,6 +81,8 @@ def write_report(paths: RunPaths, out_dir: str, *, source=None, figures_subdir: 
 
     inputs = load_inputs(paths)
     results = build_results(inputs)
+    if run_dir is not None:
+        _relative_to_run(results, run_dir)
     images = None
     try:
         if source is None:
@@ -104,6 +110,18 @@ def write_report(paths: RunPaths, out_dir: str, *, source=None, figures_subdir: 
     results_path = write_json(os.path.join(out_dir, "results.json"), results)
     report_path = write_text(os.path.join(out_dir, "REPORT.md"), render_report(results))
     return {"report": report_path, "results": results_path, "figures": list(written.values())}
+
+
+def _relative_to_run(results: dict, run_dir: str) -> None:
+    """The stage outputs ``results`` names (``overview.inputs``, ``latency.source``) relative to
+    the run folder where they lie inside it, in place."""
+    overview = results.get("overview") or {}
+    if isinstance(overview.get("inputs"), dict):
+        overview["inputs"] = {k: contracts.run_relative(v, run_dir) if isinstance(v, str) and os.path.isabs(v) else v
+                              for k, v in overview["inputs"].items()}
+    latency = results.get("latency") or {}
+    if isinstance(latency.get("source"), str) and os.path.isabs(latency["source"]):
+        latency["source"] = contracts.run_relative(latency["source"], run_dir)
 
 
 def _copy_drive_figures(drive, drive_dir: str | None, figure_dir: str) -> dict:

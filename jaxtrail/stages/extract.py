@@ -167,7 +167,7 @@ def _accuracies(arrays: dict) -> dict:
 
 
 def extract(ground_run: str, aerial_run: str, sources: dict, out_dir: str, *, batch_size: int = 64,
-            data_dir: str = "", progress: bool = False) -> dict:
+            data_dir: str = "", progress: bool = False, run_dir: str | None = None) -> dict:
     """Extracts every split in ``sources`` and writes ``meta.json``.
 
     Args:
@@ -178,6 +178,9 @@ def extract(ground_run: str, aerial_run: str, sources: dict, out_dir: str, *, ba
       batch_size: examples per call.
       data_dir: recorded in ``meta.json``.
       progress: show tqdm bars.
+      run_dir: the run folder when the extraction is a stage of one: the classifiers' folders and
+        the dataset are recorded relative to it where they lie inside it
+        (:func:`jaxtrail.contracts.run_relative`); None: absolute.
 
     Returns:
       The ``meta.json`` payload: ``models`` (per view: run dir, model config,
@@ -185,11 +188,11 @@ def extract(ground_run: str, aerial_run: str, sources: dict, out_dir: str, *, ba
     """
     runs = {"ground": ground_run, "aerial": aerial_run}
     loaded = {}
-    for view, run_dir in runs.items():
-        recorded = contracts.read_classifier_run(run_dir).get("view")
-        if recorded and recorded != view:
-            raise ValueError(f"--{view} {run_dir!r} holds a classifier trained on the {recorded!r} view")
-        loaded[view] = contracts.load_classifier(run_dir)
+    for view, folder in runs.items():
+        trained = contracts.read_classifier_run(folder).get("view")
+        if trained and trained != view:
+            raise ValueError(f"--{view} {folder!r} holds a classifier trained on the {trained!r} view")
+        loaded[view] = contracts.load_classifier(folder)
     if not sources:
         raise ValueError("no splits to extract")
     os.makedirs(out_dir, exist_ok=True)
@@ -199,16 +202,20 @@ def extract(ground_run: str, aerial_run: str, sources: dict, out_dir: str, *, ba
             source, loaded["ground"], loaded["aerial"], os.path.join(out_dir, f"{split}.npz"),
             batch_size=batch_size, progress=progress,
         )
+
+    def recorded(path):
+        return contracts.run_relative(path, run_dir) if run_dir is not None else os.path.abspath(path)
+
     meta = {
         "models": {
             view: {
-                "run_dir": os.path.abspath(runs[view]),
+                "run_dir": recorded(runs[view]),
                 "model": loaded[view][0].config.to_dict(),
                 "feature_dim": loaded[view][0].feature_dim,
             }
             for view in runs
         },
-        "data_dir": os.path.abspath(data_dir) if data_dir else "",
+        "data_dir": recorded(data_dir) if data_dir else "",
         "splits": list(sources),
         "accuracies": accuracies,
     }
@@ -250,4 +257,4 @@ def run(cfg, inputs: dict, out, ctx) -> None:
     ctx.cache.clear()  # the classifier stages' train split is no longer needed
     sources = load_sources(inputs["data"])
     extract(str(inputs["train_ground"]), str(inputs["train_aerial"]), sources, str(out),
-            data_dir=str(inputs["data"]), progress=cfg.progress)
+            data_dir=str(inputs["data"]), progress=cfg.progress, run_dir=os.path.dirname(os.path.abspath(out)))

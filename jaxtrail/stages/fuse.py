@@ -255,7 +255,7 @@ def write_fusion_split(out_dir: str, train: dict, train_split: str, fusion_cfg: 
 
 
 def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = FusionConfig(), *, seed: int = 0,
-                  log=_log.info) -> dict:
+                  log=_log.info, run_dir: str | None = None) -> dict:
     """Trains the heads on ``features_dir``'s fusion split, predicts its test split, writes
     ``out_dir`` (the predictions contract) and returns the manifest's extra fields.
 
@@ -265,6 +265,8 @@ def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = Fu
       fusion_cfg: heads, inputs, seeds and each head's options.
       seed: root seed of the heads.
       log: progress messages.
+      run_dir: the run folder when the fit is a stage of one: ``features_dir`` is recorded in
+        the manifest relative to it (:func:`jaxtrail.contracts.run_relative`); None: absolute.
     """
     train_split, train = contracts.read_fit_split(features_dir)
     if train_split != "fusion":
@@ -278,7 +280,8 @@ def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = Fu
         num_seeds=fusion_cfg.seeds, hparams=hparams, log=lambda m: log(f"fuse: {m}"),
     )
     extra = {
-        "features_dir": os.path.abspath(features_dir),
+        "features_dir": (contracts.run_relative(features_dir, run_dir) if run_dir is not None
+                         else os.path.abspath(features_dir)),
         "train_split": train_split,
         "test_split": "test",
         "root_seed": seed,
@@ -301,7 +304,8 @@ SECTIONS = ("fusion", "seed")
 
 def run(cfg, inputs: dict, out, ctx) -> None:
     """:func:`fuse_features` on the extraction."""
-    fuse_features(str(inputs["extract"]), str(out), cfg.fusion, seed=cfg.seed, log=ctx.log)
+    fuse_features(str(inputs["extract"]), str(out), cfg.fusion, seed=cfg.seed, log=ctx.log,
+                  run_dir=os.path.dirname(os.path.abspath(out)))
 
 
 __all__ = [

@@ -11,21 +11,27 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from jaxtrail import io
+from jaxtrail import contracts, io
 
 WRITTEN = "written.json"
 
 
 def write_run_report(stage_dir, out, *, data_dir, features, predictions, analysis, latency, drive=None,
                      seeds=None) -> dict:
-    """Writes the report of a run into ``out`` and ``written.json`` into ``stage_dir``."""
+    """Writes the report of a run into ``out`` and ``written.json`` into ``stage_dir`` (the
+    outputs, and in ``results.json`` the stage folders read, relative to the run folder ``out``)."""
     from jaxtrail import report
 
     paths = report.RunPaths(predictions_dir=str(predictions), analysis_dir=str(analysis),
                             features_dir=str(features), latency_file=str(Path(latency) / "latency.json"),
                             data_dir=str(data_dir), drive_dir=None if drive is None else str(drive),
                             seeds_dir=None if seeds is None else str(seeds))
-    written = report.write_report(paths, str(out))
+    written = report.write_report(paths, str(out), run_dir=str(out))
+    # The outputs by their paths in the run folder (``REPORT.md``, ``figures/<name>``): the
+    # record holds for a copied or moved run.
+    written = {**written, "report": contracts.run_relative(written["report"], out),
+               "results": contracts.run_relative(written["results"], out),
+               "figures": [contracts.run_relative(f, out) for f in written["figures"]]}
     written["sha256"] = {name: io.sha256_file(Path(out) / name) for name in _HASHED}
     written["figures_sha256"] = {Path(f).name: io.sha256_file(Path(out) / "figures" / Path(f).name)
                                  for f in written["figures"]}
@@ -45,7 +51,8 @@ def outputs_missing(stage_dir, out) -> bool:
     out = Path(out)
     try:
         written = io.read_json(Path(stage_dir) / WRITTEN)
-        # Paths as written (relative to where the run started): look for them under ``out``.
+        # The figures by name under ``out`` (a run written by an older jaxtrail recorded them
+        # as the run named them, possibly absolute).
         outputs = [out / "REPORT.md", out / "results.json",
                    *(out / "figures" / Path(f).name for f in written["figures"])]
         if not all(os.path.isfile(p) for p in outputs):

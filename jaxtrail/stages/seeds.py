@@ -9,7 +9,8 @@ test split: accuracy on all pairs, on basic pairs and on limited-view pairs, by 
 definitions of the extract stage's ``meta.json`` (the argmax of each robot's probabilities
 against the label).
 
-Writes ``SEEDS_FILE`` (``seeds.json``): ``seeds`` (the seeds, the run's first), ``per_seed``
+Writes ``SEEDS_FILE`` (``seeds.json``): ``seeds`` (the seeds, the run's first), ``runs`` (seed
+-> view -> the classifier's folder, in a run relative to the run folder), ``per_seed``
 (one row of accuracies per seed) and ``spread`` (per robot and subset: ``values``,
 ``mean``, ``std`` with ``ddof=1``, ``min``, ``max``). The fusion heads are fitted on the
 first seed's classifiers only, so the spread is that of the robots alone.
@@ -98,7 +99,7 @@ def summarize(per_seed: list[dict]) -> dict:
 
 def run_seeds(out_dir, *, data_dir, ground_run, aerial_run, classifier_cfg: ClassifierConfig = ClassifierConfig(),
               seed: int = 0, progress: bool = True, arrays: dict | None = None,
-              log: Callable[[str], None] = _log.info) -> dict:
+              log: Callable[[str], None] = _log.info, run_dir=None) -> dict:
     """Trains the extra seeds' classifiers into ``out_dir`` and writes ``seeds.json`` there.
 
     Args:
@@ -112,6 +113,8 @@ def run_seeds(out_dir, *, data_dir, ground_run, aerial_run, classifier_cfg: Clas
       progress: progress bars.
       arrays: the ``train`` split already loaded (``data.load_arrays``), or ``None``.
       log: messages.
+      run_dir: the run folder when the seeds are a stage of one: ``seeds.json`` records the
+        classifiers' folders relative to it (:func:`jaxtrail.contracts.run_relative`); None: as given.
 
     Returns:
       The ``seeds.json`` payload (see the module docstring).
@@ -139,7 +142,9 @@ def run_seeds(out_dir, *, data_dir, ground_run, aerial_run, classifier_cfg: Clas
         per_seed.append({"seed": seed + k, **stats})
         log(f"seeds: seed {seed + k}: ground {stats['ground_accuracy']:.4f}, aerial {stats['aerial_accuracy']:.4f} "
             "on the test split")
-    payload = {"seeds": [seed + k for k in runs], "runs": {str(seed + k): v for k, v in runs.items()},
+    recorded = {str(seed + k): {view: contracts.run_relative(folder, run_dir) if run_dir is not None else folder
+                                for view, folder in folders.items()} for k, folders in runs.items()}
+    payload = {"seeds": [seed + k for k in runs], "runs": recorded,
                "per_seed": per_seed, "spread": summarize(per_seed)}
     io.write_json(os.path.join(out_dir, SEEDS_FILE), payload)
     return payload
@@ -161,6 +166,6 @@ def run(cfg, inputs: dict, out, ctx) -> None:
 
     run_seeds(out, data_dir=inputs["data"], ground_run=inputs["train_ground"], aerial_run=inputs["train_aerial"],
               classifier_cfg=cfg.classifier, seed=cfg.seed, progress=cfg.progress,
-              arrays=train_split(ctx, inputs["data"]), log=ctx.log)
+              arrays=train_split(ctx, inputs["data"]), log=ctx.log, run_dir=Path(out).parent)
 
 __all__ = ["SEEDS_FILE", "SUBSETS", "run_seeds", "spread", "summarize", "test_accuracies"]

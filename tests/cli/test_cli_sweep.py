@@ -12,15 +12,19 @@ from jaxtrail.cli import sweep as sweep_command
 TRAIN, TEST = decision_data(0, 150), decision_data(1, 90)
 
 
-def test_sweep_command_writes_its_files(tmp_path):
-    features = tmp_path / "features"
-    features.mkdir()
+def _write_features(features):
+    features.mkdir(parents=True)
     for split, (views, labels) in (("fusion", TRAIN), ("test", TEST)):
         n = labels.shape[0]
         np.savez(features / f"{split}.npz", ground_probs=views[0], aerial_probs=views[1],
                  ground_confidence=views[0].max(1), ground_features=views[0], aerial_features=views[1],
                  label=labels, location=np.arange(n, dtype=np.int32) // 10, limited_view=np.arange(n) >= n - 20,
                  index=np.arange(n, dtype=np.int32))
+    return features
+
+
+def test_sweep_command_writes_its_files(tmp_path):
+    features = _write_features(tmp_path / "features")
     out = tmp_path / "sweep"
     assert cli.main(["sweep", "--features", str(features), "--head", "softmax", "--input", "decision",
                      "--grid", "l2=1e-4,1e-2", "--seeds", "2", "--out", str(out)]) == 0
@@ -55,3 +59,26 @@ def test_run_or_features_and_the_choices(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cli.main(["sweep", "--features", "F", "--head", "knn", "--input", "decision", "--out", str(tmp_path)])
     assert "knn" in capsys.readouterr().err
+
+
+def test_a_moved_run_sweeps_its_own_features(tmp_path):
+    """``sweep --run COPY`` of a copied run whose original is gone reads the copy's features
+    (stages.json records them relative to the run folder)."""
+    import shutil
+
+    from jaxtrail import contracts, io, pipeline
+
+    original = tmp_path / "original"
+    extract = _write_features(original / "extract-0123456789ab")
+    io.write_json(extract / pipeline.DONE, {"stage": "extract", "files": contracts.stage_manifest(extract)})
+    io.write_json(original / pipeline.RUN_MARKER, pipeline.RUN_FORMAT)
+    configs.save(configs.replace(configs.quick(), {"out": str(original)}), original / pipeline.CONFIG_FILE)
+    contracts.write_stages(original, {"extract": extract}, original / "data-0123456789ab" / "data",
+                           config=configs.load(original / pipeline.CONFIG_FILE).to_dict())
+    copy = tmp_path / "copy"
+    shutil.copytree(original, copy)
+    original.rename(tmp_path / "gone")
+    out = tmp_path / "sweep"
+    assert cli.main(["sweep", "--run", str(copy), "--head", "softmax", "--input", "decision", "--grid", "l2=1e-3",
+                     "--seeds", "1", "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["members"] == 1

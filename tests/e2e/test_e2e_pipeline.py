@@ -205,3 +205,38 @@ def _reproduce_runs_caches_and_resumes(tmp_path, monkeypatch):
     other = json.loads((straight / "results.json").read_text())
     for section in ("table3", "confusion", "limited_view", "threshold_surface", "theorem1"):
         assert other[section] == results[section], section
+
+    _a_moved_run_drives_sweeps_and_runs_into_its_folder(tmp_path, out)
+
+
+def _a_moved_run_drives_sweeps_and_runs_into_its_folder(tmp_path, out):
+    """No file of the run names its own folders by an absolute path (stages.json's config
+    gives the out it was written to), so a copy whose original is gone drives, sweeps and
+    reproduces into itself (reading the original's files, or writing there, would fail)."""
+    from jaxtrail import cli, contracts
+    from jaxtrail.cli import reproduce as reproduce_command
+
+    absolute = str(out).encode()
+    named = [str(p.relative_to(out)) for p in out.rglob("*") if p.is_file() and ".xla-cache" not in p.parts
+             and p.name not in ("config.json", "stages.json", "commit_success.txt")  # orbax's own notice
+             and absolute in p.read_bytes()]
+    assert not named, named
+    recorded = json.loads((out / "stages.json").read_text())
+    assert str(out) not in json.dumps({k: v for k, v in recorded.items() if k != "config"})
+
+    moved = tmp_path / "moved"
+    shutil.copytree(out, moved)
+    out.rename(tmp_path / "gone")
+    assert cli.main(["drive", "--run", str(moved), "--out", str(tmp_path / "drive-moved"), "--no-video"]) == 0
+    assert json.loads((tmp_path / "drive-moved" / "drive.json").read_text())["head_agreement"] == {"svm_decision": 1.0}
+    assert cli.main(["sweep", "--run", str(moved), "--head", "svm", "--input", "decision", "--grid", "C=1",
+                     "--seeds", "1", "--out", str(tmp_path / "sweep-moved")]) == 0
+    assert json.loads((tmp_path / "sweep-moved" / "summary.json").read_text())["members"] == 1
+    cfg = reproduce_command.parse(["--config", str(moved / "config.json")])
+    assert cfg.out == str(moved)
+    assert pipeline.reproduce(cfg, log=lambda m: None)["ran"] == []  # every stage cached, in the copy
+    assert not out.exists()
+    assert contracts.run_stages(moved)["stages"]["fuse"].startswith(str(moved))
+    # The extraction's meta.json records the dataset relative to the run: the report reads it in the copy.
+    meta = report_inputs.load_inputs(report_inputs.find_run_paths(str(moved))).meta
+    assert meta["data_dir"] == contracts.run_stages(moved)["data_dir"] and meta["data_dir"].startswith(str(moved))
