@@ -1,12 +1,15 @@
-"""python experiments/ppo.py --run runs/quick --out runs/ppo [--seeds 3] [--ppo.total-timesteps 2000000]
+"""python experiments/ppo.py --run runs/quick --out runs/ppo [--seeds 3] [--ppo.total-timesteps 2000000] [--observation classifiers]
 
 A learned controller (DL-Cooper's future work: deep reinforcement learning) against the
 papers' controller. PPO (jaxtrail.drive.ppo: one jitted train, rollouts in lax.scan, vmapped
-environments, seeds vmapped) learns on the geometric observation of
-jaxtrail.drive.rl.GymnaxTrailEnv (where the robot stands against the trail: the information a
-perfect classifier would have) over random training courses, never the papers' three; the
-environment is the run's (its controller, departure rules, disturbances, station) at the run's
-measured ground latency. Each seed's greedy policy then drives the run's three courses on the
+environments, seeds vmapped) learns on jaxtrail.drive.rl.GymnaxTrailEnv over random training
+courses, never the papers' three, in the run's environment (its controller, departure rules,
+disturbances, station). ``--observation geometry`` (the default): the policy sees where the
+robot stands against the trail (the information a perfect classifier would have), at the run's
+measured ground latency. ``--observation classifiers``: it sees the run's frozen ground and
+aerial CNNs' class probabilities of the two rendered camera images (a learned fusion of the
+two robots' decisions), paying the run's fused decision latency at every decision. Each seed's
+greedy policy then drives the run's three courses on the
 run's own episodes (the drive stage's keys: the same sceneries and disturbances), beside the
 geometric oracle at the same latency, and is compared on interventions per 100 m with the
 run's rows (ground alone, aerial alone, always fused, gated: the papers' controller on the
@@ -14,7 +17,8 @@ classifiers), each difference with a paired-bootstrap 95% interval over episodes
 (jaxtrail.drive.compare). Without --run: the quick profile's environment, against the oracle.
 
 Writes OUT/ppo.json (settings, timings, training curves, per course the rows and the paired
-differences) and OUT/training.png, and prints the table.
+differences), OUT/training.png and the curves per seed as TensorBoard event files in OUT/tb/,
+and prints the table.
 """
 
 from __future__ import annotations
@@ -22,13 +26,14 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+from typing import Literal
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import tyro
 
-from jaxtrail import configs, contracts, drive, io
+from jaxtrail import configs, contracts, drive, io, tracking
 from jaxtrail.drive import compare, metrics, ppo
 from jaxtrail.drive.rl import GymnaxTrailEnv, departure_bound
 from jaxtrail.stages.drive import drive_course, env_fields, plan_courses
@@ -58,6 +63,10 @@ class Args:
     """Reward taken off per intervention (metres of progress)."""
     episodes: int = 16
     """Episodes per course without --run (with one: the run's drive.episodes, to pair with its rows)."""
+    observation: Literal["geometry", "classifiers"] = "geometry"
+    """What the policy sees: where the robot stands against the trail (geometry, at the run's ground
+    latency), or the run's frozen ground and aerial classifiers' class probabilities of the two
+    camera images (classifiers: needs --run; every decision pays the fused decision latency)."""
     ppo: ppo.PPOConfig = ppo.PPOConfig()
 
 
@@ -72,16 +81,27 @@ def _run_rows(run: str | None):
 def main(args: Args) -> None:
     cfg, drive_json = _run_rows(args.run)
     drive_cfg, world_cfg = cfg.drive, cfg.world
-    latency = float(drive_json["latencies"]["main"]["ground"]) if drive_json else 0.0
     episodes = int(drive_json["episodes"]) if drive_json else int(args.episodes)
-    env = GymnaxTrailEnv(world_cfg, observation="geometry", action="discrete",
-                         intervention_penalty=args.intervention_penalty, same_command=drive_cfg.same_command)
+    features = None
+    if args.observation == "classifiers":
+        if args.run is None:
+            raise SystemExit("--observation classifiers: needs --run (the run's classifiers)")
+        features = ppo.classifier_features(*contracts.load_classifier(contracts.stage_folder(args.run, "train_ground")),
+                                           *contracts.load_classifier(contracts.stage_folder(args.run, "train_aerial")))
+        main_lat = drive_json["latencies"]["main"]
+        latency = float(main_lat["ground"] + main_lat["extra"]["decision"])
+    else:
+        latency = float(drive_json["latencies"]["main"]["ground"]) if drive_json else 0.0
+    # Training courses are random and flat (the flat renderer); the evaluation renders each course as the drive stage.
+    env = GymnaxTrailEnv(world_cfg, observation="geometry" if features is None else "images", action="discrete",
+                         intervention_penalty=args.intervention_penalty, flat_terrain=True,
+                         same_command=drive_cfg.same_command)
     root = jax.random.key(cfg.seed)
     courses = ppo.training_courses(jax.random.fold_in(root, 0x990), args.train_courses, args.course_length_m,
                                    args.max_curvature, drive_cfg.width_m)
     train_params = env.stacked_params(courses, jax.random.fold_in(root, 0x991), latency_s=latency,
                                       **env_fields(drive_cfg))
-    train = jax.jit(jax.vmap(ppo.make_train(args.ppo, env, train_params)))
+    train = jax.jit(jax.vmap(ppo.make_train(args.ppo, env, train_params, features)))
     keys = jax.random.split(jax.random.fold_in(root, 0x992), args.seeds)
     t0 = time.perf_counter()
     compiled = train.lower(keys).compile()
@@ -92,17 +112,18 @@ def main(args: Args) -> None:
     print(f"PPO: {args.seeds} seed(s) x {args.ppo.num_updates} updates ({steps_done:,} environment steps) in "
           f"{t2 - t1:.1f} s ({steps_done / (t2 - t1):,.0f} steps/s), compiled in {t1 - t0:.1f} s")
 
-    policy = ppo.greedy_policy(args.ppo.hidden)
+    policy = ppo.greedy_policy(args.ppo.hidden, features)
     named = [drive.course(name, drive_cfg.width_m) for name in drive_cfg.courses]
-    plans, steps = plan_courses(cfg.seed, named, world_cfg, drive_cfg, render=False)
+    plans, steps = plan_courses(cfg.seed, named, world_cfg, drive_cfg, render=features is not None)
+    geometric = drive.TrailEnv(world_cfg, render=False, same_command=drive_cfg.same_command)
     oracle = drive.oracle(world_cfg.beta_deg, latency)
     per_course = {}
     for plan in plans:
         bound = departure_bound(plan.params)
         pp = (state.params, jnp.full(args.seeds, bound), jnp.full(args.seeds, latency, jnp.float32))
         learned = metrics.episode_metrics(drive_course(plan, steps, policy, episodes, pp, row_axes=0))  # [S, E]
-        ideal = metrics.episode_metrics(drive_course(plan, steps, oracle, episodes))  # [E]
-        labels = [f"ppo seed {s}" for s in range(args.seeds)] + ["oracle"]
+        ideal = metrics.episode_metrics(drive_course(plan, steps, oracle, episodes, env=geometric))  # [E]
+        labels = [f"ppo {args.observation} seed {s}" for s in range(args.seeds)] + ["oracle"]
         values = {k: np.concatenate([learned[k], ideal[k][None]]) for k in _COUNTS}
         gated = None
         if drive_json:
@@ -127,13 +148,16 @@ def main(args: Args) -> None:
 
     os.makedirs(args.out, exist_ok=True)
     curves = jax.tree.map(lambda x: np.asarray(x).tolist(), curves)
-    payload = {"run": args.run, "latency_s": latency, "episodes": episodes, "courses": per_course,
+    payload = {"run": args.run, "observation": args.observation, "latency_s": latency, "episodes": episodes, "courses": per_course,
                "settings": {**{k: v for k, v in dataclasses.asdict(args).items() if k != "ppo"},
                             "ppo": dataclasses.asdict(args.ppo)},
                "timings": {"compile_s": t1 - t0, "train_s": t2 - t1, "env_steps": steps_done},
                "training": curves,
                "paired": "paired bootstrap over episodes (jaxtrail.drive.compare), 95%"}
     io.write_json(os.path.join(args.out, "ppo.json"), payload)
+    for seed in range(args.seeds):  # tensorboard --logdir OUT/tb
+        tracking.write_scalars(os.path.join(args.out, tracking.EVENTS_DIR, f"seed-{seed}"),
+                               {f"ppo/{k}": v[seed] for k, v in curves.items()})
     _plot(curves, os.path.join(args.out, "training.png"))
     print(_table(per_course))
 
@@ -147,12 +171,13 @@ def _fmt(diff) -> str:
 def _table(per_course: dict) -> str:
     lines = []
     for name, entry in per_course.items():
-        lines += [f"\n{name}: interventions per 100 m (difference, 95% paired interval)",
-                  f"| row | per 100 m | vs oracle | vs gated |", "|---|---|---|---|"]
+        lines += [f"\n{name}: interventions per 100 m (difference, 95% paired interval) and disturbances recovered",
+                  "| row | per 100 m | vs oracle | vs gated | recovered |", "|---|---|---|---|---|"]
         for row in entry["rows"]:
             gated = _fmt(row["vs_gated"]["interventions_per_100m"]) if "vs_gated" in row else "n/a"
+            rate = "n/a" if row["recovery_rate"] is None else f"{100 * row['recovery_rate']:.0f}%"
             lines.append(f"| {row['label']} | {row['interventions_per_100m']:.2f} | "
-                         f"{_fmt(row['vs_oracle']['interventions_per_100m'])} | {gated} |")
+                         f"{_fmt(row['vs_oracle']['interventions_per_100m'])} | {gated} | {rate} |")
     return "\n".join(lines)
 
 

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxtrail import augment, contracts, models, train
+from jaxtrail import augment, contracts, models, tracking, train
 from jaxtrail.stages import classifier as classifier_stage
 
 
@@ -140,6 +140,10 @@ def test_resume_after_crash_gives_the_same_parameters(tmp_path):
     assert [m["loss"] for m in resumed_metrics] == [m["loss"] for m in full_metrics]
     with open(os.path.join(crashed, contracts.CLASSIFIER_METRICS_FILE)) as handle:
         assert [e["epoch"] for e in json.load(handle)["epochs"]] == [1, 2, 3]
+    # The curve as TensorBoard reads it: the resumed run's three epochs, once each.
+    curves = tracking.read_scalars(os.path.join(crashed, tracking.EVENTS_DIR))
+    assert curves["train/loss"][0] == [1, 2, 3]
+    np.testing.assert_allclose(curves["train/loss"][1], [m["loss"] for m in full_metrics], rtol=1e-6)
     model, loaded = contracts.load_classifier(crashed)
     assert model.config == cfg.model
     chex.assert_trees_all_equal(jax.device_get(full_params), loaded)

@@ -1,6 +1,7 @@
 """The synthetic world: determinism, geometry, limited view, splits, compile-once, errors."""
 
 import dataclasses
+import logging
 
 import chex
 import jax
@@ -59,6 +60,31 @@ def test_same_key_same_bytes_other_key_other_bytes(sample):
     other = jax.device_get(world.sample_pairs(jax.random.PRNGKey(1), 12, CONFIG, pairs_per_location=4,
                                               limited_view_fraction=0.5))
     assert not np.array_equal(sample["ground"], other["ground"])
+
+
+def test_a_size_in_a_compiled_bucket_compiles_nothing_and_renders_the_same_pairs(sample):
+    """11 pairs render in 12's bucket (world.pairs.size_bucket): the module's program again,
+    and the first 11 of its pairs; every draw is indexed by the pair, so the prefix is what
+    11 alone would draw."""
+    assert [pairs.size_bucket(n) for n in (8, 9, 11, 12, 17, 33, 65)] == [8, 10, 12, 12, 20, 40, 80]
+    messages = []
+    handler = logging.Handler()
+    handler.emit = lambda record: messages.append(record.getMessage())
+    logging.getLogger("jax").addHandler(handler)
+    try:
+        with jax.log_compiles(True):  # JAX logs every trace and compile of a jitted function
+            fewer = jax.device_get(world.sample_pairs(jax.random.PRNGKey(0), 11, CONFIG, pairs_per_location=4,
+                                                      limited_view_fraction=0.5))
+    finally:
+        logging.getLogger("jax").removeHandler(handler)
+    assert not [m for m in messages if "_sample_pairs" in m]
+    assert fewer["ground"].shape == (11, *SIZE, 3) and fewer["pose"].yaw_offset.shape == (11,)
+    for k in ("ground", "aerial", "label", "alpha_deg", "limited_view", "location"):
+        np.testing.assert_array_equal(fewer[k], sample[k][:11])
+    key = jax.random.PRNGKey(3)  # the draws' prefix property the padding relies on
+    np.testing.assert_array_equal(jax.random.key_data(jax.random.split(key, 11)),
+                                  jax.random.key_data(jax.random.split(key, 12))[:11])
+    np.testing.assert_array_equal(jax.random.uniform(key, (11,)), jax.random.uniform(key, (12,))[:11])
 
 
 def _alpha_from_geometry(scene, pose, lookahead_m):

@@ -6,6 +6,13 @@ A command parses its own arguments through tyro, one flag per config field by it
 path (``--fusion.heads``, ``--analysis.eq7-min-count``; :mod:`jaxtrail.cli.flags`), and
 makes one call into the library. :data:`TYRO_COMMANDS` maps each command to its module.
 
+Compiled programs are kept across commands in JAX's persistent compilation cache:
+``jaxtrail reproduce`` in the run folder (``RUN/.xla-cache``, :func:`jaxtrail.pipeline.reproduce`),
+every other command in ``~/.cache/jaxtrail/xla`` (``JAXTRAIL_COMPILE_CACHE=DIR`` moves it,
+``=''`` turns it off; ``train`` and ``extract`` also take ``--compile-cache``; a
+``JAX_COMPILATION_CACHE_DIR`` of one's own wins), so a second command compiles only what is new
+(:func:`default_compile_cache`).
+
 Messages go through :mod:`logging` (logger ``jaxtrail``) to stderr, written through
 tqdm so that they never break a progress bar; ``-q/--quiet`` shows warnings only,
 ``-v/--verbose`` adds debug messages. Both may stand anywhere on the line.
@@ -75,6 +82,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def default_compile_cache(command: str | None) -> str | None:
+    """Turns JAX's persistent compilation cache on for ``command`` (module docstring) through
+    JAX's own environment variables, read when JAX is first imported; a process that imported
+    JAX already (a notebook, a test calling :func:`main`) keeps its own settings. Returns the
+    folder, or None where nothing was set."""
+    import os
+
+    from jaxtrail.cli import flags
+
+    if command in (None, "reproduce") or "jax" in sys.modules or "JAX_COMPILATION_CACHE_DIR" in os.environ:
+        return None
+    folder = os.environ.get("JAXTRAIL_COMPILE_CACHE", flags.DEFAULT_CACHE)
+    if not folder:
+        return None
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = folder
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1.0")
+    return folder
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     quiet = any(a in QUIET for a in argv)
@@ -84,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     command = next((a for a in argv if not a.startswith("-")), None)
     try:
         if command in TYRO_COMMANDS:  # the command parses its own line (tyro: jaxtrail.cli.flags)
+            default_compile_cache(command)
             module = importlib.import_module(TYRO_COMMANDS[command])
             index = argv.index(command)
             return int(module.main(argv[index + 1:]) or 0)
@@ -103,7 +130,8 @@ def _one_line(err: Exception) -> str:
     return str(err)
 
 
-__all__ = ["COMMAND_MODULES", "TYRO_COMMANDS", "TqdmHandler", "build_parser", "main", "setup_logging"]
+__all__ = ["COMMAND_MODULES", "TYRO_COMMANDS", "TqdmHandler", "build_parser", "default_compile_cache", "main",
+           "setup_logging"]
 
 
 if __name__ == "__main__":

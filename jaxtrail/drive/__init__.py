@@ -17,6 +17,8 @@
   from a finished run's classifiers and heads.
 * :mod:`jaxtrail.drive.metrics`: interventions per 100 m, recovery from disturbances and the
   other per-episode numbers.
+* :mod:`jaxtrail.drive.rl` and :mod:`jaxtrail.drive.ppo` (imported on their own: they need the
+  ``rl`` extra, gymnax): the course as a gymnax ``Environment``, and PPO to learn a policy on it.
 """
 
 from jaxtrail.drive.courses import COURSES, Course, course, course_key, random_course

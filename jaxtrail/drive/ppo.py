@@ -38,6 +38,7 @@ import optax
 from gymnax.wrappers.purerl import LogWrapper
 
 from jaxtrail.drive.env import EnvParams
+from jaxtrail.models import prepare_images
 from jaxtrail.drive.episodes import Decision
 from jaxtrail.drive.rl import GymnaxTrailEnv, geometry
 
@@ -158,13 +159,16 @@ def _per_env(params: EnvParams, num_envs: int) -> EnvParams:
     return jax.tree.map(lambda x: jnp.asarray(x)[index], params)
 
 
-def make_train(config: PPOConfig, env: GymnaxTrailEnv, params: EnvParams) -> Callable:
+def make_train(config: PPOConfig, env: GymnaxTrailEnv, params: EnvParams, features: Callable | None = None) -> Callable:
     """``train(key) -> (TrainState, metrics)``, pure and jittable (module docstring).
 
     Args:
       config: PPO's settings.
       env: the environment (discrete actions; any observation).
       params: the courses, stacked along a leading axis (:meth:`GymnaxTrailEnv.stacked_params`).
+      features: ``features(obs) -> Float[Array, "D"]``, a fixed map of one observation to the
+        network's input (a frozen classifier's outputs, :func:`classifier_features`); the
+        rollouts keep only these. ``None``: the observation itself.
 
     Raises:
       ValueError: an environment with continuous actions, or ``params`` without a course axis.
@@ -188,6 +192,7 @@ def make_train(config: PPOConfig, env: GymnaxTrailEnv, params: EnvParams) -> Cal
                      optax.adam(schedule if cfg.anneal_lr else cfg.learning_rate, eps=1e-5))
     reset = jax.vmap(wrapped.reset)
     step = jax.vmap(wrapped.step)
+    embed = jax.vmap(features) if features is not None else (lambda obs: obs)
 
     def loss_fn(net_params, batch_: Transition, advantages, targets):
         logits, value = net.apply(net_params, batch_.obs)
@@ -204,10 +209,10 @@ def make_train(config: PPOConfig, env: GymnaxTrailEnv, params: EnvParams) -> Cal
 
     def train(key):
         k_init, k_reset, k_run = jax.random.split(key, 3)
-        obs_shape = env.observation_space(None).shape
-        net_params = net.init(k_init, jnp.zeros(obs_shape, env.observation_space(None).dtype))
-        state = TrainState(net_params, tx.init(net_params), jnp.int32(0))
         obs, env_state = reset(jax.random.split(k_reset, cfg.num_envs), env_params)
+        obs = embed(obs)
+        net_params = net.init(k_init, jnp.zeros(obs.shape[1:], obs.dtype))
+        state = TrainState(net_params, tx.init(net_params), jnp.int32(0))
 
         def env_step(carry, key):
             state, env_state, obs = carry
@@ -217,8 +222,9 @@ def make_train(config: PPOConfig, env: GymnaxTrailEnv, params: EnvParams) -> Cal
             log_prob = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], axis=1)[:, 0]
             next_obs, env_state, reward, terminated, truncated, info = step(
                 jax.random.split(k_step, cfg.num_envs), env_state, action, env_params)
+            next_obs = embed(next_obs)
             # A time limit is no end: bootstrap from the value of the truncated episode's last observation.
-            _, final_value = net.apply(state.params, info["final_observation"])
+            _, final_value = net.apply(state.params, embed(info["final_observation"]))
             reward = reward + cfg.gamma * final_value * (truncated & ~terminated)
             transition = Transition(obs, action, log_prob, value, reward, terminated | truncated,
                                     info["returned_episode"], info["returned_episode_returns"],
@@ -289,25 +295,49 @@ def training_courses(key, n: int, length_m: int = 200, max_curvature: float = 0.
             for i in range(int(n))]
 
 
-def greedy_policy(hidden: tuple[int, ...]) -> Callable:
-    """A :mod:`jaxtrail.drive.episodes` policy of a network trained on ``"geometry"``
-    observations: ``policy((net_params, bound, latency_s), key, obs, state)`` takes the most
-    probable class (one-hot) of :func:`jaxtrail.drive.rl.geometry` of ``state``, with
-    ``bound`` the course's :func:`jaxtrail.drive.rl.departure_bound` and ``latency_s`` the
-    decision's latency. One function object per ``hidden``."""
-    return _greedy_policy(tuple(int(h) for h in hidden))
+def classifier_features(ground_model, ground_params, aerial_model=None, aerial_params=None) -> Callable:
+    """``features(obs) -> Float[Array, "3"]`` or ``"6"``: the frozen classifiers' class
+    probabilities of an image observation (``"ground"``: the ground CNN's; ``"images"``, a
+    ``{"ground", "aerial"}`` dict: the ground CNN's, then the aerial CNN's), the decisions
+    the papers' fusion heads take as their ``decision`` input. The parameters are closed
+    over (constants of the compiled program: they are not trained)."""
+
+    def probabilities(model, params, image):
+        return model.apply(params, prepare_images(image[None], model.image_size))[1]["probs"][0]
+
+    def features(obs):
+        if not isinstance(obs, dict):
+            return probabilities(ground_model, ground_params, obs)
+        if aerial_model is None:
+            raise ValueError("classifier_features: an observation of both images needs the aerial classifier too")
+        return jnp.concatenate([probabilities(ground_model, ground_params, obs["ground"]),
+                                probabilities(aerial_model, aerial_params, obs["aerial"])])
+
+    return features
+
+
+def greedy_policy(hidden: tuple[int, ...], features: Callable | None = None) -> Callable:
+    """A :mod:`jaxtrail.drive.episodes` policy of a trained network:
+    ``policy((net_params, bound, latency_s), key, obs, state)`` takes the most probable class
+    (one-hot). Its input: :func:`jaxtrail.drive.rl.geometry` of ``state`` (``features``
+    None; ``bound`` the course's :func:`jaxtrail.drive.rl.departure_bound`), else
+    ``features`` of the images, as ``{"ground", "aerial"}`` (the network was trained on
+    ``"images"`` observations). ``latency_s``: the decision's latency. One function object
+    per arguments (``features`` by identity), so that equal calls share compiled episodes."""
+    return _greedy_policy(tuple(int(h) for h in hidden), features)
 
 
 @functools.lru_cache(maxsize=16)
-def _greedy_policy(hidden: tuple[int, ...]) -> Callable:
+def _greedy_policy(hidden: tuple[int, ...], features: Callable | None) -> Callable:
     net = network(hidden)
 
     def policy(policy_params, key, obs, state):
         net_params, bound, latency_s = policy_params
-        logits, _ = net.apply(net_params, geometry(state, bound))
+        x = geometry(state, bound) if features is None else features({"ground": obs.ground, "aerial": obs.aerial})
+        logits, _ = net.apply(net_params, x)
         return Decision(jax.nn.one_hot(jnp.argmax(logits), 3), jnp.asarray(latency_s, jnp.float32), jnp.bool_(False))
 
     return policy
 
 
-__all__ = ["ActorCritic", "PPOConfig", "TrainState", "greedy_policy", "make_train", "network", "training_courses"]
+__all__ = ["ActorCritic", "PPOConfig", "TrainState", "classifier_features", "greedy_policy", "make_train", "network", "training_courses"]

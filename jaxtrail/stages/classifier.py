@@ -2,7 +2,8 @@
 
 Run by ``jaxtrail train`` (:mod:`jaxtrail.cli.train`) and ``jaxtrail reproduce``. Reads the
 dataset (docs/DATA.md), writes the classifier run folder (``run.json``, ``checkpoints/``,
-``metrics.json``, ``params/``: docs/CONTRACTS.md; read back by
+``metrics.json``, ``params/``, and the training curve as TensorBoard event files in ``tb/``:
+docs/CONTRACTS.md; read back by
 :func:`jaxtrail.contracts.load_classifier`), resuming from its last checkpoint. :func:`fit` is
 the resumable loop around the pure trainer of :mod:`jaxtrail.train`.
 """
@@ -17,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtrail import checkpoint, contracts, io, train
+from jaxtrail import checkpoint, contracts, io, tracking, train
 from jaxtrail.configs import ClassifierConfig
 from jaxtrail.specs import TrainConfig
 
@@ -30,7 +31,8 @@ def fit(cfg: TrainConfig, data: dict, out_dir: str | os.PathLike, *, seed: int =
     """Trains with per-epoch orbax checkpoints, resuming from the latest one.
 
     Writes into ``out_dir``: ``run.json`` (model and training config, seed, view),
-    ``checkpoints/<epoch>``, ``metrics.json`` (one entry per epoch), and when all
+    ``checkpoints/<epoch>``, ``metrics.json`` (one entry per epoch) and ``tb/`` (its curve,
+    :func:`write_curves`), and when all
     epochs are done ``params/`` (the final parameters).
 
     Args:
@@ -113,10 +115,23 @@ def fit(cfg: TrainConfig, data: dict, out_dir: str | os.PathLike, *, seed: int =
             metrics.append(entry)
             ckpt.save(epoch + 1, jax.device_get(state))
             io.write_json(os.path.join(out_dir, contracts.CLASSIFIER_METRICS_FILE), {"epochs": metrics})
+            write_curves(out_dir, metrics)
         finished = stop == cfg.epochs
     if finished:
         checkpoint.save_pytree(os.path.join(out_dir, contracts.CLASSIFIER_PARAMS_DIR), jax.device_get(state.params))
     return state.params, metrics
+
+
+#: What :func:`write_curves` draws of each epoch's entry in ``metrics.json``.
+CURVES = ("loss", "accuracy", "learning_rate", "images_per_second")
+
+
+def write_curves(out_dir: str | os.PathLike, metrics: list[dict]) -> str:
+    """The training curve (``metrics.json``'s epochs) as TensorBoard scalars ``train/<name>``
+    per epoch in ``out_dir/tb`` (:mod:`jaxtrail.tracking`), rewritten whole after each epoch."""
+    return tracking.write_scalars(os.path.join(out_dir, tracking.EVENTS_DIR),
+                                  {f"train/{name}": [m[name] for m in metrics] for name in CURVES},
+                                  steps=[m["epoch"] for m in metrics])
 
 
 class _NoBar:

@@ -295,11 +295,30 @@ def sample_pairs(key, n: int, config: WorldConfig | None = None, *, pairs_per_lo
     if not 0.0 <= limited_view_fraction <= 1.0:
         raise ValueError(f"sample_pairs: limited_view_fraction must be in [0, 1], got {limited_view_fraction}")
     fraction = jnp.float32(limited_view_fraction)
-    compiled = _sample_pairs.lower(key, n, config, pairs_per_location, fraction).compile()  # reused by the call
+    # Padding keeps the pairs only where a prefix of the draws is the shorter call's draws.
+    padded = size_bucket(n) if jax.config.jax_threefry_partitionable else int(n)
+    compiled = _sample_pairs.lower(key, padded, config, pairs_per_location, fraction).compile()  # reused by the call
     h, w = config.image_size
-    check_compiled_fits(compiled, n, f"sample_pairs: n at {h}x{w}", "pair",
+    check_compiled_fits(compiled, padded, f"sample_pairs: n at {h}x{w}", "pair",
                         advice="render fewer pairs a call (n) or smaller images (image_size)")
-    return _sample_pairs(key, n, config, pairs_per_location, fraction)
+    out = _sample_pairs(key, padded, config, pairs_per_location, fraction)
+    return out if padded == n else jax.tree.map(lambda x: x[:n], out)
+
+
+def size_bucket(n: int) -> int:
+    """The number of pairs :func:`sample_pairs` renders for ``n``: ``n`` rounded up to a
+    multiple of ``2 ** max(0, bit_length(n - 1) - 3)`` (1 to 8 exactly, then eight sizes per
+    doubling: 9 to 16 in steps of 2, 17 to 32 in steps of 4, ...), so a new ``n`` in a bucket
+    already compiled does not compile again, for at most a quarter more pairs rendered.
+
+    The extra pairs are cut off, and the ``n`` kept are the ones ``n`` alone would render:
+    every draw is indexed by the pair's (or location's) position (``jax.random.split`` and the
+    samplers under JAX's partitionable Threefry, the default since JAX 0.5; with
+    ``jax_threefry_partitionable`` off, :func:`sample_pairs` renders ``n`` exactly), so a prefix
+    of a longer call is the shorter call (up to float rounding of the batched render)."""
+    n = int(n)
+    step = 1 << max(0, (n - 1).bit_length() - 3)
+    return -(-n // step) * step
 
 
 def labels_from_alpha(alpha_deg, config: WorldConfig | None = None):
