@@ -78,6 +78,7 @@ LONG_POLES = {
     "tests/test_drive.py": 90,
     "tests/test_drive_policies.py": 70,
     "tests/test_drive_env.py": 70,
+    "tests/test_drive_rl.py": 60,
     "tests/e2e/test_e2e_readme.py": 60,
     "tests/cli/test_cli_fuse.py": 45,
     "tests/test_sweep.py": 45,

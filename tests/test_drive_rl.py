@@ -40,6 +40,10 @@ def test_is_a_gymnax_environment_with_its_spaces(params):
     assert bool(box.contains(obs)) and obs.dtype == jnp.float32
     # At the start: on the centreline, heading along it, the trail straight ahead, at min speed.
     np.testing.assert_allclose(np.asarray(obs), [0.0, 0.0, 1.0, 0.0, 0.4, 0.0], atol=1e-5)
+    # The papers' environment's own action space has gymnax's Box interface too.
+    trail_space = drive.TrailEnv(WORLD, render=False).action_space(params)
+    assert trail_space.shape == (4,) and bool(trail_space.contains(trail_space.sample(jax.random.key(0))))
+    assert not bool(trail_space.contains(jnp.asarray([0.5, 0.5, 2.0, 0.0])))
     with pytest.raises(ValueError, match="observation"):
         GymnaxTrailEnv(WORLD, observation="depth")
     with pytest.raises(ValueError, match="intervention_penalty"):

@@ -132,6 +132,31 @@ class EnvState(NamedTuple):
     pending_m: jax.Array
 
 
+class Box(NamedTuple):
+    """Elementwise bounds of an array, with gymnax's ``spaces.Box`` interface (without
+    importing gymnax): ``low``, ``high`` and their ``shape`` and ``dtype``."""
+
+    low: np.ndarray
+    high: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(np.shape(self.low))
+
+    @property
+    def dtype(self):
+        return np.asarray(self.low).dtype
+
+    def sample(self, key) -> jax.Array:
+        """A uniform draw between the bounds (an infinite upper bound draws from ``low`` to ``low + 1``)."""
+        high = jnp.where(jnp.isfinite(self.high), self.high, jnp.asarray(self.low) + 1.0)
+        return jax.random.uniform(key, self.shape, minval=self.low, maxval=high).astype(self.dtype)
+
+    def contains(self, x) -> jax.Array:
+        x = jnp.asarray(x)
+        return jnp.all(x >= self.low) & jnp.all(x <= self.high)
+
+
 class Observation(NamedTuple):
     """The two cameras' images, ``UInt8[Array, "H W 3"]`` each."""
 
@@ -233,9 +258,11 @@ class TrailEnv:
         shape = (*self.world.image_size, 3) if self.render else (0,)
         return Observation(jax.ShapeDtypeStruct(shape, jnp.uint8), jax.ShapeDtypeStruct(shape, jnp.uint8))
 
-    def action_space(self, params: EnvParams | None = None):
-        """``(low, high)`` of an action: probabilities in [0, 1], a latency >= 0 seconds."""
-        return np.array([0.0, 0.0, 0.0, 0.0], np.float32), np.array([1.0, 1.0, 1.0, np.inf], np.float32)
+    def action_space(self, params: EnvParams | None = None) -> "Box":
+        """An action's bounds as a :class:`Box` (gymnax's ``Box`` interface: ``low``, ``high``,
+        ``shape``, ``dtype``, ``sample``, ``contains``): probabilities in [0, 1], a latency
+        >= 0 seconds. :class:`jaxtrail.drive.rl.GymnaxTrailEnv` has gymnax's own spaces."""
+        return Box(np.array([0.0, 0.0, 0.0, 0.0], np.float32), np.array([1.0, 1.0, 1.0, np.inf], np.float32))
 
     # the dynamics --------------------------------------------------------------------
     def observe(self, key, state: EnvState, action, params: EnvParams) -> Observation:
@@ -394,4 +421,4 @@ class TrailEnv:
         return self.reset_env(key, params)
 
 
-__all__ = ["EnvParams", "EnvState", "Observation", "Rules", "TrailEnv", "View"]
+__all__ = ["Box", "EnvParams", "EnvState", "Observation", "Rules", "TrailEnv", "View"]
