@@ -150,3 +150,36 @@ def test_ppo_config_is_checked_at_the_boundary():
         ppo.PPOConfig(num_envs=4, num_steps=4, total_timesteps=8)
     with pytest.raises(ValueError, match="continuous"):
         ppo.make_train(ppo.PPOConfig(), GymnaxTrailEnv(WORLD, action="continuous"), None)
+    with pytest.raises(ValueError, match="flatten=True"):
+        ppo.make_train(ppo.PPOConfig(), GymnaxTrailEnv(WORLD, observation="images"), None)
+
+
+def test_ppo_takes_a_features_map_and_the_frozen_classifiers_give_one(params):
+    """The classifier-input path, each part on its own (rendering every step in a compiled
+    rollout would cost a minute of compiling here): the CNNs' probabilities of both views, a
+    features map in training, and in the greedy policy."""
+    from jaxtrail import models
+
+    cnn = models.create("tiny", image_size=(16, 16))
+    features = ppo.classifier_features(cnn, cnn.init(jax.random.key(0)), cnn, cnn.init(jax.random.key(1)))
+    image = jnp.full((16, 16, 3), 128, jnp.uint8)
+    both = jax.jit(features)({"ground": image, "aerial": image})
+    assert both.shape == (6,) and np.allclose([both[:3].sum(), both[3:].sum()], 1.0, atol=1e-5)
+    np.testing.assert_allclose(jax.jit(features)(image), both[:3], rtol=1e-5)  # "ground": the ground CNN's
+    with pytest.raises(ValueError, match="aerial classifier"):
+        ppo.classifier_features(cnn, cnn.init(jax.random.key(0)))({"ground": image, "aerial": image})
+
+    courses = ppo.training_courses(jax.random.key(0), 2, 30)
+    stacked = GEOMETRIC.stacked_params(courses, jax.random.key(1))
+    config = ppo.PPOConfig(num_envs=2, num_steps=4, total_timesteps=16, num_minibatches=2, hidden=(8,))
+    first_three = lambda obs: obs[:3]  # a fixed map of the observation: the network sees 3 values
+    state, metrics = jax.jit(ppo.make_train(config, GEOMETRIC, stacked, first_three))(jax.random.key(0))
+    assert state.params["params"]["Dense_0"]["kernel"].shape == (3, 8)
+    assert np.all(np.isfinite(np.asarray(metrics["loss"])))
+
+    seen = lambda obs: jnp.zeros(3) + obs["ground"].size + obs["aerial"].size  # the policy hands it both views
+    policy = ppo.greedy_policy(config.hidden, seen)
+    assert ppo.greedy_policy(config.hidden, seen) is policy  # one object: shared compiled episodes
+    out = drive.run_episodes(jax.random.key(2), GEOMETRIC.trail, params._replace(max_steps_in_episode=3), policy, 1,
+                             (state.params, departure_bound(params), 0.0))
+    assert out.probs.shape == (1, 3, 3) and np.all(np.asarray(out.probs).sum(-1) == 1.0)

@@ -171,10 +171,14 @@ def make_train(config: PPOConfig, env: GymnaxTrailEnv, params: EnvParams, featur
         rollouts keep only these. ``None``: the observation itself.
 
     Raises:
-      ValueError: an environment with continuous actions, or ``params`` without a course axis.
+      ValueError: an environment with continuous actions, image observations neither flat nor
+        mapped by ``features``, or ``params`` without a course axis.
     """
     if env.action != "discrete":
         raise ValueError(f"env: PPO here learns the discrete classes; got an environment with {env.action!r} actions")
+    if features is None and env.observation != "geometry" and not env.flatten:
+        raise ValueError(f"env: the network takes flat observations; give an environment with flatten=True or a "
+                         f"features map for its {env.observation!r} observations")
     if jnp.ndim(params.width_m) != 1:
         raise ValueError("params: expected courses stacked along a leading axis (GymnaxTrailEnv.stacked_params)")
     cfg = config
