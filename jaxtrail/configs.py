@@ -227,7 +227,7 @@ class FusionConfig:
     inputs: tuple[InputKind, ...] = ("decision", "feature")
     """Decision: 3+3 probabilities; feature: both vectors."""
     seeds: int = 5
-    """Seeds per (head, input)."""
+    """Seeds per (head, input); the SVM, whose fit ignores the seed, is fitted once."""
     out_of_fold_folds: int = 5
     """Location folds of the out-of-fold predictions (Theorem 1's prediction)."""
     svm: SVMConfig = SVMConfig()

@@ -368,7 +368,8 @@ def plot_sweep(summary: Mapping[str, Any], path: str) -> str:
         for j, a in enumerate(accuracy):
             ax.text(j, 0, f"{a:.1f}", ha="center", va="center", color="white", fontsize=8)
     figure.colorbar(image, ax=ax, label="accuracy at the best threshold (%)")
-    ax.set_title(f"{summary['head']} on {summary['input']} inputs: {summary['seeds']} seed(s) per point, "
+    per_point = "one fit (deterministic)" if summary.get("deterministic") else f"{summary['seeds']} seed(s)"
+    ax.set_title(f"{summary['head']} on {summary['input']} inputs: {per_point} per point, "
                  "basic test set", fontsize=9)
     return _save(figure, path)
 

@@ -12,6 +12,10 @@ broadcast), so a new value never recompiles; a new number of members or new shap
 Each member's convergence (:class:`jaxtrail.fusion.head.Convergence`) comes back with
 it, and a warning names the members whose solver stopped at its step cap.
 
+A head whose fit ignores the key (``Head.uses_key`` False, the SVM) is deterministic: its
+seeds would be bit-identical fits, so it gets one member per grid point whatever ``seeds``
+asks (:attr:`Members.deterministic`; :attr:`Members.seeds_requested` keeps the request).
+
 Where several devices exist, the member axis is split over a 1-D mesh of all of them
 (``jax.sharding``; members are padded to a multiple of the device count); the results
 equal the unsharded ones. On several hosts, ``jax.distributed.initialize()`` on every
@@ -52,6 +56,9 @@ class Members(NamedTuple):
       seed: ``Int[np.ndarray, "K"]`` each member's seed index (0..seeds-1).
       hparams: the head's hparams NamedTuple with ``[K]`` arrays in every field.
       keys: ``[K]`` PRNG keys (member ``i`` uses ``split(key, seeds)[seed[i]]``).
+      deterministic: the head's fit ignores the key, so every grid point is one fit
+        (one seed, ``seed`` all 0), whatever was asked for.
+      seeds_requested: the seeds per grid point asked for.
     """
 
     names: tuple[str, ...]
@@ -59,6 +66,8 @@ class Members(NamedTuple):
     seed: np.ndarray
     hparams: Any
     keys: jax.Array
+    deterministic: bool = False
+    seeds_requested: int = 1
 
     @property
     def size(self) -> int:
@@ -78,6 +87,8 @@ class SweepResult(NamedTuple):
       thresholds: ``Float[np.ndarray, "T"]``.
       seconds: wall seconds of the compiled call (compilation excluded).
       compile_seconds: seconds spent compiling it.
+
+    :attr:`deterministic`: the head's fit ignores the seed, one member (fit) per grid point.
     """
 
     head: str
@@ -90,6 +101,11 @@ class SweepResult(NamedTuple):
     seconds: float
     compile_seconds: float
 
+    @property
+    def deterministic(self) -> bool:
+        """The head's fit ignores the seed: every grid point is one fit (:class:`Members`)."""
+        return bool(self.members.deterministic)
+
     def not_converged(self) -> list[int]:
         """Indices of the members whose solver did not converge (it stopped at its cap)."""
         return [int(i) for i in np.flatnonzero(~np.asarray(self.convergence.converged))]
@@ -99,7 +115,8 @@ class SweepResult(NamedTuple):
 
         Columns: ``member``, ``seed``, each swept name, ``threshold``, ``locations`` (the
         limited-view locations added to the basic set), ``accuracy``, ``fusion_rate``
-        (the papers' mu), ``ground_accuracy``, ``steps``, ``residual``, ``converged``.
+        (the papers' mu), ``ground_accuracy``, ``steps``, ``residual``, ``converged``,
+        ``deterministic`` (the head ignores the seed: the member is its grid point's one fit).
         """
         accuracy = np.asarray(self.surface.accuracy)  # [K, T, L+1]
         mu = np.asarray(self.surface.fusion_rate)  # [T, L+1]
@@ -110,7 +127,7 @@ class SweepResult(NamedTuple):
             member = {"member": i, "seed": int(self.members.seed[i]),
                       **{n: float(self.members.values[n][i]) for n in self.members.names},
                       "steps": int(conv["steps"][i]), "residual": float(conv["residual"][i]),
-                      "converged": bool(conv["converged"][i])}
+                      "converged": bool(conv["converged"][i]), "deterministic": self.deterministic}
             for t, threshold in enumerate(self.thresholds):
                 for k in range(accuracy.shape[-1]):
                     rows.append({**member, "threshold": float(threshold), "locations": k,
@@ -128,7 +145,9 @@ def members(head: Head, key, grid: Mapping[str, Sequence[float]] | None = None, 
     """The members of a sweep: the Cartesian product of ``grid`` x ``seeds`` seeds.
 
     Args:
-      head: the head whose ``default_hparams()`` fills the fields not swept.
+      head: the head whose ``default_hparams()`` fills the fields not swept. One whose fit
+        ignores the key (``uses_key`` False) gets one seed per grid point, whatever ``seeds``
+        asks: its seeds' fits would be bit-identical (``Members.deterministic``).
       key: root PRNG key; seed ``s`` of every grid point uses ``split(key, seeds)[s]``.
       grid: ``{hparam name: values}``; ``None`` or empty sweeps seeds only.
       seeds: seeds per grid point (>= 1).
@@ -140,6 +159,8 @@ def members(head: Head, key, grid: Mapping[str, Sequence[float]] | None = None, 
     """
     if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
         raise ValueError(f"seeds: expected an int >= 1, got {seeds!r}")
+    requested, deterministic = int(seeds), not head.uses_key
+    seeds = 1 if deterministic else requested
     base = head.default_hparams()
     fields = type(base)._fields
     grid = dict(grid or {})
@@ -169,7 +190,8 @@ def members(head: Head, key, grid: Mapping[str, Sequence[float]] | None = None, 
         for f in fields
     })
     keys = jax.random.split(key, int(seeds))[jnp.asarray(seed)]
-    return Members(names=names, values=table, seed=seed, hparams=hparams, keys=keys)
+    return Members(names=names, values=table, seed=seed, hparams=hparams, keys=keys, deterministic=deterministic,
+                   seeds_requested=requested)
 
 
 def fit_and_score(head: Head, keys, hparams, train_views, train_labels, test_views, confidence, ground_pred, label,
@@ -234,7 +256,7 @@ def sweep(head: Head, key, train_views, train_labels, test_views, test_labels, *
       ground_probs: ``[m, 3]`` the ground classifier's probabilities on the test split
         (the gate's confidence and the ground decision).
       grid: ``{hparam name: values}`` (e.g. ``{"C": [1, 10], "gamma": [0.005, 0.05]}``).
-      seeds: seeds per grid point.
+      seeds: seeds per grid point (one for a head whose fit ignores the key: :func:`members`).
       thresholds: gate thresholds ``[T]`` (a scalar is one threshold; ``None``: 0, 0.01, ..., 1).
       limited_location: ``[m]`` -1 for a basic test sample, else its limited-view location
         0..L-1 (``None``: every sample basic); see
@@ -302,7 +324,8 @@ def sweep(head: Head, key, train_views, train_labels, test_views, test_labels, *
 
 def _describe(group: Members, i: int, convergence: Convergence) -> str:
     point = ", ".join(f"{n}={group.values[n][i]:g}" for n in group.names)
-    return (f"#{i} ({point + ', ' if point else ''}seed {group.seed[i]}: {int(convergence.steps[i])} steps, "
+    which = "one fit" if group.deterministic else f"seed {group.seed[i]}"
+    return (f"#{i} ({point + ', ' if point else ''}{which}: {int(convergence.steps[i])} steps, "
             f"residual {float(convergence.residual[i]):.3g})")
 
 

@@ -60,6 +60,23 @@ def test_every_head_jits_vmaps_and_predicts_the_same_way(name):
     assert info is not None
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(fusion.HEADS))
+def test_uses_key_is_true_iff_two_keys_fit_apart(name):
+    """``Head.uses_key`` against the truth: two keys give bit-identical params iff it is False
+    (the fuse stage and sweeps fit such a head once). The SVM's solver never reads its key;
+    SOFTMAX starts from random weights (converged seeds agree only to its tolerance); the
+    DNN draws its weights and batch order from the key."""
+    head = fusion.make(name, **({"config": dnn.DNNConfig(max_epochs=2, batch_size=8, transform_units=4,
+                                                         fusion_units=4)} if name == "dnn" else {}))
+    inputs, labels = _case(6, n=24)
+    fit = jax.jit(head.fit)
+    a, b = (jax.tree.leaves(fit(jax.random.key(k), inputs, labels)) for k in (0, 1))
+    identical = all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(a, b))
+    assert identical == (not head.uses_key), (name, head.uses_key)
+    assert head.uses_key == (name != "svm")
+
+
 def test_hparams_are_arrays_and_swept_by_vmap():
     head = fusion.make("softmax")
     inputs, labels = _case(1)

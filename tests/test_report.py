@@ -81,13 +81,16 @@ def make_run(root: Path, seed: int = 0, *, latency: bool = True, drive: bool = T
         for kind in INPUTS:
             name = f"{head}_{kind}"
             pred = np.stack([_noisy_pred(rng, label, 0.8 + 0.03 * h) for _ in range(SEEDS)])
-            if head == "svm":
+            seeds, extra = SEEDS, {}
+            if name == "svm_decision":  # deterministic: one fit, recorded as one seed
+                pred, seeds, extra = pred[:1], 1, {"deterministic": True, "seeds_requested": SEEDS}
+            elif head == "svm":  # a manifest written before: the one fit repeated per seed
                 pred = np.repeat(pred[:1], SEEDS, axis=0)
             arrays[f"pred__{name}"] = pred
             arrays[f"scores__{name}"] = np.eye(3, dtype=np.float32)[pred]
             fusion_split[f"oof__{name}"] = _noisy_pred(rng, fusion_split["label"], 0.8 + 0.03 * h)
-            combos.append({"name": name, "head": head, "input": kind, "seeds": SEEDS,
-                           "fit_seconds": [0.1] * SEEDS, "fit_mode": "shared" if head == "svm" else "vmapped"})
+            combos.append({"name": name, "head": head, "input": kind, "seeds": seeds, **extra,
+                           "fit_seconds": [0.1] * seeds, "fit_mode": "shared" if head == "svm" else "vmapped"})
     pred_dir = root / "predictions"
     pred_dir.mkdir()
     np.savez(pred_dir / "test.npz", **arrays)
@@ -326,7 +329,19 @@ def test_table3_values(run):
     per_seed = (pred[:, basic] == label[basic]).mean(axis=1)
     assert rows["dnn_feature"]["mean"] == pytest.approx(per_seed.mean(), abs=1e-6)
     assert rows["dnn_feature"]["std"] == pytest.approx(per_seed.std(), abs=1e-6)
-    assert rows["svm_decision"]["std"] == 0.0 and rows["svm_decision"]["deterministic"]
+    # The SVM ignores the seed: one fit, no spread, and the table says so instead of "± 0.00"
+    # (svm_feature's manifest is one written before, its one fit repeated per seed: read as one).
+    for name in ("svm_decision", "svm_feature"):
+        assert rows[name]["deterministic"] and rows[name]["std"] is None and rows[name]["runs"] == 1, name
+        assert len(rows[name]["per_seed"]) == 1
+    assert not rows["dnn_feature"]["deterministic"] and rows["dnn_feature"]["runs"] == SEEDS
+    table3 = (run["out"] / "REPORT.md").read_text().split("## Table 3")[1].split("\n## ")[0]
+    for label_text in ("SVM decision fusion", "SVM feature fusion"):
+        line = next(t for t in table3.splitlines() if t.startswith(f"| {label_text} |"))
+        assert "(one fit, deterministic)" in line and "±" not in line.split("|")[2], line
+    assert "are deterministic (the fit ignores the seed)" in table3
+    assert "± 0.00" not in table3.split("| 4-layer DNN")[0]
+    assert results["overview"]["deterministic"] == ["svm_decision", "svm_feature"]
     ground = (arrays["ground_probs"].argmax(1) == label)[basic].mean()
     assert rows["ground"]["mean"] == pytest.approx(ground, abs=1e-6)
     assert rows["ground"]["paper_mean"] == pytest.approx(0.775)

@@ -40,7 +40,8 @@ def test_fuse_trains_on_the_fusion_split(features, tmp_path):
     assert manifest["train_split"] == "fusion" and manifest["test_split"] == "test"
     assert [c["name"] for c in manifest["combos"]] == ["svm_decision"]
     pred = arrays["pred__svm_decision"]
-    assert pred.shape == (2, 90)
+    assert pred.shape == (1, 90)  # the SVM ignores the seed: one fit stands for both
+    assert manifest["combos"][0]["seeds"] == 1 and manifest["combos"][0]["seeds_requested"] == 2
     # The fusion split's rule (label = the class seen), not the train split's.
     assert agreement(pred, seen) >= 0.95
     assert agreement(pred, (seen + 1) % 3) <= 0.05
@@ -302,3 +303,33 @@ def test_fit_predict_all_reports_each_seeds_convergence(caplog):
     assert by_name["dnn_decision"] == {"steps": [3, 3], "residual": by_name["dnn_decision"]["residual"],
                                        "converged": [False, False]}
     assert "dnn_decision: seed(s) [0, 1] did not converge" in caplog.text
+
+
+def test_a_deterministic_head_is_fitted_once_and_recorded_as_one_fit(caplog, tmp_path):
+    """The SVM ignores its key (``uses_key`` False): one fit, recorded as one seed (``seeds`` 1,
+    ``seeds_requested``, ``deterministic``), and a fit that stops at its cap is warned about
+    once, not once per seed."""
+    import logging
+
+    from jaxtrail import fusion
+
+    train, test = features_split(23, 60), features_split(24, 30)
+    capped = fusion.svm.default_hparams()._replace(max_iter=jnp.asarray(3, jnp.int32),
+                                                   refreshes=jnp.asarray(0, jnp.int32))
+    with caplog.at_level(logging.WARNING, logger="jaxtrail.stages.fuse"):
+        (result,) = fuse.fit_predict_all(jax.random.key(0), train, test, heads=("svm",), input_kinds=("decision",),
+                                         num_seeds=3, hparams={"svm": capped})
+    assert result.shared_fit and result.seeds_requested == 3
+    assert result.scores.shape == (1, 30, 3) and result.pred.shape == (1, 30)
+    assert result.convergence["converged"] == [False] and len(result.train_accuracy) == 1
+    warnings = [r.getMessage() for r in caplog.records if "did not converge" in r.getMessage()]
+    assert len(warnings) == 1 and "svm_decision: its one (deterministic) fit did not converge" in warnings[0]
+    fuse.write_predictions(str(tmp_path), [result], test, {"train_split": "fusion"})
+    manifest, arrays = read_outputs(tmp_path)
+    (combo,) = manifest["combos"]
+    assert (combo["seeds"], combo["seeds_requested"], combo["deterministic"], combo["fit_mode"]) == (1, 3, True,
+                                                                                                     "shared")
+    assert len(combo["fit_seconds"]) == 1
+    (read,) = contracts.prediction_combos(arrays, manifest)
+    assert read["pred"].shape == (1, 30)
+

@@ -109,9 +109,22 @@ def test_non_convergence_is_named(caplog):
     tiny = head._replace(default_hparams=lambda: fusion.svm.default_hparams()._replace(
         max_iter=jnp.asarray(3, jnp.int32), refreshes=jnp.asarray(0, jnp.int32)))
     with caplog.at_level(logging.WARNING, logger="jaxtrail.sweep"):
-        stuck = _sweep(tiny, grid=capped, seeds=1)
+        stuck = _sweep(tiny, grid=capped, seeds=3)  # the SVM ignores the seed: one fit per grid point
+    assert stuck.deterministic and stuck.members.seeds_requested == 3 and stuck.members.size == 2
+    np.testing.assert_array_equal(stuck.members.seed, [0, 0])
     assert stuck.not_converged() == [0, 1]
-    assert "2 of 2 svm member(s) did not converge" in caplog.text and "#1 (C=5000" in caplog.text
+    assert "2 of 2 svm member(s) did not converge" in caplog.text and "#1 (C=5000, one fit: " in caplog.text
+    assert all(r["deterministic"] for r in stuck.rows())
+    from jaxtrail.stages import sweep as sweep_stage
+
+    summary = sweep_stage.summarize(stuck, "decision", "fusion")
+    assert (summary["seeds"], summary["seeds_requested"], summary["deterministic"]) == (1, 3, True)
+    assert summary["points"][0]["best_accuracy_std"] is None and summary["points"][0]["converged"] == [False]
+    text = sweep_stage.render(summary)
+    assert "2 grid point(s) x one fit each: the svm fit is deterministic" in text and "+-" not in text
+    # A head that reads its key keeps its seeds.
+    assert not sweep.members(fusion.make("softmax"), jax.random.key(0), {"l2": [1e-4]}, seeds=3).deterministic
+    assert sweep.members(fusion.make("softmax"), jax.random.key(0), {"l2": [1e-4]}, seeds=3).size == 3
 
 
 def test_members_that_cannot_fit_are_refused_with_the_estimate(monkeypatch):

@@ -3,7 +3,8 @@
     jaxtrail sweep --run runs/quick --head svm --input decision --grid C=1,10,100,5000 gamma=0.005,0.05,0.5 --seeds 5 --out runs/sweep-svm
 
 Every field of the fusion section is a flag (``--fusion.svm.tol``; ``--seeds`` for
-``--fusion.seeds``, the seeds per grid point), its default the run's own (its
+``--fusion.seeds``, the seeds per grid point: one for the SVM, whose fit ignores the seed),
+its default the run's own (its
 ``config.json``; the quick profile, ``RunConfig()``, for ``--features`` or a run without
 one); the swept hyperparameters are ``--grid``'s. Parses the line and calls
 :func:`jaxtrail.stages.sweep.run_sweep`.
@@ -46,7 +47,7 @@ class SweepArgs:
 DESCRIPTION = ("Fits every (grid point x seed) member of one fusion head on a finished run's features in one "
                "compiled call, and writes OUT/sweep.csv (member x threshold x subset), OUT/summary.json, OUT/sweep.png "
                "(best-threshold accuracy over the grid) and OUT/SWEEP.md. Head options not swept are the run's "
-               "(its config.json).")
+               "(its config.json). The SVM's fit ignores the seed: one member per grid point, whatever --seeds.")
 
 
 def parse(argv: list[str]) -> tuple[SweepArgs, configs.RunConfig]:

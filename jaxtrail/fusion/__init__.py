@@ -62,12 +62,14 @@ INPUT_KEYS = {
 
 
 class FitPrediction(NamedTuple):
-    """What :func:`fit_predict` returns."""
+    """What :func:`fit_predict` returns. ``S`` is ``num_seeds``, or 1 where ``shared_fit``: a
+    head whose fit ignores the key (``Head.uses_key`` False) is one deterministic fit, which
+    stands for every seed asked for."""
 
     scores: np.ndarray  # float32 [S, m, 3]
     fit_seconds: float
     compile_seconds: float
-    shared_fit: bool
+    shared_fit: bool  # the head ignores the key: one fit, S = 1
     convergence: Convergence  # [S] arrays: steps, residual, converged
     train_accuracy: np.ndarray  # float64 [S]: each seed's accuracy on its own training inputs
     params: object  # the first seed's fitted parameters (NumPy leaves)
@@ -110,8 +112,9 @@ def fit_predict(
     """Fits one head for ``num_seeds`` seeds in one compiled call, predicts the test inputs.
 
     The seeds' keys are ``jax.random.split(key, num_seeds)``; the fit is
-    ``jit(vmap(fit))`` over them (a head whose fit ignores the key, ``uses_key``
-    False, is fitted once and its output repeated).
+    ``jit(vmap(fit))`` over them. A head whose fit ignores the key (``uses_key`` False,
+    the SVM) is fitted once, with the first key, and returned as that one fit (``S = 1``,
+    ``shared_fit``): its seeds' fits would be bit-identical.
 
     Args:
       key: root PRNG key.
@@ -126,9 +129,10 @@ def fit_predict(
       clock: timer (seconds).
 
     Returns:
-      A :class:`FitPrediction`: scores ``[S, m, 3]`` float32, the fit's seconds and
-      compile seconds, whether one fit served every seed, each seed's convergence, its
-      accuracy on the training inputs, and the first seed's parameters.
+      A :class:`FitPrediction`: scores ``[S, m, 3]`` float32 (``S = num_seeds``, or 1 for a
+      head that ignores the key), the fit's seconds and compile seconds, whether it was that
+      one shared fit, each seed's convergence, its accuracy on the training inputs, and the
+      first seed's parameters.
 
     Raises:
       ValueError: unknown head, ``num_seeds < 1``, bad inputs.
@@ -159,9 +163,7 @@ def fit_predict(
     convergence = Convergence(*(np.atleast_1d(np.asarray(v)) for v in convergence))
     first = jax.tree.map(np.asarray, jax.device_get(params if shared else jax.tree.map(lambda x: x[0], params)))
     if shared:
-        scores = np.repeat(scores[None], int(num_seeds), axis=0)
-        convergence = Convergence(*(np.repeat(v, int(num_seeds)) for v in convergence))
-        train_accuracy = np.repeat(train_accuracy, int(num_seeds))
+        scores = scores[None]  # one fit: [1, m, 3]
     return FitPrediction(scores, fit_seconds, compile_seconds, shared, convergence, train_accuracy, first)
 
 

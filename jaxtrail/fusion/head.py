@@ -59,7 +59,13 @@ class Head(NamedTuple):
       predict_labels: ``(params, inputs) -> Int[Array, "m"]`` the first argmax.
       default_hparams: ``() -> hparams``, the papers' values (a NamedTuple of arrays).
       convergence: ``(info, hparams) -> Convergence`` from ``fit_with_info``'s info.
-      uses_key: False when ``fit`` ignores the key (the SVM): one fit serves every seed.
+      uses_key: whether ``fit`` depends on its key. False (the SVM: a deterministic solver
+        that never reads the key) declares that two keys give bit-identical params, so one
+        fit stands for every seed: :func:`jaxtrail.fusion.fit_predict`, the fuse stage and
+        :mod:`jaxtrail.sweep` fit such a head once and record it as one deterministic fit.
+        True for SOFTMAX (random initial weights: converged seeds agree only to its
+        tolerance) and the DNN (initial weights and batch order). Checked against the heads
+        by ``tests/test_fusion_head.py``.
       scores_are_probabilities: whether ``predict`` returns probabilities.
       supports_weights: whether ``fit`` takes per-sample ``weights`` (every built-in head;
         a head made by :func:`make_head` without it refuses them).

@@ -37,7 +37,8 @@ The package, in layers that only import downwards (``tests/test_imports.py`` che
 Conventions. Accuracies and rates are fractions in [0, 1] in ``results.json`` and
 percent (or 3-decimal fractions for the theorems' rates) in the markdown; latencies
 are seconds in JSON and milliseconds in the markdown. "Mean +- std" is over the fusion
-seeds, std the population std (divisor S). Table 3 is taken "at threshold 1", which the
+seeds, std the population std (divisor S); a head whose fit ignores the seed (the SVM,
+the manifest's ``deterministic``) is one fit, shown as such with no std. Table 3 is taken "at threshold 1", which the
 papers use to mean every test sample fused: it is the head's own accuracy on the basic
 test set. Column ``k`` of a limited-view curve is the basic test set plus the
 limited-view samples of the first ``k`` limited-view locations (SF-Cooper Fig. 5).

@@ -29,18 +29,28 @@ def median_seed(accuracy_per_seed: np.ndarray) -> int:
 
 
 def _combos(predictions: Mapping[str, np.ndarray], manifest: Mapping[str, Any] | None) -> list[dict]:
-    """``[{name, head, input, seeds, deterministic, pred [S, N]}]`` in the manifest's order."""
+    """``[{name, head, input, seeds, deterministic, pred [S, N]}]`` in the manifest's order.
+
+    ``deterministic``: the head's fit ignores the seed (the manifest's ``deterministic``; a
+    manifest written before it says ``fit_mode`` ``"shared"``), so its one fit is the whole
+    result: ``S = 1``. A manifest written before recorded that fit once per seed, identical
+    rows, which are read as the one fit they are.
+    """
     combos = []
     for entry in contracts.prediction_combos(predictions, manifest):
         name = entry["name"]
         head, _, kind = name.partition("_")
+        deterministic = bool(entry.get("deterministic", entry.get("fit_mode") == "shared"))
+        pred = entry["pred"]
+        if deterministic and np.all(pred == pred[:1]):
+            pred = pred[:1]
         combos.append({
             "name": name,
             "head": entry.get("head", head),
             "input": entry.get("input", kind),
-            "seeds": int(entry["pred"].shape[0]),
-            "deterministic": entry.get("fit_mode") == "shared",
-            "pred": entry["pred"],
+            "seeds": int(pred.shape[0]),
+            "deterministic": deterministic,
+            "pred": pred,
         })
     return combos
 

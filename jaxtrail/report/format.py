@@ -58,6 +58,14 @@ def pm(mean, std) -> str:
     return f"{pct(mean)} ± {pct(std, 2)}" if std is not None else f"{pct(mean)} (one run)"
 
 
+def which_fit(seed: int, seeds: int, deterministic: bool = False) -> str:
+    """Which fit of a head a section shows: ``seed 2, counting from 0, of 5``, or ``one fit,
+    deterministic`` for a head whose fit ignores the seed, ``one seed`` for a run of one."""
+    if deterministic:
+        return "one fit, deterministic"
+    return "one seed" if seeds == 1 else f"seed {seed}, counting from 0, of {seeds}"
+
+
 def table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]

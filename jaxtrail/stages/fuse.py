@@ -7,7 +7,8 @@ predicts ``test`` and writes, atomically, ``PRED_DIR/test.npz``, ``PRED_DIR/mani
 ``PRED_DIR/heads.npz`` (each head's first seed, for the latency stage and the closed loop),
 and from the split the heads train on ``PRED_DIR/fusion.npz`` (each head's out-of-fold
 predictions, for Theorem 1's prediction). The work is :func:`fit_predict_all`, every (head, input)
-pair through :func:`jaxtrail.fusion.fit_predict` (all seeds in one compiled call).
+pair through :func:`jaxtrail.fusion.fit_predict` (all seeds in one compiled call; a head whose fit
+ignores the key, the SVM, is one deterministic fit, recorded as one seed).
 The gate threshold is not chosen here but by the threshold stage
 (:mod:`jaxtrail.stages.threshold`), so the heads never refit for an analysis option.
 """
@@ -42,12 +43,13 @@ class ComboResult:
       name: ``"<head>_<input>"``, e.g. ``"svm_decision"``.
       head: head name.
       input: input kind.
-      scores: ``float32 [S, N, 3]`` scores of each seed.
+      scores: ``float32 [S, N, 3]`` scores of each seed (``S = 1`` where ``shared_fit``).
       pred: ``int32 [S, N]`` first argmax of ``scores``.
       fit_seconds: wall seconds of the one compiled fit call that fitted all seeds
         (compilation excluded).
       compile_seconds: seconds spent compiling that call.
-      shared_fit: True when the head ignores the key and one fit serves every seed.
+      shared_fit: True when the head ignores the key (``Head.uses_key`` False): its fit is
+        deterministic, so it was fitted once and that one fit stands for every seed.
       convergence: ``{"steps", "residual", "converged"}`` lists, one entry per seed
         (:class:`~jaxtrail.fusion.head.Convergence`).
       train_accuracy: each seed's accuracy on the split it was fitted on (in sample: did
@@ -55,6 +57,7 @@ class ComboResult:
       input_values: values per sample the head was fitted on (the views' widths summed:
         6 for decisions, 8,192 for two AlexNet FC7 features).
       params: the first seed's fitted parameters (what the closed loop drives with).
+      seeds_requested: the seeds asked for (``fusion.seeds``; 0: ``S``).
     """
 
     name: str
@@ -69,6 +72,7 @@ class ComboResult:
     train_accuracy: tuple = ()
     input_values: int = 0
     params: object = None
+    seeds_requested: int = 0
 
 
 def fit_predict_all(
@@ -85,6 +89,9 @@ def fit_predict_all(
     log=None,
 ) -> list[ComboResult]:
     """Every (head, input kind) pair: fit on ``train`` for all seeds, score ``test``.
+
+    A head whose fit ignores the key (the SVM) is fitted once: its result holds one seed
+    (``shared_fit``), and a warning that it did not converge is given once, for that fit.
 
     Args:
       key: root PRNG key (each pair uses the same seed keys).
@@ -122,18 +129,24 @@ def fit_predict_all(
                                  num_seeds=num_seeds, hparams=hparams.get(head_name), clock=clock)
             scores, fit_s, compile_s, shared, convergence = fitted[:5]
             pred = np.asarray(first_argmax(scores), np.int32)
+            fits = (f"one fit (deterministic: the fit ignores the key, so it stands for all {num_seeds} seed(s))"
+                    if shared else f"{num_seeds} seed(s)")
             if log is not None:
-                log(f"{name}: fit {fit_s:.2f} s for {num_seeds} seed(s) (compile {compile_s:.1f} s), "
+                log(f"{name}: fit {fit_s:.2f} s for {fits} (compile {compile_s:.1f} s), "
                     f"training accuracy {np.mean(fitted.train_accuracy):.4f}")
             stuck = np.flatnonzero(~convergence.converged)
-            if stuck.size:
+            if stuck.size and shared:
+                _log.warning(f"{name}: its one (deterministic) fit did not converge (its solver stopped at its cap: "
+                             f"steps {int(convergence.steps[0])}, residual {float(convergence.residual[0]):.3g})")
+            elif stuck.size:
                 _log.warning(f"{name}: seed(s) {stuck.tolist()} did not converge (their solver stopped at its cap: "
                              f"steps {convergence.steps[stuck].tolist()}, residual "
                              f"{[float(f'{r:.3g}') for r in convergence.residual[stuck]]})")
             results.append(ComboResult(name, head_name, kind, scores, pred, fit_s, compile_s, shared,
                                        {k: v.tolist() for k, v in convergence._asdict().items()},
                                        tuple(float(a) for a in fitted.train_accuracy),
-                                       int(sum(np.shape(v)[1] for v in train_inputs)), fitted.params))
+                                       int(sum(np.shape(v)[1] for v in train_inputs)), fitted.params,
+                                       int(num_seeds)))
     return results
 
 
@@ -171,6 +184,9 @@ def write_predictions(out_dir: str, results, test: dict, manifest_extra: dict,
             "input": r.input,
             "input_values": r.input_values,
             "seeds": seeds,
+            "seeds_requested": int(getattr(r, "seeds_requested", 0) or seeds),
+            # The head ignores the key: one fit stands for every seed (recorded as one seed).
+            "deterministic": bool(r.shared_fit),
             # One compiled call fits all seeds (vmapped); each seed is given its share.
             "fit_seconds": [r.fit_seconds / seeds] * seeds,
             "fit_seconds_total": r.fit_seconds,

@@ -8,8 +8,10 @@ Run by ``jaxtrail sweep`` (:mod:`jaxtrail.cli.sweep`). Reads ``FEATURES_DIR/fusi
 * ``sweep.csv``: one row per member x threshold x limited-view subset
   (:meth:`jaxtrail.sweep.SweepResult.rows`);
 * ``summary.json``: per grid point the best-threshold accuracy (mean and std over
-  seeds, on the basic test set), that threshold, each member's convergence, and the
-  call's seconds;
+  seeds, on the basic test set; std null for one fit), that threshold, each member's
+  convergence, and the call's seconds; ``seeds`` the seeds per grid point fitted,
+  ``seeds_requested`` those asked for and ``deterministic`` whether the head's fit ignores
+  the seed (the SVM: one fit per grid point, ``seeds`` 1);
 * ``sweep.png``: the best-threshold accuracy over the grid (:func:`jaxtrail.figures.plot_sweep`);
 * ``SWEEP.md``: a short summary.
 """
@@ -45,7 +47,7 @@ def summarize(result: sweep.SweepResult, input_kind: str, train_split: str) -> d
         points.append({
             **{n: float(group.values[n][p * seeds]) for n in group.names},
             "best_accuracy_mean": float(best[rows].mean()),
-            "best_accuracy_std": float(best[rows].std()),
+            "best_accuracy_std": float(best[rows].std()) if seeds > 1 else None,
             "best_threshold": [float(result.thresholds[i]) for i in best_index[rows]],
             "accuracy_at_1_mean": float(accuracy[rows, -1].mean()) if result.thresholds[-1] >= 1 else None,
             "steps": [int(s) for s in np.asarray(result.convergence.steps)[rows]],
@@ -53,7 +55,8 @@ def summarize(result: sweep.SweepResult, input_kind: str, train_split: str) -> d
             "converged": [bool(c) for c in np.asarray(result.convergence.converged)[rows]],
         })
     return {"head": result.head, "input": input_kind, "train_split": train_split, "names": list(group.names),
-            "seeds": seeds, "members": group.size, "points": points, "not_converged": result.not_converged(),
+            "seeds": seeds, "seeds_requested": int(group.seeds_requested), "deterministic": bool(group.deterministic),
+            "members": group.size, "points": points, "not_converged": result.not_converged(),
             "ground_accuracy": float(np.asarray(result.surface.ground_accuracy)[0]),
             "seconds": result.seconds, "compile_seconds": result.compile_seconds}
 
@@ -61,9 +64,14 @@ def summarize(result: sweep.SweepResult, input_kind: str, train_split: str) -> d
 def render(summary: dict) -> str:
     """``SWEEP.md``: the grid's table and what did not converge."""
     names = summary["names"]
+    if summary.get("deterministic"):
+        per_point = (f"one fit each: the {summary['head']} fit is deterministic, it ignores the seed, so the "
+                     f"{summary.get('seeds_requested', 1)} seed(s) asked for would be one fit")
+    else:
+        per_point = f"{summary['seeds']} seed(s)"
     lines = [f"# Sweep: {summary['head']} on {summary['input']} inputs",
              "",
-             f"{summary['members']} members ({len(summary['points'])} grid point(s) x {summary['seeds']} seed(s)), "
+             f"{summary['members']} members ({len(summary['points'])} grid point(s) x {per_point}), "
              f"trained on the {summary['train_split']} split, scored on the basic test set; fitted, predicted "
              f"and surfaced in one compiled call of {summary['seconds']:.2f} s (compile "
              f"{summary['compile_seconds']:.1f} s). The ground robot alone: {summary['ground_accuracy'] * 100:.1f}%.",
@@ -73,7 +81,8 @@ def render(summary: dict) -> str:
     for p in summary["points"]:
         thresholds = sorted(set(p["best_threshold"]))
         lines.append("| " + " | ".join([f"{p[n]:g}" for n in names] + [
-            f"{p['best_accuracy_mean'] * 100:.2f} +- {p['best_accuracy_std'] * 100:.2f}",
+            f"{p['best_accuracy_mean'] * 100:.2f}" + ("" if p.get("best_accuracy_std") is None
+                                                      else f" +- {p['best_accuracy_std'] * 100:.2f}"),
             ", ".join(f"{t:.2f}" for t in thresholds),
             f"{sum(p['converged'])}/{len(p['converged'])}"]) + " |")
     best = max(summary["points"], key=lambda p: p["best_accuracy_mean"])

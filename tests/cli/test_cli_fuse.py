@@ -32,13 +32,18 @@ def test_fuse_command_writes_the_contract(tmp_path, capsys):
     names = [c["name"] for c in manifest["combos"]]
     assert names == [f"{h}_{k}" for h in ("svm", "softmax", "dnn") for k in ("decision", "feature")]
     assert manifest["train_split"] == "train"
+    # The SVM ignores the seed: one fit, recorded as one seed (of the two asked for).
+    fits = {c["name"]: 1 if c["head"] == "svm" else 2 for c in manifest["combos"]}
+    assert all(c["seeds"] == fits[c["name"]] and c["seeds_requested"] == 2
+               and c["deterministic"] == (c["head"] == "svm") for c in manifest["combos"])
     with np.load(out / "test.npz", allow_pickle=False) as pred:
         for name in names:
-            assert pred[f"scores__{name}"].shape == (2, 40, 3) and pred[f"scores__{name}"].dtype == np.float32
-            assert pred[f"pred__{name}"].shape == (2, 40) and pred[f"pred__{name}"].dtype == np.int32
+            s = fits[name]
+            assert pred[f"scores__{name}"].shape == (s, 40, 3) and pred[f"scores__{name}"].dtype == np.float32
+            assert pred[f"pred__{name}"].shape == (s, 40) and pred[f"pred__{name}"].dtype == np.int32
         for key in fusion_copied():
             np.testing.assert_array_equal(pred[key], features_split(12, 40)[key])
-    assert all(len(c["fit_seconds"]) == 2 for c in manifest["combos"])
+    assert all(len(c["fit_seconds"]) == fits[c["name"]] for c in manifest["combos"])
     assert not [p for p in os.listdir(out) if p.startswith(".tmp-")]
     # The run's eq. 7 threshold beside the predictions, chosen on the split the heads trained on.
     choice = contracts.read_threshold(out)

@@ -131,9 +131,12 @@ def test_every_head_fuses_8192_values_and_learns_its_training_split(run):
     test = io.read_npz(folder / "test.npz")
     for name, combo in combos.items():
         assert combo["input_values"] == (2 * FEATURES if combo["input"] == "feature" else 6), name
-        assert test[f"scores__{name}"].shape == (cfg.seeds, test["label"].size, 3), name
+        # The SVM ignores the seed: one fit (deterministic) stands for all of them.
+        fits = 1 if combo["head"] == "svm" else cfg.seeds
+        assert combo["deterministic"] == (combo["head"] == "svm") and combo["seeds_requested"] == cfg.seeds, name
+        assert test[f"scores__{name}"].shape == (fits, test["label"].size, 3), name
         accuracy = combo["train_accuracy"]
-        assert len(accuracy) == cfg.seeds and all(0.0 <= a <= 1.0 for a in accuracy), name
+        assert len(accuracy) == fits and all(0.0 <= a <= 1.0 for a in accuracy), name
         if combo["input"] == "feature":  # well above the commonest class, every seed
             assert min(accuracy) >= commonest + 0.25, (name, accuracy, commonest)
         else:  # nearly constant inputs (module docstring): at least the commonest class's share

@@ -11,7 +11,7 @@ import numpy as np
 
 from jaxtrail import labels, paper
 from jaxtrail.report.context import RunData, median_seed
-from jaxtrail.report.format import combo_label, num, pairs, pct, table
+from jaxtrail.report.format import combo_label, num, pairs, pct, table, which_fit
 
 
 # The papers' confusion-matrix order (SF-Cooper Tables 4 to 7), as our class ids.
@@ -70,7 +70,8 @@ def compute(run: RunData) -> list[dict]:
                 continue
             rows = _confusion_counts(label[mask], combo["pred"][seed][mask])
             entry = {"combo": name, "label": combo_label(combo), "subset": subset, "seed": seed,
-                     "seeds": combo["seeds"], "order": list(paper.PAPER_CLASS_ORDER), "rows": rows,
+                     "seeds": combo["seeds"], "deterministic": combo["deterministic"],
+                     "order": list(paper.PAPER_CLASS_ORDER), "rows": rows,
                      **_matrix_summary(rows)}
             pap = paper_tables.get((name, subset))
             if pap is not None:
@@ -95,7 +96,8 @@ def render(results) -> str:
             total = f"{m['row_totals'][true]}" + (f" / {pap['row_totals'][true]}" if paper_counts else "")
             rows.append([true] + cells + [total])
         subset = "basic" if m["subset"] == "basic" else "limited-view"
-        title = f"### {m['label']}, {subset} test pairs (seed {m['seed']}, counting from 0, of {m['seeds']})"
+        title = (f"### {m['label']}, {subset} test pairs "
+                 f"({which_fit(m['seed'], m['seeds'], m.get('deterministic', False))})")
         mc = m["most_confused"]
         sentence = (f"**What this shows.** {pct(m['accuracy'])}% of these pairs are right")
         if pap:

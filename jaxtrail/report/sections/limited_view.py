@@ -49,7 +49,8 @@ def compute(run: RunData) -> dict:
         methods.append({
             "name": name, "label": label_text, "kind": "single" if combo is None else "fusion",
             "input": None if combo is None else combo["input"],
-            "mean": nums(mean), "std": None if combo is None else nums(accuracy.std(axis=0)),
+            # No band for one fit (a deterministic head, or one seed): a spread needs two.
+            "mean": nums(mean), "std": None if combo is None or accuracy.shape[0] < 2 else nums(accuracy.std(axis=0)),
             "start": num(mean[0]), "end": num(mean[-1]), "change": num(mean[-1] - mean[0]),
             "paper_start": pap["start"] if pap else None, "paper_end": pap["end"] if pap else None,
             "paper_change": num(pap["end"] - pap["start"]) if pap else None,

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from jaxtrail.report.context import RunData, median_seed
-from jaxtrail.report.format import combo_label, figure, num, pct, table
+from jaxtrail.report.format import combo_label, figure, num, pct, table, which_fit
 from jaxtrail.sample_pairs import SAMPLE_CATEGORIES, SAMPLES_PER_CATEGORY
 
 
@@ -44,6 +44,7 @@ def compute(run: RunData, table3: dict) -> dict:
     corrected = ~ground_right & fused_right
     return {
         "combo": best["name"], "label": combo_label(best), "seed": seed, "seeds": best["seeds"],
+        "deterministic": best["deterministic"],
         "n_test": int(n), "categories": categories, "rows": rows, "n_shown": len(rows),
         "n_corrected": int(corrected.sum()), "fraction_corrected": num(corrected.mean()),
         "n_corrected_limited_view": int((corrected & limited_view).sum()),
@@ -58,8 +59,9 @@ def render(results) -> str:
     text = [
         f"## Sample pairs (the papers' Figs. 8 to 10 in kind), {s['label']}",
         "",
-        f"Seed {s['seed']} (counting from 0) of {s['seeds']}, every pair fused; the ground decision is the ground "
-        "robot alone.",
+        (f"Seed {s['seed']} (counting from 0) of {s['seeds']}" if s["seeds"] > 1 and not s.get("deterministic")
+         else which_fit(s["seed"], s["seeds"], s.get("deterministic", False)).capitalize())
+        + ", every pair fused; the ground decision is the ground robot alone.",
         "",
         table(["category", "test pairs", "share (%)", "shown"], rows),
         figure(results, "samples") if s.get("images") == "shown" else

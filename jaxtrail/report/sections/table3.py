@@ -30,9 +30,12 @@ def compute(run: RunData, choice: dict) -> dict:
     for combo in combos:
         per_seed = combo["accuracy_basic"]
         pap = ref["table3"].get(combo["name"])
+        # A spread needs two fits: none for a deterministic head (its one fit stands for every
+        # seed) or a run of one seed.
+        std = num(per_seed.std()) if per_seed.size > 1 else None
         rows.append({
             "name": combo["name"], "label": combo_label(combo), "kind": "fusion", "head": combo["head"],
-            "input": combo["input"], "mean": num(per_seed.mean()), "std": num(per_seed.std()),
+            "input": combo["input"], "mean": num(per_seed.mean()), "std": std,
             "runs": combo["seeds"], "per_seed": nums(per_seed), "deterministic": combo["deterministic"],
             "paper_mean": pap["mean"] if pap else None, "paper_std": pap["std"] if pap else None,
             "paper_runs": pap["runs"] if pap else None,
@@ -105,9 +108,20 @@ def render(results) -> str:
                         "runs because their initialisation mattered).")
     rows = []
     for r in t["rows"]:
-        note = " (the fit ignores the seed)" if r["kind"] == "fusion" and r["deterministic"] else ""
+        if r["kind"] == "fusion" and r["deterministic"]:
+            cell = f"{pct(r['mean'])} (one fit, deterministic)"
+        else:
+            cell = pm(r["mean"], r["std"])
         paper_cell = pm(r["paper_mean"], r["paper_std"]) if r["paper_mean"] is not None else "n/a"
-        rows.append([r["label"], pm(r["mean"], r["std"]) + note, paper_cell, pct(r["difference"], sign=True)])
+        rows.append([r["label"], cell, paper_cell, pct(r["difference"], sign=True)])
+    fixed = [r["label"] for r in t["rows"] if r["kind"] == "fusion" and r["deterministic"]]
+    seeded = sorted({r["runs"] for r in t["rows"] if r["kind"] == "fusion" and not r["deterministic"]})
+    seeds_note = ""
+    if fixed:
+        seeds_note = (f" {_join(fixed)} {'is' if len(fixed) == 1 else 'are'} deterministic (the fit ignores the "
+                      f"seed), so {'it is' if len(fixed) == 1 else 'each is'} one fit, with no spread")
+        seeds_note += (f"; the other heads are mean ± std over {_join([str(n) for n in seeded])} seeds." if seeded
+                       else ".")
     fvd = s["feature_vs_decision"]
     differing = [f["label"] for f in fvd if f["same_sign"] is False]
     thr = frac(t["threshold"], 0)
@@ -115,7 +129,7 @@ def render(results) -> str:
         f"## Table 3: accuracy on the basic test set at threshold {thr}",
         "",
         f"Threshold {thr} means every basic test pair is sent to fusion, so a fusion row is the head's own "
-        "accuracy. The ground and aerial rows are the single classifiers (one trained model each).",
+        "accuracy. The ground and aerial rows are the single classifiers (one trained model each)." + seeds_note,
         "",
         table(["method", "jaxtrail (%)", "paper (%)", "jaxtrail - paper (points)"], rows),
         "",
@@ -144,3 +158,8 @@ def render(results) -> str:
         + (f" {softmax_note}" if softmax_note else ""),
     ]
     return "\n".join(text)
+
+
+def _join(items) -> str:
+    items = list(items)
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
