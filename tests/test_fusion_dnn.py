@@ -64,6 +64,34 @@ def test_dnn_early_stop_fires_by_the_rule():
     assert np.all(np.isnan(history[int(info.epochs) + 1:]))
 
 
+def test_a_fit_the_cap_ended_converged_only_if_its_error_settled():
+    # The papers' cap ("at most 300 epochs") ends SGD at their step of 0.7 on the jitter of
+    # the error; converged then means the last ten epochs moved the mean error by less than
+    # TAIL_FRACTION of its fall since epoch 0 (dnn.settled), else the warning is due.
+    config = dnn.DNNConfig(max_epochs=40)  # window 10
+
+    def ended(errors):
+        errors = np.asarray(errors, np.float32)
+        history = np.full(config.max_epochs + 1, np.nan, np.float32)
+        history[:errors.size] = errors
+        info = dnn.DNNInfo(epochs=jnp.int32(errors.size - 1), loss_history=jnp.asarray(history),
+                           stopped_early=jnp.bool_(False))
+        return bool(dnn.settled(info, config=config)), bool(dnn.convergence(info, config=config).converged)
+
+    rng = np.random.default_rng(0)
+    jitter = 0.01 * rng.standard_normal(40)
+    tail = np.r_[1.1, 0.3 + 0.5 * np.exp(-np.arange(1, 41) / 3.0) + np.r_[jitter[:39], 0.0] * 0.5]
+    assert ended(tail) == (True, True)  # fell 0.8, the last block moved its mean by ~1e-3
+    assert ended(1.1 - 0.02 * np.arange(41)) == (False, False)  # still falling 0.2 per block
+    assert ended(np.r_[tail[:-3], 2.0, 2.0, 2.0]) == (False, False)  # the last block sits on a spike
+    assert ended(np.r_[1.1, np.full(40, 1.1)]) == (False, False)  # never fell
+    assert ended(np.r_[tail[:-1], np.nan]) == (False, False)
+    assert ended(tail[:15]) == (False, False)  # shorter than two blocks
+    # A fit the early stop ended is converged whatever its tail.
+    info = dnn.DNNInfo(epochs=jnp.int32(12), loss_history=jnp.full((41,), 0.5), stopped_early=jnp.bool_(True))
+    assert bool(dnn.convergence(info, config=config).converged)
+
+
 # (ground class, aerial class) -> label. Each label fills three cells, and no per-view
 # additive scores A[g, c] + B[a, c] pick the label in every cell (an LP has no
 # solution), so a linear head on the joined probabilities cannot fit it; either view
@@ -102,6 +130,7 @@ def test_dnn_learns_a_nonlinear_fusion_with_the_papers_hyperparameters():
     params, info = dnn_fit(jax.random.key(0), train, labels)  # the defaults throughout
     epochs = int(info.epochs)
     assert 1 <= epochs <= 300 and (bool(info.stopped_early) or epochs == 300)
+    assert bool(dnn.convergence(info).converged)  # the cap ended it settled: no warning
     history = np.asarray(info.loss_history)
     assert history[epochs] < 0.5 * history[0]
     train_acc = np.mean(np.asarray(dnn.predict_labels(params, train)) == labels)

@@ -333,3 +333,29 @@ def test_a_deterministic_head_is_fitted_once_and_recorded_as_one_fit(caplog, tmp
     (read,) = contracts.prediction_combos(arrays, manifest)
     assert read["pred"].shape == (1, 30)
 
+
+@pytest.mark.slow
+def test_the_dnn_converges_on_a_well_separated_problem_and_a_short_cap_is_warned_about(caplog):
+    """The DNN's default fit on a small well-separated problem converges: the papers' epoch
+    cap ends it with the training error settled (jaxtrail.fusion.dnn.settled), so no warning;
+    a cap below two blocks of ten epochs cannot settle, and is warned about."""
+    import logging
+
+    rng = np.random.default_rng(3)
+    split = {}
+    for name, n in (("train", 120), ("test", 30)):
+        label = rng.integers(0, 3, n).astype(np.int32)
+        views = [(np.eye(3)[label] * 0.6 + rng.random((n, 3)) * 0.4).astype(np.float32) for _ in range(2)]
+        split[name] = {"ground_probs": views[0], "aerial_probs": views[1], "label": label}
+    small = {"transform_units": 16, "fusion_units": 16, "batch_size": 16}
+    with caplog.at_level(logging.WARNING, logger="jaxtrail.stages.fuse"):
+        (fitted,) = fuse.fit_predict_all(jax.random.key(0), split["train"], split["test"], heads=("dnn",),
+                                         input_kinds=("decision",), num_seeds=2, dnn_config=dnn.DNNConfig(**small))
+    assert fitted.convergence["converged"] == [True, True] and min(fitted.train_accuracy) == 1.0
+    assert "did not converge" not in caplog.text
+    with caplog.at_level(logging.WARNING, logger="jaxtrail.stages.fuse"):
+        (short,) = fuse.fit_predict_all(jax.random.key(0), split["train"], split["test"], heads=("dnn",),
+                                        input_kinds=("decision",), num_seeds=2,
+                                        dnn_config=dnn.DNNConfig(max_epochs=15, **small))
+    assert short.convergence["converged"] == [False, False] and short.convergence["steps"] == [15, 15]
+    assert "dnn_decision: seed(s) [0, 1] did not converge" in caplog.text

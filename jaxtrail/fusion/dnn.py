@@ -22,6 +22,23 @@ Choices the papers leave open (documented here, used everywhere):
   fluctuating plateau, where two noisy SGD losses ten epochs apart happen to meet.
   The classification error rate is not used: it moves in steps of 1/n and would
   stop on a plateau.
+* The epoch cap is part of the papers' rule ("at most 300 epochs"), and with SGD at
+  their step of 0.7 it is what ends training: the epoch errors jitter by about 1e-2
+  for good (the step never shrinks), far above ``tol``. Measured on the quick profile's
+  fusion split (``experiments/dnn_stopping.py --run runs/quick --epochs 3000``,
+  2026-12-22; docs/METHOD.md): the rule above fired in none of five seeds within 3,000
+  epochs on the decision inputs and in one (at epoch 2,873) on the feature inputs,
+  while the test accuracy was as flat from epoch 50 to 300 as across seeds. Rules that
+  do fire within 300 epochs there (one-sided: the mean error of the last ten epochs not
+  ``tol`` below the ten before) fire on the jitter, and stopped the papers' DNN on a
+  small nonlinear problem (tests/test_fusion_dnn.py) before it had learned it (a chance
+  plateau at the start; a spike of the error). So :func:`convergence` counts a fit that
+  the cap ended as converged when its training error had settled:
+  ``|mean(E_{e-w+1}..E_e) - mean(E_{e-2w+1}..E_{e-w})| < TAIL_FRACTION * (E_0 - mean(E_{e-w+1}..E_e))``
+  (``w = window``): the last ten epochs moved the mean error by less than 1% of its
+  fall since training began. On the quick inputs that share is 0.04% to 0.43% at
+  epoch 300 and 2% to 84% at epochs 20 to 30; a cap below ``2 * window``, an error
+  that did not fall, a NaN or a last block on a spike of the error is not converged.
 * The transformation layer uses the sigmoid too (the papers name only the
   fusion layer's nonlinearity).
 * Each input feature is standardised with the training mean and standard
@@ -139,6 +156,10 @@ class DNNInfo(NamedTuple):
     loss_history: jax.Array
     stopped_early: jax.Array
 
+
+#: A fit the epoch cap ended counts as converged when its last ``window`` epochs moved the
+#: mean training error by less than this share of its fall since epoch 0 (module docstring).
+TAIL_FRACTION = 0.01
 
 #: :class:`DNNHParams`' defaults as plain numbers (SF-Cooper's: docs/METHOD.md, the fusion heads;
 #: their one home: :data:`jaxtrail.specs.DNN_DEFAULTS`).
@@ -380,14 +401,33 @@ def predict_labels(params: DNNParams, inputs) -> jax.Array:
 
 def convergence(info: DNNInfo, hparams: DNNHParams | None = None, *, config: DNNConfig = DNNConfig()) -> Convergence:
     """Epochs, the spread of the training error over the last ``window`` epochs (the early
-    stop's measure), and whether the early stop fired."""
+    stop's measure), and whether the fit converged: the early stop fired, or the epoch cap
+    (the papers' "at most 300 epochs") ended it with the training error settled, the mean
+    of its last ``window`` epochs within ``TAIL_FRACTION`` of its fall since epoch 0 of the
+    mean of the ``window`` before (:func:`settled`; module docstring)."""
     window = min(config.window, config.max_epochs)
     span = window + 1
     start = jnp.maximum(info.epochs - window, 0)
     recent = jax.lax.dynamic_slice(info.loss_history, (start,), (span,))
     recent = jnp.where(jnp.arange(span) + start <= info.epochs, recent, recent[0])
     return Convergence(steps=info.epochs, residual=jnp.max(recent) - jnp.min(recent),
-                       converged=info.stopped_early)
+                       converged=info.stopped_early | settled(info, config=config))
+
+
+def settled(info: DNNInfo, *, config: DNNConfig = DNNConfig()) -> jax.Array:
+    """Whether a fit's training error had settled at its last epoch ``e``: with ``w = window``,
+    ``e >= 2 w`` and ``|mean(E_{e-2w+1}..E_{e-w}) - mean(E_{e-w+1}..E_e)| < TAIL_FRACTION *
+    (E_0 - mean(E_{e-w+1}..E_e))``, the last ``w`` epochs moved the mean error by less than
+    1% of its fall since training began. False for a fit shorter than ``2 w`` epochs, an
+    error that did not fall, or a NaN. ``Bool[Array, ""]``."""
+    w = config.window
+    if 2 * w > config.max_epochs:  # static: no fit has two blocks of w epochs
+        return jnp.zeros(jnp.shape(info.epochs), bool)
+    start = jnp.maximum(info.epochs - 2 * w + 1, 0)
+    recent = jax.lax.dynamic_slice(info.loss_history, (start,), (2 * w,))
+    before, last = jnp.mean(recent[:w]), jnp.mean(recent[w:])
+    fall = info.loss_history[0] - last
+    return (info.epochs >= 2 * w) & (fall > 0) & (jnp.abs(before - last) < TAIL_FRACTION * fall)
 
 
 def head(config: DNNConfig = DNNConfig()) -> Head:
@@ -422,5 +462,7 @@ __all__ = [
     "penalty",
     "predict",
     "predict_labels",
+    "settled",
     "stopped_decreasing",
+    "TAIL_FRACTION",
 ]

@@ -29,7 +29,9 @@ class Convergence(NamedTuple):
       residual: ``Float[Array, ""]`` what the stopping rule compares with its ``tol``:
         the largest KKT gap (SVM), the gradient norm (SOFTMAX), the spread of the
         training error over the last window of epochs (DNN).
-      converged: ``Bool[Array, ""]`` the stopping rule fired (not the step cap).
+      converged: ``Bool[Array, ""]`` the stopping rule fired (not the step cap); for the
+        DNN, whose epoch cap is part of the papers' rule ("at most 300 epochs"), also a fit
+        that the cap ended with its training error settled (:func:`jaxtrail.fusion.dnn.convergence`).
     """
 
     steps: jax.Array
