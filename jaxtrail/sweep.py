@@ -135,6 +135,16 @@ class SweepResult(NamedTuple):
                                  "ground_accuracy": float(ground[k])})
         return rows
 
+    def to_dataframe(self):
+        """:meth:`rows` as a ``pandas.DataFrame`` (pandas: the ``frames`` extra,
+        ``pip install "jaxtrail[frames]"``), one column per field, in :meth:`rows`' order."""
+        try:
+            import pandas
+        except ImportError as err:
+            raise ImportError("SweepResult.to_dataframe needs pandas: pip install \"jaxtrail[frames]\" "
+                              "(or pandas); SweepResult.rows() gives the same table as a list of dicts") from err
+        return pandas.DataFrame.from_records(self.rows())
+
     def best(self, locations: int = 0) -> np.ndarray:
         """``[K]`` each member's accuracy at its best threshold, on the basic set plus
         ``locations`` limited-view locations."""

@@ -25,6 +25,8 @@ import shutil
 import tempfile
 from typing import Mapping, Sequence
 
+from jaxtrail import io
+
 #: The folder name the stages write their event files to, inside their own folder.
 EVENTS_DIR = "tb"
 
@@ -37,7 +39,13 @@ def _replace_dir(target: str, fill) -> str:
     os.makedirs(parent, exist_ok=True)
     staging = tempfile.mkdtemp(prefix=f".{os.path.basename(target)}.", dir=parent)
     try:
+        os.chmod(staging, io.folder_mode())  # mkdtemp's 0700: the mode a new folder gets under the umask
         fill(staging)
+        for root, folders, files in os.walk(staging):  # tensorboardX's files and folders as well
+            for name in folders:
+                os.chmod(os.path.join(root, name), io.folder_mode())
+            for name in files:
+                os.chmod(os.path.join(root, name), io.file_mode())
         old = None
         if os.path.exists(target):
             old = tempfile.mkdtemp(prefix=f".{os.path.basename(target)}.old.", dir=parent)

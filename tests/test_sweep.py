@@ -95,6 +95,11 @@ def test_members_are_grid_points_times_seeds_and_values_are_traced():
                                   jax.random.key_data(first.members.keys[2]))
     second = _sweep(traced, grid={"l2": [0.05, 0.5]}, seeds=2)  # new values, same shapes: no new trace
     assert not np.array_equal(first.scores, second.scores)
+    # The tidy table as a DataFrame: rows() column for column.
+    pandas = pytest.importorskip("pandas")
+    frame = second.to_dataframe()
+    assert isinstance(frame, pandas.DataFrame) and list(frame.columns) == list(second.rows()[0])
+    assert len(frame) == len(second.rows()) and frame["accuracy"].tolist() == [r["accuracy"] for r in second.rows()]
 
 
 def test_non_convergence_is_named(caplog):

@@ -1,11 +1,12 @@
 """TensorBoard event files (jaxtrail.tracking), read back by TensorBoard's own reader."""
 
 import os
+import stat
 
 import numpy as np
 import pytest
 
-from jaxtrail import tracking
+from jaxtrail import io, tracking
 
 pytest.importorskip("tensorboard")
 
@@ -22,6 +23,9 @@ def test_scalars_round_trip_through_tensorboards_reader(tmp_path):
     tracking.write_scalars(folder, {"train/loss": [3.0, 2.0]})
     assert tracking.read_scalars(folder) == {"train/loss": ([0, 1], [3.0, 2.0])}
     assert sorted(os.listdir(tmp_path)) == ["tb"]
+    # The modes any new folder and file get under the umask (not the temporary folder's 0700).
+    assert stat.S_IMODE(os.stat(folder).st_mode) == io.folder_mode()
+    assert {stat.S_IMODE(os.stat(folder / f).st_mode) for f in os.listdir(folder)} == {io.file_mode()}
 
 
 def test_a_table_is_one_run_per_row_and_bad_input_is_named(tmp_path):

@@ -13,7 +13,10 @@ Run by ``jaxtrail sweep`` (:mod:`jaxtrail.cli.sweep`). Reads ``FEATURES_DIR/fusi
   ``seeds_requested`` those asked for and ``deterministic`` whether the head's fit ignores
   the seed (the SVM: one fit per grid point, ``seeds`` 1);
 * ``sweep.png``: the best-threshold accuracy over the grid (:func:`jaxtrail.figures.plot_sweep`);
-* ``SWEEP.md``: a short summary.
+* ``SWEEP.md``: a short summary;
+* ``tb/``: the grid as TensorBoard's HParams table (:func:`jaxtrail.tracking.write_table`): one
+  run per member, its swept values and seed, its best-threshold accuracy on the basic test set,
+  that threshold and whether it converged (``tensorboard --logdir SWEEP_DIR/tb``).
 """
 
 from __future__ import annotations
@@ -26,11 +29,11 @@ import os
 import jax
 import numpy as np
 
-from jaxtrail import contracts, fusion, io, surface, sweep
+from jaxtrail import contracts, fusion, io, surface, sweep, tracking
 from jaxtrail.configs import FusionConfig
 
 _log = logging.getLogger(__name__)
-OUTPUT_FILES = ("sweep.csv", "summary.json", "sweep.png", "SWEEP.md")
+OUTPUT_FILES = ("sweep.csv", "summary.json", "sweep.png", "SWEEP.md", tracking.EVENTS_DIR)
 
 
 def summarize(result: sweep.SweepResult, input_kind: str, train_split: str) -> dict:
@@ -99,6 +102,19 @@ def render(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def write_table(result: sweep.SweepResult, log_dir: str) -> str:
+    """The sweep's members as TensorBoard's HParams table (module docstring)."""
+    best = result.best(0)
+    thresholds = np.asarray(result.thresholds)[np.asarray(result.surface.accuracy)[:, :, 0].argmax(axis=1)]
+    converged = np.asarray(result.convergence.converged)
+    names = list(result.members.names)
+    rows = [{**{n: float(result.members.values[n][i]) for n in names}, "seed": int(result.members.seed[i]),
+             "best_accuracy": float(best[i]), "best_threshold": float(thresholds[i]),
+             "converged": float(converged[i])} for i in range(result.members.size)]
+    return tracking.write_table(log_dir, rows, params=[*names, "seed"],
+                                metrics=["best_accuracy", "best_threshold", "converged"])
+
+
 def run_sweep(features_dir: str, out_dir: str, *, head: str, input_kind: str, grid: dict, seeds: int = 5,
               seed: int = 0, fusion_cfg: FusionConfig = FusionConfig(), thresholds=None, log=_log.info) -> dict:
     """Runs the sweep on ``features_dir`` and writes :data:`OUTPUT_FILES` into ``out_dir``, as a
@@ -128,9 +144,10 @@ def run_sweep(features_dir: str, out_dir: str, *, head: str, input_kind: str, gr
         io.write_json(os.path.join(scratch, "summary.json"), summary)
         figures.plot_sweep(summary, os.path.join(scratch, "sweep.png"))
         io.write_bytes(os.path.join(scratch, "SWEEP.md"), render(summary).encode())
+        write_table(result, os.path.join(scratch, tracking.EVENTS_DIR))
     log(f"sweep: {summary['members']} {head} members on {input_kind} inputs in {result.seconds:.2f} s "
         f"(compile {result.compile_seconds:.1f} s); wrote {out_dir}/{', '.join(OUTPUT_FILES)}")
     return summary
 
 
-__all__ = ["OUTPUT_FILES", "render", "run_sweep", "summarize"]
+__all__ = ["OUTPUT_FILES", "render", "run_sweep", "summarize", "write_table"]

@@ -1,12 +1,14 @@
 """``jaxtrail sweep``: a grid x seeds of one head on a FEATURES_DIR or a finished run's features."""
 
+import csv
 import json
+import os
 
 import numpy as np
 import pytest
 
 from helpers import decision_data
-from jaxtrail import cli, configs
+from jaxtrail import cli, configs, tracking
 from jaxtrail.cli import sweep as sweep_command
 
 TRAIN, TEST = decision_data(0, 150), decision_data(1, 90)
@@ -34,6 +36,13 @@ def test_sweep_command_writes_its_files(tmp_path):
     header, *rows = (out / "sweep.csv").read_text().splitlines()
     assert header.startswith("member,seed,l2,") and len(rows) == 4 * 101 * 3  # 2 limited-view locations
     assert "| l2 |" in (out / "SWEEP.md").read_text()
+    # The grid as TensorBoard's HParams table: one run per member, its best accuracy as summary.json has it.
+    runs = sorted(os.listdir(out / tracking.EVENTS_DIR))
+    assert runs == ["row-0", "row-1", "row-2", "row-3"]
+    table = list(csv.DictReader((out / "sweep.csv").read_text().splitlines()))
+    for member, run in enumerate(runs):  # each member's best accuracy over thresholds, basic set, from the CSV
+        best = max(float(r["accuracy"]) for r in table if int(r["member"]) == member and r["locations"] == "0")
+        assert tracking.read_scalars(out / tracking.EVENTS_DIR / run)["best_accuracy"][1] == pytest.approx([best])
     assert cli.main(["sweep", "--features", str(features), "--head", "svm", "--input", "decision",
                      "--grid", "nonsense", "--out", str(out)]) == 2
 
