@@ -335,7 +335,7 @@ def test_a_deterministic_head_is_fitted_once_and_recorded_as_one_fit(caplog, tmp
 
 
 @pytest.mark.slow
-def test_the_dnn_converges_on_a_well_separated_problem_and_a_short_cap_is_warned_about(caplog):
+def test_the_dnn_converges_on_a_well_separated_problem_and_a_short_cap_is_warned_about(caplog, tmp_path):
     """The DNN's default fit on a small well-separated problem converges: the papers' epoch
     cap ends it with the training error settled (jaxtrail.fusion.dnn.settled), so no warning;
     a cap below two blocks of ten epochs cannot settle, and is warned about."""
@@ -359,3 +359,13 @@ def test_the_dnn_converges_on_a_well_separated_problem_and_a_short_cap_is_warned
                                         dnn_config=dnn.DNNConfig(max_epochs=15, **small))
     assert short.convergence["converged"] == [False, False] and short.convergence["steps"] == [15, 15]
     assert "dnn_decision: seed(s) [0, 1] did not converge" in caplog.text
+    # Each seed's training curve (error per epoch: E_0..E_15) as TensorBoard reads it back.
+    assert short.curves.shape == (2, 16)
+    folders = fuse.write_curves(str(tmp_path), [short])
+    from jaxtrail import tracking
+
+    assert len(folders) == 2
+    for s, folder in enumerate(folders):
+        steps, values = tracking.read_scalars(folder)["train/loss"]
+        assert folder.endswith(f"dnn_decision/seed-{s}") and steps == list(range(16))
+        np.testing.assert_allclose(values, short.curves[s], rtol=1e-6)

@@ -73,6 +73,7 @@ class FitPrediction(NamedTuple):
     convergence: Convergence  # [S] arrays: steps, residual, converged
     train_accuracy: np.ndarray  # float64 [S]: each seed's accuracy on its own training inputs
     params: object  # the first seed's fitted parameters (NumPy leaves)
+    curves: np.ndarray | None = None  # float32 [S, E]: each seed's training error per epoch (the DNN; NaN after its stop)
 
 
 def select_inputs(split: Mapping[str, np.ndarray], kind: str, where: str = "split") -> tuple:
@@ -131,8 +132,9 @@ def fit_predict(
     Returns:
       A :class:`FitPrediction`: scores ``[S, m, 3]`` float32 (``S = num_seeds``, or 1 for a
       head that ignores the key), the fit's seconds and compile seconds, whether it was that
-      one shared fit, each seed's convergence, its accuracy on the training inputs, and the
-      first seed's parameters.
+      one shared fit, each seed's convergence, its accuracy on the training inputs, the
+      first seed's parameters, and each seed's training curve (the DNN's error per epoch;
+      None for a head that records none).
 
     Raises:
       ValueError: unknown head, ``num_seeds < 1``, bad inputs.
@@ -155,16 +157,18 @@ def fit_predict(
     compiled = fit_call.lower(*args).compile()
     compile_seconds = clock() - start
     start = clock()
-    params, convergence = jax.block_until_ready(compiled(*args))
+    params, convergence, curves = jax.block_until_ready(compiled(*args))
     fit_seconds = clock() - start
     scores = np.asarray(predict_call(params, test_inputs), np.float32)
     train_pred = np.asarray(first_argmax(predict_call(params, train_inputs)))
     train_accuracy = np.atleast_1d(np.mean(train_pred == np.asarray(train_labels), axis=-1, dtype=np.float64))
     convergence = Convergence(*(np.atleast_1d(np.asarray(v)) for v in convergence))
     first = jax.tree.map(np.asarray, jax.device_get(params if shared else jax.tree.map(lambda x: x[0], params)))
+    curves = np.asarray(curves, np.float32)
+    curves = None if curves.shape[-1] == 0 else (curves[None] if shared else curves)
     if shared:
         scores = scores[None]  # one fit: [1, m, 3]
-    return FitPrediction(scores, fit_seconds, compile_seconds, shared, convergence, train_accuracy, first)
+    return FitPrediction(scores, fit_seconds, compile_seconds, shared, convergence, train_accuracy, first, curves)
 
 
 @functools.lru_cache(maxsize=64)
@@ -177,7 +181,9 @@ def _programs(head: Head) -> dict:
 
     def fit(key, inputs, labels, hparams):
         params, info = head.fit_with_info(key, inputs, labels, hparams)
-        return params, head.convergence(info, hparams)
+        # The training curve of a head that records one (the DNN's error per epoch), else none.
+        curve = getattr(info, "loss_history", jnp.zeros((0,), jnp.float32))
+        return params, head.convergence(info, hparams), curve
 
     def fit_weighted(key, inputs, labels, hparams, weights):
         return head.fit(key, inputs, labels, hparams, weights=weights)

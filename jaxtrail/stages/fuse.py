@@ -6,7 +6,8 @@ split (falls back to ``train`` when absent, and says so: :func:`jaxtrail.contrac
 predicts ``test`` and writes, atomically, ``PRED_DIR/test.npz``, ``PRED_DIR/manifest.json``,
 ``PRED_DIR/heads.npz`` (each head's first seed, for the latency stage and the closed loop),
 and from the split the heads train on ``PRED_DIR/fusion.npz`` (each head's out-of-fold
-predictions, for Theorem 1's prediction). The work is :func:`fit_predict_all`, every (head, input)
+predictions, for Theorem 1's prediction), and each DNN's training curve (every seed) as TensorBoard
+event files in ``PRED_DIR/tb/`` (:func:`write_curves`). The work is :func:`fit_predict_all`, every (head, input)
 pair through :func:`jaxtrail.fusion.fit_predict` (all seeds in one compiled call; a head whose fit
 ignores the key, the SVM, is one deterministic fit, recorded as one seed).
 The gate threshold is not chosen here but by the threshold stage
@@ -24,7 +25,7 @@ from collections.abc import Mapping, Sequence
 import jax
 import numpy as np
 
-from jaxtrail import contracts, fusion, io, labels
+from jaxtrail import contracts, fusion, io, labels, tracking
 from jaxtrail.fusion import calibrate, dnn
 from jaxtrail.fusion._common import first_argmax
 from jaxtrail.configs import FusionConfig
@@ -58,6 +59,8 @@ class ComboResult:
         6 for decisions, 8,192 for two AlexNet FC7 features).
       params: the first seed's fitted parameters (what the closed loop drives with).
       seeds_requested: the seeds asked for (``fusion.seeds``; 0: ``S``).
+      curves: ``float32 [S, E]`` each seed's training error per epoch (the DNN's; NaN after
+        its stop), or None for a head that records no curve.
     """
 
     name: str
@@ -73,6 +76,7 @@ class ComboResult:
     input_values: int = 0
     params: object = None
     seeds_requested: int = 0
+    curves: np.ndarray | None = None
 
 
 def fit_predict_all(
@@ -146,8 +150,20 @@ def fit_predict_all(
                                        {k: v.tolist() for k, v in convergence._asdict().items()},
                                        tuple(float(a) for a in fitted.train_accuracy),
                                        int(sum(np.shape(v)[1] for v in train_inputs)), fitted.params,
-                                       int(num_seeds)))
+                                       int(num_seeds), fitted.curves))
     return results
+
+
+def write_curves(out_dir: str | os.PathLike, results: Sequence[ComboResult]) -> list[str]:
+    """Each head's training curve (the DNN's error per epoch, every seed) as TensorBoard scalars
+    ``train/loss`` in ``out_dir/tb/<combo>/seed-<s>`` (:mod:`jaxtrail.tracking`; epochs after the
+    early stop left out). Returns the folders written (none for heads that record no curve)."""
+    written = []
+    for r in results:
+        for s, curve in enumerate(() if r.curves is None else r.curves):
+            written.append(tracking.write_scalars(os.path.join(out_dir, tracking.EVENTS_DIR, r.name, f"seed-{s}"),
+                                                  {"train/loss": curve}))
+    return written
 
 
 def check_trainable(split: dict, where: str) -> None:
@@ -309,6 +325,7 @@ def fuse_features(features_dir: str, out_dir: str, fusion_cfg: FusionConfig = Fu
     written = write_fusion_split(out_dir, train, train_split, fusion_cfg, seed=seed, log=log, folds=folds["folds"])
     extra["out_of_fold"] = {**folds, **written, "seconds_total": float(sum(written["seconds"].values()))}
     write_predictions(out_dir, results, test, extra, calibration=written["calibration"])
+    write_curves(out_dir, results)
     log(f"fuse: wrote {out_dir}/test.npz, fusion.npz, heads.npz, manifest.json ({len(results)} combos)")
     return extra
 
@@ -331,6 +348,7 @@ __all__ = [
     "fit_predict_all",
     "fuse_features",
     "out_of_fold_folds",
+    "write_curves",
     "write_fusion_split",
     "write_predictions",
 ]
