@@ -83,19 +83,24 @@ def test_runs_under_the_three_gymnax_wrappers(params):
     assert first == 11 and float(returns[first]) == pytest.approx(12.0, abs=1e-3)  # 12 metres, truncated at 12
 
     ground = FlattenObservationWrapper(GymnaxTrailEnv(WORLD, observation="ground"))
-    obs, state = ground.reset(jax.random.key(0), params)
-    assert obs.shape == ground.observation_space(params).shape == (16 * 16 * 3,)
-    obs, _, _, _, _, info = ground.step(jax.random.key(1), state, 1, params)
-    assert obs.shape == info["final_observation"].shape == (16 * 16 * 3,) and obs.dtype == jnp.uint8
+    obs, state = ground.reset(jax.random.key(0), params)  # one render program (a step would compile another)
+    assert obs.shape == ground.observation_space(params).shape == (16 * 16 * 3,) and obs.dtype == jnp.uint8
+    flat = FlattenObservationWrapper(GEOMETRIC)
+    _, state = flat.reset(jax.random.key(0), params)
+    obs, _, _, _, _, info = flat.step(jax.random.key(1), state, 1, params)
+    assert obs.shape == info["final_observation"].shape == (len(GEOMETRY),)
 
+    # Gymnasium's API on the geometric observations (a rendering environment would compile two more
+    # render programs here: the images' Dict space converts to gymnasium's without one).
     gym_wrappers = pytest.importorskip("gymnax.wrappers.gym")
-    gym = gym_wrappers.GymnaxToGymWrapper(GymnaxTrailEnv(WORLD, observation="images", action="continuous"),
-                                          params=params, seed=0)
+    gym = gym_wrappers.GymnaxToGymWrapper(GymnaxTrailEnv(WORLD, action="continuous"), params=params, seed=0)
     obs, _ = gym.reset(seed=1)
-    assert gym.observation_space.contains({k: np.asarray(v) for k, v in obs.items()})
+    assert gym.observation_space.contains(np.asarray(obs))
     obs, reward, terminated, truncated, _ = gym.step(np.asarray([0.0, 1.0, 0.0], np.float32))
     assert float(reward) == pytest.approx(1.0, abs=1e-4) and not terminated and not truncated
     assert gym.action_space.shape == (3,)
+    both = spaces.gymnax_space_to_gym_space(GymnaxTrailEnv(WORLD, observation="images").observation_space(params))
+    assert both["ground"].shape == both["aerial"].shape == (16, 16, 3)
 
 
 def test_two_courses_stack_and_vmap_as_each_alone():
@@ -163,9 +168,9 @@ def test_ppo_takes_a_features_map_and_the_frozen_classifiers_give_one(params):
     cnn = models.create("tiny", image_size=(16, 16))
     features = ppo.classifier_features(cnn, cnn.init(jax.random.key(0)), cnn, cnn.init(jax.random.key(1)))
     image = jnp.full((16, 16, 3), 128, jnp.uint8)
-    both = jax.jit(features)({"ground": image, "aerial": image})
+    both, ground_only = jax.jit(lambda x: (features({"ground": x, "aerial": x}), features(x)))(image)
     assert both.shape == (6,) and np.allclose([both[:3].sum(), both[3:].sum()], 1.0, atol=1e-5)
-    np.testing.assert_allclose(jax.jit(features)(image), both[:3], rtol=1e-5)  # "ground": the ground CNN's
+    np.testing.assert_allclose(ground_only, both[:3], rtol=1e-5)  # "ground": the ground CNN's
     with pytest.raises(ValueError, match="aerial classifier"):
         ppo.classifier_features(cnn, cnn.init(jax.random.key(0)))({"ground": image, "aerial": image})
 

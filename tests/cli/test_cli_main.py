@@ -48,18 +48,19 @@ def test_the_operating_systems_errors_are_one_line_naming_the_path(monkeypatch, 
 def test_commands_keep_their_compiled_programs_in_the_persistent_cache(tmp_path):
     """Set through JAX's own variables before JAX is imported (a fresh process: a command line);
     reproduce keeps its cache in the run folder, and '' or one's own JAX setting wins."""
-    code = ("import os, sys; from jaxtrail import cli; folder = cli.default_compile_cache(sys.argv[1]); "
-            "import jax; print(folder, jax.config.jax_compilation_cache_dir, "
-            "jax.config.jax_persistent_cache_min_compile_time_secs)")
     base = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
 
-    def run(command, **env):
+    def run(command, *, jax_too=False, **env):
+        code = ("import os, sys; from jaxtrail import cli; print(cli.default_compile_cache(sys.argv[1]), "
+                "os.environ.get('JAX_COMPILATION_CACHE_DIR'))")
+        if jax_too:  # JAX itself reads the variables when it is first imported
+            code += "; import jax; print(jax.config.jax_compilation_cache_dir, " \
+                    "jax.config.jax_persistent_cache_min_compile_time_secs)"
         return subprocess.run([sys.executable, "-c", code, command], capture_output=True, text=True, check=True,
                               env={**base, **env}).stdout.split()
 
-    cache = str(tmp_path / "xla")
-    assert run("drive", JAXTRAIL_COMPILE_CACHE=cache) == [cache, cache, "1.0"]
-    assert run("reproduce", JAXTRAIL_COMPILE_CACHE=cache)[:2] == ["None", "None"]
-    assert run("sweep", JAXTRAIL_COMPILE_CACHE="")[:2] == ["None", "None"]
-    own = str(tmp_path / "own")
-    assert run("drive", JAXTRAIL_COMPILE_CACHE=cache, JAX_COMPILATION_CACHE_DIR=own)[:2] == ["None", own]
+    cache, own = str(tmp_path / "xla"), str(tmp_path / "own")
+    assert run("drive", jax_too=True, JAXTRAIL_COMPILE_CACHE=cache) == [cache, cache, cache, "1.0"]
+    assert run("reproduce", JAXTRAIL_COMPILE_CACHE=cache) == ["None", "None"]
+    assert run("sweep", JAXTRAIL_COMPILE_CACHE="") == ["None", "None"]
+    assert run("drive", JAXTRAIL_COMPILE_CACHE=cache, JAX_COMPILATION_CACHE_DIR=own) == ["None", own]
