@@ -260,7 +260,26 @@ def output_unit(folder: str | os.PathLike, outputs: Sequence[str], what: str) ->
     """
     folder = Path(os.path.abspath(os.fspath(folder)))  # '.' has no name
     recover_output_unit(folder)
-    folder = check_output_folder(folder, outputs, what)
+    check_output_folder(folder, outputs, what)
+    with _swapped_in(folder) as scratch:
+        yield scratch
+
+
+@contextlib.contextmanager
+def replaced_folder(folder: str | os.PathLike) -> Iterator[Path]:
+    """:func:`output_unit` for a folder that only its writer ever writes (``tb/`` inside a
+    stage's own folder, say): the same scratch folder, renames and tidying of what a killed
+    call left, without the check of what the folder holds, whose names the writer does not
+    choose (a library's event files)."""
+    folder = Path(os.path.abspath(os.fspath(folder)))
+    recover_output_unit(folder)
+    with _swapped_in(folder) as scratch:
+        yield scratch
+
+
+@contextlib.contextmanager
+def _swapped_in(folder: Path) -> Iterator[Path]:
+    """The scratch folder of :func:`output_unit`, renamed into ``folder``'s place at the end."""
     folder.parent.mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix=f".{folder.name}-{os.getpid()}-", suffix=".tmp", dir=folder.parent))
     try:

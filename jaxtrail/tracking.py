@@ -12,17 +12,16 @@ Written through tensorboardX's ``SummaryWriter``.
 * :func:`read_scalars`: the scalars of a folder back, through TensorBoard's own reader
   (``tensorboard`` installed: the ``test`` extra has it).
 
-Each call writes its whole folder into a temporary folder beside it and then renames it over
-the target, so that a reader never sees half a folder and a rewrite (a resumed training's
-curve, longer by an epoch) replaces the old one.
+Each call writes its whole folder into a scratch folder beside it and then renames it over
+the target (:func:`jaxtrail.io.replaced_folder`, the mechanism of the commands' output units),
+so that a reader never sees half a folder, a killed call leaves the previous one, and a
+rewrite (a resumed training's curve, longer by an epoch) replaces the old one.
 """
 
 from __future__ import annotations
 
 import math
 import os
-import shutil
-import tempfile
 from typing import Mapping, Sequence
 
 from jaxtrail import io
@@ -31,32 +30,13 @@ from jaxtrail import io
 EVENTS_DIR = "tb"
 
 
-def _replace_dir(target: str, fill) -> str:
-    """Runs ``fill(folder)`` on a new temporary folder beside ``target``, then puts it in
-    ``target``'s place (the old one, if any, removed after)."""
-    target = os.path.abspath(os.fspath(target))
-    parent = os.path.dirname(target)
-    os.makedirs(parent, exist_ok=True)
-    staging = tempfile.mkdtemp(prefix=f".{os.path.basename(target)}.", dir=parent)
-    try:
-        os.chmod(staging, io.folder_mode())  # mkdtemp's 0700: the mode a new folder gets under the umask
-        fill(staging)
-        for root, folders, files in os.walk(staging):  # tensorboardX's files and folders as well
-            for name in folders:
-                os.chmod(os.path.join(root, name), io.folder_mode())
-            for name in files:
-                os.chmod(os.path.join(root, name), io.file_mode())
-        old = None
-        if os.path.exists(target):
-            old = tempfile.mkdtemp(prefix=f".{os.path.basename(target)}.old.", dir=parent)
-            os.replace(target, os.path.join(old, "x"))
-        os.replace(staging, target)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    return target
+def _replace_dir(target: str | os.PathLike, fill) -> str:
+    """Runs ``fill(folder)`` on a scratch folder beside ``target`` that then takes its place
+    whole (:func:`jaxtrail.io.replaced_folder`, which gives it the umask's mode; tensorboardX's
+    own files and folders get theirs as any new file does)."""
+    with io.replaced_folder(target) as staging:
+        fill(str(staging))
+    return os.path.abspath(os.fspath(target))
 
 
 def _writer(folder: str):

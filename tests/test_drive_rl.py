@@ -34,8 +34,12 @@ def test_is_a_gymnax_environment_with_its_spaces(params):
     space = images.observation_space(params)
     assert isinstance(space, spaces.Dict) and space.spaces["ground"].shape == (16, 16, 3)
     assert isinstance(images.action_space(params), spaces.Box) and images.action_space(params).shape == (3,)
-    flat = GymnaxTrailEnv(WORLD, observation="images", flatten=True).observation_space(params)
+    flat_env = GymnaxTrailEnv(WORLD, observation="images", flatten=True)
+    flat = flat_env.observation_space(params)
     assert flat.shape == (2 * 16 * 16 * 3,) and flat.dtype == jnp.uint8
+    ground, aerial = jnp.full((16, 16, 3), 1, jnp.uint8), jnp.full((16, 16, 3), 2, jnp.uint8)
+    flattened = flat_env._observe(drive.Observation(ground, aerial), None, params)  # ground's bytes, then aerial's
+    assert flattened.shape == flat.shape and set(np.asarray(flattened[:768]).tolist()) == {1}
     obs, state = GEOMETRIC.reset(jax.random.key(0), params)
     assert bool(box.contains(obs)) and obs.dtype == jnp.float32
     # At the start: on the centreline, heading along it, the trail straight ahead, at min speed.

@@ -164,6 +164,11 @@ class Observation(NamedTuple):
     aerial: jax.Array
 
 
+def departure_bound(params: EnvParams) -> jax.Array:
+    """The lateral offset beyond which the robot departs: ``width_m / 2 + rules.margin_m``."""
+    return jnp.asarray(params.width_m / 2 + params.rules.margin_m, jnp.float32)
+
+
 def _checked_action(action, default_latency):
     """``(action [4], invalid)``: the probabilities clipped to [0, 1] (a clear go-straight
     where one is not finite), the latency clipped to >= 0 (``default_latency`` where it is
@@ -338,7 +343,7 @@ class TrailEnv:
         drone = follow(state.drone, robot, moved, dt, latency, self._station(params))
         view = _view(params, moved)
         # The departure rule: the lateral offset at once, the heading error held.
-        half_width = params.width_m / 2 + rules.margin_m
+        half_width = departure_bound(params)
         angle = jnp.deg2rad(rules.max_heading_error_deg)
         over = jnp.abs(view.heading_error) > angle
         held = jnp.where(over & (jnp.abs(state.view.heading_error) > angle), state.heading_over_s + dt, 0.0)
@@ -421,4 +426,4 @@ class TrailEnv:
         return self.reset_env(key, params)
 
 
-__all__ = ["Box", "EnvParams", "EnvState", "Observation", "Rules", "TrailEnv", "View"]
+__all__ = ["Box", "EnvParams", "EnvState", "Observation", "Rules", "TrailEnv", "View", "departure_bound"]

@@ -159,6 +159,11 @@ def _per_env(params: EnvParams, num_envs: int) -> EnvParams:
     return jax.tree.map(lambda x: jnp.asarray(x)[index], params)
 
 
+def _chosen(log_probs, action):
+    """``log_probs[i, action[i]]``: each sample's log-probability of the class taken."""
+    return jnp.take_along_axis(log_probs, action[:, None], axis=1)[:, 0]
+
+
 def make_train(config: PPOConfig, env: GymnaxTrailEnv, params: EnvParams, features: Callable | None = None) -> Callable:
     """``train(key) -> (TrainState, metrics)``, pure and jittable (module docstring).
 
@@ -201,7 +206,7 @@ def make_train(config: PPOConfig, env: GymnaxTrailEnv, params: EnvParams, featur
     def loss_fn(net_params, batch_: Transition, advantages, targets):
         logits, value = net.apply(net_params, batch_.obs)
         log_probs = jax.nn.log_softmax(logits)
-        log_prob = jnp.take_along_axis(log_probs, batch_.action[:, None], axis=1)[:, 0]
+        log_prob = _chosen(log_probs, batch_.action)
         clipped_value = batch_.value + jnp.clip(value - batch_.value, -cfg.clip_eps, cfg.clip_eps)
         value_loss = 0.5 * jnp.maximum((value - targets) ** 2, (clipped_value - targets) ** 2).mean()
         ratio = jnp.exp(log_prob - batch_.log_prob)
@@ -223,7 +228,7 @@ def make_train(config: PPOConfig, env: GymnaxTrailEnv, params: EnvParams, featur
             k_act, k_step = jax.random.split(key)
             logits, value = net.apply(state.params, obs)
             action = jax.random.categorical(k_act, logits)
-            log_prob = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], axis=1)[:, 0]
+            log_prob = _chosen(jax.nn.log_softmax(logits), action)
             next_obs, env_state, reward, terminated, truncated, info = step(
                 jax.random.split(k_step, cfg.num_envs), env_state, action, env_params)
             next_obs = embed(next_obs)

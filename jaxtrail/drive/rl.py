@@ -43,7 +43,6 @@ in ``info["final_observation"]``); ``step_env`` and ``reset_env`` are the pure p
 
 from __future__ import annotations
 
-import functools
 from typing import Sequence
 
 import jax
@@ -51,7 +50,7 @@ import jax.numpy as jnp
 from gymnax.environments import environment, spaces
 
 from jaxtrail.drive.courses import Course
-from jaxtrail.drive.env import EnvParams, EnvState, TrailEnv
+from jaxtrail.drive.env import EnvParams, EnvState, TrailEnv, departure_bound
 from jaxtrail.world.config import WorldConfig
 
 OBSERVATIONS = ("geometry", "ground", "images")
@@ -59,11 +58,6 @@ ACTIONS = ("discrete", "continuous")
 #: What a geometric observation holds, in order (module docstring).
 GEOMETRY = ("lateral_over_bound", "sin_heading_error", "cos_heading_error", "lookahead_angle_rad", "speed_mps",
             "yaw_rate_radps")
-
-
-def departure_bound(params: EnvParams) -> jax.Array:
-    """The lateral offset beyond which the robot departs: ``width_m / 2 + rules.margin_m``."""
-    return jnp.asarray(params.width_m / 2 + params.rules.margin_m, jnp.float32)
 
 
 def geometry(state: EnvState, bound) -> jax.Array:
@@ -129,9 +123,10 @@ class GymnaxTrailEnv(environment.Environment):
     def num_actions(self) -> int:
         return 3
 
-    @functools.cached_property
+    @property
     def default_params(self) -> EnvParams:
-        """``straight100`` with the scenery of key 0 (:attr:`jaxtrail.drive.env.TrailEnv.default_params`)."""
+        """``straight100`` with the scenery of key 0 (:attr:`jaxtrail.drive.env.TrailEnv.default_params`,
+        built once)."""
         return self.trail.default_params
 
     def params(self, course: Course, key=None, **fields) -> EnvParams:
@@ -180,13 +175,10 @@ class GymnaxTrailEnv(environment.Environment):
     def _observe(self, obs, state: EnvState, params: EnvParams):
         if self.observation == "geometry":
             return geometry(state, departure_bound(params))
-        if self.observation == "ground":
-            out = obs.ground
-        else:
-            out = {"ground": obs.ground, "aerial": obs.aerial}
-        if self.flatten:
-            out = jnp.concatenate([x.reshape(-1) for x in jax.tree.leaves(out)])
-        return out
+        cameras = [obs.ground] if self.observation == "ground" else [obs.ground, obs.aerial]
+        if self.flatten:  # ground then aerial (a dict's leaves would come in key order: aerial first)
+            return jnp.concatenate([image.reshape(-1) for image in cameras])
+        return cameras[0] if self.observation == "ground" else {"ground": obs.ground, "aerial": obs.aerial}
 
     def observe(self, key, state: EnvState, action, params: EnvParams):
         """The observation of ``state`` (module docstring; images rendered with ``key``)."""
